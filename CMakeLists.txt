@@ -1,0 +1,75 @@
+cmake_minimum_required(VERSION 3.25)
+project(volcast VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+option(VOLCAST_WERROR "Treat warnings as errors" OFF)
+option(VOLCAST_BUILD_TESTS "Build the GoogleTest suites" ON)
+
+# --- dependencies (Debian 12 packages; tools/setup.sh installs them) -----------------------
+# TBB's config package must come before OpenVDB, or CMake reports a half-defined export set.
+find_package(TBB CONFIG REQUIRED)
+# Debian ships FindOpenVDB.cmake (no config package) in this folder.
+list(APPEND CMAKE_MODULE_PATH "/usr/lib/${CMAKE_LIBRARY_ARCHITECTURE}/cmake/OpenVDB")
+find_package(OpenVDB REQUIRED)
+find_package(ZLIB REQUIRED)
+find_package(nlohmann_json 3 CONFIG REQUIRED)
+find_package(Threads REQUIRED)
+
+# --- warnings ---------------------------------------------------------------------------------
+add_library(volcast_warnings INTERFACE)
+target_compile_options(volcast_warnings INTERFACE -Wall -Wextra -Wpedantic
+    $<$<BOOL:${VOLCAST_WERROR}>:-Werror>)
+add_library(volcast::warnings ALIAS volcast_warnings)
+
+function(volcast_module name)
+    cmake_parse_arguments(M "" "" "SOURCES;PUBLIC;PRIVATE" ${ARGN})
+    add_library(volcast_${name} STATIC ${M_SOURCES})
+    add_library(volcast::${name} ALIAS volcast_${name})
+    target_include_directories(volcast_${name} PUBLIC ${PROJECT_SOURCE_DIR}/src ${PROJECT_SOURCE_DIR})
+    target_link_libraries(volcast_${name} PUBLIC ${M_PUBLIC} PRIVATE volcast::warnings ${M_PRIVATE})
+endfunction()
+
+# --- modules: scan -> converter -> brick store -> ... ------------------------------------------
+volcast_module(core
+    SOURCES src/core/Error.cpp src/core/Log.cpp src/core/Progress.cpp src/core/System.cpp
+            src/core/OutputPath.cpp
+    PUBLIC Threads::Threads)
+
+volcast_module(classify
+    SOURCES src/classify/Gradient.cpp
+    PUBLIC volcast::core)
+
+
+# The only module that includes OpenVDB (a TU with openvdb.h costs ~10 s and 0.6 GB to compile).
+volcast_module(volume
+    SOURCES src/volume/StoreSchema.cpp src/volume/Manifest.cpp src/volume/StoreWriter.cpp
+            src/volume/StoreReader.cpp
+    PUBLIC volcast::core nlohmann_json::nlohmann_json
+    PRIVATE OpenVDB::openvdb TBB::tbb)
+target_precompile_headers(volcast_volume PRIVATE src/volume/OpenVdbPch.h)
+
+volcast_module(converters
+    SOURCES converters/DType.cpp converters/raw/RawReader.cpp converters/raw/MetaImage.cpp
+            converters/raw/Nrrd.cpp converters/raw/RawNaming.cpp
+            converters/Pipeline.cpp converters/Convert.cpp
+    PUBLIC volcast::volume volcast::classify
+    PRIVATE ZLIB::ZLIB TBB::tbb)
+
+volcast_module(synth
+    SOURCES src/synth/Phantom.cpp
+    PUBLIC volcast::converters)
+
+# --- the one binary: volcast <command> -------------------------------------------------------
+add_executable(volcast tools/volcast/main.cpp tools/volcast/Cli.cpp tools/volcast/Commands.cpp
+    tools/volcast/Bench.cpp)
+target_link_libraries(volcast PRIVATE volcast::converters volcast::synth volcast::warnings TBB::tbb)
+target_compile_definitions(volcast PRIVATE VOLCAST_VERSION="${PROJECT_VERSION}")
+
+if(VOLCAST_BUILD_TESTS)
+    enable_testing()
+    add_subdirectory(tests)
+endif()

@@ -1,0 +1,277 @@
+#include "converters/Convert.h"
+
+#include "converters/Pipeline.h"
+#include "core/Log.h"
+#include "core/OutputPath.h"
+#include "core/System.h"
+#include "volume/StoreWriter.h"
+
+#include <tbb/parallel_for.h>
+#include <tbb/parallel_reduce.h>
+
+#include <chrono>
+#include <cmath>
+#include <condition_variable>
+#include <exception>
+#include <limits>
+#include <mutex>
+#include <thread>
+
+namespace volcast {
+namespace {
+
+constexpr int HISTOGRAM_BINS = 256;
+
+/// Reads planes on a thread of its own so that file I/O and decompression overlap the
+/// bricking; at most @p capacity planes wait in memory.
+class PlaneReader {
+public:
+    PlaneReader(VolumeSource& source, int64_t capacity)
+        : mSource(source), mCapacity(capacity),
+          mPlaneSize(size_t(source.info().dims[0] * source.info().dims[1])),
+          mThread([this] { run(); }) {}
+    ~PlaneReader() {
+        {
+            std::lock_guard<std::mutex> lock(mMutex);
+            mStop = true;
+        }
+        mCv.notify_all();
+        mThread.join();
+    }
+    /// The next plane; rethrows the reader's error.
+    std::vector<float> next() {
+        std::unique_lock<std::mutex> lock(mMutex);
+        mCv.wait(lock, [&] { return !mQueue.empty() || mError; });
+        if (mQueue.empty()) std::rethrow_exception(mError);
+        std::vector<float> p = std::move(mQueue.front());
+        mQueue.pop_front();
+        mCv.notify_all();
+        return p;
+    }
+
+private:
+    void run() {
+        const int64_t nz = mSource.info().dims[2];
+        try {
+            for (int64_t z = 0; z < nz; ++z) {
+                std::vector<float> p(mPlaneSize);
+                mSource.readPlanes(1, p.data());
+                std::unique_lock<std::mutex> lock(mMutex);
+                mCv.wait(lock, [&] { return mStop || int64_t(mQueue.size()) < mCapacity; });
+                if (mStop) return;
+                mQueue.push_back(std::move(p));
+                mCv.notify_all();
+            }
+        } catch (...) {
+            std::lock_guard<std::mutex> lock(mMutex);
+            mError = std::current_exception();
+            mCv.notify_all();
+        }
+    }
+
+    VolumeSource& mSource;
+    int64_t mCapacity;
+    size_t mPlaneSize;
+    std::mutex mMutex;
+    std::condition_variable mCv;
+    std::deque<std::vector<float>> mQueue;
+    std::exception_ptr mError;
+    bool mStop = false;
+    std::thread mThread;
+};
+
+struct ValueStats {
+    double min = std::numeric_limits<double>::infinity();
+    double max = -std::numeric_limits<double>::infinity();
+};
+
+/// Voxel value statistics of level 0: range, histogram, NaN handling, float rounding.
+class InputScanner {
+public:
+    InputScanner(const VolumeInfo& info, NanPolicy policy, float nanReplacement)
+        : mInfo(info), mPolicy(policy), mReplacement(nanReplacement) {
+        const DType t = info.dtype;
+        // 8/16-bit data: an exact table of every value, rebinned at the end.
+        mExactTable = dtypeSize(t) <= 2 && t != DType::Float32 && t != DType::Float64;
+        if (mExactTable) {
+            mTableOffset = (t == DType::Int8) ? 128 : (t == DType::Int16) ? 32768 : 0;
+            mTable.assign(t == DType::UInt8 || t == DType::Int8 ? 256 : 65536, 0);
+        }
+    }
+
+    bool needsRangePass() const { return !mExactTable; }
+
+    /// First pass for 32/64-bit data: the range, so that the histogram can bin in one pass.
+    void rangePass(VolumeSource& source) {
+        const auto& d = mInfo.dims;
+        std::vector<float> p(size_t(d[0] * d[1]));
+        for (int64_t z = 0; z < d[2]; ++z) {
+            throwIfInterrupted();
+            source.readPlanes(1, p.data());
+            for (float v : p) {
+                if (!std::isfinite(v)) continue;  // reported (or replaced) in the main pass
+                mRange.min = std::min(mRange.min, double(v));
+                mRange.max = std::max(mRange.max, double(v));
+            }
+        }
+        source.rewind();
+        if (!(mRange.min <= mRange.max)) mRange.min = mRange.max = mReplacement;
+        mBins.assign(HISTOGRAM_BINS, 0);
+    }
+
+    /// Applies the NaN policy to plane @p z in place and accumulates the statistics.
+    void scan(int64_t z, std::vector<float>& p) {
+        const int64_t nx = mInfo.dims[0];
+        for (size_t i = 0; i < p.size(); ++i) {
+            float& v = p[i];
+            if (!std::isfinite(v)) {
+                if (mPolicy == NanPolicy::Error)
+                    fail(ErrorCategory::Input, mInfo.source, ": voxel (", int64_t(i) % nx, ", ",
+                         int64_t(i) / nx, ", ", z, ") is ", v,
+                         " (use --nan background to replace non-finite values)");
+                v = mReplacement;
+                ++mNanReplaced;
+            }
+            if (mExactTable) {
+                ++mTable[size_t(int64_t(v) + mTableOffset)];
+            } else {
+                if (mRange.max > mRange.min) {
+                    const double t = (double(v) - mRange.min) / (mRange.max - mRange.min);
+                    ++mBins[size_t(std::clamp(int(t * HISTOGRAM_BINS), 0, HISTOGRAM_BINS - 1))];
+                } else {
+                    ++mBins[0];
+                }
+            }
+        }
+    }
+
+    void finish(store::StoreManifest& m) {
+        if (mExactTable) {
+            for (size_t i = 0; i < mTable.size(); ++i)
+                if (mTable[i]) {
+                    const double v = double(int64_t(i) - mTableOffset);
+                    mRange.min = std::min(mRange.min, v);
+                    mRange.max = std::max(mRange.max, v);
+                }
+            mBins.assign(HISTOGRAM_BINS, 0);
+            for (size_t i = 0; i < mTable.size(); ++i)
+                if (mTable[i]) {
+                    const double v = double(int64_t(i) - mTableOffset);
+                    const double t = mRange.max > mRange.min
+                                         ? (v - mRange.min) / (mRange.max - mRange.min)
+                                         : 0.0;
+                    mBins[size_t(std::clamp(int(t * HISTOGRAM_BINS), 0, HISTOGRAM_BINS - 1))] +=
+                        mTable[i];
+                }
+        }
+        m.valueRange = {mRange.min, mRange.max};
+        m.histogram.min = mRange.min;
+        m.histogram.max = mRange.max;
+        m.histogram.counts = mBins;
+        m.nanVoxelsReplaced = mNanReplaced;
+    }
+
+    int64_t nanReplaced() const { return mNanReplaced; }
+
+private:
+    const VolumeInfo& mInfo;
+    NanPolicy mPolicy;
+    float mReplacement;
+    bool mExactTable = false;
+    int64_t mTableOffset = 0;
+    std::vector<int64_t> mTable;
+    std::vector<int64_t> mBins;
+    ValueStats mRange;
+    int64_t mNanReplaced = 0;
+};
+
+}  // namespace
+
+ConvertSummary convertToStore(VolumeSource& source, const std::filesystem::path& output,
+                              const ConvertOptions& options) {
+    const auto start = std::chrono::steady_clock::now();
+    store::validateLayout(options.brickSize, options.chunkBricks);
+    const VolumeInfo& info = source.info();
+    for (int a = 0; a < 3; ++a)
+        if (!(info.spacingMm[a] > 0) || !std::isfinite(info.spacingMm[a]))
+            fail(ErrorCategory::Input, info.source, ": spacing ", info.spacingMm[a],
+                 " mm along axis ", a, " is not a positive finite number");
+    OutputPath out(output, options.force);
+    installInterruptHandler();
+
+    store::StoreManifest m;
+    m.brickSize = options.brickSize;
+    m.chunkBricks = options.chunkBricks;
+    m.channels = {store::Channel::Density, store::Channel::GradientMagnitude};
+    if (options.storeGradient) m.channels.push_back(store::Channel::Gradient);
+    m.gradientEstimator = toString(options.estimator);
+    m.background = options.background;
+    m.nanPolicy = options.nanPolicy == NanPolicy::Error ? "error" : "background";
+    m.dims = info.dims;
+    m.spacingMm = info.spacingMm;
+    m.originMm = info.originMm;
+    m.direction = info.direction;
+    m.source = info.source;
+    m.sourceFormat = info.format;
+    m.sourceDType = toString(info.dtype);
+    m.modality = info.modality;
+    m.units = info.units;
+    for (const auto& layout :
+         store::makeLevels(info.dims, options.brickSize, options.chunkBricks, options.pyramid)) {
+        store::LevelInfo l;
+        l.layout = layout;
+        for (int a = 0; a < 3; ++a) l.spacingMm[a] = info.spacingMm[a] * std::ldexp(1.0, layout.level);
+        l.indexToWorld = store::levelIndexToWorld(m, layout.level);
+        m.levels.push_back(l);
+    }
+
+    const float replacement = float(options.background.value_or(0.0));
+    InputScanner scanner(info, options.nanPolicy, replacement);
+    if (scanner.needsRangePass()) scanner.rangePass(source);
+
+    int64_t totalVoxels = 0;
+    for (const auto& l : m.levels) totalVoxels += l.layout.voxelCount();
+    Progress progress(totalVoxels, "converting");
+    store::StoreWriter writer(out.temp(), m);
+    std::vector<std::unique_ptr<LevelBuilder>> builders(m.levels.size());
+    for (size_t l = m.levels.size(); l-- > 0;)
+        builders[l] = std::make_unique<LevelBuilder>(
+            m, int(l), writer, options.estimator,
+            l + 1 < builders.size() ? builders[l + 1].get() : nullptr, &progress);
+
+    {
+        PlaneReader reader(source, options.chunkBricks[2] * options.brickSize);
+        for (int64_t z = 0; z < info.dims[2]; ++z) {
+            throwIfInterrupted();
+            std::vector<float> p = reader.next();
+            scanner.scan(z, p);
+            builders[0]->push(std::move(p));
+        }
+        builders[0]->finish();
+    }
+    scanner.finish(m);
+    m.densityExactInFloat = dtypeExactInFloat(info.dtype);
+    writer.finish(m);
+    out.commit();
+    progress.done();
+
+    ConvertSummary s;
+    s.voxels = m.levels[0].layout.voxelCount();
+    s.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    s.activeFraction = double(m.levels[0].activeVoxels) / double(std::max<int64_t>(s.voxels, 1));
+    s.bytesWritten = writer.bytesWritten();
+    s.peakRssBytes = peakRssBytes();
+    s.levels = int(m.levels.size());
+    s.nanVoxelsReplaced = scanner.nanReplaced();
+    s.densityExactInFloat = m.densityExactInFloat;
+    s.valueRange = m.valueRange;
+    if (!s.densityExactInFloat)
+        logWarning(str(info.source, ": ", toString(info.dtype),
+                       " values are stored as float32 (exact up to 2^24 in magnitude)"));
+    if (s.nanVoxelsReplaced > 0)
+        logWarning(str(info.source, ": replaced ", s.nanVoxelsReplaced,
+                       " NaN/Inf voxels by the background value ", replacement));
+    return s;
+}
+
+}  // namespace volcast

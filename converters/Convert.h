@@ -1,0 +1,49 @@
+#pragma once
+/// @file Convert.h
+/// volcast convert: a VolumeSource into a brick store, in bounded memory.
+
+#include "classify/Gradient.h"
+#include "converters/VolumeSource.h"
+#include "volume/StoreSchema.h"
+
+#include <filesystem>
+#include <optional>
+
+namespace volcast {
+
+/// What to do with NaN and +-Inf voxels (only float inputs can hold them).
+enum class NanPolicy {
+    Error,       ///< stop with an error naming the file and the first such voxel (default)
+    Background,  ///< replace them by the background value (0 when none), count and warn
+};
+
+struct ConvertOptions {
+    GradientEstimator estimator = GradientEstimator::Cd6;
+    bool storeGradient = false;      ///< also store the gradient vectors (Vec3f channel)
+    int brickSize = 32;
+    store::Index3 chunkBricks{8, 8, 1};
+    bool pyramid = true;
+    /// Density that marks inactive voxels (exact match: lossless). Unset = dense store.
+    std::optional<double> background = 0.0;
+    NanPolicy nanPolicy = NanPolicy::Error;
+    bool force = false;              ///< replace an existing output
+};
+
+struct ConvertSummary {
+    int64_t voxels = 0;              ///< level-0 voxels
+    double seconds = 0;
+    double activeFraction = 0;       ///< of level 0
+    int64_t bytesWritten = 0;
+    int64_t peakRssBytes = 0;
+    int levels = 0;
+    int64_t nanVoxelsReplaced = 0;
+    bool densityExactInFloat = true;  ///< false for int32/uint32/float64 sources
+    std::array<double, 2> valueRange{0, 0};
+};
+
+/// Converts @p source into a new store at @p output. The store is built under a temporary
+/// name and renamed on success; on any error (or SIGINT) nothing is left behind.
+ConvertSummary convertToStore(VolumeSource& source, const std::filesystem::path& output,
+                              const ConvertOptions& options);
+
+}  // namespace volcast

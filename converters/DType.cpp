@@ -1,0 +1,138 @@
+#include "converters/VolumeSource.h"
+
+#include "core/Error.h"
+
+#include <cctype>
+#include <string_view>
+
+namespace volcast {
+
+namespace {
+
+struct DTypeName {
+    std::string_view name;  // lower case, single spaces
+    DType type;
+};
+
+// The canonical names, the C and MetaIO names and NRRD's type names (NRRD0005 spec, section 5).
+constexpr DTypeName DTYPE_NAMES[] = {
+    {"uint8", DType::UInt8},
+    {"uchar", DType::UInt8},
+    {"unsigned char", DType::UInt8},
+    {"uint8_t", DType::UInt8},
+    {"met_uchar", DType::UInt8},
+    {"int8", DType::Int8},
+    {"char", DType::Int8},
+    {"signed char", DType::Int8},
+    {"int8_t", DType::Int8},
+    {"met_char", DType::Int8},
+    {"uint16", DType::UInt16},
+    {"ushort", DType::UInt16},
+    {"unsigned short", DType::UInt16},
+    {"unsigned short int", DType::UInt16},
+    {"uint16_t", DType::UInt16},
+    {"met_ushort", DType::UInt16},
+    {"int16", DType::Int16},
+    {"short", DType::Int16},
+    {"short int", DType::Int16},
+    {"signed short", DType::Int16},
+    {"signed short int", DType::Int16},
+    {"int16_t", DType::Int16},
+    {"met_short", DType::Int16},
+    {"uint32", DType::UInt32},
+    {"uint", DType::UInt32},
+    {"unsigned int", DType::UInt32},
+    {"uint32_t", DType::UInt32},
+    {"met_uint", DType::UInt32},
+    {"int32", DType::Int32},
+    {"int", DType::Int32},
+    {"signed int", DType::Int32},
+    {"int32_t", DType::Int32},
+    {"met_int", DType::Int32},
+    {"float32", DType::Float32},
+    {"float", DType::Float32},
+    {"met_float", DType::Float32},
+    {"float64", DType::Float64},
+    {"double", DType::Float64},
+    {"met_double", DType::Float64},
+};
+
+constexpr const char* ACCEPTED_NAMES =
+    "uint8 (uchar, unsigned char, uint8_t, MET_UCHAR), "
+    "int8 (char, signed char, int8_t, MET_CHAR), "
+    "uint16 (ushort, unsigned short [int], uint16_t, MET_USHORT), "
+    "int16 (short [int], signed short [int], int16_t, MET_SHORT), "
+    "uint32 (uint, unsigned int, uint32_t, MET_UINT), "
+    "int32 (int, signed int, int32_t, MET_INT), "
+    "float32 (float, MET_FLOAT), float64 (double, MET_DOUBLE)";
+
+// Lower case, trimmed, blanks collapsed to one space: "Unsigned  Short" -> "unsigned short".
+std::string normalized(const std::string& name) {
+    std::string out;
+    bool pendingSpace = false;
+    for (char c : name) {
+        if (std::isspace(static_cast<unsigned char>(c))) {
+            pendingSpace = !out.empty();
+            continue;
+        }
+        if (pendingSpace) out += ' ';
+        pendingSpace = false;
+        out += static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+    }
+    return out;
+}
+
+}  // namespace
+
+int dtypeSize(DType t) {
+    switch (t) {
+    case DType::UInt8:
+    case DType::Int8: return 1;
+    case DType::UInt16:
+    case DType::Int16: return 2;
+    case DType::UInt32:
+    case DType::Int32:
+    case DType::Float32: return 4;
+    case DType::Float64: return 8;
+    }
+    return 0;
+}
+
+const char* toString(DType t) {
+    switch (t) {
+    case DType::UInt8: return "uint8";
+    case DType::Int8: return "int8";
+    case DType::UInt16: return "uint16";
+    case DType::Int16: return "int16";
+    case DType::UInt32: return "uint32";
+    case DType::Int32: return "int32";
+    case DType::Float32: return "float32";
+    case DType::Float64: return "float64";
+    }
+    return "unknown";
+}
+
+DType parseDType(const std::string& name, const std::string& what) {
+    const std::string key = normalized(name);
+    for (const DTypeName& entry : DTYPE_NAMES) {
+        if (entry.name == key) return entry.type;
+    }
+    fail(ErrorCategory::Usage, what, ": unknown dtype '", name, "' (accepted: ", ACCEPTED_NAMES,
+         "; case does not matter)");
+}
+
+bool dtypeExactInFloat(DType t) {
+    switch (t) {
+    case DType::UInt8:
+    case DType::Int8:
+    case DType::UInt16:
+    case DType::Int16:
+    case DType::Float32: return true;
+    case DType::UInt32:
+    case DType::Int32:
+    case DType::Float64: return false;
+    }
+    return false;
+}
+
+}  // namespace volcast

@@ -1,0 +1,150 @@
+#include "converters/Pipeline.h"
+
+#include "core/Error.h"
+#include "core/System.h"
+
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <cmath>
+
+namespace volcast {
+
+using store::Index3;
+
+LevelBuilder::LevelBuilder(const store::StoreManifest& manifest, int level,
+                           store::StoreWriter& writer, GradientEstimator estimator,
+                           LevelBuilder* next, Progress* progress)
+    : mManifest(manifest), mLevel(manifest.levels.at(size_t(level))), mWriter(writer),
+      mEstimator(estimator), mNext(next), mProgress(progress),
+      mSlabPlanes(manifest.chunkBricks[2] * manifest.brickSize) {}
+
+const std::vector<float>& LevelBuilder::plane(int64_t z) const {
+    z = std::clamp<int64_t>(z, 0, mLevel.layout.dims[2] - 1);
+    CHECK_GE(z, mFirstPlane);
+    CHECK_LT(z, mReceived);
+    return mPlanes[size_t(z - mFirstPlane)];
+}
+
+void LevelBuilder::push(std::vector<float>&& in) {
+    const int64_t nx = mLevel.layout.dims[0], ny = mLevel.layout.dims[1];
+    CHECK_EQ(int64_t(in.size()), nx * ny);
+    if (mNext) {
+        // 2x2 box sums in double (exact for any float), halved in z when the partner arrives;
+        // the last column/row is replicated when a size is odd.
+        const int64_t hx = (nx + 1) / 2, hy = (ny + 1) / 2;
+        const bool even = mReceived % 2 == 0;
+        if (even) mPendingDown.assign(size_t(hx * hy), 0.0);
+        for (int64_t j = 0; j < hy; ++j) {
+            const float* r0 = in.data() + 2 * j * nx;
+            const float* r1 = in.data() + std::min(2 * j + 1, ny - 1) * nx;
+            for (int64_t i = 0; i < hx; ++i) {
+                const int64_t i1 = std::min(2 * i + 1, nx - 1);
+                mPendingDown[size_t(j * hx + i)] +=
+                    double(r0[2 * i]) + double(r0[i1]) + double(r1[2 * i]) + double(r1[i1]);
+            }
+        }
+        if (!even) {
+            std::vector<float> down(mPendingDown.size());
+            for (size_t i = 0; i < down.size(); ++i) down[i] = float(mPendingDown[i] / 8.0);
+            mPendingDown.clear();
+            mNext->push(std::move(down));
+        }
+    }
+    mPlanes.push_back(std::move(in));
+    ++mReceived;
+    const int64_t slabEnd = std::min(mSlabStart + mSlabPlanes, mLevel.layout.dims[2]);
+    // A slab is ready once the plane after it (its upper halo) has arrived.
+    if (mReceived >= std::min(slabEnd + 1, mLevel.layout.dims[2])) processSlab();
+}
+
+void LevelBuilder::finish() {
+    CHECK_EQ(mReceived, mLevel.layout.dims[2]);
+    while (mSlabStart < mLevel.layout.dims[2]) processSlab();
+    if (mNext) {
+        if (!mPendingDown.empty()) {  // odd plane count: replicate the last plane in z
+            std::vector<float> down(mPendingDown.size());
+            for (size_t i = 0; i < down.size(); ++i) down[i] = float(mPendingDown[i] / 4.0);
+            mPendingDown.clear();
+            mNext->push(std::move(down));
+        }
+        mNext->finish();
+    }
+}
+
+void LevelBuilder::processSlab() {
+    throwIfInterrupted();
+    const store::LevelLayout& layout = mLevel.layout;
+    const int B = mManifest.brickSize;
+    const Index3& cb = mManifest.chunkBricks;
+    const int64_t slabEnd = std::min(mSlabStart + mSlabPlanes, layout.dims[2]);
+    const int64_t cz = mSlabStart / mSlabPlanes;
+    const bool withGradient = mManifest.hasChannel(store::Channel::Gradient);
+    const std::array<int64_t, 3>& dims = layout.dims;
+    std::array<double, 3> invSpacing;
+    for (int a = 0; a < 3; ++a) invSpacing[a] = 1.0 / mLevel.spacingMm[a];
+
+    // Plane pointers for z in [slabStart - 1, slabEnd], clamped at the volume's faces.
+    std::vector<const float*> planes(size_t(slabEnd - mSlabStart + 2));
+    for (int64_t z = mSlabStart - 1; z <= slabEnd; ++z)
+        planes[size_t(z - mSlabStart + 1)] = plane(z).data();
+    const int64_t zBase = mSlabStart - 1;
+    const int64_t nx = dims[0];
+    auto fetch = [&](int64_t i, int64_t j, int64_t k) {
+        return planes[size_t(k - zBase)][size_t(j * nx + i)];
+    };
+
+    const int64_t chunksX = layout.chunks[0], chunksY = layout.chunks[1];
+    tbb::parallel_for(int64_t(0), chunksX * chunksY, [&](int64_t c) {
+        const Index3 chunk{c % chunksX, c / chunksX, cz};
+        std::vector<Index3> brickIds;
+        for (int64_t bz = chunk[2] * cb[2]; bz < std::min((chunk[2] + 1) * cb[2], layout.bricks[2]);
+             ++bz)
+            for (int64_t by = chunk[1] * cb[1];
+                 by < std::min((chunk[1] + 1) * cb[1], layout.bricks[1]); ++by)
+                for (int64_t bx = chunk[0] * cb[0];
+                     bx < std::min((chunk[0] + 1) * cb[0], layout.bricks[0]); ++bx)
+                    brickIds.push_back({bx, by, bz});
+        std::vector<store::BrickBuffers> bricks(brickIds.size());
+        tbb::parallel_for(size_t(0), brickIds.size(), [&](size_t bi) {
+            store::BrickBuffers& b = bricks[bi];
+            b.brick = brickIds[bi];
+            b.extent = store::brickExtent(layout, B, b.brick);
+            const size_t n = size_t(b.extent[0] * b.extent[1] * b.extent[2]);
+            b.density.resize(n);
+            b.gradientMagnitude.resize(n);
+            if (withGradient) b.gradient.resize(3 * n);
+            const int64_t x0 = b.brick[0] * B, y0 = b.brick[1] * B, z0 = b.brick[2] * B;
+            size_t v = 0;
+            for (int64_t z = z0; z < z0 + b.extent[2]; ++z)
+                for (int64_t y = y0; y < y0 + b.extent[1]; ++y)
+                    for (int64_t x = x0; x < x0 + b.extent[0]; ++x, ++v) {
+                        b.density[v] = fetch(x, y, z);
+                        const auto g = estimateGradient(mEstimator, fetch, x, y, z, dims,
+                                                        invSpacing);
+                        b.gradientMagnitude[v] = std::sqrt(g[0] * g[0] + g[1] * g[1] +
+                                                           g[2] * g[2]);
+                        if (withGradient) {
+                            b.gradient[3 * v] = g[0];
+                            b.gradient[3 * v + 1] = g[1];
+                            b.gradient[3 * v + 2] = g[2];
+                        }
+                    }
+        });
+        mWriter.writeChunk(layout.level, chunk, bricks);
+        if (mProgress) {
+            int64_t voxels = 0;
+            for (const auto& b : bricks) voxels += int64_t(b.density.size());
+            mProgress->update(voxels);
+        }
+    });
+
+    // Keep the last plane of this slab: it is the lower halo of the next one.
+    mSlabStart = slabEnd;
+    while (mFirstPlane < mSlabStart - 1 && !mPlanes.empty()) {
+        mPlanes.pop_front();
+        ++mFirstPlane;
+    }
+}
+
+}  // namespace volcast

@@ -1,0 +1,47 @@
+#pragma once
+/// @file Pipeline.h
+/// The bricking pipeline: z-planes in, chunk files out, one level feeding the next.
+///
+/// Each level keeps only the planes of one chunk slab plus a one-plane halo on either side
+/// (what the 3x3x3 gradient stencils need), so memory is set by the slab (chunkBricks[2] *
+/// brickSize planes of the level), never by the number of planes. As planes arrive they are
+/// also box-filtered 2x2x2 into the next level's planes, which that level bricks the same way.
+
+#include "classify/Gradient.h"
+#include "core/Progress.h"
+#include "volume/StoreWriter.h"
+
+#include <deque>
+
+namespace volcast {
+
+class LevelBuilder {
+public:
+    /// @p next (may be null) receives this level's downsampled planes.
+    LevelBuilder(const store::StoreManifest& manifest, int level, store::StoreWriter& writer,
+                 GradientEstimator estimator, LevelBuilder* next, Progress* progress);
+
+    /// Plane z = number of planes pushed so far; x fastest, dims[0] * dims[1] floats.
+    void push(std::vector<float>&& plane);
+    /// Flushes the last slab (and the next level's). Call once after the last plane.
+    void finish();
+
+private:
+    void processSlab();
+    const std::vector<float>& plane(int64_t z) const;
+
+    const store::StoreManifest& mManifest;
+    const store::LevelInfo& mLevel;
+    store::StoreWriter& mWriter;
+    GradientEstimator mEstimator;
+    LevelBuilder* mNext;
+    Progress* mProgress;
+    int64_t mSlabPlanes;             ///< planes per chunk slab
+    std::deque<std::vector<float>> mPlanes;
+    int64_t mFirstPlane = 0;         ///< z of mPlanes.front()
+    int64_t mReceived = 0;
+    int64_t mSlabStart = 0;          ///< first z of the slab being gathered
+    std::vector<double> mPendingDown;  ///< 2x2 sums of an even plane awaiting its odd partner
+};
+
+}  // namespace volcast

@@ -1,0 +1,331 @@
+// MetaImage (.mhd/.mha) headers, after the MetaIO documentation and ITK's MetaIO reader.
+
+#include "converters/raw/RawReader.h"
+
+#include "core/Error.h"
+
+#include <cctype>
+#include <cerrno>
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <initializer_list>
+#include <map>
+#include <sstream>
+
+namespace fs = std::filesystem;
+
+namespace volcast {
+
+namespace rawdetail {  // defined in RawReader.cpp
+bool hasIntegerConversion(const std::string& pattern);
+std::string formatSliceName(const std::string& pattern, int64_t index, const std::string& what);
+}  // namespace rawdetail
+
+namespace {
+
+constexpr size_t MAX_HEADER_LINES = 100000;
+
+std::string trim(const std::string& s) {
+    const size_t begin = s.find_first_not_of(" \t\r\n");
+    if (begin == std::string::npos) return "";
+    const size_t end = s.find_last_not_of(" \t\r\n");
+    return s.substr(begin, end - begin + 1);
+}
+
+std::vector<std::string> words(const std::string& s) {
+    std::istringstream in(s);
+    std::vector<std::string> out;
+    for (std::string w; in >> w;) out.push_back(w);
+    return out;
+}
+
+/// One header: its keys (case-sensitive, as MetaIO has them) and where they were found.
+class MetaHeader {
+public:
+    explicit MetaHeader(std::string path) : mPath(std::move(path)) {}
+
+    const std::string& path() const { return mPath; }
+    void set(const std::string& key, const std::string& value) { mFields[key] = value; }
+    const std::string* find(const std::string& key) const {
+        const auto it = mFields.find(key);
+        return it == mFields.end() ? nullptr : &it->second;
+    }
+    /// The first of @p keys present, or nullptr; @p found names it.
+    const std::string* findAny(std::initializer_list<const char*> keys, std::string& found) const {
+        for (const char* key : keys) {
+            if (const std::string* v = find(key)) {
+                found = key;
+                return v;
+            }
+        }
+        return nullptr;
+    }
+    const std::string& require(const std::string& key) const {
+        const std::string* v = find(key);
+        if (!v) fail(ErrorCategory::Input, mPath, ": required key ", key, " is missing");
+        return *v;
+    }
+
+    [[noreturn]] void bad(const std::string& key, const std::string& value,
+                          const std::string& problem) const {
+        fail(ErrorCategory::Input, mPath, ": ", key, " = ", value, ": ", problem);
+    }
+
+    std::vector<double> numbers(const std::string& key, const std::string& value,
+                                size_t count) const {
+        std::vector<double> out;
+        for (const std::string& w : words(value)) {
+            char* end = nullptr;
+            const double d = std::strtod(w.c_str(), &end);
+            if (end == w.c_str() || *end != '\0' || !std::isfinite(d))
+                bad(key, value, str("'", w, "' is not a number"));
+            out.push_back(d);
+        }
+        if (out.size() != count) bad(key, value, str("expected ", count, " numbers"));
+        return out;
+    }
+
+    std::vector<int64_t> integers(const std::string& key, const std::string& value,
+                                  size_t count) const {
+        std::vector<int64_t> out;
+        for (const std::string& w : words(value)) {
+            char* end = nullptr;
+            errno = 0;
+            const long long v = std::strtoll(w.c_str(), &end, 10);
+            if (end == w.c_str() || *end != '\0' || errno == ERANGE)
+                bad(key, value, str("'", w, "' is not an integer"));
+            out.push_back(v);
+        }
+        if (out.size() != count) bad(key, value, str("expected ", count, " integers"));
+        return out;
+    }
+
+    int64_t integer(const std::string& key, const std::string& value) const {
+        return integers(key, value, 1)[0];
+    }
+
+    bool boolean(const std::string& key, const std::string& value) const {
+        std::string v = value;
+        for (char& c : v) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+        if (v == "true" || v == "1" || v == "yes") return true;
+        if (v == "false" || v == "0" || v == "no") return false;
+        bad(key, value, "expected True or False");
+    }
+
+private:
+    std::string mPath;
+    std::map<std::string, std::string> mFields;
+};
+
+std::string resolve(const std::string& header, const std::string& name) {
+    if (fs::path(name).is_absolute()) return name;
+    const fs::path dir = fs::path(header).parent_path();
+    return dir.empty() ? name : (dir / name).string();
+}
+
+// Per-file header bytes: HeaderSize > 0 is an absolute offset (MetaIO seeks there from the start
+// of each data file), -1 puts the data at the end of the file.
+uint64_t dataOffset(const std::string& file, int64_t headerSize, uint64_t dataBytes,
+                    uint64_t fallback) {
+    if (headerSize > 0) return uint64_t(headerSize);
+    if (headerSize == 0) return fallback;
+    std::error_code ec;
+    const uint64_t size = fs::file_size(file, ec);
+    // A missing or short file keeps offset 0 and is reported by openRawLayout's size check.
+    return ec || size < dataBytes ? 0 : size - dataBytes;
+}
+
+}  // namespace
+
+RawLayout parseMetaImage(const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) {
+        std::error_code ec;
+        if (!fs::exists(path, ec)) fail(ErrorCategory::Input, path, ": file not found");
+        fail(ErrorCategory::Input, path, ": cannot open the file");
+    }
+
+    // Keys up to ElementDataFile, the last key; what follows it is data (LOCAL) or file names.
+    MetaHeader header(path);
+    std::string line, dataFile;
+    uint64_t position = 0;
+    bool haveDataFile = false;
+    for (size_t lineNo = 1; lineNo <= MAX_HEADER_LINES && std::getline(in, line); ++lineNo) {
+        position += line.size() + (in.eof() ? 0 : 1);
+        if (line.find('\0') != std::string::npos) break;  // binary data: the header has ended
+        const size_t eq = line.find('=');
+        if (eq == std::string::npos) {
+            if (trim(line).empty()) continue;
+            fail(ErrorCategory::Input, path, ": line ", lineNo, " '", trim(line),
+                 "' is not 'Key = Value'");
+        }
+        const std::string key = trim(line.substr(0, eq));
+        const std::string value = trim(line.substr(eq + 1));
+        if (key == "ElementDataFile") {
+            dataFile = value;
+            haveDataFile = true;
+            break;
+        }
+        header.set(key, value);
+    }
+    if (!haveDataFile) {
+        fail(ErrorCategory::Input, path,
+             ": required key ElementDataFile is missing (it must be the last key of the header)");
+    }
+
+    const std::string& ndimsText = header.require("NDims");
+    const int64_t ndims = header.integer("NDims", ndimsText);
+    if (ndims != 2 && ndims != 3) {
+        header.bad("NDims", ndimsText, "only 3-D images (or 2-D, read as one slice) are supported");
+    }
+    const size_t n = size_t(ndims);
+
+    RawLayout layout;
+    VolumeInfo& info = layout.info;
+    info.source = path;
+    info.format = "metaimage";
+
+    const std::vector<int64_t> dimSize = header.integers("DimSize", header.require("DimSize"), n);
+    info.dims = {dimSize[0], dimSize[1], n == 3 ? dimSize[2] : 1};
+
+    const std::string& typeText = header.require("ElementType");
+    try {
+        info.dtype = parseDType(typeText, str(path, ": ElementType"));
+    } catch (const Error& e) {
+        throw Error(ErrorCategory::Input, e.message());
+    }
+
+    if (const std::string* v = header.find("ElementNumberOfChannels")) {
+        const int64_t channels = header.integer("ElementNumberOfChannels", *v);
+        if (channels != 1) {
+            header.bad("ElementNumberOfChannels", *v,
+                       str(channels, " channels are not supported (only single-channel images)"));
+        }
+    }
+    if (const std::string* v = header.find("BinaryData"); v && !header.boolean("BinaryData", *v))
+        header.bad("BinaryData", *v, "ASCII element data is not supported");
+
+    std::string key;
+    if (const std::string* v = header.findAny({"ElementSpacing", "ElementSize"}, key)) {
+        const std::vector<double> s = header.numbers(key, *v, n);
+        info.spacingMm = {s[0], s[1], n == 3 ? s[2] : 1.0};
+    }
+    if (const std::string* v = header.findAny({"Offset", "Position", "Origin"}, key)) {
+        const std::vector<double> o = header.numbers(key, *v, n);
+        info.originMm = {o[0], o[1], n == 3 ? o[2] : 0.0};
+    }
+    if (const std::string* v =
+            header.findAny({"TransformMatrix", "Rotation", "Orientation"}, key)) {
+        // MetaIO writes the direction of index axis i as the i-th run of NDims numbers (ITK's
+        // MetaImageIO: direction axis ii = matrix[ii * NDims + jj]), so each run is a column of
+        // VolumeInfo::direction.
+        const std::vector<double> m = header.numbers(key, *v, n * n);
+        info.direction = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+        for (size_t axis = 0; axis < n; ++axis) {
+            for (size_t row = 0; row < n; ++row) info.direction[row * 3 + axis] = m[axis * n + row];
+        }
+    }
+    if (const std::string* v =
+            header.findAny({"ElementByteOrderMSB", "BinaryDataByteOrderMSB"}, key)) {
+        layout.bigEndian = header.boolean(key, *v);
+    }
+    bool compressed = false;
+    if (const std::string* v = header.find("CompressedData"))
+        compressed = header.boolean("CompressedData", *v);
+    int64_t headerSize = 0;
+    if (const std::string* v = header.find("HeaderSize")) {
+        headerSize = header.integer("HeaderSize", *v);
+        if (headerSize < -1) header.bad("HeaderSize", *v, "must be -1 (data at the end) or >= 0");
+        if (compressed && headerSize != 0) {
+            header.bad("HeaderSize", *v,
+                       "a header before compressed data (CompressedData = True) is not supported");
+        }
+    }
+    if (const std::string* v = header.find("Modality")) {
+        if (*v == "MET_MOD_CT") {
+            info.modality = "CT";
+            info.units = "HU";
+        } else if (*v == "MET_MOD_MR") info.modality = "MR";
+        else if (*v == "MET_MOD_NM") info.modality = "NM";
+        else if (*v == "MET_MOD_US") info.modality = "US";
+    }
+
+    checkedVoxelCount(info.dims, path);
+    const uint64_t planeBytes =
+        uint64_t(info.dims[0]) * uint64_t(info.dims[1]) * uint64_t(dtypeSize(info.dtype));
+    const RawCompression compression = compressed ? RawCompression::Zlib : RawCompression::None;
+    auto addSegment = [&](const std::string& file, int64_t planes, uint64_t fallbackOffset) {
+        RawSegment segment;
+        segment.path = file;
+        segment.planes = planes;
+        segment.compression = compression;
+        // Compressed: offsets count decompressed bytes, and the stream starts the file.
+        if (!compressed) {
+            segment.offsetBytes =
+                dataOffset(file, headerSize, uint64_t(planes) * planeBytes, fallbackOffset);
+        }
+        layout.segments.push_back(std::move(segment));
+    };
+
+    const std::vector<std::string> dataWords = words(dataFile);
+    const int64_t depth = info.dims[2];
+    if (dataFile == "LOCAL" || dataFile == "Local" || dataFile == "local") {
+        // The data follows the header line; the reader finds a compressed stream there itself.
+        addSegment(path, depth, position);
+    } else if (!dataWords.empty() && dataWords[0] == "LIST") {
+        // "LIST [nD]": each file holds an nD block (MetaIO's default n is NDims - 1).
+        int64_t fileDims = ndims - 1;
+        if (dataWords.size() > 1) fileDims = std::atoi(dataWords[1].c_str());
+        if (fileDims <= 0 || fileDims > ndims) fileDims = ndims - 1;
+        if (fileDims < 2)
+            header.bad("ElementDataFile", dataFile, "a LIST of 1-D files is not supported");
+        const int64_t planesPerFile = fileDims == 3 ? depth : 1;
+        const int64_t files = depth / planesPerFile;
+        for (int64_t i = 0; i < files; ++i) {
+            std::string name;
+            while (std::getline(in, line) && (name = trim(line)).empty()) {
+            }
+            if (name.empty()) {
+                header.bad("ElementDataFile", dataFile,
+                           str("the list names ", i, " files but DimSize needs ", files));
+            }
+            addSegment(resolve(path, name), planesPerFile, 0);
+        }
+    } else if (rawdetail::hasIntegerConversion(dataFile) && dataWords.size() >= 2) {
+        // "name%03d.raw min max step"; a name with spaces keeps the last three words as numbers.
+        std::string pattern = dataWords[0];
+        std::vector<std::string> numbers(dataWords.begin() + 1, dataWords.end());
+        if (dataWords.size() >= 5) {
+            for (size_t i = 1; i + 3 < dataWords.size(); ++i) pattern += " " + dataWords[i];
+            numbers.assign(dataWords.end() - 3, dataWords.end());
+        }
+        const int64_t first = header.integer("ElementDataFile", numbers[0]);
+        int64_t step = 1;
+        int64_t last = first + depth - 1;
+        if (numbers.size() >= 2) last = header.integer("ElementDataFile", numbers[1]);
+        if (numbers.size() >= 3) step = header.integer("ElementDataFile", numbers[2]);
+        if (step <= 0 || last < first)
+            header.bad("ElementDataFile", dataFile, "needs min <= max and a step above 0");
+        const int64_t files = (last - first) / step + 1;
+        if (files != depth) {
+            header.bad("ElementDataFile", dataFile,
+                       str("the pattern names ", files, " files but DimSize needs ", depth));
+        }
+        for (int64_t i = 0; i < files; ++i) {
+            const std::string name = rawdetail::formatSliceName(pattern, first + i * step, path);
+            addSegment(resolve(path, name), 1, 0);
+        }
+    } else if (rawdetail::hasIntegerConversion(dataFile)) {
+        // A bare pattern: MetaIO numbers the files from 1.
+        for (int64_t i = 0; i < depth; ++i)
+            addSegment(resolve(path, rawdetail::formatSliceName(dataFile, i + 1, path)), 1, 0);
+    } else {
+        if (dataFile.empty()) header.bad("ElementDataFile", dataFile, "names no file");
+        addSegment(resolve(path, dataFile), depth, 0);
+    }
+    return layout;
+}
+
+}  // namespace volcast

@@ -1,0 +1,65 @@
+#pragma once
+/// @file RawReader.h
+/// Raw-family inputs: headerless raw (plain or gzip), MetaImage (.mhd/.mha), NRRD
+/// (.nrrd/.nhdr) and numbered slice stacks. Each header parser reduces its file to a
+/// RawLayout (where the bytes are and how to read them); one streaming reader serves them all.
+
+#include "converters/VolumeSource.h"
+
+#include <optional>
+
+namespace volcast {
+
+enum class RawCompression {
+    None,
+    Gzip,  ///< gzip member(s) (.gz, NRRD "gzip")
+    Zlib,  ///< a bare zlib stream (MetaImage CompressedData = True, .zraw)
+};
+
+/// One file holding a run of whole z-planes.
+struct RawSegment {
+    std::string path;
+    uint64_t offsetBytes = 0;  ///< header bytes to skip (after decompression where compressed)
+    RawCompression compression = RawCompression::None;
+    int64_t planes = 0;        ///< number of z-planes this file holds
+};
+
+struct RawLayout {
+    VolumeInfo info;
+    bool bigEndian = false;
+    std::vector<RawSegment> segments;  ///< in z order; their planes add up to info.dims[2]
+};
+
+/// What the command line may say about a raw input (all optional: headers or the file name
+/// may say it instead; an explicit option overrides the file name but not a header).
+struct RawOptions {
+    std::optional<std::array<int64_t, 3>> dims;  ///< --dims WxHxD (WxH for slice stacks)
+    std::optional<DType> dtype;                  ///< --dtype
+    std::optional<std::array<double, 3>> spacingMm;
+    std::optional<bool> bigEndian;               ///< --endian
+    std::optional<uint64_t> offsetBytes;         ///< --offset
+    std::optional<std::pair<int64_t, int64_t>> sliceRange;  ///< --slice-range FIRST:LAST
+    std::string modality;                        ///< --modality
+};
+
+/// Opens a raw-family input, choosing the format from the path: .mhd/.mha MetaImage,
+/// .nrrd/.nhdr NRRD, a path containing a printf integer conversion ("quarter.%d") a slice
+/// stack, anything else headerless raw (gzip detected from its magic bytes, dims and dtype from
+/// the options or an Open SciVis name such as "skull_256x256x256_uint8.raw").
+/// Validates sizes up front: throws Error(Input) naming the file for a missing, truncated or
+/// oversized file, zero or overflowing dims, or an unknown dtype.
+std::unique_ptr<VolumeSource> openRawFamily(const std::string& path, const RawOptions& options);
+
+RawLayout parseMetaImage(const std::string& path);
+RawLayout parseNrrd(const std::string& path);
+/// Open SciVis naming convention: "<name>_<W>x<H>x<D>_<dtype>.raw[.gz]"; nullopt if no match.
+std::optional<std::pair<std::array<int64_t, 3>, DType>> parseSciVisName(const std::string& path);
+
+/// The streaming reader over a validated layout.
+std::unique_ptr<VolumeSource> openRawLayout(RawLayout layout);
+
+/// dims[0]*dims[1]*dims[2], throwing Error(Input) mentioning @p what on zero, negative or
+/// overflowing (more than 2^48 voxels) dims.
+int64_t checkedVoxelCount(const std::array<int64_t, 3>& dims, const std::string& what);
+
+}  // namespace volcast

@@ -1,0 +1,28 @@
+#include "core/Error.h"
+
+#include <cstdio>
+#include <cstdlib>
+
+namespace volcast {
+
+const char* toString(ErrorCategory c) {
+    switch (c) {
+    case ErrorCategory::Usage: return "usage";
+    case ErrorCategory::Input: return "input";
+    case ErrorCategory::Io: return "io";
+    case ErrorCategory::Format: return "format";
+    case ErrorCategory::Vulkan: return "vulkan";
+    case ErrorCategory::Interrupted: return "interrupted";
+    case ErrorCategory::Internal: return "internal";
+    }
+    return "unknown";
+}
+
+namespace detail {
+void checkFailed(const char* file, int line, const std::string& what) {
+    std::fprintf(stderr, "volcast: internal check failed at %s:%d: %s\n", file, line, what.c_str());
+    std::abort();
+}
+}  // namespace detail
+
+}  // namespace volcast

@@ -1,0 +1,206 @@
+#include "volume/Manifest.h"
+
+#include "core/Error.h"
+
+#include <nlohmann/json.hpp>
+
+#include <cmath>
+#include <fstream>
+
+using nlohmann::json;
+
+namespace volcast::store {
+
+bool StoreManifest::hasChannel(Channel c) const {
+    for (Channel x : channels)
+        if (x == c) return true;
+    return false;
+}
+
+std::array<double, 16> levelIndexToWorld(const StoreManifest& m, int level) {
+    const double f = std::ldexp(1.0, level);
+    const double shift = (f - 1) / 2;  // level voxel 0 is the centre of level-0 voxels [0, f)
+    std::array<double, 16> t{};
+    for (int r = 0; r < 3; ++r) {
+        double offset = m.originMm[r];
+        for (int c = 0; c < 3; ++c) {
+            t[r * 4 + c] = m.direction[r * 3 + c] * m.spacingMm[c] * f;
+            offset += m.direction[r * 3 + c] * m.spacingMm[c] * shift;
+        }
+        t[r * 4 + 3] = offset;
+    }
+    t[15] = 1;
+    return t;
+}
+
+static json toJson(const StoreManifest& m, bool withChunks) {
+    json channels = json::array();
+    for (Channel c : m.channels) channels.push_back(channelName(c));
+    json levels = json::array();
+    for (const LevelInfo& l : m.levels) {
+        json chunks = json::array();
+        if (withChunks)
+            for (const Index3& c : l.chunkFiles) chunks.push_back(c);
+        json lj = {{"level", l.layout.level},
+                   {"dims", l.layout.dims},
+                   {"bricks", l.layout.bricks},
+                   {"chunks", l.layout.chunks},
+                   {"spacingMm", l.spacingMm},
+                   {"indexToWorld", l.indexToWorld},
+                   {"activeVoxels", l.activeVoxels},
+                   {"nonEmptyBricks", l.nonEmptyBricks},
+                   {"gradientMagnitudeRange", l.gradientMagnitudeRange}};
+        if (withChunks) lj["chunkFiles"] = chunks;
+        levels.push_back(lj);
+    }
+    json j = {
+        {"format", FORMAT_NAME},
+        {"formatVersion", m.formatVersion},
+        {"brickSize", m.brickSize},
+        {"chunkBricks", m.chunkBricks},
+        {"channels", channels},
+        {"gradientEstimator", m.gradientEstimator},
+        {"gradientBoundary", m.gradientBoundary},
+        {"downsampling", m.downsampling},
+        {"background", m.background ? json(*m.background) : json(nullptr)},
+        {"nanPolicy", m.nanPolicy},
+        {"nanVoxelsReplaced", m.nanVoxelsReplaced},
+        {"densityExactInFloat", m.densityExactInFloat},
+        {"dims", m.dims},
+        {"spacingMm", m.spacingMm},
+        {"originMm", m.originMm},
+        {"direction", m.direction},
+        {"source", m.source},
+        {"sourceFormat", m.sourceFormat},
+        {"sourceDType", m.sourceDType},
+        {"modality", m.modality},
+        {"units", m.units},
+        {"valueRange", m.valueRange},
+        {"histogram", {{"min", m.histogram.min}, {"max", m.histogram.max},
+                       {"counts", m.histogram.counts}}},
+        {"levels", levels},
+    };
+    return j;
+}
+
+std::string manifestJson(const StoreManifest& m, bool withChunks) {
+    return toJson(m, withChunks).dump(2);
+}
+
+void writeManifest(const StoreManifest& m, const std::filesystem::path& path) {
+    std::ofstream out(path);
+    out << toJson(m, true).dump(1) << "\n";
+    out.close();
+    if (!out) fail(ErrorCategory::Io, path.string(), ": cannot write the manifest");
+}
+
+namespace {
+/// Reads field @p name of @p j into @p out, naming the file and field on any mismatch.
+template <typename T>
+void field(const json& j, const char* name, T& out, const std::string& file) {
+    auto it = j.find(name);
+    if (it == j.end()) fail(ErrorCategory::Format, file, ": missing field '", name, "'");
+    try {
+        out = it->get<T>();
+    } catch (const json::exception& e) {
+        fail(ErrorCategory::Format, file, ": field '", name, "' has the wrong type (", e.what(),
+             ")");
+    }
+}
+}  // namespace
+
+StoreManifest readManifest(const std::filesystem::path& path) {
+    const std::string file = path.string();
+    std::ifstream in(path);
+    if (!in) fail(ErrorCategory::Io, file, ": cannot open (is this a volcast store?)");
+    json j;
+    try {
+        j = json::parse(in);
+    } catch (const json::exception& e) {
+        fail(ErrorCategory::Format, file, ": not valid JSON (", e.what(), ")");
+    }
+    if (!j.is_object()) fail(ErrorCategory::Format, file, ": not a JSON object");
+    std::string format;
+    field(j, "format", format, file);
+    if (format != FORMAT_NAME)
+        fail(ErrorCategory::Format, file, ": format is '", format, "', expected '", FORMAT_NAME,
+             "'");
+    StoreManifest m;
+    field(j, "formatVersion", m.formatVersion, file);
+    if (m.formatVersion > FORMAT_VERSION || m.formatVersion < 1)
+        fail(ErrorCategory::Format, file, ": format version ", m.formatVersion,
+             " is not supported (this volcast reads version ", FORMAT_VERSION, ")");
+    field(j, "brickSize", m.brickSize, file);
+    field(j, "chunkBricks", m.chunkBricks, file);
+    try {
+        validateLayout(m.brickSize, m.chunkBricks);
+    } catch (const Error& e) {
+        fail(ErrorCategory::Format, file, ": ", e.message());
+    }
+    std::vector<std::string> channels;
+    field(j, "channels", channels, file);
+    for (const auto& c : channels) {
+        try {
+            m.channels.push_back(parseChannel(c));
+        } catch (const Error& e) {
+            fail(ErrorCategory::Format, file, ": ", e.message());
+        }
+    }
+    field(j, "gradientEstimator", m.gradientEstimator, file);
+    field(j, "gradientBoundary", m.gradientBoundary, file);
+    field(j, "downsampling", m.downsampling, file);
+    if (auto it = j.find("background"); it != j.end() && !it->is_null()) {
+        double b = 0;
+        field(j, "background", b, file);
+        m.background = b;
+    }
+    field(j, "nanPolicy", m.nanPolicy, file);
+    field(j, "nanVoxelsReplaced", m.nanVoxelsReplaced, file);
+    field(j, "densityExactInFloat", m.densityExactInFloat, file);
+    field(j, "dims", m.dims, file);
+    field(j, "spacingMm", m.spacingMm, file);
+    field(j, "originMm", m.originMm, file);
+    field(j, "direction", m.direction, file);
+    field(j, "source", m.source, file);
+    field(j, "sourceFormat", m.sourceFormat, file);
+    field(j, "sourceDType", m.sourceDType, file);
+    field(j, "modality", m.modality, file);
+    field(j, "units", m.units, file);
+    field(j, "valueRange", m.valueRange, file);
+    json h;
+    field(j, "histogram", h, file);
+    field(h, "min", m.histogram.min, file);
+    field(h, "max", m.histogram.max, file);
+    field(h, "counts", m.histogram.counts, file);
+    json levels;
+    field(j, "levels", levels, file);
+    if (!levels.is_array() || levels.empty())
+        fail(ErrorCategory::Format, file, ": 'levels' must be a non-empty array");
+    const auto expected = makeLevels(m.dims, m.brickSize, m.chunkBricks, levels.size() > 1);
+    if (expected.size() != levels.size())
+        fail(ErrorCategory::Format, file, ": ", levels.size(), " levels listed, but dims ",
+             m.dims[0], "x", m.dims[1], "x", m.dims[2], " give ", expected.size());
+    for (size_t i = 0; i < levels.size(); ++i) {
+        LevelInfo l;
+        l.layout = expected[i];
+        Index3 dims{};
+        field(levels[i], "dims", dims, file);
+        if (dims != l.layout.dims)
+            fail(ErrorCategory::Format, file, ": level ", i, " dims do not follow the pyramid");
+        field(levels[i], "spacingMm", l.spacingMm, file);
+        field(levels[i], "indexToWorld", l.indexToWorld, file);
+        field(levels[i], "activeVoxels", l.activeVoxels, file);
+        field(levels[i], "nonEmptyBricks", l.nonEmptyBricks, file);
+        field(levels[i], "gradientMagnitudeRange", l.gradientMagnitudeRange, file);
+        field(levels[i], "chunkFiles", l.chunkFiles, file);
+        for (const Index3& c : l.chunkFiles)
+            for (int a = 0; a < 3; ++a)
+                if (c[a] < 0 || c[a] >= l.layout.chunks[a])
+                    fail(ErrorCategory::Format, file, ": level ", i, " lists chunk ", c[0], ",",
+                         c[1], ",", c[2], " outside its chunk grid");
+        m.levels.push_back(std::move(l));
+    }
+    return m;
+}
+
+}  // namespace volcast::store

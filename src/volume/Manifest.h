@@ -1,0 +1,66 @@
+#pragma once
+/// @file Manifest.h
+/// The store's manifest.json: everything about a store except its voxels. Documented field by
+/// field in the README ("Brick store format"); FORMAT_VERSION changes when it does.
+
+#include "volume/StoreSchema.h"
+
+#include <filesystem>
+#include <optional>
+
+namespace volcast::store {
+
+struct Histogram {
+    double min = 0, max = 0;       ///< range covered by the bins (the density value range)
+    std::vector<int64_t> counts;   ///< equal-width bins over [min, max], all voxels counted
+};
+
+struct LevelInfo {
+    LevelLayout layout;
+    std::array<double, 3> spacingMm{};
+    std::array<double, 16> indexToWorld{};  ///< row-major 4x4 affine, voxel centres
+    int64_t activeVoxels = 0;               ///< density voxels that are not background
+    int64_t nonEmptyBricks = 0;
+    std::vector<Index3> chunkFiles;         ///< chunks that exist (others hold no brick)
+    std::array<double, 2> gradientMagnitudeRange{0, 0};
+};
+
+struct StoreManifest {
+    int formatVersion = FORMAT_VERSION;
+    int brickSize = 32;
+    Index3 chunkBricks{8, 8, 1};
+    std::vector<Channel> channels;           ///< density, gradient_magnitude[, gradient]
+    std::string gradientEstimator;           ///< "cd6" | "cd27"
+    std::string gradientBoundary = "one-sided differences at the faces";
+    std::string downsampling = "2x2x2 box, edge replicated";
+    std::optional<double> background;        ///< density of inactive voxels; none = dense
+    std::string nanPolicy;                   ///< "error" | "background"
+    int64_t nanVoxelsReplaced = 0;
+    bool densityExactInFloat = true;         ///< false: source values were rounded to float32
+    // Geometry of level 0.
+    Index3 dims{};
+    std::array<double, 3> spacingMm{1, 1, 1};
+    std::array<double, 3> originMm{0, 0, 0};
+    std::array<double, 9> direction{1, 0, 0, 0, 1, 0, 0, 0, 1};
+    // Provenance and value facts.
+    std::string source, sourceFormat, sourceDType, modality, units;
+    std::array<double, 2> valueRange{0, 0};
+    Histogram histogram;
+    std::vector<LevelInfo> levels;
+
+    bool hasChannel(Channel c) const;
+};
+
+/// Index-to-world 4x4 (row-major) of level @p level: direction * diag(spacing * 2^level),
+/// translated by origin plus the half-voxel shift of the level (see StoreSchema.h).
+std::array<double, 16> levelIndexToWorld(const StoreManifest& m, int level);
+
+/// Writes @p m as JSON to @p path. Throws Error(Io) naming the path.
+void writeManifest(const StoreManifest& m, const std::filesystem::path& path);
+/// Reads and validates a manifest. Throws Error(Format) naming the path and the field for bad
+/// JSON, a missing or mistyped field, another format or a newer version.
+StoreManifest readManifest(const std::filesystem::path& path);
+/// The manifest as a JSON string (for volcast info --json).
+std::string manifestJson(const StoreManifest& m, bool withChunks);
+
+}  // namespace volcast::store

@@ -1,0 +1,48 @@
+#pragma once
+/// @file StoreWriter.h
+/// Writes a brick store chunk by chunk: memory is one chunk's bricks at a time, whatever the
+/// size of the scan, and chunks may be written from several threads at once.
+
+#include "volume/Manifest.h"
+
+#include <memory>
+#include <mutex>
+
+namespace volcast::store {
+
+/// The voxels of one brick, x fastest, for every channel the store has. Voxels outside the
+/// volume do not appear (extent is smaller at the far faces).
+struct BrickBuffers {
+    Index3 brick{};
+    Index3 extent{};
+    std::vector<float> density;            ///< extent voxels
+    std::vector<float> gradientMagnitude;  ///< extent voxels
+    std::vector<float> gradient;           ///< 3 per voxel, empty unless the store has it
+};
+
+class StoreWriter {
+public:
+    /// Creates @p folder (which must not exist) for a store whose manifest so far has the
+    /// layout (brickSize, chunkBricks, channels, background, geometry, levels with layouts).
+    StoreWriter(std::filesystem::path folder, const StoreManifest& layout);
+    ~StoreWriter();
+    StoreWriter(const StoreWriter&) = delete;
+    StoreWriter& operator=(const StoreWriter&) = delete;
+
+    /// Writes chunk @p chunk of @p level from its bricks (all bricks of the chunk, any order).
+    /// Empty bricks (every voxel background, zero gradient) are not stored; a chunk of empty
+    /// bricks writes no file. Thread-safe for distinct chunks. Throws Error(Io) naming the file.
+    void writeChunk(int level, const Index3& chunk, const std::vector<BrickBuffers>& bricks);
+
+    /// Writes summary.vdb and manifest.json, filling @p manifest's per-level statistics and
+    /// chunk lists. Call once, after every chunk.
+    void finish(StoreManifest& manifest);
+
+    int64_t bytesWritten() const;
+
+private:
+    struct Impl;
+    std::unique_ptr<Impl> mImpl;
+};
+
+}  // namespace volcast::store

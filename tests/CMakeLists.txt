@@ -1,0 +1,16 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+add_executable(volcast_tests
+    unit/TestCore.cpp
+    unit/TestGradient.cpp
+    unit/TestRawReaders.cpp
+    unit/TestStore.cpp
+    integration/TestConvert.cpp)
+target_link_libraries(volcast_tests PRIVATE volcast::converters volcast::synth volcast::warnings
+    GTest::gtest GTest::gmock GTest::gtest_main ZLIB::ZLIB TBB::tbb)
+target_include_directories(volcast_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+target_compile_definitions(volcast_tests PRIVATE VOLCAST_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    VOLCAST_BINARY="$<TARGET_FILE:volcast>")
+add_dependencies(volcast_tests volcast)
+gtest_discover_tests(volcast_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)

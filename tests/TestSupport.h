@@ -1,0 +1,53 @@
+#pragma once
+/// Shared helpers for the GoogleTest suites: where the real data lives and scratch folders.
+
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <string>
+#include <unistd.h>
+
+namespace volcast::test {
+
+/// The shared real-data folder: $VOLCAST_DATA, else ../shared/data beside the checkout
+/// (VOLCAST_SOURCE_DIR is the repository root, set by CMake).
+inline std::filesystem::path dataDir() {
+    if (const char* env = std::getenv("VOLCAST_DATA"); env && *env) return env;
+    return std::filesystem::path(VOLCAST_SOURCE_DIR) / ".." / "shared" / "data";
+}
+
+/// Skips the current test with a clear message when the shared data set @p name is absent.
+#define VOLCAST_REQUIRE_DATA(name)                                                           \
+    do {                                                                                     \
+        if (!std::filesystem::exists(::volcast::test::dataDir() / (name)))                  \
+            GTEST_SKIP() << "shared data " << (::volcast::test::dataDir() / (name))          \
+                         << " is absent (set VOLCAST_DATA to the folder of shared/data)";   \
+    } while (false)
+
+/// A fresh, empty folder for one test, removed when the object goes out of scope.
+class TempDir {
+public:
+    TempDir() {
+        const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
+        std::string name = info ? std::string(info->test_suite_name()) + "." + info->name()
+                                : std::string("volcast");
+        mPath = std::filesystem::temp_directory_path() /
+                ("volcast-test-" + name + "-" + std::to_string(::getpid()));
+        std::filesystem::remove_all(mPath);
+        std::filesystem::create_directories(mPath);
+    }
+    ~TempDir() {
+        std::error_code ec;
+        std::filesystem::remove_all(mPath, ec);
+    }
+    TempDir(const TempDir&) = delete;
+    TempDir& operator=(const TempDir&) = delete;
+    const std::filesystem::path& path() const { return mPath; }
+    std::filesystem::path operator/(const std::string& name) const { return mPath / name; }
+
+private:
+    std::filesystem::path mPath;
+};
+
+}  // namespace volcast::test

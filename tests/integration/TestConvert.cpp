@@ -1,0 +1,188 @@
+// volcast convert/info/export end to end through the binary: real data, bad input, memory.
+#include "TestSupport.h"
+
+#include "volume/StoreReader.h"
+
+#include <gmock/gmock.h>
+
+#include <nlohmann/json.hpp>
+
+#include <cstdio>
+#include <fstream>
+#include <sys/resource.h>
+#include <sys/wait.h>
+
+using namespace volcast;
+using testing::HasSubstr;
+namespace fs = std::filesystem;
+
+namespace {
+
+struct CommandResult {
+    int exitCode = -1;
+    std::string output;  // stdout and stderr
+};
+
+CommandResult volcastCommand(const std::string& args) {
+    CommandResult r;
+    const std::string cmd = std::string(VOLCAST_BINARY) + " " + args + " 2>&1";
+    FILE* p = popen(cmd.c_str(), "r");
+    char buf[4096];
+    size_t n;
+    while ((n = fread(buf, 1, sizeof buf, p)) > 0) r.output.append(buf, n);
+    const int status = pclose(p);
+    r.exitCode = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+    return r;
+}
+
+std::string q(const fs::path& p) { return "'" + p.string() + "'"; }
+
+void writeBytes(const fs::path& p, size_t n, unsigned char value = 7) {
+    std::ofstream out(p, std::ios::binary);
+    std::vector<char> bytes(n, char(value));
+    out.write(bytes.data(), std::streamsize(n));
+}
+
+/// Files in @p dir other than the inputs the test put there.
+std::vector<std::string> outputsIn(const fs::path& dir, const std::vector<std::string>& inputs) {
+    std::vector<std::string> out;
+    for (const auto& e : fs::directory_iterator(dir)) {
+        const std::string name = e.path().filename().string();
+        if (std::find(inputs.begin(), inputs.end(), name) == inputs.end()) out.push_back(name);
+    }
+    return out;
+}
+
+}  // namespace
+
+TEST(ConvertCli, BadInputsGiveClearErrorsAndWriteNothing) {
+    test::TempDir dir;
+    writeBytes(dir / "small.raw", 1000);
+    writeBytes(dir / "vol_10x10x10_uint8.raw", 1000);
+    std::ofstream(dir / "nan.raw", std::ios::binary).write("\0\0\xc0\x7f\0\0\x80\x3f", 8);
+    const std::vector<std::string> inputs{"small.raw", "vol_10x10x10_uint8.raw", "nan.raw"};
+    struct Case {
+        std::string args;
+        std::vector<std::string> expect;  // substrings of the message
+    };
+    const auto out = q(dir / "out.volcast");
+    const Case cases[] = {
+        {q(dir / "small.raw") + " --dims 10x10x11 --dtype uint8 -o " + out,
+         {"small.raw", "truncated"}},
+        {q(dir / "small.raw") + " --dims 10x10x9 --dtype uint8 -o " + out,
+         {"small.raw", "trailing"}},
+        {q(dir / "small.raw") + " --dims 10x0x10 --dtype uint8 -o " + out, {"small.raw"}},
+        {q(dir / "small.raw") + " --dims 4000000x4000000x4000000 --dtype uint8 -o " + out,
+         {"small.raw"}},
+        {q(dir / "small.raw") + " --dims 10x10x10 --dtype uint9 -o " + out, {"uint9"}},
+        {q(dir / "missing.raw") + " --dims 10x10x10 --dtype uint8 -o " + out, {"missing.raw"}},
+        {q(dir / "nan.raw") + " --dims 2x1x1 --dtype float32 -o " + out,
+         {"nan.raw", "(0, 0, 0)", "--nan"}},
+        {q(dir / "vol_10x10x10_uint8.raw") + " -o " + q(dir / "no/such/folder/out.volcast"),
+         {"does not exist"}},
+        {q(dir / "vol_10x10x10_uint8.raw") + " -o " + out + " --brick-size 12",
+         {"--brick-size"}},
+    };
+    for (const Case& c : cases) {
+        const CommandResult r = volcastCommand("convert " + c.args);
+        EXPECT_NE(r.exitCode, 0) << c.args;
+        EXPECT_THAT(r.output, HasSubstr("error")) << c.args;
+        for (const auto& e : c.expect) EXPECT_THAT(r.output, HasSubstr(e)) << c.args;
+        EXPECT_THAT(outputsIn(dir.path(), inputs), testing::IsEmpty()) << c.args;
+    }
+    // An existing output is refused without --force and left as it was.
+    fs::create_directory(dir / "out.volcast");
+    std::ofstream(dir / "out.volcast" / "keep") << "x";
+    const CommandResult r = volcastCommand("convert " + q(dir / "vol_10x10x10_uint8.raw") + " -o " + out);
+    EXPECT_NE(r.exitCode, 0);
+    EXPECT_THAT(r.output, HasSubstr("--force"));
+    EXPECT_TRUE(fs::exists(dir / "out.volcast" / "keep"));
+}
+
+TEST(ConvertCli, SciVisNameConvertsAndInfoReportsIt) {
+    test::TempDir dir;
+    writeBytes(dir / "vol_10x12x14_uint8.raw", 10 * 12 * 14, 9);
+    const CommandResult r = volcastCommand("convert " + q(dir / "vol_10x12x14_uint8.raw") + " -o " +
+                                 q(dir / "v.volcast") + " -q --background none");
+    ASSERT_EQ(r.exitCode, 0) << r.output;
+    const CommandResult info = volcastCommand("info " + q(dir / "v.volcast") + " --json");
+    ASSERT_EQ(info.exitCode, 0) << info.output;
+    const auto j = nlohmann::json::parse(info.output);
+    EXPECT_EQ(j["dims"], (std::vector<int>{10, 12, 14}));
+    EXPECT_EQ(j["valueRange"], (std::vector<double>{9, 9}));
+    EXPECT_EQ(j["levels"][0]["activeVoxels"], 10 * 12 * 14);
+    EXPECT_EQ(j["sourceDType"], "uint8");
+}
+
+TEST(ConvertCli, RealRawFamilyDataConverts) {
+    VOLCAST_REQUIRE_DATA("raw_mr_head_vtk");
+    VOLCAST_REQUIRE_DATA("raw_ct_headsq_vtk");
+    VOLCAST_REQUIRE_DATA("raw_ct_chest_lidc2_vtkjs");
+    VOLCAST_REQUIRE_DATA("raw_frogtissue_labels_vtk");
+    test::TempDir dir;
+    const fs::path data = test::dataDir();
+    struct Case {
+        std::string args;
+        std::array<int64_t, 3> dims;
+        std::array<double, 3> spacing;
+        std::array<double, 2> range;
+    };
+    const Case cases[] = {
+        {q(data / "raw_mr_head_vtk/HeadMRVolume.mhd"), {48, 62, 42}, {4, 4, 4}, {0, 255}},
+        {q(data / "raw_frogtissue_labels_vtk/frogtissue.mhd"), {500, 470, 136}, {1, 1, 1.5},
+         {0, 29}},
+        {q(data / "raw_ct_headsq_vtk/headsq/quarter.nhdr"), {64, 64, 93}, {3.2, 3.2, 1.5},
+         {0, 3926}},
+        {q(data / "raw_ct_headsq_vtk/headsq/quarter.%d") +
+             " --dims 64x64 --dtype uint16 --spacing 3.2,3.2,1.5",
+         {64, 64, 93}, {3.2, 3.2, 1.5}, {0, 3926}},
+        {q(data / "raw_ct_chest_lidc2_vtkjs/LIDC2.vti/data/b1ad142a1ebc80f957fcdc329e876d51.gz") +
+             " --dims 256x256x133 --dtype uint8 --spacing 1.40625,1.40625,2.5",
+         {256, 256, 133}, {1.40625, 1.40625, 2.5}, {0, 255}},
+    };
+    int n = 0;
+    for (const Case& c : cases) {
+        const fs::path store = dir / ("s" + std::to_string(n++) + ".volcast");
+        const CommandResult r = volcastCommand("convert " + c.args + " -o " + q(store) + " -q");
+        ASSERT_EQ(r.exitCode, 0) << c.args << "\n" << r.output;
+        store::StoreReader reader(store);
+        const auto& m = reader.manifest();
+        EXPECT_EQ(m.dims, c.dims) << c.args;
+        for (int a = 0; a < 3; ++a) EXPECT_DOUBLE_EQ(m.spacingMm[size_t(a)], c.spacing[size_t(a)]);
+        EXPECT_EQ(m.valueRange, c.range) << c.args;
+        EXPECT_GT(m.levels.size(), 1u);
+    }
+}
+
+TEST(ConvertCli, MemoryIsBoundedByTheChunkSlabNotTheScan) {
+    // 384 x 384 x 320 uint16 (90 MiB on disk, 180 MiB as float, 360 MiB with the gradient
+    // magnitude). With 16^3 bricks in chunks of 2x2x1, level 0 holds 18 planes (10 MiB as
+    // float), the reader 16 more, plus the small brick buffers of the chunks in flight; the
+    // bound leaves room for the process itself (OpenVDB, TBB) but not for a volume copy.
+    test::TempDir dir;
+    const int64_t nx = 384, ny = 384, nz = 320;
+    {
+        std::ofstream out(dir / "big.raw", std::ios::binary);
+        std::vector<uint16_t> plane(size_t(nx * ny));
+        for (int64_t z = 0; z < nz; ++z) {
+            for (int64_t i = 0; i < nx * ny; ++i)
+                plane[size_t(i)] = uint16_t((i * 31 + z * 17) % 4000 + 1);
+            out.write(reinterpret_cast<const char*>(plane.data()), std::streamsize(plane.size() * 2));
+        }
+    }
+    const std::string in = (dir / "big.raw").string(), out = (dir / "big.volcast").string();
+    const pid_t pid = fork();
+    if (pid == 0) {
+        execl(VOLCAST_BINARY, VOLCAST_BINARY, "convert", in.c_str(), "--dims", "384x384x320",
+              "--dtype", "uint16", "--brick-size", "16", "--chunk-bricks", "2,2,1", "-q", "-o",
+              out.c_str(), nullptr);
+        _exit(127);
+    }
+    int status = 0;
+    rusage usage{};
+    wait4(pid, &status, 0, &usage);
+    ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0);
+    const double peakMiB = double(usage.ru_maxrss) / 1024.0;
+    std::printf("peak RSS converting 384x384x320 uint16: %.1f MiB\n", peakMiB);
+    EXPECT_LT(peakMiB, /*boundMiB=*/120.0);  // measured 74.5 MiB; a float copy is 180
+}

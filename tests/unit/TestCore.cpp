@@ -1,0 +1,78 @@
+// src/core: sizes, output paths, errors.
+#include "TestSupport.h"
+
+#include "core/Error.h"
+#include "core/OutputPath.h"
+#include "core/System.h"
+
+#include <gmock/gmock.h>
+
+#include <fstream>
+
+using namespace volcast;
+
+TEST(ByteSize, ParsesUnits) {
+    EXPECT_EQ(parseBytes("4096", "x"), 4096);
+    EXPECT_EQ(parseBytes("64MiB", "x"), 64ll << 20);
+    EXPECT_EQ(parseBytes("2GiB", "x"), 2ll << 30);
+    EXPECT_EQ(parseBytes("1.5k", "x"), 1536);
+    EXPECT_EQ(parseBytes("1GB", "x"), 1000000000ll);
+    EXPECT_THROW(parseBytes("12 parsecs", "--gpu-budget"), Error);
+    EXPECT_THROW(parseBytes("-1MiB", "--gpu-budget"), Error);
+    EXPECT_EQ(formatBytes(1536), "1.5 KiB");
+}
+
+TEST(OutputPath, AppearsOnlyOnCommit) {
+    test::TempDir dir;
+    const auto target = dir / "out.txt";
+    {
+        OutputPath out(target, false);
+        std::ofstream(out.temp()) << "partial";
+        // Destroyed without commit: as if an error had been thrown.
+    }
+    EXPECT_FALSE(std::filesystem::exists(target));
+    EXPECT_TRUE(std::filesystem::is_empty(dir.path()));
+    {
+        OutputPath out(target, false);
+        std::ofstream(out.temp()) << "whole";
+        out.commit();
+    }
+    EXPECT_TRUE(std::filesystem::exists(target));
+    try {
+        OutputPath again(target, false);
+        FAIL() << "an existing output was not refused";
+    } catch (const Error& e) {
+        EXPECT_THAT(e.message(), testing::HasSubstr("out.txt"));
+        EXPECT_THAT(e.message(), testing::HasSubstr("--force"));
+    }
+    {
+        OutputPath replace(target, true);
+        std::ofstream(replace.temp()) << "new";
+        replace.commit();
+    }
+    std::ifstream in(target);
+    std::string text;
+    in >> text;
+    EXPECT_EQ(text, "new");
+}
+
+TEST(OutputPath, RefusesMissingOrReadOnlyFolder) {
+    test::TempDir dir;
+    EXPECT_THROW(OutputPath(dir / "no/such/dir/out", false), Error);
+    if (::geteuid() != 0) {  // root writes anywhere; the check is for users
+        std::filesystem::create_directory(dir / "ro");
+        std::filesystem::permissions(dir / "ro", std::filesystem::perms::owner_read |
+                                                     std::filesystem::perms::owner_exec);
+        EXPECT_THROW(OutputPath(dir / "ro/out", false), Error);
+    }
+}
+
+TEST(Error, CarriesCategoryAndMessage) {
+    try {
+        fail(ErrorCategory::Input, "scan.raw", ": truncated at byte ", 42);
+    } catch (const Error& e) {
+        EXPECT_EQ(e.category(), ErrorCategory::Input);
+        EXPECT_EQ(e.message(), "scan.raw: truncated at byte 42");
+        EXPECT_STREQ(toString(e.category()), "input");
+    }
+}

@@ -1,0 +1,278 @@
+// The brick store: round trips, chunk/brick invariance, summaries, pyramid, sparse reads.
+#include "TestSupport.h"
+
+#include "converters/Convert.h"
+#include "core/Error.h"
+#include "core/System.h"
+#include "synth/Phantom.h"
+#include "volume/StoreReader.h"
+
+#include <gmock/gmock.h>
+
+#include <cmath>
+#include <limits>
+
+using namespace volcast;
+using store::Channel;
+using store::Index3;
+using store::StoreReader;
+
+namespace {
+
+/// A smooth field with a zero background region (x < 4) so stores are sparse, on odd dims so
+/// bricks and pyramid levels have partial edges.
+std::unique_ptr<VolumeSource> testField(std::array<int64_t, 3> dims = {37, 29, 21},
+                                        DType dtype = DType::Float32) {
+    return synth::makeFunctionSource(dims, {0.7, 1.1, 1.9}, dtype,
+                                     [](int64_t i, int64_t j, int64_t k) {
+                                         if (i < 4) return 0.0;
+                                         return 100 + 40 * std::sin(0.3 * i) * std::cos(0.2 * j) +
+                                                3.0 * k;
+                                     },
+                                     "test-field");
+}
+
+ConvertOptions smallBricks(int brickSize, Index3 chunkBricks) {
+    ConvertOptions o;
+    o.brickSize = brickSize;
+    o.chunkBricks = chunkBricks;
+    o.storeGradient = true;
+    return o;
+}
+
+}  // namespace
+
+TEST(BrickStore, RoundTripIsExactAndSparse) {
+    test::TempDir dir;
+    auto src = testField();
+    convertToStore(*src, dir / "s.volcast", smallBricks(8, {2, 2, 1}));
+    StoreReader reader(dir / "s.volcast");
+    const auto& m = reader.manifest();
+    const std::vector<float> density = reader.readLevel(0, Channel::Density);
+    src->rewind();
+    std::vector<float> expected(density.size());
+    src->readPlanes(src->info().dims[2], expected.data());
+    ASSERT_EQ(density, expected);  // bit-exact
+    int64_t nonBackground = 0;
+    for (float v : expected) nonBackground += v != 0.0f;
+    EXPECT_EQ(m.levels[0].activeVoxels, nonBackground);
+    EXPECT_EQ(m.valueRange[0], 0.0);
+    EXPECT_GT(m.valueRange[1], 100.0);
+    int64_t histogramTotal = 0;
+    for (int64_t c : m.histogram.counts) histogramTotal += c;
+    EXPECT_EQ(histogramTotal, int64_t(expected.size()));
+}
+
+TEST(BrickStore, ChunkAndBrickLayoutDoNotChangeAnyValue) {
+    test::TempDir dir;
+    auto a = testField(), b = testField();
+    convertToStore(*a, dir / "a.volcast", smallBricks(8, {1, 1, 1}));
+    convertToStore(*b, dir / "b.volcast", smallBricks(16, {3, 2, 2}));
+    StoreReader ra(dir / "a.volcast"), rb(dir / "b.volcast");
+    // Brick 8 gives 37,19,10,5 (4 levels); brick 16 gives 37,19,10 (3 levels): compare common.
+    ASSERT_EQ(ra.manifest().levels.size(), 4u);
+    ASSERT_EQ(rb.manifest().levels.size(), 3u);
+    const size_t common = std::min(ra.manifest().levels.size(), rb.manifest().levels.size());
+    for (size_t l = 0; l < common; ++l)
+        for (Channel c : {Channel::Density, Channel::GradientMagnitude, Channel::Gradient})
+            EXPECT_EQ(ra.readLevel(int(l), c), rb.readLevel(int(l), c))
+                << "level " << l << " " << store::channelName(c);
+}
+
+TEST(BrickStore, SummariesBoundEveryBrick) {
+    test::TempDir dir;
+    auto src = testField();
+    convertToStore(*src, dir / "s.volcast", smallBricks(8, {2, 2, 2}));
+    StoreReader reader(dir / "s.volcast");
+    const auto& m = reader.manifest();
+    for (const auto& level : m.levels) {
+        const auto& L = level.layout;
+        std::vector<float> d, g;
+        for (int64_t bz = 0; bz < L.bricks[2]; ++bz)
+            for (int64_t by = 0; by < L.bricks[1]; ++by)
+                for (int64_t bx = 0; bx < L.bricks[0]; ++bx) {
+                    const Index3 b{bx, by, bz};
+                    reader.readBrick(L.level, Channel::Density, b, d);
+                    reader.readBrick(L.level, Channel::GradientMagnitude, b, g);
+                    const auto s = reader.brickSummary(L.level, b);
+                    const auto [dmin, dmax] = std::minmax_element(d.begin(), d.end());
+                    const auto [gmin, gmax] = std::minmax_element(g.begin(), g.end());
+                    if (s.empty) {
+                        EXPECT_EQ(*dmin, 0.0f);
+                        EXPECT_EQ(*dmax, 0.0f);
+                        EXPECT_EQ(*gmax, 0.0f);
+                        continue;
+                    }
+                    EXPECT_EQ(s.densityMin, *dmin);
+                    EXPECT_EQ(s.densityMax, *dmax);
+                    EXPECT_EQ(s.gradientMagnitudeMin, *gmin);
+                    EXPECT_EQ(s.gradientMagnitudeMax, *gmax);
+                }
+    }
+    // The x < 4 slab is background with zero gradient except next to x = 4: brick 0 along x
+    // is not empty (it holds x = 4..7), so check an all-background store instead.
+    auto empty = synth::makeFunctionSource({20, 20, 20}, {1, 1, 1}, DType::UInt8,
+                                           [](int64_t, int64_t, int64_t) { return 0.0; }, "zeros");
+    convertToStore(*empty, dir / "e.volcast", smallBricks(8, {1, 1, 1}));
+    StoreReader e(dir / "e.volcast");
+    EXPECT_EQ(e.manifest().levels[0].nonEmptyBricks, 0);
+    EXPECT_TRUE(e.manifest().levels[0].chunkFiles.empty());  // empty space costs no file
+    EXPECT_TRUE(e.brickSummary(0, {1, 1, 1}).empty);
+}
+
+TEST(BrickStore, PyramidLevelsAreBoxFilteredWithTheirOwnGradients) {
+    test::TempDir dir;
+    auto src = testField({19, 14, 11});
+    ConvertOptions o = smallBricks(8, {1, 1, 1});
+    o.background.reset();  // dense
+    convertToStore(*src, dir / "p.volcast", o);
+    StoreReader r(dir / "p.volcast");
+    const auto& m = r.manifest();
+    ASSERT_GE(m.levels.size(), 2u);
+    const auto d0 = r.readLevel(0, Channel::Density);
+    const auto d1 = r.readLevel(1, Channel::Density);
+    const auto g1 = r.readLevel(1, Channel::GradientMagnitude);
+    const Index3 n0 = m.levels[0].layout.dims, n1 = m.levels[1].layout.dims;
+    EXPECT_EQ(n1, (Index3{10, 7, 6}));
+    auto at0 = [&](int64_t i, int64_t j, int64_t k) {
+        i = std::min(i, n0[0] - 1), j = std::min(j, n0[1] - 1), k = std::min(k, n0[2] - 1);
+        return double(d0[size_t(i + n0[0] * (j + n0[1] * k))]);
+    };
+    auto at1 = [&](const std::vector<float>& v, int64_t i, int64_t j, int64_t k) {
+        return double(v[size_t(i + n1[0] * (j + n1[1] * k))]);
+    };
+    for (int64_t k = 0; k < n1[2]; ++k)
+        for (int64_t j = 0; j < n1[1]; ++j)
+            for (int64_t i = 0; i < n1[0]; ++i) {
+                double sum = 0;
+                for (int dz = 0; dz < 2; ++dz)
+                    for (int dy = 0; dy < 2; ++dy)
+                        for (int dx = 0; dx < 2; ++dx) sum += at0(2 * i + dx, 2 * j + dy, 2 * k + dz);
+                ASSERT_FLOAT_EQ(float(at1(d1, i, j, k)), float(sum / 8)) << i << "," << j << "," << k;
+            }
+    // Level-1 gradient magnitude: cd6 of level-1 voxels at level-1 spacing (2x level 0).
+    const auto sp = m.levels[1].spacingMm;
+    EXPECT_DOUBLE_EQ(sp[0], 1.4);
+    const int64_t i = 4, j = 3, k = 2;
+    const double gx = (at1(d1, i + 1, j, k) - at1(d1, i - 1, j, k)) / (2 * sp[0]);
+    const double gy = (at1(d1, i, j + 1, k) - at1(d1, i, j - 1, k)) / (2 * sp[1]);
+    const double gz = (at1(d1, i, j, k + 1) - at1(d1, i, j, k - 1)) / (2 * sp[2]);
+    EXPECT_NEAR(at1(g1, i, j, k), std::sqrt(gx * gx + gy * gy + gz * gz), 1e-4);
+    // Level transforms: level-1 voxel 0 is the centre of level-0 voxels 0 and 1.
+    EXPECT_DOUBLE_EQ(m.levels[1].indexToWorld[3], m.originMm[0] + 0.5 * m.spacingMm[0]);
+    EXPECT_DOUBLE_EQ(m.levels[1].indexToWorld[0], 2 * m.spacingMm[0]);
+}
+
+TEST(BrickStore, BytesReadGrowWithBricksRequestedNotWithStore) {
+    test::TempDir dir;
+    // 128^3 dense noise-like data (incompressible enough) in chunks of 4x4x1 bricks of 32.
+    auto src = synth::makeFunctionSource(
+        {128, 128, 128}, {1, 1, 1}, DType::Float32,
+        [](int64_t i, int64_t j, int64_t k) {
+            return double((i * 7919 + j * 104729 + k * 1299709) % 1000) + 1;
+        },
+        "noise");
+    ConvertOptions o = smallBricks(32, {4, 4, 1});
+    o.storeGradient = false;
+    o.pyramid = false;
+    convertToStore(*src, dir / "n.volcast", o);
+    int64_t storeBytes = 0;
+    for (const auto& e : std::filesystem::recursive_directory_iterator(dir / "n.volcast"))
+        if (e.is_regular_file()) storeBytes += int64_t(e.file_size());
+    StoreReader r(dir / "n.volcast");
+    std::vector<float> brick;
+    const int64_t before = processBytesRead();
+    ASSERT_GE(before, 0) << "/proc/self/io is not readable here";
+    r.readBrick(0, Channel::Density, {1, 2, 3}, brick);
+    const int64_t oneBrick = processBytesRead() - before;
+    EXPECT_EQ(brick[0], float(((32 * 7919 + 64 * 104729 + 96 * 1299709) % 1000) + 1));
+    // One 32^3 float brick is 128 KiB raw: reading it (with the chunk's header and grid
+    // descriptors) must cost a small fraction of the 8+ MiB store.
+    EXPECT_LT(oneBrick, 1024 * 1024) << "store " << storeBytes;
+    EXPECT_GT(storeBytes, 8 * 1024 * 1024);
+}
+
+TEST(BrickStore, MissingChunkIsAClearError) {
+    test::TempDir dir;
+    auto src = testField();
+    convertToStore(*src, dir / "s.volcast", smallBricks(8, {2, 2, 1}));
+    StoreReader r(dir / "s.volcast");
+    const auto& chunk = r.manifest().levels[0].chunkFiles.back();
+    std::filesystem::remove(dir / "s.volcast" / store::chunkPath(0, chunk));
+    const Index3 brick{chunk[0] * 2, chunk[1] * 2, chunk[2]};
+    std::vector<float> out;
+    try {
+        r.readBrick(0, Channel::Density, brick, out);
+        FAIL() << "no error for a missing chunk";
+    } catch (const Error& e) {
+        EXPECT_EQ(e.category(), ErrorCategory::Format);
+        EXPECT_THAT(e.message(), testing::HasSubstr(store::chunkPath(0, chunk)));
+        EXPECT_THAT(e.message(), testing::HasSubstr("brick"));
+    }
+}
+
+TEST(BrickStore, CorruptManifestIsAClearError) {
+    test::TempDir dir;
+    auto src = testField();
+    convertToStore(*src, dir / "s.volcast", smallBricks(8, {2, 2, 1}));
+    const auto manifest = dir / "s.volcast" / store::MANIFEST_FILE;
+    std::filesystem::resize_file(manifest, std::filesystem::file_size(manifest) / 2);
+    try {
+        StoreReader r(dir / "s.volcast");
+        FAIL() << "no error for a truncated manifest";
+    } catch (const Error& e) {
+        EXPECT_EQ(e.category(), ErrorCategory::Format);
+        EXPECT_THAT(e.message(), testing::HasSubstr("manifest.json"));
+    }
+}
+
+TEST(Convert, NanPolicyIsHonoured) {
+    test::TempDir dir;
+    auto make = [] {
+        return synth::makeFunctionSource({10, 10, 10}, {1, 1, 1}, DType::Float32,
+                                         [](int64_t i, int64_t j, int64_t k) {
+                                             if (i == 3 && j == 4 && k == 5)
+                                                 return std::numeric_limits<double>::quiet_NaN();
+                                             if (i == 6 && j == 1 && k == 2)
+                                                 return std::numeric_limits<double>::infinity();
+                                             return double(i + j + k);
+                                         },
+                                         "nan-field");
+    };
+    auto src = make();
+    try {
+        convertToStore(*src, dir / "x.volcast", ConvertOptions{});
+        FAIL() << "NaN accepted silently";
+    } catch (const Error& e) {
+        EXPECT_EQ(e.category(), ErrorCategory::Input);
+        EXPECT_THAT(e.message(), testing::HasSubstr("nan-field"));
+        EXPECT_THAT(e.message(), testing::HasSubstr("(6, 1, 2) is inf"));  // first in file order
+    }
+    EXPECT_TRUE(std::filesystem::is_empty(dir.path()));  // nothing left behind
+    ConvertOptions o;
+    o.nanPolicy = NanPolicy::Background;
+    auto again = make();
+    const auto s = convertToStore(*again, dir / "y.volcast", o);
+    EXPECT_EQ(s.nanVoxelsReplaced, 2);
+    StoreReader r(dir / "y.volcast");
+    EXPECT_EQ(r.manifest().nanVoxelsReplaced, 2);
+    for (float v : r.readLevel(0, Channel::GradientMagnitude)) ASSERT_TRUE(std::isfinite(v));
+    EXPECT_EQ(r.readLevel(0, Channel::Density)[3 + 10 * (4 + 10 * 5)], 0.0f);
+}
+
+TEST(Convert, ExistingOutputNeedsForce) {
+    test::TempDir dir;
+    auto a = testField();
+    convertToStore(*a, dir / "s.volcast", ConvertOptions{});
+    auto b = testField();
+    EXPECT_THROW(convertToStore(*b, dir / "s.volcast", ConvertOptions{}), Error);
+    ConvertOptions force;
+    force.force = true;
+    force.brickSize = 16;
+    auto c = testField();
+    convertToStore(*c, dir / "s.volcast", force);
+    EXPECT_EQ(StoreReader(dir / "s.volcast").manifest().brickSize, 16);
+    int entries = 0;
+    for ([[maybe_unused]] const auto& e : std::filesystem::directory_iterator(dir.path())) ++entries;
+    EXPECT_EQ(entries, 1);  // no temporary left beside it
+}

@@ -1,0 +1,319 @@
+#include "Commands.h"
+
+#include "Bench.h"
+#include "converters/Convert.h"
+#include "converters/raw/RawReader.h"
+#include "core/Log.h"
+#include "core/OutputPath.h"
+#include "core/System.h"
+#include "synth/Phantom.h"
+#include "volume/StoreReader.h"
+
+#include <nlohmann/json.hpp>
+
+#include <cstdio>
+#include <iostream>
+
+namespace fs = std::filesystem;
+
+namespace volcast::cli {
+namespace {
+
+std::vector<std::string> splitList(const std::string& s, char sep) {
+    std::vector<std::string> parts;
+    size_t start = 0;
+    for (;;) {
+        const size_t at = s.find(sep, start);
+        parts.push_back(s.substr(start, at - start));
+        if (at == std::string::npos) return parts;
+        start = at + 1;
+    }
+}
+
+double parseNumber(const std::string& s, const std::string& what) {
+    size_t pos = 0;
+    double v = 0;
+    try {
+        v = std::stod(s, &pos);
+    } catch (const std::exception&) {
+        pos = 0;
+    }
+    if (pos != s.size() || s.empty())
+        fail(ErrorCategory::Usage, what, ": '", s, "' is not a number");
+    return v;
+}
+
+int64_t parseInteger(const std::string& s, const std::string& what) {
+    const double v = parseNumber(s, what);
+    if (v != std::floor(v) || std::fabs(v) > 9.0e15)
+        fail(ErrorCategory::Usage, what, ": '", s, "' is not an integer");
+    return int64_t(v);
+}
+
+/// "512x512x128" (or "64x64" when @p allow2) into dims.
+std::array<int64_t, 3> parseDims(const std::string& s, const std::string& what, bool allow2) {
+    auto parts = splitList(s, 'x');
+    if (parts.size() != 3 && !(allow2 && parts.size() == 2))
+        fail(ErrorCategory::Usage, what, ": '", s, "' is not WxHxD");
+    std::array<int64_t, 3> d{0, 0, 0};
+    for (size_t i = 0; i < parts.size(); ++i) d[i] = parseInteger(parts[i], what);
+    return d;
+}
+
+template <typename T>
+std::array<T, 3> parseTriple(const std::string& s, const std::string& what) {
+    auto parts = splitList(s, ',');
+    if (parts.size() == 1) parts = {parts[0], parts[0], parts[0]};
+    if (parts.size() != 3) fail(ErrorCategory::Usage, what, ": '", s, "' is not X,Y,Z");
+    std::array<T, 3> v{};
+    for (int i = 0; i < 3; ++i)
+        v[size_t(i)] = std::is_integral_v<T> ? T(parseInteger(parts[size_t(i)], what))
+                                             : T(parseNumber(parts[size_t(i)], what));
+    return v;
+}
+
+void applyVerbosity(const Args& a) {
+    if (a.has("quiet")) setVerbosity(Verbosity::Quiet);
+    else if (a.has("verbose")) setVerbosity(Verbosity::Verbose);
+}
+
+/// "synthetic:shepp-logan[:N]" or "synthetic:marschner-lobb[:N]", else a raw-family path.
+std::unique_ptr<VolumeSource> openInput(const std::string& input, const Args& a) {
+    if (input.rfind("synthetic:", 0) == 0) {
+        auto parts = splitList(input, ':');
+        const int64_t n = parts.size() > 2 ? parseInteger(parts[2], input) : 128;
+        if (parts[1] == "shepp-logan") return synth::makeSheppLogan(n);
+        if (parts[1] == "marschner-lobb") return synth::makeMarschnerLobb(n);
+        fail(ErrorCategory::Usage, input,
+             ": unknown synthetic volume (shepp-logan[:N] or marschner-lobb[:N])");
+    }
+    RawOptions o;
+    if (a.has("dims")) o.dims = parseDims(a.get("dims"), "--dims", true);
+    if (a.has("dtype")) o.dtype = parseDType(a.get("dtype"), "--dtype");
+    if (a.has("spacing")) o.spacingMm = parseTriple<double>(a.get("spacing"), "--spacing");
+    if (a.has("endian")) {
+        const std::string e = a.get("endian");
+        if (e != "little" && e != "big")
+            fail(ErrorCategory::Usage, "--endian: '", e, "' (expected little or big)");
+        o.bigEndian = e == "big";
+    }
+    if (a.has("offset")) {
+        const int64_t off = parseInteger(a.get("offset"), "--offset");
+        if (off < 0) fail(ErrorCategory::Usage, "--offset: must not be negative");
+        o.offsetBytes = uint64_t(off);
+    }
+    if (a.has("slice-range")) {
+        auto parts = splitList(a.get("slice-range"), ':');
+        if (parts.size() != 2) fail(ErrorCategory::Usage, "--slice-range: expected FIRST:LAST");
+        o.sliceRange = {parseInteger(parts[0], "--slice-range"),
+                        parseInteger(parts[1], "--slice-range")};
+    }
+    o.modality = a.getOr("modality", "");
+    return openRawFamily(input, o);
+}
+
+int runConvert(const Args& a) {
+    applyVerbosity(a);
+    if (a.positional.size() != 1)
+        fail(ErrorCategory::Usage, "volcast convert: expected one INPUT (see 'volcast help convert')");
+    if (!a.has("output")) fail(ErrorCategory::Usage, "volcast convert: -o STORE is required");
+    auto source = openInput(a.positional[0], a);
+    ConvertOptions o;
+    o.estimator = parseGradientEstimator(a.getOr("gradient", "cd6"), "--gradient");
+    o.storeGradient = a.has("store-gradient");
+    o.brickSize = int(parseInteger(a.getOr("brick-size", "32"), "--brick-size"));
+    if (a.has("chunk-bricks")) o.chunkBricks = parseTriple<int64_t>(a.get("chunk-bricks"), "--chunk-bricks");
+    o.pyramid = !a.has("no-pyramid");
+    o.force = a.has("force");
+    if (a.has("background")) {
+        const std::string b = a.get("background");
+        if (b == "none") o.background.reset();
+        else o.background = parseNumber(b, "--background");
+    } else if (source->info().format == "synthetic" && source->info().modality == "CT") {
+        o.background = -1000.0;  // the phantom's air
+    }
+    if (a.has("nan")) {
+        const std::string p = a.get("nan");
+        if (p == "error") o.nanPolicy = NanPolicy::Error;
+        else if (p == "background") o.nanPolicy = NanPolicy::Background;
+        else fail(ErrorCategory::Usage, "--nan: '", p, "' (expected error or background)");
+    }
+    const VolumeInfo& info = source->info();
+    logVerbose(str("input ", info.source, ": ", info.format, " ", toString(info.dtype), " ",
+                   info.dims[0], "x", info.dims[1], "x", info.dims[2]));
+    const ConvertSummary s = convertToStore(*source, a.get("output"), o);
+    if (a.has("json")) {
+        nlohmann::json j = {{"output", a.get("output")}, {"voxels", s.voxels},
+                            {"seconds", s.seconds},
+                            {"voxelsPerSecond", double(s.voxels) / std::max(s.seconds, 1e-9)},
+                            {"activeFraction", s.activeFraction},
+                            {"bytesWritten", s.bytesWritten}, {"peakRssBytes", s.peakRssBytes},
+                            {"levels", s.levels}, {"nanVoxelsReplaced", s.nanVoxelsReplaced},
+                            {"valueRange", s.valueRange}};
+        std::cout << j.dump(2) << "\n";
+    } else {
+        logInfo(str("wrote ", a.get("output"), ": ", s.voxels, " voxels in ", s.seconds, " s (",
+                    double(s.voxels) / std::max(s.seconds, 1e-9) / 1e6, " M voxels/s), ",
+                    s.levels, " levels, active ", 100 * s.activeFraction, "%, ",
+                    formatBytes(s.bytesWritten), " written, peak memory ",
+                    formatBytes(s.peakRssBytes)));
+    }
+    return 0;
+}
+
+std::string triple(const std::array<double, 3>& v, const char* sep = " x ") {
+    return str(v[0], sep, v[1], sep, v[2]);
+}
+std::string triple(const std::array<int64_t, 3>& v, const char* sep = " x ") {
+    return str(v[0], sep, v[1], sep, v[2]);
+}
+
+int runInfo(const Args& a) {
+    applyVerbosity(a);
+    if (a.positional.size() != 1)
+        fail(ErrorCategory::Usage, "volcast info: expected one STORE (see 'volcast help info')");
+    store::StoreReader reader(a.positional[0]);
+    const store::StoreManifest& m = reader.manifest();
+    if (a.has("json")) {
+        auto j = nlohmann::json::parse(store::manifestJson(m, false));
+        j["store"] = a.positional[0];
+        std::cout << j.dump(2) << "\n";
+        return 0;
+    }
+    std::string channels;
+    for (auto c : m.channels)
+        channels += str(channels.empty() ? "" : ", ", store::channelName(c), " (",
+                        store::channelUnits(c, m.units), ")");
+    std::cout << "store:        " << a.positional[0] << " (format version " << m.formatVersion
+              << ")\n"
+              << "source:       " << m.source << " (" << m.sourceFormat << ", " << m.sourceDType
+              << ")\n"
+              << "modality:     " << (m.modality.empty() ? "unknown" : m.modality)
+              << ", units " << (m.units.empty() ? "unknown" : m.units) << "\n"
+              << "dims:         " << triple(m.dims) << " voxels\n"
+              << "spacing:      " << triple(m.spacingMm) << " mm\n"
+              << "origin:       " << triple(m.originMm, ", ") << " mm\n"
+              << "bricks:       " << m.brickSize << "^3 voxels, chunks of "
+              << triple(m.chunkBricks) << " bricks\n"
+              << "channels:     " << channels << "\n"
+              << "gradient:     " << m.gradientEstimator << " (" << m.gradientBoundary << ")\n"
+              << "background:   "
+              << (m.background ? str(*m.background, " (inactive)") : std::string("none (dense)"))
+              << "\n"
+              << "value range:  " << m.valueRange[0] << " .. " << m.valueRange[1] << "\n";
+    std::cout << "levels:\n";
+    for (const auto& l : m.levels) {
+        const double active = double(l.activeVoxels) / double(l.layout.voxelCount());
+        std::cout << "  L" << l.layout.level << "  " << triple(l.layout.dims) << "  spacing "
+                  << triple(l.spacingMm) << " mm  bricks " << l.nonEmptyBricks << "/"
+                  << l.layout.brickCount() << " non-empty  chunks " << l.chunkFiles.size() << "/"
+                  << l.layout.chunkCount() << "  active " << 100 * active << "%  |grad| "
+                  << l.gradientMagnitudeRange[0] << " .. " << l.gradientMagnitudeRange[1] << "\n";
+    }
+    return 0;
+}
+
+int runExport(const Args& a) {
+    applyVerbosity(a);
+    if (a.positional.size() != 1 || !a.has("output"))
+        fail(ErrorCategory::Usage, "volcast export: expected STORE -o FILE.vdb");
+    store::StoreReader reader(a.positional[0]);
+    const int level = int(parseInteger(a.getOr("level", "0"), "--level"));
+    if (level < 0 || size_t(level) >= reader.manifest().levels.size())
+        fail(ErrorCategory::Usage, "--level ", level, ": the store has levels 0..",
+             reader.manifest().levels.size() - 1);
+    OutputPath out(a.get("output"), a.has("force"));
+    reader.exportVdb(level, out.temp());
+    out.commit();
+    logInfo(str("wrote ", a.get("output"), " (level ", level, ")"));
+    return 0;
+}
+
+int runDemo(const Args& a) {
+    applyVerbosity(a);
+    const fs::path dir = a.getOr("output", "volcast-demo");
+    const int64_t n = parseInteger(a.getOr("size", "128"), "--size");
+    fs::create_directories(dir);
+    const fs::path storePath = dir / "shepp-logan.volcast";
+    auto source = synth::makeSheppLogan(n);
+    ConvertOptions o;
+    o.background = -1000.0;
+    o.force = true;
+    const ConvertSummary s = convertToStore(*source, storePath, o);
+    logInfo(str("converted the built-in Shepp-Logan phantom (", n, "^3) in ", s.seconds, " s"));
+    Args info;
+    info.positional.push_back(storePath.string());
+    return runInfo(info);
+}
+
+const std::vector<OptionSpec> COMMON = {
+    {"quiet", 'q', "", "no progress bar or summary"},
+    {"verbose", 'v', "", "more detail"},
+};
+
+std::vector<OptionSpec> withCommon(std::vector<OptionSpec> o) {
+    o.insert(o.end(), COMMON.begin(), COMMON.end());
+    return o;
+}
+
+}  // namespace
+
+const std::vector<CommandSpec>& commands() {
+    static const std::vector<CommandSpec> table = {
+        {"convert", "Convert a volume into a volcast brick store (OpenVDB chunks + manifest).",
+         "volcast convert INPUT -o STORE [options]\n"
+         "  INPUT: raw (.raw, .raw.gz, Open SciVis names like skull_256x256x256_uint8.raw),\n"
+         "         MetaImage (.mhd/.mha), NRRD (.nrrd/.nhdr), a slice stack ('dir/quarter.%d'),\n"
+         "         or synthetic:shepp-logan[:N] / synthetic:marschner-lobb[:N]",
+         withCommon({
+             {"output", 'o', "STORE", "the store folder to create"},
+             {"force", 0, "", "replace an existing STORE"},
+             {"dims", 0, "WxHxD", "raw: voxel dims (WxH for a slice stack)"},
+             {"dtype", 0, "TYPE", "raw: uint8|int8|uint16|int16|uint32|int32|float32|float64"},
+             {"spacing", 0, "X,Y,Z", "raw: voxel spacing in mm (default 1,1,1)"},
+             {"endian", 0, "little|big", "raw: byte order (default little)"},
+             {"offset", 0, "BYTES", "raw: header bytes to skip (default 0)"},
+             {"slice-range", 0, "FIRST:LAST", "slice stack: file numbers (default: detected)"},
+             {"modality", 0, "CT|MR|...", "raw: modality metadata (CT implies HU)"},
+             {"gradient", 0, "cd6|cd27", "gradient estimator (default cd6)"},
+             {"store-gradient", 0, "", "also store gradient vectors (Vec3f channel)"},
+             {"brick-size", 0, "N", "brick edge in voxels, multiple of 8 (default 32)"},
+             {"chunk-bricks", 0, "X,Y,Z", "bricks per chunk file (default 8,8,1)"},
+             {"no-pyramid", 0, "", "store level 0 only"},
+             {"background", 0, "VALUE|none",
+              "density of inactive voxels, exact match (default 0; -1000 for the phantom)"},
+             {"nan", 0, "error|background", "NaN/Inf voxels: fail (default) or replace"},
+             {"json", 0, "", "print the summary as JSON"},
+         }),
+         {"volcast convert scan_512x512x300_int16.raw -o scan.volcast --modality CT "
+          "--background -1024",
+          "volcast convert head.mhd -o head.volcast --gradient cd27",
+          "volcast convert 'headsq/quarter.%d' --dims 64x64 --dtype uint16 --spacing 3.2,3.2,1.5 "
+          "-o headsq.volcast"},
+         runConvert},
+        {"info", "Describe a brick store.", "volcast info STORE [--json]",
+         withCommon({{"json", 0, "", "machine-readable output (the manifest, without chunk lists)"}}),
+         {"volcast info scan.volcast", "volcast info scan.volcast --json"}, runInfo},
+        {"export", "Write one level of a store as one ordinary .vdb (for scans that fit in RAM).",
+         "volcast export STORE -o FILE.vdb [--level N]",
+         withCommon({{"output", 'o', "FILE.vdb", "the file to write"},
+                     {"level", 0, "N", "pyramid level (default 0)"},
+                     {"force", 0, "", "replace an existing FILE"}}),
+         {"volcast export scan.volcast -o scan.vdb && vdb_print -l scan.vdb"}, runExport},
+        {"demo", "Convert the built-in Shepp-Logan phantom and describe the result.",
+         "volcast demo [-o DIR] [--size N]",
+         withCommon({{"output", 'o', "DIR", "output folder (default volcast-demo)"},
+                     {"size", 0, "N", "phantom edge in voxels (default 128)"}}),
+         {"volcast demo"}, runDemo},
+        {"bench", "Benchmarks (see README): bench convert.",
+         "volcast bench convert [--sizes 512,1024] [--dir DIR] [--gradient cd6|cd27]",
+         withCommon({{"sizes", 0, "N,N", "cube edges of the generated uint16 volumes"},
+                     {"dir", 0, "DIR", "scratch folder (default: the system temp folder)"},
+                     {"gradient", 0, "cd6|cd27", "gradient estimator (default cd6)"},
+                     {"json", 0, "", "print results as JSON"}}),
+         {"volcast bench convert --sizes 512,1024"}, runBench},
+    };
+    return table;
+}
+
+}  // namespace volcast::cli
