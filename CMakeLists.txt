@@ -6,6 +6,9 @@ set(CMAKE_CXX_STANDARD_REQUIRED ON)
 set(CMAKE_CXX_EXTENSIONS OFF)
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
+# Release builds: -O3 (the bricking loops rely on vectorised reductions), with debug info.
+set(CMAKE_CXX_FLAGS_RELWITHDEBINFO "-O3 -g -DNDEBUG" CACHE STRING "" FORCE)
+
 option(VOLCAST_WERROR "Treat warnings as errors" OFF)
 option(VOLCAST_BUILD_TESTS "Build the GoogleTest suites" ON)
 

@@ -9,10 +9,13 @@
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_reduce.h>
 
+#include <malloc.h>
+
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
 #include <exception>
+#include <functional>
 #include <limits>
 #include <mutex>
 #include <thread>
@@ -26,8 +29,10 @@ constexpr int HISTOGRAM_BINS = 256;
 /// bricking; at most @p capacity planes wait in memory.
 class PlaneReader {
 public:
-    PlaneReader(VolumeSource& source, int64_t capacity)
-        : mSource(source), mCapacity(capacity),
+    /// @p onPlane(z, plane) runs on the reader thread for each plane before it is queued.
+    PlaneReader(VolumeSource& source, int64_t capacity,
+                std::function<void(int64_t, std::vector<float>&)> onPlane)
+        : mSource(source), mCapacity(capacity), mOnPlane(std::move(onPlane)),
           mPlaneSize(size_t(source.info().dims[0] * source.info().dims[1])),
           mThread([this] { run(); }) {}
     ~PlaneReader() {
@@ -56,6 +61,7 @@ private:
             for (int64_t z = 0; z < nz; ++z) {
                 std::vector<float> p(mPlaneSize);
                 mSource.readPlanes(1, p.data());
+                mOnPlane(z, p);
                 std::unique_lock<std::mutex> lock(mMutex);
                 mCv.wait(lock, [&] { return mStop || int64_t(mQueue.size()) < mCapacity; });
                 if (mStop) return;
@@ -71,6 +77,7 @@ private:
 
     VolumeSource& mSource;
     int64_t mCapacity;
+    std::function<void(int64_t, std::vector<float>&)> mOnPlane;
     size_t mPlaneSize;
     std::mutex mMutex;
     std::condition_variable mCv;
@@ -198,6 +205,10 @@ ConvertSummary convertToStore(VolumeSource& source, const std::filesystem::path&
                  " mm along axis ", a, " is not a positive finite number");
     OutputPath out(output, options.force);
     installInterruptHandler();
+    // Every brick grid allocates OpenVDB internal nodes of ~300 KiB. Above glibc's mmap
+    // threshold each would be fresh zeroed pages (page faults were 10% of the run time);
+    // from the heap they are reused across bricks.
+    mallopt(M_MMAP_THRESHOLD, 64 << 20);
 
     store::StoreManifest m;
     m.brickSize = options.brickSize;
@@ -240,12 +251,12 @@ ConvertSummary convertToStore(VolumeSource& source, const std::filesystem::path&
             l + 1 < builders.size() ? builders[l + 1].get() : nullptr, &progress);
 
     {
-        PlaneReader reader(source, options.chunkBricks[2] * options.brickSize);
+        // Statistics and the NaN policy run on the reader thread, off the bricking path.
+        PlaneReader reader(source, options.chunkBricks[2] * options.brickSize,
+                           [&](int64_t z, std::vector<float>& p) { scanner.scan(z, p); });
         for (int64_t z = 0; z < info.dims[2]; ++z) {
             throwIfInterrupted();
-            std::vector<float> p = reader.next();
-            scanner.scan(z, p);
-            builders[0]->push(std::move(p));
+            builders[0]->push(reader.next());
         }
         builders[0]->finish();
     }

@@ -21,7 +21,7 @@ struct ConvertOptions {
     GradientEstimator estimator = GradientEstimator::Cd6;
     bool storeGradient = false;      ///< also store the gradient vectors (Vec3f channel)
     int brickSize = 32;
-    store::Index3 chunkBricks{8, 8, 1};
+    store::Index3 chunkBricks{4, 4, 1};
     bool pyramid = true;
     /// Density that marks inactive voxels (exact match: lossless). Unset = dense store.
     std::optional<double> background = 0.0;

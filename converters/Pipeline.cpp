@@ -115,21 +115,44 @@ void LevelBuilder::processSlab() {
             b.gradientMagnitude.resize(n);
             if (withGradient) b.gradient.resize(3 * n);
             const int64_t x0 = b.brick[0] * B, y0 = b.brick[1] * B, z0 = b.brick[2] * B;
+            auto store = [&](size_t v, const std::array<float, 3>& g) {
+                b.gradientMagnitude[v] = std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
+                if (withGradient) {
+                    b.gradient[3 * v] = g[0];
+                    b.gradient[3 * v + 1] = g[1];
+                    b.gradient[3 * v + 2] = g[2];
+                }
+            };
+            const float sx = float(invSpacing[0] / 2), sy = float(invSpacing[1] / 2),
+                        sz = float(invSpacing[2] / 2);
             size_t v = 0;
             for (int64_t z = z0; z < z0 + b.extent[2]; ++z)
-                for (int64_t y = y0; y < y0 + b.extent[1]; ++y)
-                    for (int64_t x = x0; x < x0 + b.extent[0]; ++x, ++v) {
-                        b.density[v] = fetch(x, y, z);
-                        const auto g = estimateGradient(mEstimator, fetch, x, y, z, dims,
-                                                        invSpacing);
-                        b.gradientMagnitude[v] = std::sqrt(g[0] * g[0] + g[1] * g[1] +
-                                                           g[2] * g[2]);
-                        if (withGradient) {
-                            b.gradient[3 * v] = g[0];
-                            b.gradient[3 * v + 1] = g[1];
-                            b.gradient[3 * v + 2] = g[2];
+                for (int64_t y = y0; y < y0 + b.extent[1]; ++y) {
+                    const float* row = planes[size_t(z - zBase)] + y * nx;
+                    std::copy(row + x0, row + x0 + b.extent[0], b.density.begin() + long(v));
+                    const bool interiorRow = y > 0 && y + 1 < dims[1] && z > 0 &&
+                                             z + 1 < dims[2];
+                    if (mEstimator == GradientEstimator::Cd6 && interiorRow) {
+                        // Hot path: eq. 1 on raw row pointers, the faces left to the generic
+                        // estimator (identical arithmetic: (hi - lo) * (1 / spacing) / 2).
+                        const float* ym = row - nx;
+                        const float* yp = row + nx;
+                        const float* zm = planes[size_t(z - 1 - zBase)] + y * nx;
+                        const float* zp = planes[size_t(z + 1 - zBase)] + y * nx;
+                        for (int64_t x = x0; x < x0 + b.extent[0]; ++x, ++v) {
+                            if (x == 0 || x + 1 == nx) {
+                                store(v, estimateGradient(mEstimator, fetch, x, y, z, dims,
+                                                          invSpacing));
+                                continue;
+                            }
+                            store(v, {(row[x + 1] - row[x - 1]) * sx, (yp[x] - ym[x]) * sy,
+                                      (zp[x] - zm[x]) * sz});
                         }
+                        continue;
                     }
+                    for (int64_t x = x0; x < x0 + b.extent[0]; ++x, ++v)
+                        store(v, estimateGradient(mEstimator, fetch, x, y, z, dims, invSpacing));
+                }
         });
         mWriter.writeChunk(layout.level, chunk, bricks);
         if (mProgress) {

@@ -221,6 +221,10 @@ private:
 constexpr size_t SCRATCH_BYTES = size_t(1) << 16;
 constexpr unsigned IO_CHUNK = 1u << 30;  // zlib counts in (unsigned) int
 
+struct GzCloser {
+    void operator()(gzFile file) const { gzclose(file); }
+};
+
 class GzipReader final : public SegmentReader {
 public:
     GzipReader(const RawSegment& segment, uint64_t planeBytes)
@@ -233,14 +237,15 @@ public:
             ::close(fd);
             fail(ErrorCategory::Input, mPath, ": cannot seek to byte ", start);
         }
-        mGz = gzdopen(fd, "rb");
+        mGz.reset(gzdopen(fd, "rb"));
         if (!mGz) {
             ::close(fd);
             fail(ErrorCategory::Input, mPath, ": cannot open as gzip");
         }
-        gzbuffer(mGz, 1u << 18);
+        gzbuffer(mGz.get(), 1u << 18);
         // gzread would pass a file without a gzip header through unchanged; here that is an error.
-        if (gzdirect(mGz)) fail(ErrorCategory::Input, mPath, ": not gzip data (no gzip header)");
+        if (gzdirect(mGz.get()))
+            fail(ErrorCategory::Input, mPath, ": not gzip data (no gzip header)");
         std::vector<uint8_t> scratch(std::min<uint64_t>(SCRATCH_BYTES, segment.offsetBytes));
         for (uint64_t left = segment.offsetBytes; left > 0;) {
             const size_t n = static_cast<size_t>(std::min<uint64_t>(left, scratch.size()));
@@ -248,14 +253,10 @@ public:
             left -= n;
         }
     }
-    ~GzipReader() override { gzclose(mGz); }
-    GzipReader(const GzipReader&) = delete;
-    GzipReader& operator=(const GzipReader&) = delete;
-
     void read(uint8_t* dst, size_t bytes) override {
         while (bytes > 0) {
             const unsigned want = static_cast<unsigned>(std::min<size_t>(bytes, IO_CHUNK));
-            const int got = gzread(mGz, dst, want);
+            const int got = gzread(mGz.get(), dst, want);
             if (got < 0) throwGzError();
             if (got == 0) {
                 fail(ErrorCategory::Input, mPath, ": gzip stream ends after ", mConsumed,
@@ -272,7 +273,7 @@ public:
         std::vector<uint8_t> scratch(SCRATCH_BYTES);
         uint64_t extra = 0;
         for (;;) {
-            const int got = gzread(mGz, scratch.data(), unsigned(scratch.size()));
+            const int got = gzread(mGz.get(), scratch.data(), unsigned(scratch.size()));
             if (got < 0) throwGzError();
             if (got == 0) break;
             extra += uint64_t(got);
@@ -287,7 +288,7 @@ public:
 private:
     [[noreturn]] void throwGzError() {
         int code = 0;
-        const char* msg = gzerror(mGz, &code);
+        const char* msg = gzerror(mGz.get(), &code);
         fail(ErrorCategory::Input, mPath, ": corrupt gzip data after ", mConsumed,
              " bytes: ", msg ? msg : "unknown zlib error");
     }
@@ -295,7 +296,20 @@ private:
     std::string mPath;
     uint64_t mExpected;
     uint64_t mConsumed = 0;
-    gzFile mGz = nullptr;
+    std::unique_ptr<gzFile_s, GzCloser> mGz;
+};
+
+/// A z_stream set up for inflating, ended however it is left (a constructor may throw).
+struct InflateStream {
+    InflateStream() {
+        // 15 + 32: a zlib or a gzip header, detected (as MetaIO reads .zraw).
+        if (inflateInit2(&s, 15 + 32) != Z_OK)
+            fail(ErrorCategory::Internal, "inflateInit2 failed");
+    }
+    ~InflateStream() { inflateEnd(&s); }
+    InflateStream(const InflateStream&) = delete;
+    InflateStream& operator=(const InflateStream&) = delete;
+    z_stream s{};
 };
 
 class ZlibReader final : public SegmentReader {
@@ -306,9 +320,6 @@ public:
           mFile(openFile(segment.path)),
           mIn(SCRATCH_BYTES * 4) {
         seekFile(mFile.get(), compressedStreamStart(mPath), mPath);
-        // 15 + 32: zlib or gzip header, detected (as MetaIO reads .zraw).
-        if (inflateInit2(&mStream, 15 + 32) != Z_OK)
-            fail(ErrorCategory::Internal, mPath, ": inflateInit2 failed");
         std::vector<uint8_t> scratch(std::min<uint64_t>(SCRATCH_BYTES, segment.offsetBytes));
         for (uint64_t left = segment.offsetBytes; left > 0;) {
             const size_t n = static_cast<size_t>(std::min<uint64_t>(left, scratch.size()));
@@ -316,10 +327,6 @@ public:
             left -= n;
         }
     }
-    ~ZlibReader() override { inflateEnd(&mStream); }
-    ZlibReader(const ZlibReader&) = delete;
-    ZlibReader& operator=(const ZlibReader&) = delete;
-
     void read(uint8_t* dst, size_t bytes) override {
         while (bytes > 0) {
             const size_t got = inflateSome(dst, std::min<size_t>(bytes, IO_CHUNK));
@@ -348,7 +355,7 @@ public:
                  " bytes but ", mExpected, " bytes were expected (oversized: ", extra,
                  " bytes too many; check the dims and dtype)");
         }
-        uint64_t after = mStream.avail_in;
+        uint64_t after = mZ.s.avail_in;
         while (!mEof) after += fill();
         if (after > 0) {
             fail(ErrorCategory::Input, mPath, ": ", after,
@@ -360,8 +367,8 @@ private:
     size_t fill() {
         const size_t n = std::fread(mIn.data(), 1, mIn.size(), mFile.get());
         if (n < mIn.size()) mEof = true;
-        mStream.next_in = mIn.data();
-        mStream.avail_in = static_cast<uInt>(n);
+        mZ.s.next_in = mIn.data();
+        mZ.s.avail_in = static_cast<uInt>(n);
         return n;
     }
 
@@ -369,15 +376,15 @@ private:
     // of the file).
     size_t inflateSome(uint8_t* dst, size_t bytes) {
         if (mEnded) return 0;
-        mStream.next_out = dst;
-        mStream.avail_out = static_cast<uInt>(bytes);
-        while (mStream.avail_out > 0) {
-            if (mStream.avail_in == 0) {
+        mZ.s.next_out = dst;
+        mZ.s.avail_out = static_cast<uInt>(bytes);
+        while (mZ.s.avail_out > 0) {
+            if (mZ.s.avail_in == 0) {
                 if (mEof) break;
                 fill();
-                if (mStream.avail_in == 0) break;
+                if (mZ.s.avail_in == 0) break;
             }
-            const int ret = inflate(&mStream, Z_NO_FLUSH);
+            const int ret = inflate(&mZ.s, Z_NO_FLUSH);
             if (ret == Z_STREAM_END) {
                 mEnded = true;
                 break;
@@ -385,11 +392,11 @@ private:
             if (ret == Z_NEED_DICT || ret == Z_DATA_ERROR || ret == Z_MEM_ERROR ||
                 ret == Z_STREAM_ERROR) {
                 fail(ErrorCategory::Input, mPath, ": corrupt zlib data after ",
-                     mConsumed + (bytes - mStream.avail_out),
-                     " bytes: ", mStream.msg ? mStream.msg : zError(ret));
+                     mConsumed + (bytes - mZ.s.avail_out),
+                     " bytes: ", mZ.s.msg ? mZ.s.msg : zError(ret));
             }
         }
-        const size_t got = bytes - mStream.avail_out;
+        const size_t got = bytes - mZ.s.avail_out;
         mConsumed += got;
         return got;
     }
@@ -399,7 +406,7 @@ private:
     uint64_t mConsumed = 0;
     FilePtr mFile;
     std::vector<uint8_t> mIn;
-    z_stream mStream{};
+    InflateStream mZ;
     bool mEof = false;
     bool mEnded = false;
 };
@@ -705,12 +712,14 @@ std::unique_ptr<VolumeSource> openRawLayout(RawLayout layout) {
 
 std::unique_ptr<VolumeSource> openRawFamily(const std::string& path, const RawOptions& options) {
     const std::string ext = lower(fs::path(path).extension().string());
+    std::error_code ec;
     RawLayout layout;
     if (ext == ".mhd" || ext == ".mha" || ext == ".nrrd" || ext == ".nhdr") {
         // A header says everything; the options fill in only what it cannot say.
         layout = ext == ".mhd" || ext == ".mha" ? parseMetaImage(path) : parseNrrd(path);
         if (layout.info.modality.empty()) applyModality(layout.info, options.modality);
-    } else if (rawdetail::hasIntegerConversion(path)) {
+    } else if (rawdetail::hasIntegerConversion(path) && !fs::is_regular_file(path, ec)) {
+        // (A file that exists under the very name "scan%d.raw" is read as headerless raw.)
         layout = sliceStackLayout(path, options);
     } else {
         layout = headerlessLayout(path, options);

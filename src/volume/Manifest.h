@@ -28,7 +28,7 @@ struct LevelInfo {
 struct StoreManifest {
     int formatVersion = FORMAT_VERSION;
     int brickSize = 32;
-    Index3 chunkBricks{8, 8, 1};
+    Index3 chunkBricks{4, 4, 1};
     std::vector<Channel> channels;           ///< density, gradient_magnitude[, gradient]
     std::string gradientEstimator;           ///< "cd6" | "cd27"
     std::string gradientBoundary = "one-sided differences at the faces";

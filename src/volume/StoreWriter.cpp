@@ -38,32 +38,33 @@ int64_t fillBrick(TreeT& tree, const Coord& origin, const Index3& extent, const 
     constexpr int L = int(LeafT::DIM);
     int64_t active = 0;
     openvdb::tree::ValueAccessor<TreeT> acc(tree);
+    const int nx = int(extent[0]), ny = int(extent[1]);
     for (int lz = 0; lz < extent[2]; lz += L)
         for (int ly = 0; ly < extent[1]; ly += L)
             for (int lx = 0; lx < extent[0]; lx += L) {
-                const int ex = std::min<int>(L, int(extent[0]) - lx);
-                const int ey = std::min<int>(L, int(extent[1]) - ly);
+                const int ex = std::min<int>(L, nx - lx);
+                const int ey = std::min<int>(L, ny - ly);
                 const int ez = std::min<int>(L, int(extent[2]) - lz);
+                // Source rows are contiguous in x; the leaf's offset is x * 64 + y * 8 + z.
                 bool any = false;
                 for (int z = 0; z < ez && !any; ++z)
-                    for (int y = 0; y < ey && !any; ++y)
-                        for (int x = 0; x < ex && !any; ++x)
-                            any = isActive(size_t(lx + x) +
-                                           size_t(extent[0]) * (ly + y + extent[1] * (lz + z)));
-                if (!any) continue;
+                    for (int y = 0; y < ey && !any; ++y) {
+                        const size_t row = size_t(lx) + size_t(nx) * size_t(ly + y + ny * (lz + z));
+                        for (int x = 0; x < ex; ++x) any |= isActive(row + size_t(x));
+                    }
+                if (!any) continue;  // leaves of background only are never allocated
                 LeafT* leaf = acc.touchLeaf(origin.offsetBy(lx, ly, lz));
-                for (int x = 0; x < ex; ++x)
-                    for (int y = 0; y < ey; ++y)
-                        for (int z = 0; z < ez; ++z) {
-                            const size_t i = size_t(lx + x) +
-                                             size_t(extent[0]) * (ly + y + extent[1] * (lz + z));
-                            const openvdb::Index offset = LeafT::coordToOffset(
-                                origin.offsetBy(lx + x, ly + y, lz + z));
-                            if (isActive(i)) {
-                                leaf->setValueOn(offset, valueAt(i));
-                                ++active;
-                            }
+                for (int z = 0; z < ez; ++z)
+                    for (int y = 0; y < ey; ++y) {
+                        const size_t row = size_t(lx) + size_t(nx) * size_t(ly + y + ny * (lz + z));
+                        for (int x = 0; x < ex; ++x) {
+                            if (!isActive(row + size_t(x))) continue;
+                            leaf->setValueOn(openvdb::Index((x << (2 * LeafT::LOG2DIM)) +
+                                                            (y << LeafT::LOG2DIM) + z),
+                                             valueAt(row + size_t(x)));
+                            ++active;
                         }
+                    }
             }
     return active;
 }
@@ -147,12 +148,22 @@ void StoreWriter::writeChunk(int level, const Index3& chunk,
         if (withGradient) CHECK_EQ(b.gradient.size(), 3 * n);
         Summary s{b.brick, {}, {}};
         bool anyDensity = dense, anyGmag = false;
+        // Plain reductions so that the compiler vectorises them.
+        float dmin = b.density[0], dmax = dmin, gmin = b.gradientMagnitude[0], gmax = gmin;
+        bool differs = false, nonZero = false;
         for (size_t i = 0; i < n; ++i) {
-            s.density.add(b.density[i]);
-            s.gmag.add(b.gradientMagnitude[i]);
-            anyDensity = anyDensity || b.density[i] != background;
-            anyGmag = anyGmag || b.gradientMagnitude[i] != 0.0f;
+            const float d = b.density[i], g = b.gradientMagnitude[i];
+            dmin = std::min(dmin, d);
+            dmax = std::max(dmax, d);
+            gmin = std::min(gmin, g);
+            gmax = std::max(gmax, g);
+            differs |= d != background;
+            nonZero |= g != 0.0f;
         }
+        s.density = {dmin, dmax};
+        s.gmag = {gmin, gmax};
+        anyDensity = anyDensity || differs;
+        anyGmag = nonZero;
         if (!anyDensity && !anyGmag) continue;  // empty: the summary's absence says so
         const Coord origin = vdb::brickOrigin(b.brick, m.brickSize);
 

@@ -4,7 +4,7 @@
 #include "converters/raw/RawReader.h"
 
 #include "core/Error.h"
-#include "tests/TestSupport.h"
+#include "TestSupport.h"
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -418,6 +418,9 @@ TEST(RawReader, RejectsMissingOrUnknownInput) {
     EXPECT_VOLCAST_ERROR(openRawFamily((dir / "scan.raw").string(), dimsOnly), ErrorCategory::Usage,
                          "scan.raw", "--dtype");
     EXPECT_VOLCAST_ERROR(
+        openRawFamily((dir / "scan.raw").string(), rawOptions({2, 2, 0}, DType::UInt8)),
+        ErrorCategory::Usage, "scan.raw", "WxHxD");
+    EXPECT_VOLCAST_ERROR(
         openRawFamily((dir / "scan.raw").string(), rawOptions({2, 0, 2}, DType::UInt8)),
         ErrorCategory::Input, "scan.raw", "2x0x2");
     EXPECT_VOLCAST_ERROR(
@@ -786,6 +789,11 @@ TEST(Nrrd, RejectsBadHeaders) {
               "encoding: raw\ndata file: vol.raw\n");
     EXPECT_VOLCAST_ERROR(openRawFamily((dir / "rgb.nhdr").string(), {}), ErrorCategory::Input,
                          "rgb.nhdr", "not supported");
+    writeText(dir / "plain.nhdr", base + "encoding: gzip\ndata file: vol.raw\n");
+    auto plain = openRawFamily((dir / "plain.nhdr").string(), {});
+    std::vector<float> out(8);
+    EXPECT_VOLCAST_ERROR(plain->readPlanes(2, out.data()), ErrorCategory::Input, "vol.raw",
+                         "not gzip data");
     writeText(dir / "magic.nhdr", "NRRD\ntype: uchar\n");
     EXPECT_VOLCAST_ERROR(openRawFamily((dir / "magic.nhdr").string(), {}), ErrorCategory::Input,
                          "magic.nhdr", "NRRD000N");

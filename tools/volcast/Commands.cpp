@@ -278,7 +278,7 @@ const std::vector<CommandSpec>& commands() {
              {"gradient", 0, "cd6|cd27", "gradient estimator (default cd6)"},
              {"store-gradient", 0, "", "also store gradient vectors (Vec3f channel)"},
              {"brick-size", 0, "N", "brick edge in voxels, multiple of 8 (default 32)"},
-             {"chunk-bricks", 0, "X,Y,Z", "bricks per chunk file (default 8,8,1)"},
+             {"chunk-bricks", 0, "X,Y,Z", "bricks per chunk file (default 4,4,1)"},
              {"no-pyramid", 0, "", "store level 0 only"},
              {"background", 0, "VALUE|none",
               "density of inactive voxels, exact match (default 0; -1000 for the phantom)"},
