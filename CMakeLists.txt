@@ -24,7 +24,9 @@ find_package(Threads REQUIRED)
 
 # --- warnings ---------------------------------------------------------------------------------
 add_library(volcast_warnings INTERFACE)
-target_compile_options(volcast_warnings INTERFACE -Wall -Wextra -Wpedantic
+# -Wno-restrict: GCC 12 at -O3 reports std::string concatenation as overlapping memcpy
+# (GCC bug 105651), a false positive all over the standard library.
+target_compile_options(volcast_warnings INTERFACE -Wall -Wextra -Wpedantic -Wno-restrict
     $<$<BOOL:${VOLCAST_WERROR}>:-Werror>)
 add_library(volcast::warnings ALIAS volcast_warnings)
 

@@ -134,8 +134,10 @@ public:
             if (!std::isfinite(v)) {
                 if (mPolicy == NanPolicy::Error)
                     fail(ErrorCategory::Input, mInfo.source, ": voxel (", int64_t(i) % nx, ", ",
-                         int64_t(i) / nx, ", ", z, ") is ", v,
-                         " (use --nan background to replace non-finite values)");
+                         int64_t(i) / nx, ", ", z, ") is ", v, " as float32",
+                         mInfo.dtype == DType::Float64 ? " (non-finite or out of float32 range)"
+                                                       : "",
+                         "; use --nan background to replace non-finite values");
                 v = mReplacement;
                 ++mNanReplaced;
             }

@@ -115,13 +115,17 @@ void LevelBuilder::processSlab() {
             b.gradientMagnitude.resize(n);
             if (withGradient) b.gradient.resize(3 * n);
             const int64_t x0 = b.brick[0] * B, y0 = b.brick[1] * B, z0 = b.brick[2] * B;
-            auto store = [&](size_t v, const std::array<float, 3>& g) {
-                b.gradientMagnitude[v] = std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
+            auto store = [&](size_t v, const std::array<float, 3>& g, float magnitude) {
+                b.gradientMagnitude[v] = magnitude;
                 if (withGradient) {
                     b.gradient[3 * v] = g[0];
                     b.gradient[3 * v + 1] = g[1];
                     b.gradient[3 * v + 2] = g[2];
                 }
+            };
+            auto generic = [&](size_t v, int64_t x, int64_t y, int64_t z) {
+                const auto g = estimateGradient(mEstimator, fetch, x, y, z, dims, invSpacing);
+                store(v, g, gradientMagnitude(g));
             };
             const float sx = float(invSpacing[0] / 2), sy = float(invSpacing[1] / 2),
                         sz = float(invSpacing[2] / 2);
@@ -133,25 +137,28 @@ void LevelBuilder::processSlab() {
                     const bool interiorRow = y > 0 && y + 1 < dims[1] && z > 0 &&
                                              z + 1 < dims[2];
                     if (mEstimator == GradientEstimator::Cd6 && interiorRow) {
-                        // Hot path: eq. 1 on raw row pointers, the faces left to the generic
-                        // estimator (identical arithmetic: (hi - lo) * (1 / spacing) / 2).
+                        // Hot path: eq. 1 in float on raw row pointers. The faces, and any
+                        // voxel whose float arithmetic overflows (extreme float data), go to
+                        // the generic estimator, which works in double and saturates.
                         const float* ym = row - nx;
                         const float* yp = row + nx;
                         const float* zm = planes[size_t(z - 1 - zBase)] + y * nx;
                         const float* zp = planes[size_t(z + 1 - zBase)] + y * nx;
                         for (int64_t x = x0; x < x0 + b.extent[0]; ++x, ++v) {
                             if (x == 0 || x + 1 == nx) {
-                                store(v, estimateGradient(mEstimator, fetch, x, y, z, dims,
-                                                          invSpacing));
+                                generic(v, x, y, z);
                                 continue;
                             }
-                            store(v, {(row[x + 1] - row[x - 1]) * sx, (yp[x] - ym[x]) * sy,
-                                      (zp[x] - zm[x]) * sz});
+                            const std::array<float, 3> g{(row[x + 1] - row[x - 1]) * sx,
+                                                         (yp[x] - ym[x]) * sy,
+                                                         (zp[x] - zm[x]) * sz};
+                            const float m2 = g[0] * g[0] + g[1] * g[1] + g[2] * g[2];
+                            if (std::isfinite(m2)) store(v, g, std::sqrt(m2));
+                            else generic(v, x, y, z);
                         }
                         continue;
                     }
-                    for (int64_t x = x0; x < x0 + b.extent[0]; ++x, ++v)
-                        store(v, estimateGradient(mEstimator, fetch, x, y, z, dims, invSpacing));
+                    for (int64_t x = x0; x < x0 + b.extent[0]; ++x, ++v) generic(v, x, y, z);
                 }
         });
         mWriter.writeChunk(layout.level, chunk, bricks);

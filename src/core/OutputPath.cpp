@@ -22,7 +22,12 @@ OutputPath::OutputPath(fs::path finalPath, bool force) : mFinal(std::move(finalP
     if (::access(dir.c_str(), W_OK) != 0)
         fail(ErrorCategory::Io, mFinal.string(), ": output folder ", dir.string(),
              " is not writable");
-    mTemp = dir / ("." + mFinal.filename().string() + ".partial-" + std::to_string(::getpid()));
+    // Appended piecewise: GCC 12 at -O3 flags '"." + string' with a false -Wrestrict.
+    std::string name(".");
+    name += mFinal.filename().string();
+    name += ".partial-";
+    name += std::to_string(::getpid());
+    mTemp = dir / name;
     fs::remove_all(mTemp, ec);
 }
 

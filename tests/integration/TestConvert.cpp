@@ -7,7 +7,9 @@
 
 #include <nlohmann/json.hpp>
 
+#include <csignal>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <sys/resource.h>
 #include <sys/wait.h>
@@ -185,4 +187,53 @@ TEST(ConvertCli, MemoryIsBoundedByTheChunkSlabNotTheScan) {
     const double peakMiB = double(usage.ru_maxrss) / 1024.0;
     std::printf("peak RSS converting 384x384x320 uint16: %.1f MiB\n", peakMiB);
     EXPECT_LT(peakMiB, /*boundMiB=*/120.0);  // measured 74.5 MiB; a float copy is 180
+}
+
+TEST(ConvertCli, ExportWritesOneVdbThatOpenVdbToolsRead) {
+    test::TempDir dir;
+    const CommandResult c = volcastCommand("convert synthetic:shepp-logan:40 -q -o " +
+                                           q(dir / "p.volcast"));
+    ASSERT_EQ(c.exitCode, 0) << c.output;
+    const CommandResult e =
+        volcastCommand("export " + q(dir / "p.volcast") + " -o " + q(dir / "p.vdb"));
+    ASSERT_EQ(e.exitCode, 0) << e.output;
+    store::StoreReader reader(dir / "p.volcast");
+    const int64_t active = reader.manifest().levels[0].activeVoxels;
+    if (std::system("command -v vdb_print >/dev/null 2>&1") != 0)
+        GTEST_SKIP() << "vdb_print (libopenvdb-tools) is not installed";
+    FILE* p = popen(("vdb_print -l " + q(dir / "p.vdb") + " 2>&1").c_str(), "r");
+    std::string out;
+    char buf[4096];
+    size_t n;
+    while ((n = fread(buf, 1, sizeof buf, p)) > 0) out.append(buf, n);
+    ASSERT_EQ(pclose(p), 0) << out;
+    EXPECT_THAT(out, HasSubstr("density"));
+    EXPECT_THAT(out, HasSubstr("gradient_magnitude"));
+    // vdb_print -l lists "active voxel count" per grid; the density grid's must match.
+    EXPECT_THAT(out, HasSubstr(std::to_string(active))) << out;
+}
+
+TEST(ConvertCli, InterruptLeavesNoPartialStore) {
+    test::TempDir dir;
+    const std::string out = (dir / "i.volcast").string();
+    const pid_t pid = fork();
+    if (pid == 0) {
+        execl(VOLCAST_BINARY, VOLCAST_BINARY, "convert", "synthetic:marschner-lobb:320", "-q",
+              "-o", out.c_str(), nullptr);
+        _exit(127);
+    }
+    // Wait until the temporary store exists, so the signal lands mid-conversion.
+    bool started = false;
+    for (int i = 0; i < 400 && !started; ++i) {
+        usleep(10000);
+        for (const auto& e : fs::directory_iterator(dir.path()))
+            started = started || e.path().filename().string().find(".partial-") != std::string::npos;
+    }
+    ASSERT_TRUE(started) << "the conversion never started";
+    kill(pid, SIGINT);
+    int status = 0;
+    waitpid(pid, &status, 0);
+    ASSERT_TRUE(WIFEXITED(status));
+    EXPECT_NE(WEXITSTATUS(status), 0);
+    EXPECT_TRUE(fs::is_empty(dir.path())) << "a partial store was left behind";
 }

@@ -267,7 +267,7 @@ TEST(RawReader, ReadsEveryDTypeInBothByteOrders) {
         u16[i] = uint16_t(65535 - i * 2731);
         i16[i] = int16_t(-32768 + i * 2849);
         u32[i] = uint32_t(4000000000u - uint32_t(i) * 123456789u);
-        i32[i] = int32_t(-2000000000 + i * 170000000);
+        i32[i] = int32_t(-2000000000 + int64_t(i) * 170000000);  // no int overflow
         f32[i] = -3.25f + float(i) * 0.375f;
         f64[i] = -1e6 + i * 0.5;
     }

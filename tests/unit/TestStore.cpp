@@ -2,6 +2,7 @@
 #include "TestSupport.h"
 
 #include "converters/Convert.h"
+#include "converters/raw/RawReader.h"
 #include "core/Error.h"
 #include "core/System.h"
 #include "synth/Phantom.h"
@@ -10,6 +11,7 @@
 #include <gmock/gmock.h>
 
 #include <cmath>
+#include <fstream>
 #include <limits>
 
 using namespace volcast;
@@ -275,4 +277,66 @@ TEST(Convert, ExistingOutputNeedsForce) {
     int entries = 0;
     for ([[maybe_unused]] const auto& e : std::filesystem::directory_iterator(dir.path())) ++entries;
     EXPECT_EQ(entries, 1);  // no temporary left beside it
+}
+
+namespace {
+/// Writes @p values as a headerless little-endian raw file of type T.
+template <typename T>
+void writeRaw(const std::filesystem::path& p, const std::vector<T>& values) {
+    std::ofstream out(p, std::ios::binary);
+    out.write(reinterpret_cast<const char*>(values.data()),
+              std::streamsize(values.size() * sizeof(T)));
+}
+
+template <typename T>
+void roundTripOneDType(const test::TempDir& dir, DType dtype) {
+    const std::array<int64_t, 3> dims{11, 9, 13};
+    const size_t n = size_t(dims[0] * dims[1] * dims[2]);
+    std::vector<T> values(n);
+    for (size_t i = 0; i < n; ++i) {
+        // Cover the type's extremes and plenty of background zeros.
+        // float64 beyond float32's range becomes Inf and is refused (tested below).
+        const double lo = std::is_same_v<T, double> ? -1e30 : double(std::numeric_limits<T>::lowest());
+        const double hi = std::is_same_v<T, double> ? 1e30 : double(std::numeric_limits<T>::max());
+        if (i % 5 == 0) values[i] = T(0);
+        else if (i == 1) values[i] = T(lo);
+        else if (i == 2) values[i] = T(hi);
+        else values[i] = T(double(i % 97) * (hi - lo) / 97.0 / 4.0 + (lo < 0 ? lo / 8 : 0));
+    }
+    const std::string name = std::string("v_11x9x13_") + toString(dtype) + ".raw";
+    writeRaw(dir / name, values);
+    auto src = openRawFamily((dir / name).string(), RawOptions{});
+    const auto store = dir / (name + ".volcast");
+    convertToStore(*src, store, smallBricks(8, {1, 2, 1}));
+    StoreReader r(store);
+    const std::vector<float> density = r.readLevel(0, Channel::Density);
+    ASSERT_EQ(density.size(), n);
+    for (size_t i = 0; i < n; ++i)
+        ASSERT_EQ(density[i], static_cast<float>(values[i])) << toString(dtype) << " voxel " << i;
+    EXPECT_EQ(r.manifest().sourceDType, toString(dtype));
+    EXPECT_EQ(r.manifest().densityExactInFloat, dtypeExactInFloat(dtype));
+    EXPECT_EQ(r.manifest().valueRange[0], double(static_cast<float>(values[1])));
+}
+}  // namespace
+
+TEST(BrickStore, RawRoundTripIsExactForEveryDType) {
+    test::TempDir dir;
+    roundTripOneDType<uint8_t>(dir, DType::UInt8);
+    roundTripOneDType<int8_t>(dir, DType::Int8);
+    roundTripOneDType<uint16_t>(dir, DType::UInt16);
+    roundTripOneDType<int16_t>(dir, DType::Int16);
+    roundTripOneDType<uint32_t>(dir, DType::UInt32);
+    roundTripOneDType<int32_t>(dir, DType::Int32);
+    roundTripOneDType<float>(dir, DType::Float32);
+    roundTripOneDType<double>(dir, DType::Float64);
+    // A float64 value beyond float32's range is not silently stored as Inf.
+    writeRaw<double>(dir / "big_2x1x1_float64.raw", {1.0, -1e300});
+    auto src = openRawFamily((dir / "big_2x1x1_float64.raw").string(), RawOptions{});
+    try {
+        convertToStore(*src, dir / "big.volcast", ConvertOptions{});
+        FAIL() << "an out-of-range float64 was accepted";
+    } catch (const Error& e) {
+        EXPECT_THAT(e.message(), testing::HasSubstr("big_2x1x1_float64.raw"));
+        EXPECT_THAT(e.message(), testing::HasSubstr("float32"));
+    }
 }
