@@ -1,6 +1,7 @@
 // MetaImage (.mhd/.mha) headers, after the MetaIO documentation and ITK's MetaIO reader.
 
 #include "converters/raw/RawReader.h"
+#include "converters/raw/RawDetail.h"
 
 #include "core/Error.h"
 
@@ -17,11 +18,6 @@
 namespace fs = std::filesystem;
 
 namespace volcast {
-
-namespace rawdetail {  // defined in RawReader.cpp
-bool hasIntegerConversion(const std::string& pattern);
-std::string formatSliceName(const std::string& pattern, int64_t index, const std::string& what);
-}  // namespace rawdetail
 
 namespace {
 

@@ -1,6 +1,7 @@
 // NRRD (.nrrd/.nhdr) headers, after the NRRD0005 format definition (teem.sourceforge.net).
 
 #include "converters/raw/RawReader.h"
+#include "converters/raw/RawDetail.h"
 
 #include "core/Error.h"
 
@@ -16,11 +17,6 @@
 namespace fs = std::filesystem;
 
 namespace volcast {
-
-namespace rawdetail {  // defined in RawReader.cpp
-bool hasIntegerConversion(const std::string& pattern);
-std::string formatSliceName(const std::string& pattern, int64_t index, const std::string& what);
-}  // namespace rawdetail
 
 namespace {
 

@@ -1,4 +1,5 @@
 #include "converters/raw/RawReader.h"
+#include "converters/raw/RawDetail.h"
 
 #include "core/Error.h"
 
@@ -22,8 +23,7 @@ namespace fs = std::filesystem;
 
 namespace volcast {
 
-// Helpers shared by the raw-family parsers (MetaImage.cpp and Nrrd.cpp declare the ones they
-// use; this module has no private header of its own).
+// Helpers shared by the raw-family parsers (declared in RawDetail.h).
 namespace rawdetail {
 
 namespace {
@@ -168,6 +168,8 @@ uint64_t compressedStreamStart(const std::string& path) {
 
 // --- segment readers: one open data file, read front to back ---------------------------------
 
+constexpr size_t SCRATCH_BYTES = size_t(1) << 16;
+
 class SegmentReader {
 public:
     virtual ~SegmentReader() = default;
@@ -175,6 +177,17 @@ public:
     virtual void read(uint8_t* dst, size_t bytes) = 0;
     /// Called after the segment's last plane; throws when data is left over.
     virtual void finish() = 0;
+
+protected:
+    /// Reads and drops @p bytes (a header inside a compressed stream).
+    void skip(uint64_t bytes) {
+        std::vector<uint8_t> scratch(std::min<uint64_t>(SCRATCH_BYTES, bytes));
+        for (uint64_t left = bytes; left > 0;) {
+            const size_t n = static_cast<size_t>(std::min<uint64_t>(left, scratch.size()));
+            read(scratch.data(), n);
+            left -= n;
+        }
+    }
 };
 
 struct FileCloser {
@@ -218,7 +231,6 @@ private:
     uint64_t mPosition = 0;
 };
 
-constexpr size_t SCRATCH_BYTES = size_t(1) << 16;
 constexpr unsigned IO_CHUNK = 1u << 30;  // zlib counts in (unsigned) int
 
 struct GzCloser {
@@ -246,12 +258,7 @@ public:
         // gzread would pass a file without a gzip header through unchanged; here that is an error.
         if (gzdirect(mGz.get()))
             fail(ErrorCategory::Input, mPath, ": not gzip data (no gzip header)");
-        std::vector<uint8_t> scratch(std::min<uint64_t>(SCRATCH_BYTES, segment.offsetBytes));
-        for (uint64_t left = segment.offsetBytes; left > 0;) {
-            const size_t n = static_cast<size_t>(std::min<uint64_t>(left, scratch.size()));
-            read(scratch.data(), n);
-            left -= n;
-        }
+        skip(segment.offsetBytes);
     }
     void read(uint8_t* dst, size_t bytes) override {
         while (bytes > 0) {
@@ -320,12 +327,7 @@ public:
           mFile(openFile(segment.path)),
           mIn(SCRATCH_BYTES * 4) {
         seekFile(mFile.get(), compressedStreamStart(mPath), mPath);
-        std::vector<uint8_t> scratch(std::min<uint64_t>(SCRATCH_BYTES, segment.offsetBytes));
-        for (uint64_t left = segment.offsetBytes; left > 0;) {
-            const size_t n = static_cast<size_t>(std::min<uint64_t>(left, scratch.size()));
-            read(scratch.data(), n);
-            left -= n;
-        }
+        skip(segment.offsetBytes);
     }
     void read(uint8_t* dst, size_t bytes) override {
         while (bytes > 0) {
