@@ -214,7 +214,21 @@ void StoreWriter::writeChunk(int level, const Index3& chunk,
             else
                 compression |= openvdb::io::COMPRESS_ZIP;
             file.setCompression(compression);
-            file.write(grids);
+            // Each chunk is self-describing for other tools (vdb_print -m shows this).
+            openvdb::MetaMap meta;
+            meta.insertMeta("volcast_format", openvdb::StringMetadata(FORMAT_NAME));
+            meta.insertMeta("volcast_format_version", openvdb::Int32Metadata(FORMAT_VERSION));
+            meta.insertMeta("volcast_source", openvdb::StringMetadata(m.source));
+            meta.insertMeta("volcast_modality", openvdb::StringMetadata(m.modality));
+            meta.insertMeta(key::UNITS, openvdb::StringMetadata(m.units));
+            meta.insertMeta("volcast_gradient_estimator",
+                            openvdb::StringMetadata(m.gradientEstimator));
+            meta.insertMeta("volcast_background",
+                            openvdb::StringMetadata(m.background ? str(*m.background) : "none"));
+            meta.insertMeta(key::LEVEL, openvdb::Int32Metadata(level));
+            meta.insertMeta("volcast_chunk", openvdb::Vec3IMetadata(openvdb::Vec3i(
+                                                 int(chunk[0]), int(chunk[1]), int(chunk[2]))));
+            file.write(grids, meta);
             file.close();
         } catch (const openvdb::Exception& e) {
             fail(ErrorCategory::Io, path.string(), ": cannot write chunk (", e.what(), ")");
