@@ -52,10 +52,12 @@ volcast_module(classify
 # The only module that includes OpenVDB (a TU with openvdb.h costs ~10 s and 0.6 GB to compile).
 volcast_module(volume
     SOURCES src/volume/StoreSchema.cpp src/volume/Manifest.cpp src/volume/StoreWriter.cpp
-            src/volume/StoreReader.cpp
+            src/volume/StoreReader.cpp src/volume/BrickStats.cpp
     PUBLIC volcast::core nlohmann_json::nlohmann_json
     PRIVATE OpenVDB::openvdb TBB::tbb)
 target_precompile_headers(volcast_volume PRIVATE src/volume/OpenVdbPch.h)
+set_source_files_properties(src/volume/BrickStats.cpp PROPERTIES
+    COMPILE_OPTIONS "-ffinite-math-only;-fno-signed-zeros" SKIP_PRECOMPILE_HEADERS ON)
 
 volcast_module(converters
     SOURCES converters/DType.cpp converters/raw/RawReader.cpp converters/raw/MetaImage.cpp

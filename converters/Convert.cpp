@@ -218,6 +218,11 @@ ConvertSummary convertToStore(VolumeSource& source, const std::filesystem::path&
     m.channels = {store::Channel::Density, store::Channel::GradientMagnitude};
     if (options.storeGradient) m.channels.push_back(store::Channel::Gradient);
     m.gradientEstimator = toString(options.estimator);
+    if (options.compression != "blosc" && options.compression != "zip" &&
+        options.compression != "none")
+        fail(ErrorCategory::Usage, "--compression: '", options.compression,
+             "' (expected blosc, zip or none)");
+    m.compression = options.compression;
     m.background = options.background;
     m.nanPolicy = options.nanPolicy == NanPolicy::Error ? "error" : "background";
     m.dims = info.dims;

@@ -27,6 +27,7 @@ struct ConvertOptions {
     std::optional<double> background = 0.0;
     NanPolicy nanPolicy = NanPolicy::Error;
     bool force = false;              ///< replace an existing output
+    std::string compression = "blosc";  ///< chunk files: blosc (fast), zip (smaller), none
 };
 
 struct ConvertSummary {

@@ -62,6 +62,7 @@ static json toJson(const StoreManifest& m, bool withChunks) {
         {"gradientEstimator", m.gradientEstimator},
         {"gradientBoundary", m.gradientBoundary},
         {"downsampling", m.downsampling},
+        {"compression", m.compression},
         {"background", m.background ? json(*m.background) : json(nullptr)},
         {"nanPolicy", m.nanPolicy},
         {"nanVoxelsReplaced", m.nanVoxelsReplaced},
@@ -149,6 +150,9 @@ StoreManifest readManifest(const std::filesystem::path& path) {
     field(j, "gradientEstimator", m.gradientEstimator, file);
     field(j, "gradientBoundary", m.gradientBoundary, file);
     field(j, "downsampling", m.downsampling, file);
+    field(j, "compression", m.compression, file);
+    if (m.compression != "blosc" && m.compression != "zip" && m.compression != "none")
+        fail(ErrorCategory::Format, file, ": unknown compression '", m.compression, "'");
     if (auto it = j.find("background"); it != j.end() && !it->is_null()) {
         double b = 0;
         field(j, "background", b, file);

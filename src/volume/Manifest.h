@@ -33,6 +33,7 @@ struct StoreManifest {
     std::string gradientEstimator;           ///< "cd6" | "cd27"
     std::string gradientBoundary = "one-sided differences at the faces";
     std::string downsampling = "2x2x2 box, edge replicated";
+    std::string compression = "blosc";      ///< chunk files: "blosc" | "zip" | "none"
     std::optional<double> background;        ///< density of inactive voxels; none = dense
     std::string nanPolicy;                   ///< "error" | "background"
     int64_t nanVoxelsReplaced = 0;

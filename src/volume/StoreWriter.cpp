@@ -1,6 +1,7 @@
 #include "volume/StoreWriter.h"
 
 #include "core/Error.h"
+#include "volume/BrickStats.h"
 #include "volume/VdbUtil.h"
 
 #include <openvdb/io/File.h>
@@ -54,14 +55,19 @@ int64_t fillBrick(TreeT& tree, const Coord& origin, const Index3& extent, const 
                     }
                 if (!any) continue;  // leaves of background only are never allocated
                 LeafT* leaf = acc.touchLeaf(origin.offsetBy(lx, ly, lz));
+                // Straight into the leaf's buffer and mask: setValueOn() per voxel re-checks
+                // the buffer's (delayed-loading) state every time.
+                auto* data = leaf->buffer().data();
+                auto& mask = leaf->getValueMask();
                 for (int z = 0; z < ez; ++z)
                     for (int y = 0; y < ey; ++y) {
                         const size_t row = size_t(lx) + size_t(nx) * size_t(ly + y + ny * (lz + z));
                         for (int x = 0; x < ex; ++x) {
                             if (!isActive(row + size_t(x))) continue;
-                            leaf->setValueOn(openvdb::Index((x << (2 * LeafT::LOG2DIM)) +
-                                                            (y << LeafT::LOG2DIM) + z),
-                                             valueAt(row + size_t(x)));
+                            const openvdb::Index offset = openvdb::Index(
+                                (x << (2 * LeafT::LOG2DIM)) + (y << LeafT::LOG2DIM) + z);
+                            data[offset] = valueAt(row + size_t(x));
+                            mask.setOn(offset);
                             ++active;
                         }
                     }
@@ -148,22 +154,12 @@ void StoreWriter::writeChunk(int level, const Index3& chunk,
         if (withGradient) CHECK_EQ(b.gradient.size(), 3 * n);
         Summary s{b.brick, {}, {}};
         bool anyDensity = dense, anyGmag = false;
-        // Plain reductions so that the compiler vectorises them.
-        float dmin = b.density[0], dmax = dmin, gmin = b.gradientMagnitude[0], gmax = gmin;
-        bool differs = false, nonZero = false;
-        for (size_t i = 0; i < n; ++i) {
-            const float d = b.density[i], g = b.gradientMagnitude[i];
-            dmin = std::min(dmin, d);
-            dmax = std::max(dmax, d);
-            gmin = std::min(gmin, g);
-            gmax = std::max(gmax, g);
-            differs |= d != background;
-            nonZero |= g != 0.0f;
-        }
-        s.density = {dmin, dmax};
-        s.gmag = {gmin, gmax};
-        anyDensity = anyDensity || differs;
-        anyGmag = nonZero;
+        const BrickStats st =
+            computeBrickStats(b.density.data(), b.gradientMagnitude.data(), n, background);
+        s.density = {st.densityMin, st.densityMax};
+        s.gmag = {st.gradientMagnitudeMin, st.gradientMagnitudeMax};
+        anyDensity = anyDensity || st.anyDensityNotBackground;
+        anyGmag = st.anyGradientNonZero;
         if (!anyDensity && !anyGmag) continue;  // empty: the summary's absence says so
         const Coord origin = vdb::brickOrigin(b.brick, m.brickSize);
 
@@ -209,9 +205,9 @@ void StoreWriter::writeChunk(int level, const Index3& chunk,
         try {
             openvdb::io::File file(path.string());
             uint32_t compression = openvdb::io::COMPRESS_ACTIVE_MASK;
-            if (openvdb::io::Archive::hasBloscCompression())
+            if (m.compression == "blosc" && openvdb::io::Archive::hasBloscCompression())
                 compression |= openvdb::io::COMPRESS_BLOSC;
-            else
+            else if (m.compression != "none")
                 compression |= openvdb::io::COMPRESS_ZIP;
             file.setCompression(compression);
             // Each chunk is self-describing for other tools (vdb_print -m shows this).

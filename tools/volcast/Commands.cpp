@@ -125,6 +125,7 @@ int runConvert(const Args& a) {
     if (a.has("chunk-bricks")) o.chunkBricks = parseTriple<int64_t>(a.get("chunk-bricks"), "--chunk-bricks");
     o.pyramid = !a.has("no-pyramid");
     o.force = a.has("force");
+    o.compression = a.getOr("compression", "blosc");
     if (a.has("background")) {
         const std::string b = a.get("background");
         if (b == "none") o.background.reset();
@@ -280,6 +281,7 @@ const std::vector<CommandSpec>& commands() {
              {"brick-size", 0, "N", "brick edge in voxels, multiple of 8 (default 32)"},
              {"chunk-bricks", 0, "X,Y,Z", "bricks per chunk file (default 4,4,1)"},
              {"no-pyramid", 0, "", "store level 0 only"},
+             {"compression", 0, "blosc|zip|none", "chunk file compression (default blosc)"},
              {"background", 0, "VALUE|none",
               "density of inactive voxels, exact match (default 0; -1000 for the phantom)"},
              {"nan", 0, "error|background", "NaN/Inf voxels: fail (default) or replace"},
