@@ -21,6 +21,17 @@ find_package(OpenVDB REQUIRED)
 find_package(ZLIB REQUIRED)
 find_package(nlohmann_json 3 CONFIG REQUIRED)
 find_package(Threads REQUIRED)
+find_package(Vulkan REQUIRED COMPONENTS glslangValidator)
+find_package(OpenImageIO CONFIG REQUIRED)
+# Debian's OpenImageIO target lists /usr/include/opencv4, which does not exist and breaks
+# generation: keep only the include folders that exist.
+foreach(prop INTERFACE_INCLUDE_DIRECTORIES INTERFACE_SYSTEM_INCLUDE_DIRECTORIES)
+    get_target_property(dirs OpenImageIO::OpenImageIO ${prop})
+    if(dirs)
+        list(FILTER dirs EXCLUDE REGEX "opencv4")
+        set_target_properties(OpenImageIO::OpenImageIO PROPERTIES ${prop} "${dirs}")
+    endif()
+endforeach()
 
 # --- warnings ---------------------------------------------------------------------------------
 add_library(volcast_warnings INTERFACE)
@@ -45,8 +56,15 @@ volcast_module(core
     PUBLIC Threads::Threads)
 
 volcast_module(classify
-    SOURCES src/classify/Gradient.cpp
-    PUBLIC volcast::core)
+    SOURCES src/classify/Gradient.cpp src/classify/TransferFunction.cpp
+    PUBLIC volcast::core nlohmann_json::nlohmann_json)
+
+# Camera, render settings, geometry and images: shared by the Vulkan path and the reference.
+volcast_module(render
+    SOURCES src/render/Camera.cpp src/render/RenderSettings.cpp src/render/Geometry.cpp
+            src/render/Image.cpp
+    PUBLIC volcast::core nlohmann_json::nlohmann_json
+    PRIVATE OpenImageIO::OpenImageIO)
 
 
 # The only module that includes OpenVDB (a TU with openvdb.h costs ~10 s and 0.6 GB to compile).
@@ -58,6 +76,33 @@ volcast_module(volume
 target_precompile_headers(volcast_volume PRIVATE src/volume/OpenVdbPch.h)
 set_source_files_properties(src/volume/BrickStats.cpp PROPERTIES
     COMPILE_OPTIONS "-ffinite-math-only;-fno-signed-zeros" SKIP_PRECOMPILE_HEADERS ON)
+
+# The oracle: an independent double-precision CPU ray caster over the original voxels.
+volcast_module(reference
+    SOURCES src/reference/ReferenceRenderer.cpp
+    PUBLIC volcast::volume volcast::classify volcast::render
+    PRIVATE TBB::tbb)
+
+# Shaders compile at build time into SPIR-V arrays in a header: nothing is read at run time.
+set(VOLCAST_SHADER_DIR ${CMAKE_BINARY_DIR}/shaders)
+file(MAKE_DIRECTORY ${VOLCAST_SHADER_DIR})
+add_custom_command(
+    OUTPUT ${VOLCAST_SHADER_DIR}/raycast.spv.h
+    COMMAND Vulkan::glslangValidator -V --target-env vulkan1.2 -I${PROJECT_SOURCE_DIR}/shaders
+            --vn spv_raycast -o ${VOLCAST_SHADER_DIR}/raycast.spv.h
+            ${PROJECT_SOURCE_DIR}/shaders/raycast.comp
+    DEPENDS shaders/raycast.comp shaders/include/Shared.h
+    COMMENT "Compiling shaders/raycast.comp")
+add_custom_target(volcast_shaders DEPENDS ${VOLCAST_SHADER_DIR}/raycast.spv.h)
+
+# The only module that includes Vulkan.
+volcast_module(vk
+    SOURCES src/vk/VkContext.cpp src/vk/VkRenderer.cpp
+    PUBLIC volcast::volume volcast::classify volcast::render Vulkan::Vulkan)
+target_include_directories(volcast_vk PRIVATE ${VOLCAST_SHADER_DIR} ${PROJECT_SOURCE_DIR}/shaders)
+# Vulkan's idiom `VkXCreateInfo info{VK_STRUCTURE_TYPE_...}` value-initialises the rest.
+target_compile_options(volcast_vk PRIVATE -Wno-missing-field-initializers)
+add_dependencies(volcast_vk volcast_shaders)
 
 volcast_module(converters
     SOURCES converters/DType.cpp converters/raw/RawReader.cpp converters/raw/MetaImage.cpp
@@ -73,7 +118,8 @@ volcast_module(synth
 # --- the one binary: volcast <command> -------------------------------------------------------
 add_executable(volcast tools/volcast/main.cpp tools/volcast/Cli.cpp tools/volcast/Commands.cpp
     tools/volcast/Bench.cpp)
-target_link_libraries(volcast PRIVATE volcast::converters volcast::synth volcast::warnings TBB::tbb)
+target_link_libraries(volcast PRIVATE volcast::converters volcast::synth volcast::reference
+    volcast::vk volcast::warnings TBB::tbb)
 target_compile_definitions(volcast PRIVATE VOLCAST_VERSION="${PROJECT_VERSION}")
 
 if(VOLCAST_BUILD_TESTS)

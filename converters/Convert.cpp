@@ -234,6 +234,7 @@ ConvertSummary convertToStore(VolumeSource& source, const std::filesystem::path&
     m.sourceDType = toString(info.dtype);
     m.modality = info.modality;
     m.units = info.units;
+    m.metadata = info.metadata;
     for (const auto& layout :
          store::makeLevels(info.dims, options.brickSize, options.chunkBricks, options.pyramid)) {
         store::LevelInfo l;

@@ -24,6 +24,7 @@ struct ConvertOptions {
     store::Index3 chunkBricks{4, 4, 1};
     bool pyramid = true;
     /// Density that marks inactive voxels (exact match: lossless). Unset = dense store.
+    /// Callers pass the source's backgroundHint when the user gave no --background.
     std::optional<double> background = 0.0;
     NanPolicy nanPolicy = NanPolicy::Error;
     bool force = false;              ///< replace an existing output

@@ -5,7 +5,9 @@
 
 #include <array>
 #include <cstdint>
+#include <map>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -39,6 +41,12 @@ struct VolumeInfo {
     std::string format;    ///< "raw", "raw+gzip", "metaimage", "nrrd", "slices", "dicom", ...
     std::string modality;  ///< "CT", "MR", ... or "" when unknown
     std::string units;     ///< "HU" for CT, "" when unknown
+    /// The value the reader gives voxels that hold no data (e.g. DICOM PixelPaddingValue
+    /// after rescale); convert makes it the background unless --background says otherwise.
+    std::optional<double> backgroundHint;
+    /// Non-identifying facts kept in the store's manifest ("manufacturer", "seriesUid",
+    /// "windowCenter", ...): string keys and values.
+    std::map<std::string, std::string> metadata;
 };
 
 /// A reader of one volume. planes are x-fastest, then y: value(i, j) = plane[j * dims[0] + i].

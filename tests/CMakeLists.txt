@@ -6,8 +6,12 @@ add_executable(volcast_tests
     unit/TestGradient.cpp
     unit/TestRawReaders.cpp
     unit/TestStore.cpp
-    integration/TestConvert.cpp)
-target_link_libraries(volcast_tests PRIVATE volcast::converters volcast::synth volcast::warnings
+    unit/TestTransferFunction.cpp
+    unit/TestReference.cpp
+    integration/TestConvert.cpp
+    integration/TestVulkan.cpp)
+target_link_libraries(volcast_tests PRIVATE volcast::converters volcast::synth volcast::reference
+    volcast::vk volcast::warnings
     GTest::gtest GTest::gmock GTest::gtest_main ZLIB::ZLIB TBB::tbb)
 target_include_directories(volcast_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 target_compile_definitions(volcast_tests PRIVATE VOLCAST_SOURCE_DIR="${PROJECT_SOURCE_DIR}"

@@ -110,6 +110,7 @@ std::unique_ptr<VolumeSource> makeSheppLogan(int64_t n) {
     info.source = str("shepp-logan-", n);
     info.modality = "CT";
     info.units = "HU";
+    info.backgroundHint = -1000.0;  // air: the sparse background
     return makeFunctionSource(std::move(info), [h](int64_t i, int64_t j, int64_t k) {
         // Index y runs down the image (radiological rows): flip so that the head is upright.
         return sheppLoganHu(-1 + h * double(i), 1 - h * double(j), -1 + h * double(k));

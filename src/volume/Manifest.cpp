@@ -77,6 +77,7 @@ static json toJson(const StoreManifest& m, bool withChunks) {
         {"modality", m.modality},
         {"units", m.units},
         {"valueRange", m.valueRange},
+        {"metadata", m.metadata},
         {"histogram", {{"min", m.histogram.min}, {"max", m.histogram.max},
                        {"counts", m.histogram.counts}}},
         {"levels", levels},
@@ -171,6 +172,7 @@ StoreManifest readManifest(const std::filesystem::path& path) {
     field(j, "modality", m.modality, file);
     field(j, "units", m.units, file);
     field(j, "valueRange", m.valueRange, file);
+    field(j, "metadata", m.metadata, file);
     json h;
     field(j, "histogram", h, file);
     field(h, "min", m.histogram.min, file);

@@ -6,6 +6,7 @@
 #include "volume/StoreSchema.h"
 
 #include <filesystem>
+#include <map>
 #include <optional>
 
 namespace volcast::store {
@@ -46,6 +47,7 @@ struct StoreManifest {
     // Provenance and value facts.
     std::string source, sourceFormat, sourceDType, modality, units;
     std::array<double, 2> valueRange{0, 0};
+    std::map<std::string, std::string> metadata;  ///< source facts (DICOM tags, ...)
     Histogram histogram;
     std::vector<LevelInfo> levels;
 

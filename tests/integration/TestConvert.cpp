@@ -172,21 +172,32 @@ TEST(ConvertCli, MemoryIsBoundedByTheChunkSlabNotTheScan) {
             out.write(reinterpret_cast<const char*>(plane.data()), std::streamsize(plane.size() * 2));
         }
     }
-    const std::string in = (dir / "big.raw").string(), out = (dir / "big.volcast").string();
-    const pid_t pid = fork();
-    if (pid == 0) {
-        execl(VOLCAST_BINARY, VOLCAST_BINARY, "convert", in.c_str(), "--dims", "384x384x320",
-              "--dtype", "uint16", "--brick-size", "16", "--chunk-bricks", "2,2,1", "-q", "-o",
-              out.c_str(), nullptr);
-        _exit(127);
+    // The peak of a tiny conversion is the process's own footprint (shared libraries,
+    // OpenVDB, TBB, Vulkan and OpenImageIO loaded): the big one may only add the slab.
+    auto peakMiB = [&](const std::string& in, const std::string& dims, const std::string& out) {
+        const pid_t pid = fork();
+        if (pid == 0) {
+            execl(VOLCAST_BINARY, VOLCAST_BINARY, "convert", in.c_str(), "--dims", dims.c_str(),
+                  "--dtype", "uint16", "--brick-size", "16", "--chunk-bricks", "2,2,1", "-q",
+                  "-o", out.c_str(), nullptr);
+            _exit(127);
+        }
+        int status = 0;
+        rusage usage{};
+        wait4(pid, &status, 0, &usage);
+        EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << in;
+        return double(usage.ru_maxrss) / 1024.0;
+    };
+    {
+        std::ofstream tiny(dir / "tiny.raw", std::ios::binary);
+        std::vector<uint16_t> v(16 * 16 * 16, 7);
+        tiny.write(reinterpret_cast<const char*>(v.data()), std::streamsize(v.size() * 2));
     }
-    int status = 0;
-    rusage usage{};
-    wait4(pid, &status, 0, &usage);
-    ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0);
-    const double peakMiB = double(usage.ru_maxrss) / 1024.0;
-    std::printf("peak RSS converting 384x384x320 uint16: %.1f MiB\n", peakMiB);
-    EXPECT_LT(peakMiB, /*boundMiB=*/120.0);  // measured 74.5 MiB; a float copy is 180
+    const double base = peakMiB((dir / "tiny.raw").string(), "16x16x16", (dir / "tiny.volcast").string());
+    const double big = peakMiB((dir / "big.raw").string(), "384x384x320", (dir / "big.volcast").string());
+    std::printf("peak RSS converting 384x384x320 uint16: %.1f MiB (16^3: %.1f MiB)\n", big, base);
+    // Measured: +28 MiB over the footprint; a float copy of the volume alone is 180 MiB.
+    EXPECT_LT(big - base, /*boundMiB=*/64.0);
 }
 
 TEST(ConvertCli, ExportWritesOneVdbThatOpenVdbToolsRead) {

@@ -7,17 +7,25 @@
 #include "core/OutputPath.h"
 #include "core/System.h"
 #include "synth/Phantom.h"
+#include "reference/ReferenceRenderer.h"
+#include "render/Geometry.h"
+#include "vk/VkContext.h"
+#include "vk/VkRenderer.h"
 #include "volume/StoreReader.h"
 
 #include <nlohmann/json.hpp>
 
 #include <cstdio>
+#include <cstdlib>
+#include <fstream>
 #include <iostream>
 
 namespace fs = std::filesystem;
 
 namespace volcast::cli {
 namespace {
+using volcast::Affine;
+using volcast::Vec3d;
 
 std::vector<std::string> splitList(const std::string& s, char sep) {
     std::vector<std::string> parts;
@@ -130,8 +138,8 @@ int runConvert(const Args& a) {
         const std::string b = a.get("background");
         if (b == "none") o.background.reset();
         else o.background = parseNumber(b, "--background");
-    } else if (source->info().format == "synthetic" && source->info().modality == "CT") {
-        o.background = -1000.0;  // the phantom's air
+    } else if (source->info().backgroundHint) {
+        o.background = *source->info().backgroundHint;  // e.g. DICOM padding, phantom air
     }
     if (a.has("nan")) {
         const std::string p = a.get("nan");
@@ -230,6 +238,173 @@ int runExport(const Args& a) {
     return 0;
 }
 
+
+/// A thresholded transfer function (paper Fig. 4(b)) for CT in HU: below 300 HU the skin is
+/// picked out by its gradient, above it bone by its density.
+const char* DEMO_TF = R"({
+  "type": "thresholded",
+  "threshold": 300,
+  "data": {"points": [{"x": 300, "rgba": [0.9, 0.85, 0.75, 0.0]},
+                      {"x": 700, "rgba": [0.95, 0.9, 0.8, 0.6]},
+                      {"x": 1200, "rgba": [1.0, 1.0, 0.95, 0.9]}]},
+  "gradient": {"points": [{"x": 0, "rgba": [0.9, 0.6, 0.5, 0.0]},
+                          {"x": 100, "rgba": [0.9, 0.6, 0.5, 0.0]},
+                          {"x": 400, "rgba": [0.95, 0.65, 0.55, 0.15]}]},
+  "shading": {"model": "phong", "ambient": 0.25, "diffuse": 0.7, "specular": 0.25,
+              "shininess": 24}
+})";
+
+/// The world-space centre and diagonal of level 0's box (for the orbit camera).
+std::pair<Vec3d, double> worldBounds(const store::StoreManifest& m) {
+    const Affine& t = m.levels[0].indexToWorld;
+    Vec3d lo{1e300, 1e300, 1e300}, hi{-1e300, -1e300, -1e300};
+    for (int c = 0; c < 8; ++c) {
+        const Vec3d p{(c & 1) ? m.dims[0] - 0.5 : -0.5, (c & 2) ? m.dims[1] - 0.5 : -0.5,
+                      (c & 4) ? m.dims[2] - 0.5 : -0.5};
+        const Vec3d w = transformPoint(t, p);
+        for (int a = 0; a < 3; ++a) {
+            lo[size_t(a)] = std::min(lo[size_t(a)], w[size_t(a)]);
+            hi[size_t(a)] = std::max(hi[size_t(a)], w[size_t(a)]);
+        }
+    }
+    const Vec3d centre{(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, (lo[2] + hi[2]) / 2};
+    const double diagonal = std::sqrt((hi[0] - lo[0]) * (hi[0] - lo[0]) +
+                                      (hi[1] - lo[1]) * (hi[1] - lo[1]) +
+                                      (hi[2] - lo[2]) * (hi[2] - lo[2]));
+    return {centre, diagonal};
+}
+
+RenderSettings renderSettings(const Args& a, const store::StoreManifest& m) {
+    RenderSettings s;
+    s.width = int(parseInteger(a.getOr("width", "512"), "--width"));
+    s.height = int(parseInteger(a.getOr("height", std::to_string(s.width)), "--height"));
+    if (s.width < 1 || s.height < 1 || s.width > 16384 || s.height > 16384)
+        fail(ErrorCategory::Usage, "--width/--height must be in 1..16384");
+    if (a.has("camera")) {
+        s.camera = loadCamera(a.get("camera"));
+    } else {
+        const auto [centre, diagonal] = worldBounds(m);
+        const double zoom = parseNumber(a.getOr("zoom", "1"), "--zoom");
+        if (!(zoom > 0)) fail(ErrorCategory::Usage, "--zoom must be positive");
+        s.camera = orbitCamera(centre, diagonal, parseNumber(a.getOr("azimuth", "0"), "--azimuth"),
+                               parseNumber(a.getOr("elevation", "0"), "--elevation"), zoom);
+    }
+    s.stepVoxels = parseNumber(a.getOr("step", "0.5"), "--step");
+    if (!(s.stepVoxels >= 1e-3 && s.stepVoxels <= 64))
+        fail(ErrorCategory::Usage, "--step must be in [0.001, 64] voxels");
+    s.gradient = parseGradientMode(a.getOr("gradient", "dynamic-cd6"));
+    s.gradientDistance = parseNumber(a.getOr("gradient-distance", "1"), "--gradient-distance");
+    // Below ~1e-3 voxel the central difference of float data is cancellation noise.
+    if (!(s.gradientDistance >= 1e-3 && s.gradientDistance <= 8))
+        fail(ErrorCategory::Usage, "--gradient-distance must be in [0.001, 8] voxels");
+    s.sphereSamples = int(parseInteger(a.getOr("sphere-samples", "16"), "--sphere-samples"));
+    s.sphereRadius = parseNumber(a.getOr("sphere-radius", "1"), "--sphere-radius");
+    s.ertThreshold = parseNumber(a.getOr("ert", "0.99"), "--ert");
+    if (!(s.ertThreshold > 0 && s.ertThreshold <= 1))
+        fail(ErrorCategory::Usage, "--ert must be in (0, 1]");
+    if (a.has("background")) {
+        const auto parts = splitList(a.get("background"), ',');
+        if (parts.size() != 4) fail(ErrorCategory::Usage, "--background: expected R,G,B,A");
+        for (size_t i = 0; i < 4; ++i) {
+            s.background[i] = parseNumber(parts[i], "--background");
+            if (!(s.background[i] >= 0 && s.background[i] <= 1))
+                fail(ErrorCategory::Usage, "--background: components must be in [0, 1]");
+        }
+    }
+    return s;
+}
+
+int renderToFile(const std::string& storePath, const Args& a, const TransferFunction& tf) {
+    store::StoreReader reader(storePath);
+    const RenderSettings s = renderSettings(a, reader.manifest());
+    const std::string backend = a.getOr("backend", "vulkan");
+    Image image;
+    nlohmann::json j = {{"backend", backend}, {"width", s.width}, {"height", s.height},
+                        {"gradient", toString(s.gradient)}, {"stepVoxels", s.stepVoxels}};
+    int64_t samples = 0;
+    double seconds = 0;
+    if (backend == "reference") {
+        ReferenceStats stats;
+        image = renderReference(reader, tf, s, &stats);
+        samples = stats.samples;
+        seconds = stats.seconds;
+    } else if (backend == "vulkan") {
+        const char* env = std::getenv("VOLCAST_VALIDATION");
+        const bool validation = a.has("validation") || (env && std::string(env) == "1");
+        vk::Context context(vk::DeviceChoice{a.getOr("device", "")}, validation);
+        logInfo(str("rendering on ", context.deviceName()));
+        vk::GpuStats stats;
+        image = renderVulkan(context, reader, tf, s, &stats);
+        if (context.validationErrors() > 0)
+            fail(ErrorCategory::Vulkan, context.validationErrors(),
+                 " Vulkan validation errors; the last: ", context.lastValidationMessage());
+        samples = stats.samples;
+        seconds = stats.totalMs / 1e3;
+        j["device"] = stats.device;
+        j["bricks"] = stats.bricks;
+        j["bricksResident"] = stats.bricksResident;
+        j["bricksConstant"] = stats.bricksConstant;
+        j["bricksTransparent"] = stats.bricksTransparent;
+        j["bricksRead"] = stats.bricksRead;
+        j["uploadBytes"] = stats.uploadBytes;
+        j["uploadMs"] = stats.uploadMs;
+        j["gpuMs"] = stats.gpuMs;
+    } else {
+        fail(ErrorCategory::Usage, "--backend: '", backend, "' (vulkan or reference)");
+    }
+    writeImage(image, a.get("output"), a.has("force"));
+    j["samples"] = samples;
+    j["seconds"] = seconds;
+    j["samplesPerSecond"] = double(samples) / std::max(seconds, 1e-9);
+    if (a.has("stats")) {
+        OutputPath out(a.get("stats"), true);
+        std::ofstream(out.temp()) << j.dump(2) << "\n";
+        out.commit();
+    }
+    ReferenceStats stats{samples, seconds};
+    logInfo(str("wrote ", a.get("output"), " (", s.width, "x", s.height, ", ", stats.samples,
+                " samples in ", stats.seconds, " s, ", backend, ")"));
+    return 0;
+}
+
+int runRender(const Args& a) {
+    applyVerbosity(a);
+    if (a.positional.size() != 1 || !a.has("output"))
+        fail(ErrorCategory::Usage, "volcast render: expected STORE -o IMAGE (see 'volcast help render')");
+    const TransferFunction tf = a.has("tf") ? loadTransferFunction(a.get("tf"))
+                                            : parseTransferFunction(DEMO_TF, "built-in CT TF");
+    return renderToFile(a.positional[0], a, tf);
+}
+
+int runCompare(const Args& a) {
+    applyVerbosity(a);
+    if (a.positional.size() != 2)
+        fail(ErrorCategory::Usage, "volcast compare: expected two images (see 'volcast help compare')");
+    const Image x = readImage(a.positional[0]), y = readImage(a.positional[1]);
+    const ImageDifference d = compareImages(x, y);
+    const double psnr = d.rmse > 0 ? 20 * std::log10(1.0 / d.rmse) : INFINITY;
+    if (a.has("diff")) {
+        Image diff = x;
+        for (size_t i = 0; i < diff.rgba.size(); i += 4) {
+            double e = 0;
+            for (size_t c = 0; c < 4; ++c) e = std::max(e, std::fabs(double(x.rgba[i + c]) - double(y.rgba[i + c])));
+            const float v = float(std::min(1.0, e * parseNumber(a.getOr("diff-scale", "10"), "--diff-scale")));
+            diff.rgba[i] = v, diff.rgba[i + 1] = v, diff.rgba[i + 2] = v, diff.rgba[i + 3] = 1;
+        }
+        writeImage(diff, a.get("diff"), true);
+    }
+    if (a.has("json")) {
+        nlohmann::json j = {{"rmse", d.rmse}, {"maxAbs", d.maxAbs}, {"worst", {d.worstX, d.worstY}},
+                            {"psnr", std::isfinite(psnr) ? nlohmann::json(psnr) : nlohmann::json("inf")}};
+        std::cout << j.dump(2) << "\n";
+    } else {
+        std::cout << "rmse " << d.rmse << "  max abs " << d.maxAbs << " at (" << d.worstX << ", "
+                  << d.worstY << ")  psnr " << psnr << " dB\n";
+    }
+    const double tolerance = parseNumber(a.getOr("max-abs", "inf"), "--max-abs");
+    return d.maxAbs <= tolerance ? 0 : 1;
+}
+
 int runDemo(const Args& a) {
     applyVerbosity(a);
     const fs::path dir = a.getOr("output", "volcast-demo");
@@ -244,7 +419,14 @@ int runDemo(const Args& a) {
     logInfo(str("converted the built-in Shepp-Logan phantom (", n, "^3) in ", s.seconds, " s"));
     Args info;
     info.positional.push_back(storePath.string());
-    return runInfo(info);
+    runInfo(info);
+    Args render;
+    render.set("output", (dir / "shepp-logan.png").string());
+    render.set("width", "256");
+    render.set("force", "1");
+    render.set("azimuth", "30");
+    render.set("elevation", "15");
+    return renderToFile(storePath.string(), render, parseTransferFunction(DEMO_TF, "built-in CT TF"));
 }
 
 const std::vector<OptionSpec> COMMON = {
@@ -302,7 +484,41 @@ const std::vector<CommandSpec>& commands() {
                      {"level", 0, "N", "pyramid level (default 0)"},
                      {"force", 0, "", "replace an existing FILE"}}),
          {"volcast export scan.volcast -o scan.vdb && vdb_print -l scan.vdb"}, runExport},
-        {"demo", "Convert the built-in Shepp-Logan phantom and describe the result.",
+        {"render", "Render a store to an image (PNG or EXR).",
+         "volcast render STORE -o IMAGE.png|IMAGE.exr [options]",
+         withCommon({
+             {"output", 'o', "IMAGE", "the image to write (.png: 8-bit sRGB + alpha, .exr: float)"},
+             {"force", 0, "", "replace an existing IMAGE"},
+             {"width", 0, "N", "image width (default 512)"},
+             {"height", 0, "N", "image height (default: the width)"},
+             {"camera", 0, "FILE.json", "camera (eye, target, up, fovYDeg | orthographicWidth)"},
+             {"azimuth", 0, "DEG", "orbit camera: turn about the up axis (default 0: anterior)"},
+             {"elevation", 0, "DEG", "orbit camera: raise the eye (default 0)"},
+             {"zoom", 0, "F", "orbit camera: > 1 moves closer (default 1)"},
+             {"tf", 0, "FILE.json", "transfer function (default: a thresholded CT bone/skin TF)"},
+             {"step", 0, "VOXELS", "sample spacing along rays (default 0.5)"},
+             {"gradient", 0, "MODE", "precomputed-cd6|precomputed-cd27|dynamic-cd6|spherical"},
+             {"gradient-distance", 0, "D", "dynamic-cd6: d of eq. 2 in voxels (default 1)"},
+             {"sphere-samples", 0, "N", "spherical: n of eq. 3 (default 16)"},
+             {"sphere-radius", 0, "R", "spherical: r of eq. 3 in voxels (default 1)"},
+             {"ert", 0, "A", "early ray termination opacity (default 0.99)"},
+             {"background", 0, "R,G,B,A", "background colour (default 0,0,0,0)"},
+             {"backend", 0, "NAME", "vulkan (default) or reference (the double-precision CPU oracle)"},
+             {"device", 0, "N|NAME", "Vulkan device (default: the first discrete GPU, else the first)"},
+             {"validation", 0, "", "enable Vulkan validation layers (also VOLCAST_VALIDATION=1)"},
+             {"stats", 0, "FILE.json", "write samples and timings"},
+         }),
+         {"volcast render head.volcast -o head.png --tf examples/tf/ct-bone.json",
+          "volcast render head.volcast -o head.exr --azimuth 90 --gradient spherical"},
+         runRender},
+        {"compare", "Compare two images in linear float (RMSE, max abs error, PSNR).",
+         "volcast compare A.exr B.exr [--diff DIFF.png] [--max-abs E] [--json]",
+         withCommon({{"diff", 0, "FILE", "write |A - B| (max over channels) scaled by --diff-scale"},
+                     {"diff-scale", 0, "F", "diff image gain (default 10)"},
+                     {"max-abs", 0, "E", "exit 1 when the max abs difference exceeds E"},
+                     {"json", 0, "", "machine-readable output"}}),
+         {"volcast compare gpu.exr reference.exr --diff diff.png"}, runCompare},
+        {"demo", "Convert the built-in Shepp-Logan phantom, describe it and render it.",
          "volcast demo [-o DIR] [--size N]",
          withCommon({{"output", 'o', "DIR", "output folder (default volcast-demo)"},
                      {"size", 0, "N", "phantom edge in voxels (default 128)"}}),

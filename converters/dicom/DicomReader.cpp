@@ -1,0 +1,801 @@
+// DICOM series: scan (headers in parallel), grouping into volumes, geometry from the standard,
+// and the streaming VolumeSource with a parallel look-ahead. Per-file work is in DicomFile.cpp.
+
+#include "converters/dicom/DicomReader.h"
+#include "converters/dicom/DicomDetail.h"
+
+#include "core/Error.h"
+#include "core/Log.h"
+
+#include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <iomanip>
+#include <limits>
+#include <map>
+#include <numbers>
+#include <sstream>
+
+namespace fs = std::filesystem;
+
+namespace volcast {
+
+using namespace dicomdetail;
+
+namespace {
+
+/// Largest difference of direction cosines for two orientations to count as the same.
+constexpr double ORIENTATION_TOLERANCE = 1e-3;
+/// Slice steps agree when within max(1% of the spacing, 0.01 mm).
+constexpr double SPACING_RELATIVE_TOLERANCE = 0.01;
+constexpr double SPACING_ABSOLUTE_TOLERANCE_MM = 0.01;
+/// PixelSpacing of the slices of one volume must agree to this relative difference.
+constexpr double PIXEL_SPACING_TOLERANCE = 1e-4;
+constexpr size_t LOOK_AHEAD_BYTES_MAX = size_t(256) << 20;
+
+// --- small vector helpers --------------------------------------------------------------------
+
+Vec3 sub(const Vec3& a, const Vec3& b) { return {a[0] - b[0], a[1] - b[1], a[2] - b[2]}; }
+Vec3 add(const Vec3& a, const Vec3& b) { return {a[0] + b[0], a[1] + b[1], a[2] + b[2]}; }
+Vec3 scale(const Vec3& a, double s) { return {a[0] * s, a[1] * s, a[2] * s}; }
+double dot(const Vec3& a, const Vec3& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+double norm(const Vec3& a) { return std::sqrt(dot(a, a)); }
+Vec3 cross(const Vec3& a, const Vec3& b) {
+    return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
+}
+
+std::string joinValues(const double* v, size_t n) {
+    std::ostringstream os;
+    os << std::setprecision(8);
+    for (size_t i = 0; i < n; ++i) os << (i ? "\\" : "") << v[i];
+    return os.str();
+}
+
+std::string fmt(const Vec3& p) {
+    std::ostringstream os;
+    os << std::setprecision(6) << "(" << p[0] << ", " << p[1] << ", " << p[2] << ")";
+    return os.str();
+}
+
+bool sameOrientation(const std::optional<std::array<double, 6>>& a,
+                     const std::optional<std::array<double, 6>>& b) {
+    if (!a || !b) return !a && !b;
+    for (int i = 0; i < 6; ++i)
+        if (std::abs((*a)[i] - (*b)[i]) > ORIENTATION_TOLERANCE) return false;
+    return true;
+}
+
+// --- scan ----------------------------------------------------------------------------------------
+
+/// One image group: the files (or the frames of one file) of one volume.
+struct VolumeGroup {
+    std::string seriesUid;
+    std::optional<std::array<double, 6>> orientation;
+    int64_t rows = 0;
+    int64_t columns = 0;
+    bool multiFrame = false;
+    std::vector<size_t> headers;  // indices into ScanData::headers
+};
+
+struct ScanData {
+    std::vector<DicomFileHeader> headers;
+    std::vector<VolumeGroup> groups;  // parallel to result.volumes
+    std::map<std::string, std::vector<std::string>> badBySeries;
+    std::vector<std::string> unknownSeriesBad;  // broken files that block every volume
+    DicomScanResult result;
+};
+
+/// One slice of a volume: a frame of a file; file -1 is a filled gap.
+struct SliceRef {
+    int64_t file = -1;  // index into ScanData::headers
+    int64_t frame = 0;
+};
+
+struct Geometry {
+    std::array<int64_t, 3> dims{0, 0, 0};
+    std::array<double, 3> spacingMm{1, 1, 1};
+    std::array<double, 3> originMm{0, 0, 0};
+    std::array<double, 9> direction{1, 0, 0, 0, 1, 0, 0, 0, 1};
+    std::array<double, 6> orientation{1, 0, 0, 0, 1, 0};
+    double tiltDeg = 0.0;
+    int64_t filled = 0;
+    std::vector<SliceRef> slices;       // in k order
+    std::vector<std::string> warnings;  // for openDicom to log
+};
+
+void collectFiles(const std::vector<std::string>& paths, std::vector<std::string>& files) {
+    for (const std::string& p : paths) {
+        std::error_code ec;
+        const auto st = fs::status(p, ec);
+        if (ec || !fs::exists(st))
+            fail(ErrorCategory::Io, p, ": no such file or folder");
+        if (fs::is_directory(st)) {
+            std::vector<std::string> found;
+            fs::recursive_directory_iterator it(
+                p, fs::directory_options::skip_permission_denied, ec);
+            if (ec) fail(ErrorCategory::Io, p, ": cannot list the folder (", ec.message(), ")");
+            for (; it != fs::recursive_directory_iterator(); it.increment(ec)) {
+                if (ec) break;
+                std::error_code fec;
+                if (it->is_regular_file(fec)) found.push_back(it->path().string());
+            }
+            std::sort(found.begin(), found.end());
+            files.insert(files.end(), found.begin(), found.end());
+        } else {
+            files.push_back(p);
+        }
+    }
+    std::sort(files.begin(), files.end());
+    files.erase(std::unique(files.begin(), files.end()), files.end());
+}
+
+std::string label(const ScanData& sd, const SliceRef& s) {
+    const DicomFileHeader& h = sd.headers[size_t(s.file)];
+    return h.frames > 1 ? str(h.path, " frame ", s.frame + 1) : h.path;
+}
+
+/// The geometry of @p g (DICOM PS3.3 C.7.6.2); throws Error(Input) naming the files.
+Geometry computeGeometry(const ScanData& sd, const VolumeGroup& g, bool fillMissing) {
+    Geometry geo;
+    struct Entry {
+        SliceRef ref;
+        const FrameInfo* info;
+        double s = 0.0;  // position along the normal
+    };
+    std::vector<Entry> entries;
+    for (size_t hi : g.headers) {
+        const DicomFileHeader& h = sd.headers[hi];
+        for (int64_t f = 0; f < h.frames; ++f)
+            entries.push_back({SliceRef{int64_t(hi), f}, &h.frameInfo[size_t(f)]});
+    }
+    CHECK(!entries.empty());
+    const DicomFileHeader& first = sd.headers[size_t(entries[0].ref.file)];
+
+    // In-plane spacing: PixelSpacing is row spacing \ column spacing (PS3.3 10.7.1.3).
+    const auto& ps0 = entries[0].info->pixelSpacingMm;
+    for (const Entry& e : entries) {
+        const auto& ps = e.info->pixelSpacingMm;
+        bool same = bool(ps) == bool(ps0);
+        for (int i = 0; same && ps && i < 2; ++i)
+            same = std::abs((*ps)[i] - (*ps0)[i]) <= PIXEL_SPACING_TOLERANCE * std::abs((*ps0)[i]);
+        if (!same)
+            fail(ErrorCategory::Input, label(sd, e.ref), ": PixelSpacing differs from ",
+                 label(sd, entries[0].ref), " (", ps ? joinValues(ps->data(), 2) : "none", " vs ",
+                 ps0 ? joinValues(ps0->data(), 2) : "none", ")");
+    }
+    if (ps0) {
+        if (!((*ps0)[0] > 0 && (*ps0)[1] > 0))
+            fail(ErrorCategory::Input, first.path, ": PixelSpacing ", joinValues(ps0->data(), 2),
+                 " is not positive");
+        geo.spacingMm[0] = (*ps0)[1];
+        geo.spacingMm[1] = (*ps0)[0];
+    } else {
+        geo.warnings.push_back(str(first.path, ": no PixelSpacing; assuming 1 x 1 mm"));
+    }
+
+    // Orientation: one for the volume (frames of a multi-frame file must agree).
+    const auto& iop0 = entries[0].info->orientation;
+    for (const Entry& e : entries)
+        if (!sameOrientation(e.info->orientation, iop0))
+            fail(ErrorCategory::Input, label(sd, e.ref), ": mixed orientations: "
+                 "ImageOrientationPatient ",
+                 e.info->orientation ? joinValues(e.info->orientation->data(), 6) : "none",
+                 " differs from ", label(sd, entries[0].ref), " (",
+                 iop0 ? joinValues(iop0->data(), 6) : "none", ")");
+    if (iop0)
+        geo.orientation = *iop0;
+    else
+        geo.warnings.push_back(str(first.path, ": no ImageOrientationPatient; assuming axial "
+                                               "(1\\0\\0\\0\\1\\0)"));
+    Vec3 row{geo.orientation[0], geo.orientation[1], geo.orientation[2]};
+    Vec3 col{geo.orientation[3], geo.orientation[4], geo.orientation[5]};
+    if (norm(row) < 0.5 || norm(col) < 0.5 || std::abs(dot(row, col)) > 0.01 * norm(row) * norm(col))
+        fail(ErrorCategory::Input, first.path, ": ImageOrientationPatient ",
+             joinValues(geo.orientation.data(), 6), " is not two orthogonal unit vectors");
+    row = scale(row, 1.0 / norm(row));
+    col = scale(col, 1.0 / norm(col));
+    const Vec3 normal = scale(cross(row, col), 1.0 / norm(cross(row, col)));
+
+    Vec3 step = normal;  // slice step vector (mm)
+    Vec3 origin{0, 0, 0};
+    bool positions = true;
+    for (const Entry& e : entries) positions &= bool(e.info->positionMm);
+    const bool multiFrameWithoutPositions =
+        g.multiFrame && !first.framePositionsKnown;
+
+    if (entries.size() == 1 || multiFrameWithoutPositions) {
+        // No positions to measure the step from: the header's slice spacing, along the normal.
+        double dz = 1.0;
+        if (first.spacingBetweenSlicesMm && *first.spacingBetweenSlicesMm > 0)
+            dz = *first.spacingBetweenSlicesMm;
+        else if (first.sliceThicknessMm && *first.sliceThicknessMm > 0)
+            dz = *first.sliceThicknessMm;
+        if (entries.size() > 1)
+            geo.warnings.push_back(str(first.path, ": the frames have no positions; assuming ",
+                                       dz, " mm between frames along the normal, in file order"));
+        step = scale(normal, dz);
+        if (entries[0].info->positionMm) origin = *entries[0].info->positionMm;
+        for (const Entry& e : entries) geo.slices.push_back(e.ref);
+    } else {
+        if (!positions)
+            for (const Entry& e : entries)
+                if (!e.info->positionMm)
+                    fail(ErrorCategory::Input, label(sd, e.ref),
+                         ": no ImagePositionPatient; the slices cannot be ordered");
+        for (Entry& e : entries) e.s = dot(*e.info->positionMm, normal);
+        std::stable_sort(entries.begin(), entries.end(), [&](const Entry& a, const Entry& b) {
+            return a.s < b.s;
+        });
+        std::vector<double> ds;
+        for (size_t k = 0; k + 1 < entries.size(); ++k) {
+            const double d = entries[k + 1].s - entries[k].s;
+            if (d < SPACING_ABSOLUTE_TOLERANCE_MM)
+                fail(ErrorCategory::Input, label(sd, entries[k + 1].ref),
+                     ": duplicate position: same slice position as ",
+                     label(sd, entries[k].ref), " ", fmt(*entries[k].info->positionMm),
+                     " (several acquisitions, echoes or phases in one series?)");
+            ds.push_back(d);
+        }
+        std::vector<double> sorted = ds;
+        std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+        const double h = sorted[sorted.size() / 2];
+        const double tol = std::max(SPACING_RELATIVE_TOLERANCE * h, SPACING_ABSOLUTE_TOLERANCE_MM);
+        std::vector<int64_t> index(entries.size(), 0);
+        for (size_t k = 0; k < ds.size(); ++k) {
+            const double m = std::round(ds[k] / h);
+            const auto& a = entries[k];
+            const auto& b = entries[k + 1];
+            if (m >= 2 && std::abs(ds[k] - m * h) <= tol * m) {
+                if (!fillMissing)
+                    fail(ErrorCategory::Input, label(sd, b.ref), ": missing slice",
+                         m > 2 ? "s" : "", ": ", int64_t(m) - 1, " between ", label(sd, a.ref),
+                         " and this one (step ", ds[k], " mm where the spacing is ", h,
+                         " mm; fill missing slices to convert anyway)");
+                geo.filled += int64_t(m) - 1;
+            } else if (m != 1 || std::abs(ds[k] - h) > tol) {
+                fail(ErrorCategory::Input, label(sd, b.ref), ": non-uniform spacing: ", ds[k],
+                     " mm from ", label(sd, a.ref), " where the spacing is ", h,
+                     " mm (tolerance ", tol, " mm)");
+            }
+            index[k + 1] = index[k] + int64_t(std::max(m, 1.0));
+        }
+        // The step vector from the end positions; every slice must lie on that line.
+        const Vec3 p0 = *entries.front().info->positionMm;
+        const Vec3 pn = *entries.back().info->positionMm;
+        step = scale(sub(pn, p0), 1.0 / double(index.back()));
+        for (size_t k = 0; k < entries.size(); ++k) {
+            const Vec3 expect = add(p0, scale(step, double(index[k])));
+            const double off = norm(sub(*entries[k].info->positionMm, expect));
+            if (off > tol)
+                fail(ErrorCategory::Input, label(sd, entries[k].ref),
+                     ": non-uniform spacing: position ", fmt(*entries[k].info->positionMm),
+                     " is ", off, " mm off the regular slice grid from ",
+                     label(sd, entries.front().ref), " to ", label(sd, entries.back().ref),
+                     " (step ", fmt(step), ", tolerance ", tol, " mm)");
+        }
+        origin = p0;
+        for (size_t k = 0; k < entries.size(); ++k) {
+            if (k > 0)
+                for (int64_t gap = index[k - 1] + 1; gap < index[k]; ++gap)
+                    geo.slices.push_back(SliceRef{-1, 0});
+            geo.slices.push_back(entries[k].ref);
+        }
+    }
+
+    const double stepLength = norm(step);
+    const Vec3 k = scale(step, 1.0 / stepLength);
+    geo.spacingMm[2] = stepLength;
+    geo.originMm = origin;
+    geo.dims = {g.columns, g.rows, int64_t(geo.slices.size())};
+    // Columns of the row-major direction matrix: i (row vector), j (column vector), k (step).
+    for (int r = 0; r < 3; ++r) {
+        geo.direction[size_t(r * 3 + 0)] = row[size_t(r)];
+        geo.direction[size_t(r * 3 + 1)] = col[size_t(r)];
+        geo.direction[size_t(r * 3 + 2)] = k[size_t(r)];
+    }
+    const double cosTilt = std::clamp(dot(k, normal), -1.0, 1.0);
+    geo.tiltDeg = std::acos(cosTilt) * 180.0 / std::numbers::pi;
+    if (geo.tiltDeg < 1e-4) geo.tiltDeg = 0.0;
+    return geo;
+}
+
+ScanData scanInternal(const std::vector<std::string>& paths) {
+    ScanData sd;
+    std::vector<std::string> files;
+    collectFiles(paths, files);
+    sd.headers.resize(files.size());
+    installGdcmTrace();
+    tbb::parallel_for(size_t(0), files.size(), [&](size_t i) {
+        sd.headers[i] = readDicomHeader(files[i]);
+    });
+
+    DicomScanResult& r = sd.result;
+    r.files = int64_t(files.size());
+    for (size_t i = 0; i < sd.headers.size(); ++i) {
+        const DicomFileHeader& h = sd.headers[i];
+        switch (h.kind) {
+        case FileKind::NotDicom: ++r.nonDicomFiles; break;
+        case FileKind::NonImage: ++r.nonImageObjects; break;
+        case FileKind::Unsupported: r.skipped.push_back(str(h.path, ": ", h.reason)); break;
+        case FileKind::Bad:
+            if (!h.seriesUid.empty())
+                sd.badBySeries[h.seriesUid].push_back(str(h.path, ": ", h.reason));
+            else
+                sd.unknownSeriesBad.push_back(str(h.path, ": ", h.reason));
+            break;
+        case FileKind::Image: {
+            const auto& iop = h.frameInfo[0].orientation;
+            VolumeGroup* target = nullptr;
+            if (h.frames == 1)
+                for (VolumeGroup& g : sd.groups)
+                    if (!g.multiFrame && g.seriesUid == h.seriesUid && g.rows == h.rows &&
+                        g.columns == h.columns && sameOrientation(g.orientation, iop)) {
+                        target = &g;
+                        break;
+                    }
+            if (!target) {
+                sd.groups.push_back(VolumeGroup{h.seriesUid, iop, h.rows, h.columns,
+                                                h.frames > 1, {}});
+                target = &sd.groups.back();
+            }
+            target->headers.push_back(i);
+            break;
+        }
+        }
+    }
+    // Bad files of a series none of whose images survived stay visible as broken.
+    r.broken = sd.unknownSeriesBad;
+    for (const auto& [uid, bad] : sd.badBySeries)
+        if (std::none_of(sd.groups.begin(), sd.groups.end(),
+                         [&](const VolumeGroup& g) { return g.seriesUid == uid; }))
+            r.broken.insert(r.broken.end(), bad.begin(), bad.end());
+
+    auto seriesNumber = [&](const VolumeGroup& g) {
+        const std::string& s = sd.headers[g.headers[0]].seriesNumber;
+        char* end = nullptr;
+        const double v = std::strtod(s.c_str(), &end);
+        return s.empty() || *end ? std::numeric_limits<double>::infinity() : v;
+    };
+    std::stable_sort(sd.groups.begin(), sd.groups.end(),
+                     [&](const VolumeGroup& a, const VolumeGroup& b) {
+                         const double na = seriesNumber(a), nb = seriesNumber(b);
+                         if (na != nb) return na < nb;
+                         if (a.seriesUid != b.seriesUid) return a.seriesUid < b.seriesUid;
+                         return sd.headers[a.headers[0]].path < sd.headers[b.headers[0]].path;
+                     });
+
+    for (const VolumeGroup& g : sd.groups) {
+        const DicomFileHeader& h0 = sd.headers[g.headers[0]];
+        DicomSeriesSummary v;
+        v.seriesUid = g.seriesUid;
+        v.seriesNumber = h0.seriesNumber;
+        v.description = h0.seriesDescription;
+        v.modality = h0.modality;
+        v.orientation = g.orientation ? joinValues(g.orientation->data(), 6) : "";
+        if (auto it = sd.badBySeries.find(g.seriesUid); it != sd.badBySeries.end())
+            v.badFiles = it->second;
+        for (size_t hi : g.headers) v.slices += sd.headers[hi].frames;
+        try {
+            const Geometry geo = computeGeometry(sd, g, false);
+            v.dims = geo.dims;
+            for (const SliceRef& s : geo.slices)
+                if (s.file >= 0 && (v.files.empty() || v.files.back() != sd.headers[size_t(s.file)].path))
+                    v.files.push_back(sd.headers[size_t(s.file)].path);
+        } catch (const Error& e) {
+            v.problem = e.message();
+            v.dims = {g.columns, g.rows, v.slices};
+            for (size_t hi : g.headers) v.files.push_back(sd.headers[hi].path);
+        }
+        r.volumes.push_back(std::move(v));
+    }
+    return sd;
+}
+
+std::string hex64(uint64_t v) {
+    char buf[17];
+    std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(v));
+    return buf;
+}
+
+/// FNV-1a 64 over the sorted "name\0size\n" lines of @p files.
+std::string fileListDigest(const std::vector<const DicomFileHeader*>& files) {
+    std::vector<std::string> lines;
+    for (const auto* h : files)
+        lines.push_back(fs::path(h->path).filename().string() + '\0' +
+                        std::to_string(h->fileSize) + '\n');
+    std::sort(lines.begin(), lines.end());
+    uint64_t hash = 0xcbf29ce484222325ull;
+    for (const auto& line : lines)
+        for (unsigned char c : line) {
+            hash ^= c;
+            hash *= 0x100000001b3ull;
+        }
+    return hex64(hash);
+}
+
+std::pair<double, double> dtypeRange(DType t) {
+    switch (t) {
+    case DType::UInt8: return {0, 255};
+    case DType::Int8: return {-128, 127};
+    case DType::UInt16: return {0, 65535};
+    case DType::Int16: return {-32768, 32767};
+    case DType::UInt32: return {0, 4294967295.0};
+    case DType::Int32: return {-2147483648.0, 2147483647.0};
+    default: return {-std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity()};
+    }
+}
+
+DType storedDType(const DicomFileHeader& h) {
+    const bool s = h.pixelRepresentation == 1;
+    switch (h.bitsAllocated) {
+    case 8: return s ? DType::Int8 : DType::UInt8;
+    case 16: return s ? DType::Int16 : DType::UInt16;
+    default: return s ? DType::Int32 : DType::UInt32;
+    }
+}
+
+// --- the streaming source ------------------------------------------------------------------------
+
+class DicomVolumeSource final : public VolumeSource {
+public:
+    DicomVolumeSource(VolumeInfo info, std::vector<DicomFileHeader> headers,
+                      std::vector<SliceRef> slices, OutputMapping mapping, float fillValue,
+                      bool skipBadSlices, int lookAhead)
+        : mInfo(std::move(info)), mHeaders(std::move(headers)), mSlices(std::move(slices)),
+          mMapping(mapping), mFill(fillValue), mSkipBad(skipBadSlices),
+          mPlaneSize(size_t(mInfo.dims[0] * mInfo.dims[1])) {
+        int w = lookAhead;
+        if (w <= 0) w = std::clamp(2 * tbb::this_task_arena::max_concurrency(), 4, 32);
+        const size_t byMemory = std::max<size_t>(1, LOOK_AHEAD_BYTES_MAX / (mPlaneSize * 4));
+        mWindow = int64_t(std::min<size_t>(size_t(w), byMemory));
+        mSaturationWarned.assign(mHeaders.size(), false);
+    }
+
+    const VolumeInfo& info() const override { return mInfo; }
+    int64_t nextPlane() const override { return mNext; }
+    void rewind() override { mNext = 0; }
+
+    void readPlanes(int64_t count, float* out) override {
+        if (count < 0 || mNext + count > mInfo.dims[2])
+            fail(ErrorCategory::Internal, mInfo.source, ": reading planes ", mNext, "..",
+                 mNext + count - 1, " of ", mInfo.dims[2]);
+        for (int64_t i = 0; i < count; ++i, ++mNext) {
+            if (mNext < mCacheFirst || mNext >= mCacheFirst + int64_t(mCacheCount)) fill(mNext);
+            const auto& plane = mCache[size_t(mNext - mCacheFirst)];
+            std::memcpy(out + size_t(i) * mPlaneSize, plane.data(), mPlaneSize * sizeof(float));
+        }
+    }
+
+private:
+    /// Decodes planes [first, first + window) in parallel, one task per file.
+    void fill(int64_t first) {
+        const int64_t n = std::min(mWindow, mInfo.dims[2] - first);
+        mCache.resize(size_t(n));
+        for (auto& p : mCache) p.resize(mPlaneSize);
+        struct Task {
+            int64_t file;
+            std::vector<int64_t> frames;
+            std::vector<float*> out;
+            int64_t clamped = 0;
+            std::string error;
+        };
+        std::vector<Task> tasks;
+        std::map<int64_t, size_t> byFile;
+        for (int64_t i = 0; i < n; ++i) {
+            const SliceRef& s = mSlices[size_t(first + i)];
+            if (s.file < 0) {
+                std::fill(mCache[size_t(i)].begin(), mCache[size_t(i)].end(), mFill);
+                continue;
+            }
+            auto [it, added] = byFile.try_emplace(s.file, tasks.size());
+            if (added) tasks.push_back(Task{s.file, {}, {}, 0, {}});
+            tasks[it->second].frames.push_back(s.frame);
+            tasks[it->second].out.push_back(mCache[size_t(i)].data());
+        }
+        tbb::parallel_for(size_t(0), tasks.size(), [&](size_t t) {
+            Task& task = tasks[t];
+            try {
+                task.clamped = decodeFrames(mHeaders[size_t(task.file)], task.frames, task.out,
+                                            mMapping);
+            } catch (const Error& e) {
+                task.error = e.message();
+            } catch (const std::exception& e) {
+                task.error = str(mHeaders[size_t(task.file)].path, ": ", e.what());
+            }
+        });
+        for (Task& task : tasks) {
+            const DicomFileHeader& h = mHeaders[size_t(task.file)];
+            if (!task.error.empty()) {
+                if (!mSkipBad)
+                    fail(ErrorCategory::Input, task.error,
+                         " (skip bad slices to convert without it)");
+                logWarning(str(task.error, "; skipped: ", task.frames.size(),
+                               " plane(s) filled with ", mFill));
+                for (float* p : task.out) std::fill(p, p + mPlaneSize, mFill);
+            }
+            if (task.clamped > 0 && !mSaturationWarned[size_t(task.file)]) {
+                mSaturationWarned[size_t(task.file)] = true;
+                logWarning(str(h.path, ": ", task.clamped, " voxels saturated to the ",
+                               toString(mInfo.dtype), " range [", mMapping.clampMin, ", ",
+                               mMapping.clampMax, "] after rescale"));
+            }
+        }
+        mCacheFirst = first;
+        mCacheCount = size_t(n);
+    }
+
+    VolumeInfo mInfo;
+    std::vector<DicomFileHeader> mHeaders;
+    std::vector<SliceRef> mSlices;
+    OutputMapping mMapping;
+    float mFill;
+    bool mSkipBad;
+    size_t mPlaneSize;
+    int64_t mWindow = 4;
+    int64_t mNext = 0;
+    std::vector<std::vector<float>> mCache;
+    int64_t mCacheFirst = -1;
+    size_t mCacheCount = 0;
+    std::vector<bool> mSaturationWarned;
+};
+
+std::string joinPaths(const std::vector<std::string>& paths) {
+    std::string s;
+    for (const auto& p : paths) s += (s.empty() ? "" : ", ") + p;
+    return s;
+}
+
+/// The "nothing to open" error: the reason of a single file, or a summary.
+[[noreturn]] void failNoImages(const std::vector<std::string>& paths, const ScanData& sd) {
+    const DicomScanResult& r = sd.result;
+    std::vector<std::string> reasons = r.broken;
+    reasons.insert(reasons.end(), r.skipped.begin(), r.skipped.end());
+    if (r.files == 1 && reasons.size() == 1) fail(ErrorCategory::Input, reasons[0]);
+    if (r.files == 1 && r.nonImageObjects == 1) {
+        const DicomFileHeader& h = sd.headers[0];
+        fail(ErrorCategory::Input, h.path, ": ", h.reason, "; no image to convert");
+    }
+    if (r.files == 1 && r.nonDicomFiles == 1)
+        fail(ErrorCategory::Input, sd.headers[0].path, ": not a DICOM file");
+    std::string msg = str(joinPaths(paths), ": no DICOM images found (", r.files, " files: ",
+                          r.nonDicomFiles, " not DICOM, ", r.nonImageObjects,
+                          " DICOM objects without pixel data, ", r.skipped.size(),
+                          " unsupported, ", r.broken.size(), " broken)");
+    for (size_t i = 0; i < reasons.size() && i < 10; ++i) msg += "\n  " + reasons[i];
+    if (reasons.size() > 10) msg += str("\n  ... and ", reasons.size() - 10, " more");
+    fail(ErrorCategory::Input, msg);
+}
+
+}  // namespace
+
+// --- public API ------------------------------------------------------------------------------------
+
+DicomScanResult scanDicom(const std::vector<std::string>& paths) {
+    return scanInternal(paths).result;
+}
+
+bool looksLikeDicom(const std::string& path) {
+    std::error_code ec;
+    if (fs::is_directory(path, ec)) return true;
+    std::string ext = fs::path(path).extension().string();
+    for (char& c : ext) c = char(std::tolower(static_cast<unsigned char>(c)));
+    if (ext == ".dcm" || ext == ".dicom" || ext == ".ima") return true;
+    std::ifstream in(path, std::ios::binary);
+    char buf[132];
+    return in.read(buf, sizeof buf) && std::memcmp(buf + 128, "DICM", 4) == 0;
+}
+
+std::string describeDicomScan(const DicomScanResult& scan) {
+    std::ostringstream os;
+    if (!scan.volumes.empty()) {
+        size_t uidWidth = 10;
+        for (const auto& v : scan.volumes) uidWidth = std::max(uidWidth, v.seriesUid.size());
+        os << std::left << std::setw(4) << "#" << std::setw(int(uidWidth) + 2) << "series UID"
+           << std::setw(8) << "number" << std::setw(10) << "modality" << std::setw(16)
+           << "dims" << std::setw(8) << "slices" << "description\n";
+        for (size_t i = 0; i < scan.volumes.size(); ++i) {
+            const auto& v = scan.volumes[i];
+            os << std::left << std::setw(4) << i << std::setw(int(uidWidth) + 2) << v.seriesUid
+               << std::setw(8) << (v.seriesNumber.empty() ? "-" : v.seriesNumber)
+               << std::setw(10) << (v.modality.empty() ? "-" : v.modality) << std::setw(16)
+               << str(v.dims[0], "x", v.dims[1], "x", v.dims[2]) << std::setw(8) << v.slices
+               << v.description << "\n";
+            if (!v.problem.empty()) os << "    problem: " << v.problem << "\n";
+            for (const auto& b : v.badFiles) os << "    bad slice: " << b << "\n";
+        }
+    }
+    os << scan.files << " files: " << scan.volumes.size() << " volume"
+       << (scan.volumes.size() == 1 ? "" : "s") << ", " << scan.nonDicomFiles
+       << " not DICOM, " << scan.nonImageObjects << " without pixel data (SR, RTSTRUCT, ...), "
+       << scan.skipped.size() << " unsupported, " << scan.broken.size() << " broken\n";
+    for (const auto& s : scan.skipped) os << "  unsupported: " << s << "\n";
+    for (const auto& s : scan.broken) os << "  broken: " << s << "\n";
+    return os.str();
+}
+
+std::unique_ptr<VolumeSource> openDicom(const std::vector<std::string>& paths,
+                                        const DicomOptions& options) {
+    if (paths.empty()) fail(ErrorCategory::Usage, "DICOM input: no paths given");
+    ScanData sd = scanInternal(paths);
+    const DicomScanResult& r = sd.result;
+    if (r.volumes.empty()) failNoImages(paths, sd);
+
+    // Choose the volume.
+    size_t chosen = 0;
+    if (options.series.empty()) {
+        if (r.volumes.size() > 1)
+            fail(ErrorCategory::Input, joinPaths(paths), ": ", r.volumes.size(),
+                 " volumes found; choose one with --series (UID or #):\n", describeDicomScan(r));
+    } else {
+        const std::string& want = options.series;
+        const bool isIndex = std::all_of(want.begin(), want.end(), [](char c) {
+            return std::isdigit(static_cast<unsigned char>(c));
+        });
+        std::vector<size_t> matches;
+        if (isIndex) {
+            const size_t i = size_t(std::strtoull(want.c_str(), nullptr, 10));
+            if (i < r.volumes.size()) matches.push_back(i);
+        }
+        for (size_t i = 0; matches.empty() && i < r.volumes.size(); ++i)
+            if (r.volumes[i].seriesUid == want) matches.push_back(i);
+        if (!isIndex)
+            for (size_t i = matches.empty() ? r.volumes.size() : matches[0] + 1;
+                 i < r.volumes.size(); ++i)
+                if (r.volumes[i].seriesUid == want) matches.push_back(i);
+        if (matches.empty())
+            fail(ErrorCategory::Input, joinPaths(paths), ": no volume '", want, "'; found:\n",
+                 describeDicomScan(r));
+        if (matches.size() > 1)
+            fail(ErrorCategory::Input, joinPaths(paths), ": series ", want, " holds ",
+                 matches.size(), " volumes (mixed orientations or matrix sizes); choose one by "
+                 "#:\n", describeDicomScan(r));
+        chosen = matches[0];
+    }
+    const DicomSeriesSummary& summary = r.volumes[chosen];
+    const VolumeGroup& group = sd.groups[chosen];
+
+    // Bad slices: the series' own, and broken files whose series is unknown.
+    std::vector<std::string> bad = summary.badFiles;
+    bad.insert(bad.end(), sd.unknownSeriesBad.begin(), sd.unknownSeriesBad.end());
+    if (!bad.empty()) {
+        if (!options.skipBadSlices)
+            fail(ErrorCategory::Input, bad[0],
+                 bad.size() > 1 ? str(" (and ", bad.size() - 1, " more bad files)") : "",
+                 "; skip bad slices to convert without ", bad.size() > 1 ? "them" : "it");
+        for (const auto& b : bad) logWarning(str(b, "; skipped"));
+    }
+
+    const Geometry geo = computeGeometry(sd, group, options.fillMissingSlices);
+    for (const auto& w : geo.warnings) logWarning(w);
+    if (geo.filled > 0)
+        logWarning(str(summary.files.front(), ": ", geo.filled,
+                       " missing slice(s) filled with the fill value"));
+
+    // Values: one output mapping for the whole volume.
+    std::vector<const DicomFileHeader*> used;
+    const DicomFileHeader* firstImage = nullptr;
+    const FrameInfo* firstFrame = nullptr;
+    bool integral = true, uniformStored = true, anyPadding = false;
+    double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+    double padOut = 0.0;
+    for (const SliceRef& s : geo.slices) {
+        if (s.file < 0) continue;
+        const DicomFileHeader& h = sd.headers[size_t(s.file)];
+        const FrameInfo& fi = h.frameInfo[size_t(s.frame)];
+        if (!firstImage) {
+            firstImage = &h;
+            firstFrame = &fi;
+        }
+        if (used.empty() || used.back() != &h) used.push_back(&h);
+        integral &= fi.slope == 1.0 && fi.intercept == std::round(fi.intercept);
+        uniformStored &= h.bitsAllocated == firstImage->bitsAllocated &&
+                         h.pixelRepresentation == firstImage->pixelRepresentation;
+        const double a = fi.slope * double(h.storedMin()) + fi.intercept;
+        const double b = fi.slope * double(h.storedMax()) + fi.intercept;
+        lo = std::min({lo, a, b});
+        hi = std::max({hi, a, b});
+        if (h.paddingValue && !anyPadding) {
+            anyPadding = true;
+            const int64_t v = h.monochrome1 ? h.storedMin() + h.storedMax() - *h.paddingValue
+                                            : *h.paddingValue;
+            padOut = fi.slope * double(v) + fi.intercept;
+        }
+    }
+    CHECK(firstImage != nullptr);
+    const double zeroOut =
+        firstFrame->slope *
+            double(firstImage->monochrome1 ? firstImage->storedMin() + firstImage->storedMax() : 0) +
+        firstFrame->intercept;
+    double fillValue = anyPadding ? padOut : zeroOut;
+    lo = std::min({lo, padOut, fillValue});
+    hi = std::max({hi, padOut, fillValue});
+
+    VolumeInfo info;
+    OutputMapping mapping;
+    auto fits = [&](DType t) {
+        const auto [a, b] = dtypeRange(t);
+        return lo >= a && hi <= b;
+    };
+    if (!integral) {
+        info.dtype = DType::Float32;
+    } else if (uniformStored && fits(storedDType(*firstImage))) {
+        info.dtype = storedDType(*firstImage);
+    } else if (fits(DType::Int16)) {
+        info.dtype = DType::Int16;
+    } else if (firstImage->bitsAllocated <= 16) {
+        info.dtype = DType::Int16;  // saturates the extremes (see DicomReader.h)
+    } else if (fits(DType::Int32)) {
+        info.dtype = DType::Int32;
+    } else {
+        info.dtype = DType::Float32;
+    }
+    if (info.dtype != DType::Float32) {
+        const auto [a, b] = dtypeRange(info.dtype);
+        mapping.clamp = true;
+        mapping.clampMin = a;
+        mapping.clampMax = b;
+        padOut = std::clamp(padOut, a, b);
+        fillValue = std::clamp(fillValue, a, b);
+    }
+    mapping.paddingValue = padOut;
+
+    info.dims = geo.dims;
+    info.spacingMm = geo.spacingMm;
+    info.originMm = geo.originMm;
+    info.direction = geo.direction;
+    info.source = joinPaths(paths);
+    info.format = "dicom";
+    info.modality = firstImage->modality;
+    info.units = firstImage->units;
+    if (anyPadding) info.backgroundHint = padOut;
+
+    auto& m = info.metadata;
+    auto put = [&](const char* key, const std::string& value) {
+        if (!value.empty()) m[key] = value;
+    };
+    put("modality", firstImage->modality);
+    put("manufacturer", firstImage->manufacturer);
+    put("manufacturerModel", firstImage->manufacturerModel);
+    put("seriesUid", group.seriesUid);
+    put("seriesNumber", firstImage->seriesNumber);
+    put("seriesDescription", firstImage->seriesDescription);
+    put("windowCenter", firstFrame->windowCenter);
+    put("windowWidth", firstFrame->windowWidth);
+    put("units", firstImage->units);
+    put("orientation", joinValues(geo.orientation.data(), 6));
+    put("frame", "LPS");
+    put("transferSyntax", firstImage->transferSyntaxUid);
+    put("fileCount", std::to_string(used.size()));
+    put("fileListDigest", fileListDigest(used));
+    if (geo.tiltDeg > 0) {
+        std::ostringstream os;
+        os << std::setprecision(6) << geo.tiltDeg;
+        put("sliceAxisTiltDeg", os.str());
+        logInfo(str(info.source, ": the slice axis is ", os.str(),
+                    " degrees off the slice normal (gantry tilt or sheared stack); kept exactly "
+                    "in the direction matrix, not resampled"));
+    }
+    logVerbose(str(info.source, ": DICOM series ", group.seriesUid, ", ", geo.dims[0], " x ",
+                   geo.dims[1], " x ", geo.dims[2], ", ", toString(info.dtype)));
+
+    // The source keeps only the headers of its own files.
+    std::vector<DicomFileHeader> headers;
+    std::map<int64_t, int64_t> remap;
+    std::vector<SliceRef> slices = geo.slices;
+    for (SliceRef& s : slices) {
+        if (s.file < 0) continue;
+        auto [it, added] = remap.try_emplace(s.file, int64_t(headers.size()));
+        if (added) headers.push_back(sd.headers[size_t(s.file)]);
+        s.file = it->second;
+    }
+    return std::make_unique<DicomVolumeSource>(std::move(info), std::move(headers),
+                                               std::move(slices), mapping, float(fillValue),
+                                               options.skipBadSlices, options.lookAheadPlanes);
+}
+
+}  // namespace volcast

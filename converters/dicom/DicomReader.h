@@ -1,0 +1,124 @@
+#pragma once
+/// @file DicomReader.h
+/// DICOM input: finds the image series in files and folders, groups them into volumes and
+/// streams one volume as float planes. GDCM parses and decodes (every transfer syntax it
+/// supports: implicit/explicit little endian, explicit big endian, deflate, RLE, JPEG
+/// baseline/extended/lossless, JPEG-LS, JPEG 2000).
+///
+/// Geometry (DICOM PS3.3 C.7.6.2), world frame patient LPS in mm (metadata "frame" = "LPS"):
+///  - index i runs along a row (ImageOrientationPatient's first vector, spacing PixelSpacing[1]),
+///    j down a column (its second vector, spacing PixelSpacing[0]);
+///  - slices are ordered by ImagePositionPatient projected on the normal row x column, so k
+///    grows along the normal whatever InstanceNumber says; the origin is the first slice's
+///    ImagePositionPatient;
+///  - the slice step is the vector between successive positions: spacing[2] is its length
+///    and direction's third column its unit vector. With gantry tilt or a sheared stack that
+///    column is not the normal; the volume is represented exactly, never resampled.
+///    SliceThickness and SpacingBetweenSlices are ignored when positions exist.
+///  - Every step must match the mean step vector within max(1% of the spacing, 0.01 mm);
+///    otherwise openDicom throws naming the files: "non-uniform spacing", "missing slice"
+///    (a step of about a whole multiple of the spacing), "duplicate position". Orientations
+///    within 1e-3 (direction cosines) count as equal; a series with several orientations or
+///    matrix sizes becomes several volumes.
+///
+/// Values: stored values are masked to BitsStored at HighBit and sign-extended when
+/// PixelRepresentation is 1 (the header wins over what a codestream declares); MONOCHROME1 is
+/// inverted as (min + max - value) over the stored range (4095 - v for unsigned 12-bit), before
+/// rescale; then value = RescaleSlope * v + RescaleIntercept with each slice's (or frame's)
+/// own slope and intercept (RT Dose: DoseGridScaling). CT is in HU. Voxels in the
+/// PixelPaddingValue [.. PixelPaddingRangeLimit] range all get one value, the padding value
+/// rescaled with the first slice's rescale, reported as VolumeInfo::backgroundHint.
+/// VolumeInfo::dtype is the stored type when every slope is 1 and every intercept an integer
+/// and the rescaled range fits it, else the 16-bit signed type when it fits; 16-bit data
+/// whose rescaled extremes overflow int16 (int16 stored with intercept -1024: values below
+/// -32768 HU) keeps int16 and saturates, with a warning naming the file when a voxel does;
+/// any other slope or intercept gives float32.
+///
+/// Metadata (no patient or study identifiers): modality, manufacturer, manufacturerModel,
+/// seriesUid, seriesNumber, seriesDescription, windowCenter, windowWidth, units, orientation
+/// (ImageOrientationPatient), frame ("LPS"), transferSyntax, sliceAxisTiltDeg (angle between
+/// the slice step and the normal, when not 0), fileCount, and fileListDigest: FNV-1a 64 (hex)
+/// over the sorted "name\0size\n" lines of the files (base names, so a moved folder keeps its
+/// digest).
+
+#include "converters/VolumeSource.h"
+
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+namespace volcast {
+
+/// One volume found by scanDicom: the images of one series with one orientation and matrix
+/// size (a multi-frame file is a volume of its own).
+struct DicomSeriesSummary {
+    std::string seriesUid;
+    std::string seriesNumber;
+    std::string description;  ///< SeriesDescription
+    std::string modality;
+    std::array<int64_t, 3> dims{0, 0, 0};  ///< columns, rows, slices (missing slices included
+                                           ///< only when filled)
+    int64_t slices = 0;                    ///< images (files, or frames of a multi-frame file)
+    std::vector<std::string> files;        ///< in slice order; a multi-frame file once
+    std::string orientation;               ///< ImageOrientationPatient, "1\0\0\0\1\0"
+    /// Files of this series that are corrupt or inconsistent ("file: reason"); openDicom
+    /// refuses the volume while there are any, unless DicomOptions::skipBadSlices.
+    std::vector<std::string> badFiles;
+    /// The geometry problem openDicom would report with default options, "" when none.
+    std::string problem;
+};
+
+/// What scanDicom found. Unsupported and non-image objects never stop a conversion.
+struct DicomScanResult {
+    std::vector<DicomSeriesSummary> volumes;  ///< sorted by series number, then UID
+    int64_t files = 0;                        ///< files examined
+    int64_t nonDicomFiles = 0;                ///< ignored: not DICOM at all
+    int64_t nonImageObjects = 0;              ///< ignored: DICOM without PixelData (SR, RTSTRUCT)
+    /// Images volcast does not read, "file: reason" (colour, palette, SEG, float pixels).
+    std::vector<std::string> skipped;
+    /// Corrupt DICOM files whose series is unknown (these stop openDicom, like badFiles,
+    /// unless skipBadSlices) or has no readable image: "file: reason".
+    std::vector<std::string> broken;
+};
+
+/// Scans files and folders (recursively, in parallel, headers only); groups images by
+/// SeriesInstanceUID, then by ImageOrientationPatient and Rows/Columns. Never throws for bad
+/// content (that lands in the result); throws Error(Io) when a path does not exist.
+DicomScanResult scanDicom(const std::vector<std::string>& paths);
+
+struct DicomOptions {
+    /// SeriesInstanceUID, or an index into DicomScanResult::volumes (as describeDicomScan
+    /// numbers them); empty: the only volume found.
+    std::string series;
+    /// Leave out bad slices (logWarning names each) instead of failing. Files bad in their
+    /// header or truncated are dropped before the geometry checks, so a dropped interior
+    /// slice is then a missing slice; a slice whose pixel data fails to decode while streaming
+    /// becomes a plane of the fill value (the geometry is fixed by then), with a warning.
+    bool skipBadSlices = false;
+    /// Missing slices (steps of a whole multiple of the spacing) become planes of the fill
+    /// value (backgroundHint when there is padding, else the rescaled stored value 0) instead
+    /// of an error. Never interpolated.
+    bool fillMissingSlices = false;
+    /// Slices decoded ahead in parallel (0: twice the worker threads, at least 4, at most 32).
+    /// Memory is this many planes, however many slices the series has.
+    int lookAheadPlanes = 0;
+};
+
+/// Opens one volume for streaming. Throws Error(Input) naming the file and the problem: no
+/// images (with the reason of a single unsupported or broken file), several volumes and none
+/// chosen (listing them), bad slices (unless skipBadSlices), geometry problems.
+std::unique_ptr<VolumeSource> openDicom(const std::vector<std::string>& paths,
+                                        const DicomOptions& options = {});
+
+/// True when a path looks like DICOM input: a folder, or a file with the DICM preamble or a
+/// .dcm/.dicom/.ima name (case-insensitive). Reads at most 132 bytes.
+bool looksLikeDicom(const std::string& path);
+
+/// Human-readable table of the volumes (index, UID, series number, modality, dims, slices,
+/// description, problems) and counts of what was ignored, for `volcast info DIR` and the
+/// "choose a series" error. Ends with a newline.
+std::string describeDicomScan(const DicomScanResult& scan);
+
+}  // namespace volcast

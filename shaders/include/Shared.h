@@ -1,0 +1,87 @@
+// Shared between GLSL (shaders/*.comp) and C++ (src/vk/): binding indices, workgroup size,
+// page-table codes and the std140 parameter block. Compiles as both, like NanoVDB's PNanoVDB.h.
+// Every struct member is a 16-byte vector so std140 and C++ layouts agree without padding
+// rules; TestVkLayout checks each offset.
+#ifndef VOLCAST_SHADERS_SHARED_H
+#define VOLCAST_SHADERS_SHARED_H
+
+#ifdef __cplusplus
+#include <cstdint>
+namespace volcast::gpu {
+struct vec4 { float x, y, z, w; };
+struct ivec4 { int32_t x, y, z, w; };
+#define VC_CONST constexpr uint32_t
+#else
+#define VC_CONST const uint
+#endif
+
+VC_CONST WORKGROUP_SIZE_X = 8;
+VC_CONST WORKGROUP_SIZE_Y = 8;
+
+VC_CONST BINDING_PARAMS = 0;      // uniform RenderParams
+VC_CONST BINDING_PAGE_TABLE = 1;  // storage buffer: uint per brick of level 0
+VC_CONST BINDING_ATLAS = 2;       // sampler3D: density bricks with a 1-voxel apron
+VC_CONST BINDING_LUT = 3;         // sampler2D: row 0 data TF, row 1 gradient TF, row 2 curvature map
+VC_CONST BINDING_TABLE2D = 4;     // sampler2D: 2D (value, |grad|) table
+VC_CONST BINDING_OUTPUT = 5;      // image2D rgba32f
+VC_CONST BINDING_COUNTERS = 6;    // storage buffer: uint counters (samples)
+VC_CONST BINDING_GRADIENT_ATLAS = 7;  // sampler3D rgba32f: precomputed gradients (index units)
+
+// Page-table entries: bits 0-29 an atlas slot (PAGE_NO_SLOT: not resident), plus flags.
+// A brick is resident unless it is constant (it and its 26 neighbours hold only background)
+// or it is transparent and so are all its neighbours (no visible sample's stencil reaches it).
+VC_CONST PAGE_SLOT_MASK = 0x3FFFFFFFu;
+VC_CONST PAGE_NO_SLOT = 0x3FFFFFFFu;
+VC_CONST PAGE_CONSTANT = 0x40000000u;  // every voxel it can be sampled at is the background
+VC_CONST PAGE_SKIP = 0x80000000u;      // the TF makes every sample in it transparent
+
+// TF kinds (TransferFunction.h's TfKind, in order).
+VC_CONST TF_DATA = 0;
+VC_CONST TF_GRADIENT = 1;
+VC_CONST TF_THRESHOLDED = 2;
+VC_CONST TF_WEIGHTED_2D = 3;
+VC_CONST TF_TABLE_2D = 4;
+VC_CONST TF_CURVATURE = 5;
+
+// Gradient modes (RenderSettings.h's GradientMode, in order).
+VC_CONST GRADIENT_PRECOMPUTED_CD6 = 0;
+VC_CONST GRADIENT_PRECOMPUTED_CD27 = 1;
+VC_CONST GRADIENT_DYNAMIC_CD6 = 2;
+VC_CONST GRADIENT_SPHERICAL = 3;
+
+VC_CONST SHADING_NONE = 0;
+VC_CONST SHADING_PHONG = 1;
+VC_CONST SHADING_BLINN_PHONG = 2;
+
+VC_CONST MAX_SPHERE_SAMPLES = 1024;  // n of eq. 3; n / 2 directions are stored
+
+struct RenderParams {
+    vec4 eye;          // xyz: camera eye (world, mm); w: orthographic half width (0: perspective)
+    vec4 forward;      // xyz: view direction; w: tan(fovY / 2)
+    vec4 right;        // xyz; w: aspect (width / height)
+    vec4 up;           // xyz
+    vec4 worldToIndex0, worldToIndex1, worldToIndex2;  // rows of the affine world -> index map
+    vec4 indexToWorldT0, indexToWorldT1, indexToWorldT2;  // rows of inverse^T (gradients)
+    vec4 dims;         // xyz: level-0 dims; w: step (voxels)
+    ivec4 bricks;      // xyz: bricks per axis; w: brick edge (voxels)
+    ivec4 slots;       // xyz: slots per atlas axis; w: slot edge (brick + 2 * apron)
+    vec4 atlasScale;   // xyz: 1 / atlas texels per axis; w: apron (voxels)
+    vec4 background;   // straight RGBA under the volume
+    vec4 tfDomain;     // x, y: data TF domain; z, w: gradient TF domain
+    vec4 tfParams;     // x: threshold; y: w_d; z: w_g; w: w_k
+    vec4 table2D;      // x, y: value range; z, w: gradient range of the 2D table
+    vec4 curvature;    // x: d (voxels); y, z: curvature map domain; w: has map (0/1)
+    vec4 shading;      // ambient, diffuse, specular, shininess
+    vec4 misc;         // x: ERT threshold; y: background density; z: gradient d; w: shading eps
+    ivec4 modes;       // x: TF kind; y: gradient mode; z: shading model; w: sphere directions
+    ivec4 image;       // x: width; y: height; z: LUT size; w: 0
+    vec4 sphereRadius; // x: r; yzw: 0
+    vec4 sphereInverse0, sphereInverse1, sphereInverse2;  // rows of the LS normalisation
+    vec4 sphereDirections[MAX_SPHERE_SAMPLES / 2];
+};
+
+#ifdef __cplusplus
+}  // namespace volcast::gpu
+#endif
+#undef VC_CONST
+#endif

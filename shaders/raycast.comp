@@ -1,0 +1,245 @@
+#version 450
+// The ray caster: one invocation per pixel, front-to-back over level 0 through the page table
+// and the brick atlas. It follows the sampling contract of src/render/RenderSettings.h, so that
+// it takes the same samples as the CPU reference (src/reference/), which checks every image.
+#extension GL_GOOGLE_include_directive : require
+#include "include/Shared.h"
+
+layout(local_size_x = WORKGROUP_SIZE_X, local_size_y = WORKGROUP_SIZE_Y) in;
+
+layout(std140, binding = BINDING_PARAMS) uniform Params { RenderParams P; };
+layout(std430, binding = BINDING_PAGE_TABLE) readonly buffer PageTable { uint pages[]; };
+layout(binding = BINDING_ATLAS) uniform sampler3D atlas;
+layout(binding = BINDING_LUT) uniform sampler2D lut;
+layout(binding = BINDING_TABLE2D) uniform sampler2D table2D;
+layout(binding = BINDING_OUTPUT, rgba32f) uniform writeonly image2D outImage;
+layout(std430, binding = BINDING_COUNTERS) buffer Counters { uint sampleCount; };
+layout(binding = BINDING_GRADIENT_ATLAS) uniform sampler3D gradientAtlas;
+
+// Features a scene does not use are compiled out (specialization constants).
+layout(constant_id = 0) const uint TF_KIND = TF_DATA;
+layout(constant_id = 1) const uint GRADIENT_MODE = GRADIENT_DYNAMIC_CD6;
+layout(constant_id = 2) const uint SHADING_MODEL = SHADING_NONE;
+layout(constant_id = 3) const bool NEEDS_GRADIENT = false;
+layout(constant_id = 4) const bool FILTER_IN_SHADER = true;
+
+const bool USES_GMAG = TF_KIND == TF_GRADIENT || TF_KIND == TF_THRESHOLDED ||
+                       TF_KIND == TF_WEIGHTED_2D || TF_KIND == TF_TABLE_2D ||
+                       TF_KIND == TF_CURVATURE;
+const bool PRECOMPUTED = GRADIENT_MODE == GRADIENT_PRECOMPUTED_CD6 ||
+                         GRADIENT_MODE == GRADIENT_PRECOMPUTED_CD27;
+
+// The page-table entry of the brick holding index position p and, when that brick is
+// resident, where p lies in the atlas: the slot's first texel and p relative to it (voxel
+// centres at integers). Positions are clamped to [0, dims - 1] first: trilinear interpolation
+// over edge-clamped voxels is constant beyond that box, so this is exact.
+struct AtlasPos {
+    ivec3 base;  // the slot's first texel
+    vec3 local;  // p - brick origin + apron: exact in float, so interpolation weights do not
+                 // depend on the brick size or slot (adding the slot offset would round)
+};
+
+uint lookup(vec3 p, out AtlasPos a) {
+    p = clamp(p, vec3(0.0), P.dims.xyz - 1.0);
+    ivec3 b = clamp(ivec3(floor(p / float(P.bricks.w))), ivec3(0), P.bricks.xyz - 1);
+    uint page = pages[(b.z * P.bricks.y + b.y) * P.bricks.x + b.x];
+    uint slotIndex = page & PAGE_SLOT_MASK;
+    a.base = ivec3(0);
+    a.local = vec3(0.0);
+    if ((page & PAGE_CONSTANT) == 0u && slotIndex != PAGE_NO_SLOT) {
+        uint sx = uint(P.slots.x), sy = uint(P.slots.y);
+        ivec3 slot = ivec3(slotIndex % sx, (slotIndex / sx) % sy, slotIndex / (sx * sy));
+        a.base = slot * P.slots.w;
+        a.local = (p - vec3(b * P.bricks.w)) + P.atlasScale.w;  // apron offset
+    }
+    return page;
+}
+
+bool resident(uint page) {
+    return (page & PAGE_CONSTANT) == 0u && (page & PAGE_SLOT_MASK) != PAGE_NO_SLOT;
+}
+
+// Trilinear reconstruction at an atlas position: by the texture unit, or in the shader from
+// eight texel fetches with float weights (exact weights, the same whatever the bricking;
+// texture units may quantise the weights, e.g. to 8 bits).
+vec4 sampleAtlas(sampler3D s, AtlasPos a) {
+    if (!FILTER_IN_SHADER)
+        return textureLod(s, (vec3(a.base) + a.local + 0.5) * P.atlasScale.xyz, 0.0);
+    vec3 f0 = floor(a.local);
+    vec3 w = a.local - f0;
+    ivec3 i = a.base + ivec3(f0);
+    vec4 c000 = texelFetch(s, i, 0), c100 = texelFetch(s, i + ivec3(1, 0, 0), 0);
+    vec4 c010 = texelFetch(s, i + ivec3(0, 1, 0), 0), c110 = texelFetch(s, i + ivec3(1, 1, 0), 0);
+    vec4 c001 = texelFetch(s, i + ivec3(0, 0, 1), 0), c101 = texelFetch(s, i + ivec3(1, 0, 1), 0);
+    vec4 c011 = texelFetch(s, i + ivec3(0, 1, 1), 0), c111 = texelFetch(s, i + ivec3(1, 1, 1), 0);
+    vec4 c00 = c000 + w.x * (c100 - c000), c10 = c010 + w.x * (c110 - c010);
+    vec4 c01 = c001 + w.x * (c101 - c001), c11 = c011 + w.x * (c111 - c011);
+    vec4 c0 = c00 + w.y * (c10 - c00), c1 = c01 + w.y * (c11 - c01);
+    return c0 + w.z * (c1 - c0);
+}
+
+float density(vec3 p) {
+    AtlasPos t;
+    uint page = lookup(p, t);
+    return resident(page) ? sampleAtlas(atlas, t).r : P.misc.y;  // else background
+}
+
+// Index-space gradient at p by the chosen estimator.
+vec3 gradientIndex(vec3 p) {
+    if (PRECOMPUTED) {
+        AtlasPos t;
+        uint page = lookup(p, t);
+        return resident(page) ? sampleAtlas(gradientAtlas, t).xyz : vec3(0.0);
+    } else if (GRADIENT_MODE == GRADIENT_SPHERICAL) {
+        vec3 sum = vec3(0.0);
+        float r = P.sphereRadius.x;
+        for (int i = 0; i < P.modes.w; ++i) {
+            vec3 d = P.sphereDirections[i].xyz;
+            sum += (density(p + r * d) - density(p - r * d)) * d;
+        }
+        return vec3(dot(P.sphereInverse0.xyz, sum), dot(P.sphereInverse1.xyz, sum),
+                    dot(P.sphereInverse2.xyz, sum));
+    }
+    float d = P.misc.z;  // eq. 2 on the trilinear reconstruction
+    return vec3(density(p + vec3(d, 0, 0)) - density(p - vec3(d, 0, 0)),
+                density(p + vec3(0, d, 0)) - density(p - vec3(0, d, 0)),
+                density(p + vec3(0, 0, d)) - density(p - vec3(0, 0, d))) / (2.0 * d);
+}
+
+vec3 toWorldGradient(vec3 gi) {
+    return vec3(dot(P.indexToWorldT0.xyz, gi), dot(P.indexToWorldT1.xyz, gi),
+                dot(P.indexToWorldT2.xyz, gi));
+}
+
+vec4 lut1D(float x, vec2 domain, int row) {
+    float n = float(P.image.z);
+    float f = clamp((x - domain.x) / max(domain.y - domain.x, 1e-30), 0.0, 1.0);
+    return textureLod(lut, vec2((0.5 + f * (n - 1.0)) / n, (float(row) + 0.5) / 3.0), 0.0);
+}
+
+// Eq. 6 as TransferFunction.h reads it: opacity-weighted colour, summed clamped opacity.
+vec4 weighted(vec4 d, vec4 g) {
+    float ad = P.tfParams.y * d.a, ag = P.tfParams.z * g.a;
+    float a = ad + ag;
+    vec3 c = a > 0.0 ? (ad * d.rgb + ag * g.rgb) / a : vec3(0.0);
+    return vec4(c, clamp(a, 0.0, 1.0));
+}
+
+float curvatureAt(vec3 p) {
+    float d = P.curvature.x;
+    vec3 k;
+    for (int a = 0; a < 3; ++a) {
+        vec3 o = vec3(0.0);
+        o[a] = d;
+        vec3 gh = toWorldGradient(gradientIndex(p + o));
+        vec3 gl = toWorldGradient(gradientIndex(p - o));
+        float nh = length(gh), nl = length(gl);
+        k[a] = (nh > 0.0 && nl > 0.0) ? dot(gh, gl) / (nh * nl) : 1.0;
+    }
+    return length(k);
+}
+
+vec4 classify(float v, float gmag, vec3 p) {
+    vec4 d = lut1D(v, P.tfDomain.xy, 0);
+    if (TF_KIND == TF_DATA) return d;
+    vec4 g = lut1D(gmag, P.tfDomain.zw, 1);
+    if (TF_KIND == TF_GRADIENT) return g;
+    if (TF_KIND == TF_THRESHOLDED) return v < P.tfParams.x ? g : d;
+    if (TF_KIND == TF_WEIGHTED_2D) return weighted(d, g);
+    if (TF_KIND == TF_TABLE_2D) {
+        vec2 f = vec2((v - P.table2D.x) / max(P.table2D.y - P.table2D.x, 1e-30),
+                      (gmag - P.table2D.z) / max(P.table2D.w - P.table2D.z, 1e-30));
+        // Cell centres at lo + (i + 0.5) (hi - lo) / n: the normalised coordinate is f itself,
+        // clamp-to-edge holding the outer centres.
+        return textureLod(table2D, clamp(f, 0.0, 1.0), 0.0);
+    }
+    // TF_CURVATURE, eq. 8: w_k * k' * (w_d a_d + w_g a_g), clamped once at the end.
+    float ad = P.tfParams.y * d.a, ag = P.tfParams.z * g.a;
+    vec3 c = ad + ag > 0.0 ? (ad * d.rgb + ag * g.rgb) / (ad + ag) : vec3(0.0);
+    float k = curvatureAt(p);
+    float kk = P.curvature.w > 0.5 ? lut1D(k, P.curvature.yz, 2).a : k;
+    return vec4(c, clamp(P.tfParams.w * kk * (ad + ag), 0.0, 1.0));
+}
+
+vec4 shade(vec4 c, vec3 gWorld, vec3 viewDir) {
+    if (SHADING_MODEL == SHADING_NONE || c.a <= 0.0) return c;
+    float gl = length(gWorld);
+    float eps = P.misc.w;
+    float w = gl * gl / (gl * gl + eps * eps);  // fades to unshaded where the gradient vanishes
+    if (w <= 0.0) return c;
+    vec3 n = gWorld / gl;
+    vec3 v = -viewDir;
+    if (dot(n, v) < 0.0) n = -n;
+    float diffuse = max(dot(n, v), 0.0);
+    float spec = SHADING_MODEL == SHADING_PHONG
+                     ? pow(max(2.0 * diffuse * diffuse - 1.0, 0.0), P.shading.w)
+                     : pow(diffuse, P.shading.w);
+    vec3 lit = c.rgb * (P.shading.x + P.shading.y * diffuse) + P.shading.z * spec;
+    return vec4(w * lit + (1.0 - w) * c.rgb, c.a);
+}
+
+void main() {
+    ivec2 px = ivec2(gl_GlobalInvocationID.xy);
+    if (px.x >= P.image.x || px.y >= P.image.y) return;
+    float u = 2.0 * (float(px.x) + 0.5) / float(P.image.x) - 1.0;
+    float v = 1.0 - 2.0 * (float(px.y) + 0.5) / float(P.image.y);
+    vec3 origin, dir;
+    if (P.eye.w > 0.0) {
+        origin = P.eye.xyz + u * P.eye.w * P.right.xyz + v * (P.eye.w / P.right.w) * P.up.xyz;
+        dir = P.forward.xyz;
+    } else {
+        float t = P.forward.w;
+        dir = normalize(P.forward.xyz + u * t * P.right.w * P.right.xyz + v * t * P.up.xyz);
+        origin = P.eye.xyz;
+    }
+    vec3 o = vec3(dot(P.worldToIndex0, vec4(origin, 1.0)), dot(P.worldToIndex1, vec4(origin, 1.0)),
+                  dot(P.worldToIndex2, vec4(origin, 1.0)));
+    vec3 d = vec3(dot(P.worldToIndex0.xyz, dir), dot(P.worldToIndex1.xyz, dir),
+                  dot(P.worldToIndex2.xyz, dir));
+    d = normalize(d);
+
+    // Slab test against [-0.5, dims - 0.5].
+    vec3 lo = vec3(-0.5), hi = P.dims.xyz - 0.5;
+    float t0 = -1e30, t1 = 1e30;
+    for (int a = 0; a < 3; ++a) {
+        if (d[a] == 0.0) {
+            if (o[a] < lo[a] || o[a] > hi[a]) t1 = -1e30;
+            continue;
+        }
+        float ta = (lo[a] - o[a]) / d[a], tb = (hi[a] - o[a]) / d[a];
+        t0 = max(t0, min(ta, tb));
+        t1 = min(t1, max(ta, tb));
+    }
+    vec4 acc = vec4(0.0);
+    uint taken = 0u;
+    float step = P.dims.w;
+    if (t0 <= t1 && t1 >= 0.0) {
+        for (float k = ceil(max(t0, 0.0) / step); k * step <= t1; k += 1.0) {
+            vec3 p = o + (k * step) * d;
+            AtlasPos t;
+            uint page = lookup(p, t);
+            if ((page & PAGE_SKIP) != 0u) continue;  // transparent under this TF
+            ++taken;
+            bool here = resident(page);
+            float value = here ? sampleAtlas(atlas, t).r : P.misc.y;
+            vec3 gw = vec3(0.0);
+            float gmag = 0.0;
+            if (NEEDS_GRADIENT) {
+                gw = toWorldGradient(gradientIndex(p));
+                gmag = length(gw);
+                if (PRECOMPUTED) gmag = here ? sampleAtlas(gradientAtlas, t).w : 0.0;
+            }
+            vec4 c = classify(value, gmag, p);
+            if (c.a <= 0.0) continue;
+            c = shade(c, gw, dir);
+            float a = 1.0 - pow(1.0 - min(c.a, 1.0), step);
+            float w = (1.0 - acc.a) * a;
+            acc += vec4(w * c.rgb, w);
+            if (acc.a >= P.misc.x) break;
+        }
+    }
+    atomicAdd(sampleCount, taken);
+    vec4 bg = P.background;
+    float rest = 1.0 - acc.a;
+    imageStore(outImage, px, vec4(acc.rgb + rest * bg.rgb * bg.a, acc.a + rest * bg.a));
+}

@@ -1,0 +1,264 @@
+#include "reference/ReferenceRenderer.h"
+
+#include "core/Error.h"
+#include "render/Geometry.h"
+
+#include <tbb/parallel_for.h>
+
+#include <atomic>
+#include <chrono>
+#include <cmath>
+
+namespace volcast {
+namespace {
+
+using store::Channel;
+
+double dot(const Vec3d& a, const Vec3d& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+double norm(const Vec3d& a) { return std::sqrt(dot(a, a)); }
+
+/// Level 0 of a store, dense, with the maps between index and world space.
+struct Volume {
+    store::Index3 dims{};
+    std::vector<float> density, gradientMagnitude, gradient;
+    Affine indexToWorld{}, worldToIndex{};
+    std::array<double, 3> spacing{};
+    double gradientScale = 1;  ///< a gradient magnitude far below any in the data (shading)
+
+    double voxel(int64_t i, int64_t j, int64_t k) const {
+        i = std::clamp<int64_t>(i, 0, dims[0] - 1);
+        j = std::clamp<int64_t>(j, 0, dims[1] - 1);
+        k = std::clamp<int64_t>(k, 0, dims[2] - 1);
+        return density[size_t(i + dims[0] * (j + dims[1] * k))];
+    }
+    /// Trilinear interpolation of a channel with @p Comps components at index position @p p,
+    /// as nested lerps (x, then y, then z): exact for constant data, unlike a weighted sum.
+    template <int Comps>
+    std::array<double, Comps> trilinear(const std::vector<float>& data, const Vec3d& p) const {
+        const double fx = std::floor(p[0]), fy = std::floor(p[1]), fz = std::floor(p[2]);
+        const double wx = p[0] - fx, wy = p[1] - fy, wz = p[2] - fz;
+        auto at = [&](int dx, int dy, int dz, int q) {
+            const int64_t i = std::clamp<int64_t>(int64_t(fx) + dx, 0, dims[0] - 1);
+            const int64_t j = std::clamp<int64_t>(int64_t(fy) + dy, 0, dims[1] - 1);
+            const int64_t k = std::clamp<int64_t>(int64_t(fz) + dz, 0, dims[2] - 1);
+            return double(data[size_t(i + dims[0] * (j + dims[1] * k)) * Comps + size_t(q)]);
+        };
+        auto lerp = [](double a, double b, double t) { return a + t * (b - a); };
+        std::array<double, Comps> out{};
+        for (int q = 0; q < Comps; ++q) {
+            const double c00 = lerp(at(0, 0, 0, q), at(1, 0, 0, q), wx);
+            const double c10 = lerp(at(0, 1, 0, q), at(1, 1, 0, q), wx);
+            const double c01 = lerp(at(0, 0, 1, q), at(1, 0, 1, q), wx);
+            const double c11 = lerp(at(0, 1, 1, q), at(1, 1, 1, q), wx);
+            out[size_t(q)] = lerp(lerp(c00, c10, wy), lerp(c01, c11, wy), wz);
+        }
+        return out;
+    }
+    double value(const Vec3d& p) const { return trilinear<1>(density, p)[0]; }
+};
+
+class Renderer {
+public:
+    Renderer(const Volume& v, const TransferFunction& tf, const RenderSettings& s)
+        : mV(v), mTf(tf), mS(s) {
+        if (s.gradient == GradientMode::Spherical)
+            mSphere = makeSphericalStencil(s.sphereSamples, s.sphereRadius);
+    }
+
+    /// World-space gradient at index position p.
+    Vec3d gradient(const Vec3d& p) const {
+        Vec3d gi{};
+        switch (mS.gradient) {
+        case GradientMode::PrecomputedCd6:
+        case GradientMode::PrecomputedCd27: {
+            // The stored gradient is per mm along each index axis: back to index units.
+            const auto g = mV.trilinear<3>(mV.gradient, p);
+            for (int a = 0; a < 3; ++a) gi[size_t(a)] = g[size_t(a)] * mV.spacing[size_t(a)];
+            break;
+        }
+        case GradientMode::DynamicCd6: {
+            const double d = mS.gradientDistance;
+            for (int a = 0; a < 3; ++a) {
+                Vec3d hi = p, lo = p;
+                hi[size_t(a)] += d;
+                lo[size_t(a)] -= d;
+                gi[size_t(a)] = (mV.value(hi) - mV.value(lo)) / (2 * d);
+            }
+            break;
+        }
+        case GradientMode::Spherical: {
+            Vec3d sum{};
+            for (const Vec3d& dir : mSphere.directions) {
+                Vec3d hi, lo;
+                for (int a = 0; a < 3; ++a) {
+                    hi[size_t(a)] = p[size_t(a)] + mS.sphereRadius * dir[size_t(a)];
+                    lo[size_t(a)] = p[size_t(a)] - mS.sphereRadius * dir[size_t(a)];
+                }
+                const double diff = mV.value(hi) - mV.value(lo);
+                for (int a = 0; a < 3; ++a) sum[size_t(a)] += diff * dir[size_t(a)];
+            }
+            for (int r = 0; r < 3; ++r)
+                gi[size_t(r)] = mSphere.inverse[size_t(r * 3)] * sum[0] +
+                                mSphere.inverse[size_t(r * 3 + 1)] * sum[1] +
+                                mSphere.inverse[size_t(r * 3 + 2)] * sum[2];
+            break;
+        }
+        }
+        return transformCovector(mV.worldToIndex, gi);
+    }
+
+    /// Eq. 7: magnitude of the dot products of normalised gradients at +-d along each axis;
+    /// a vanishing gradient counts as flat (dot product 1).
+    double curvature(const Vec3d& p) const {
+        const double d = mTf.curvature.distance;
+        Vec3d k{};
+        for (int a = 0; a < 3; ++a) {
+            Vec3d hi = p, lo = p;
+            hi[size_t(a)] += d;
+            lo[size_t(a)] -= d;
+            const Vec3d gh = gradient(hi), gl = gradient(lo);
+            const double nh = norm(gh), nl = norm(gl);
+            k[size_t(a)] = (nh > 0 && nl > 0) ? dot(gh, gl) / (nh * nl) : 1.0;
+        }
+        return norm(k);
+    }
+
+    /// Straight RGBA of the sample at index position @p p seen along world direction @p dir.
+    Rgba shade(const Vec3d& p, const Vec3d& dir) const {
+        const bool needGradient =
+            mTf.usesGradientMagnitude() || mTf.usesShading() || mTf.usesCurvature();
+        Vec3d g{};
+        double gmag = 0;
+        if (needGradient) {
+            g = gradient(p);
+            gmag = (mS.gradient == GradientMode::PrecomputedCd6 ||
+                    mS.gradient == GradientMode::PrecomputedCd27)
+                       ? mV.trilinear<1>(mV.gradientMagnitude, p)[0]
+                       : norm(g);
+        }
+        const double k = mTf.usesCurvature() ? curvature(p) : 0.0;
+        Rgba c = mTf.classify(mV.value(p), gmag, k);
+        if (!mTf.usesShading() || c.a <= 0) return c;
+        const ShadingParams& sh = mTf.shading;
+        const double gl = norm(g);
+        // Shading fades to unshaded where the gradient vanishes (no NaN normals, no speckles).
+        const double eps = mV.gradientScale;
+        const double w = gl * gl / (gl * gl + eps * eps);
+        if (w <= 0) return c;
+        Vec3d n{g[0] / gl, g[1] / gl, g[2] / gl};
+        const Vec3d v{-dir[0], -dir[1], -dir[2]};  // headlight: light from the eye
+        if (dot(n, v) < 0) n = {-n[0], -n[1], -n[2]};
+        const double diffuse = std::max(dot(n, v), 0.0);
+        double specular = 0;
+        if (sh.model == ShadingParams::Model::Phong) {
+            // R = 2 (n.l) n - l with l = v, so R.v = 2 (n.v)^2 - 1.
+            specular = std::pow(std::max(2 * diffuse * diffuse - 1, 0.0), sh.shininess);
+        } else if (sh.model == ShadingParams::Model::BlinnPhong) {
+            specular = std::pow(diffuse, sh.shininess);  // h = normalize(l + v) = v
+        }
+        const double lit = sh.ambient + sh.diffuse * diffuse;
+        c.r = w * (c.r * lit + sh.specular * specular) + (1 - w) * c.r;
+        c.g = w * (c.g * lit + sh.specular * specular) + (1 - w) * c.g;
+        c.b = w * (c.b * lit + sh.specular * specular) + (1 - w) * c.b;
+        return c;
+    }
+
+    /// Composites one pixel; returns premultiplied RGBA over the background.
+    std::array<double, 4> pixel(int px, int py, int64_t& samples) const {
+        const Ray ray = cameraRay(mS.camera, mS.width, mS.height, px, py);
+        const Vec3d o = transformPoint(mV.worldToIndex, ray.origin);
+        Vec3d d = transformVector(mV.worldToIndex, ray.direction);
+        const double dl = norm(d);
+        d = {d[0] / dl, d[1] / dl, d[2] / dl};
+        double acc[4] = {0, 0, 0, 0};
+        double t0, t1;
+        const Vec3d lo{-0.5, -0.5, -0.5};
+        const Vec3d hi{double(mV.dims[0]) - 0.5, double(mV.dims[1]) - 0.5,
+                       double(mV.dims[2]) - 0.5};
+        if (intersectBox(o, d, lo, hi, t0, t1) && t1 >= 0) {
+            const double step = mS.stepVoxels;
+            for (double k = std::ceil(std::max(t0, 0.0) / step); k * step <= t1; k += 1) {
+                const double t = k * step;
+                const Vec3d p{o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]};
+                ++samples;
+                const Rgba c = shade(p, ray.direction);
+                if (c.a <= 0) continue;
+                const double a = 1 - std::pow(1 - std::min(c.a, 1.0), step);
+                const double w = (1 - acc[3]) * a;
+                acc[0] += w * c.r;
+                acc[1] += w * c.g;
+                acc[2] += w * c.b;
+                acc[3] += w;
+                if (acc[3] >= mS.ertThreshold) break;
+            }
+        }
+        const auto& bg = mS.background;
+        const double rest = 1 - acc[3];
+        return {acc[0] + rest * bg[0] * bg[3], acc[1] + rest * bg[1] * bg[3],
+                acc[2] + rest * bg[2] * bg[3], acc[3] + rest * bg[3]};
+    }
+
+private:
+    const Volume& mV;
+    const TransferFunction& mTf;
+    const RenderSettings& mS;
+    SphericalStencil mSphere;
+};
+
+}  // namespace
+
+Image renderReference(store::StoreReader& store, const TransferFunction& tf,
+                      const RenderSettings& settings, ReferenceStats* stats) {
+    const auto start = std::chrono::steady_clock::now();
+    const store::StoreManifest& m = store.manifest();
+    Volume v;
+    v.dims = m.dims;
+    v.spacing = m.spacingMm;
+    v.indexToWorld = m.levels[0].indexToWorld;
+    v.worldToIndex = inverseAffine(v.indexToWorld);
+    v.density = store.readLevel(0, Channel::Density);
+    const bool precomputed = settings.gradient == GradientMode::PrecomputedCd6 ||
+                             settings.gradient == GradientMode::PrecomputedCd27;
+    const bool needGradient = tf.usesGradientMagnitude() || tf.usesShading() || tf.usesCurvature();
+    if (precomputed && needGradient) {
+        const std::string want =
+            settings.gradient == GradientMode::PrecomputedCd6 ? "cd6" : "cd27";
+        if (m.gradientEstimator != want)
+            fail(ErrorCategory::Usage, store.folder().string(), ": --gradient ",
+                 toString(settings.gradient), " needs a store converted with --gradient ", want,
+                 " (this one used ", m.gradientEstimator, ")");
+        if (!m.hasChannel(Channel::Gradient))
+            fail(ErrorCategory::Usage, store.folder().string(), ": --gradient ",
+                 toString(settings.gradient),
+                 " needs the gradient channel (convert with --store-gradient)");
+        v.gradient = store.readLevel(0, Channel::Gradient);
+        v.gradientMagnitude = store.readLevel(0, Channel::GradientMagnitude);
+    }
+    v.gradientScale = shadingEpsilon(
+        m.levels[0].gradientMagnitudeRange[1],
+        std::max(std::fabs(m.valueRange[0]), std::fabs(m.valueRange[1])),
+        std::min({m.spacingMm[0], m.spacingMm[1], m.spacingMm[2]}));
+
+    Renderer r(v, tf, settings);
+    Image image;
+    image.width = settings.width;
+    image.height = settings.height;
+    image.rgba.assign(size_t(settings.width) * size_t(settings.height) * 4, 0.0f);
+    std::atomic<int64_t> samples{0};
+    tbb::parallel_for(0, settings.height, [&](int y) {
+        int64_t rowSamples = 0;
+        for (int x = 0; x < settings.width; ++x) {
+            const auto p = r.pixel(x, y, rowSamples);
+            for (int c = 0; c < 4; ++c) image.pixel(x, y)[c] = float(p[size_t(c)]);
+        }
+        samples += rowSamples;
+    });
+    if (stats) {
+        stats->samples = samples;
+        stats->seconds =
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    }
+    return image;
+}
+
+}  // namespace volcast

@@ -1,0 +1,114 @@
+#include "render/Image.h"
+
+#include "core/Error.h"
+#include "core/OutputPath.h"
+
+#include <OpenImageIO/imageio.h>
+
+#include <algorithm>
+#include <cmath>
+
+namespace volcast {
+
+void checkFinite(const Image& image, const std::string& what) {
+    for (int y = 0; y < image.height; ++y)
+        for (int x = 0; x < image.width; ++x)
+            for (int c = 0; c < 4; ++c)
+                if (!std::isfinite(image.pixel(x, y)[c]))
+                    fail(ErrorCategory::Internal, what, ": pixel (", x, ", ", y, ") channel ", c,
+                         " is ", image.pixel(x, y)[c], " (a renderer bug; nothing was written)");
+}
+
+namespace {
+float linearToSrgb(float v) {
+    v = std::clamp(v, 0.0f, 1.0f);
+    return v <= 0.0031308f ? 12.92f * v : 1.055f * std::pow(v, 1 / 2.4f) - 0.055f;
+}
+float srgbToLinear(float v) {
+    return v <= 0.04045f ? v / 12.92f : std::pow((v + 0.055f) / 1.055f, 2.4f);
+}
+std::string lowerExtension(const std::filesystem::path& p) {
+    std::string e = p.extension().string();
+    for (auto& c : e) c = char(std::tolower(static_cast<unsigned char>(c)));
+    return e;
+}
+}  // namespace
+
+void writeImage(const Image& image, const std::filesystem::path& path, bool force) {
+    checkFinite(image, path.string());
+    const std::string ext = lowerExtension(path);
+    if (ext != ".png" && ext != ".exr")
+        fail(ErrorCategory::Usage, path.string(), ": unknown image type (use .png or .exr)");
+    OutputPath out(path, force);
+    // The temporary keeps the extension so that OpenImageIO picks the right writer.
+    const std::filesystem::path temp = out.temp().string() + ext;
+    const bool png = ext == ".png";
+    OIIO::ImageSpec spec(image.width, image.height, 4, png ? OIIO::TypeDesc::UINT8
+                                                           : OIIO::TypeDesc::FLOAT);
+    std::vector<float> pixels = image.rgba;
+    if (png) {
+        // PNG holds straight alpha and sRGB colour.
+        for (size_t i = 0; i < pixels.size(); i += 4) {
+            const float a = pixels[i + 3];
+            for (int c = 0; c < 3; ++c)
+                pixels[i + size_t(c)] = linearToSrgb(a > 0 ? pixels[i + size_t(c)] / a : 0.0f);
+        }
+        spec.attribute("oiio:ColorSpace", "sRGB");
+    } else {
+        spec.attribute("oiio:ColorSpace", "linear");
+    }
+    auto writer = OIIO::ImageOutput::create(temp.string());
+    if (!writer || !writer->open(temp.string(), spec) ||
+        !writer->write_image(OIIO::TypeDesc::FLOAT, pixels.data()) || !writer->close()) {
+        std::error_code ec;
+        std::filesystem::remove(temp, ec);
+        fail(ErrorCategory::Io, path.string(), ": cannot write image (",
+             writer ? writer->geterror() : OIIO::geterror(), ")");
+    }
+    std::error_code ec;
+    std::filesystem::rename(temp, out.temp(), ec);
+    if (ec) fail(ErrorCategory::Io, path.string(), ": ", ec.message());
+    out.commit();
+}
+
+Image readImage(const std::filesystem::path& path) {
+    auto in = OIIO::ImageInput::open(path.string());
+    if (!in) fail(ErrorCategory::Io, path.string(), ": cannot read image (", OIIO::geterror(), ")");
+    const OIIO::ImageSpec& spec = in->spec();
+    Image image;
+    image.width = spec.width;
+    image.height = spec.height;
+    std::vector<float> pixels(size_t(spec.width) * size_t(spec.height) * size_t(spec.nchannels));
+    if (!in->read_image(0, 0, 0, spec.nchannels, OIIO::TypeDesc::FLOAT, pixels.data()))
+        fail(ErrorCategory::Io, path.string(), ": ", in->geterror());
+    const bool png = lowerExtension(path) == ".png";
+    image.rgba.assign(size_t(spec.width) * size_t(spec.height) * 4, 1.0f);
+    for (size_t p = 0; p < size_t(spec.width) * size_t(spec.height); ++p) {
+        float* dst = image.rgba.data() + 4 * p;
+        for (int c = 0; c < std::min(4, spec.nchannels); ++c)
+            dst[c] = pixels[p * size_t(spec.nchannels) + size_t(c)];
+        if (png) {
+            for (int c = 0; c < 3; ++c) dst[c] = srgbToLinear(dst[c]) * dst[3];
+        }
+    }
+    return image;
+}
+
+ImageDifference compareImages(const Image& a, const Image& b) {
+    if (a.width != b.width || a.height != b.height)
+        fail(ErrorCategory::Usage, "images differ in size (", a.width, "x", a.height, " vs ",
+             b.width, "x", b.height, ")");
+    ImageDifference d;
+    double sum = 0;
+    for (int y = 0; y < a.height; ++y)
+        for (int x = 0; x < a.width; ++x)
+            for (int c = 0; c < 4; ++c) {
+                const double e = std::fabs(double(a.pixel(x, y)[c]) - double(b.pixel(x, y)[c]));
+                sum += e * e;
+                if (e > d.maxAbs) d.maxAbs = e, d.worstX = x, d.worstY = y;
+            }
+    d.rmse = std::sqrt(sum / std::max<double>(1.0, double(a.rgba.size())));
+    return d;
+}
+
+}  // namespace volcast

@@ -1,0 +1,39 @@
+#pragma once
+/// @file Image.h
+/// Rendered images: linear float RGBA (premultiplied), written as PNG (8-bit sRGB, straight
+/// alpha) or EXR (linear float, premultiplied) through OpenImageIO.
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+namespace volcast {
+
+struct Image {
+    int width = 0, height = 0;
+    std::vector<float> rgba;  ///< width * height * 4, rows top to bottom, premultiplied
+    float* pixel(int x, int y) { return rgba.data() + 4 * (size_t(y) * size_t(width) + size_t(x)); }
+    const float* pixel(int x, int y) const {
+        return rgba.data() + 4 * (size_t(y) * size_t(width) + size_t(x));
+    }
+};
+
+/// Throws Error(Internal) naming the first pixel that holds NaN or Inf: no such value may
+/// reach an output image.
+void checkFinite(const Image& image, const std::string& what);
+
+/// Writes @p image to @p path (format from the extension: .png, .exr) under a temporary name,
+/// renamed on success. Refuses an existing file unless @p force.
+void writeImage(const Image& image, const std::filesystem::path& path, bool force);
+
+/// Reads a PNG/EXR back as linear premultiplied float RGBA (tests, image comparison).
+Image readImage(const std::filesystem::path& path);
+
+/// Differences of linear float images of equal size, over all four channels.
+struct ImageDifference {
+    double rmse = 0, maxAbs = 0;
+    int worstX = 0, worstY = 0;
+};
+ImageDifference compareImages(const Image& a, const Image& b);
+
+}  // namespace volcast

@@ -1,0 +1,32 @@
+#include "render/RenderSettings.h"
+
+#include "core/Error.h"
+
+#include <algorithm>
+
+namespace volcast {
+
+const char* toString(GradientMode m) {
+    switch (m) {
+    case GradientMode::PrecomputedCd6: return "precomputed-cd6";
+    case GradientMode::PrecomputedCd27: return "precomputed-cd27";
+    case GradientMode::DynamicCd6: return "dynamic-cd6";
+    case GradientMode::Spherical: return "spherical";
+    }
+    return "?";
+}
+
+GradientMode parseGradientMode(const std::string& name) {
+    for (GradientMode m : {GradientMode::PrecomputedCd6, GradientMode::PrecomputedCd27,
+                           GradientMode::DynamicCd6, GradientMode::Spherical})
+        if (name == toString(m)) return m;
+    fail(ErrorCategory::Usage, "--gradient: unknown estimator '", name,
+         "' (precomputed-cd6, precomputed-cd27, dynamic-cd6, spherical)");
+}
+
+double shadingEpsilon(double gradientMagnitudeMax, double valueMagnitude, double minSpacingMm) {
+    const double floor = 1e-3 * valueMagnitude / std::max(minSpacingMm, 1e-30);
+    return 1e-4 * std::max({gradientMagnitudeMax, floor, 1e-30});
+}
+
+}  // namespace volcast

@@ -1,0 +1,55 @@
+#pragma once
+/// @file RenderSettings.h
+/// What both renderers (Vulkan and the CPU reference) are asked to do, and the sampling
+/// contract they share:
+///  - Index space is level-0 voxel coordinates (voxel centres at integers); the volume is the
+///    box [-0.5, dims - 0.5]^3 and values are trilinear over voxels clamped to the edge.
+///  - A ray is carried into index space by the inverse index-to-world map; its index-space
+///    direction is normalised, and samples lie at t = k * step (k integer, t >= 0 from the
+///    ray origin), inside the box, so the same samples are taken whatever the bricking.
+///  - Opacity correction: alpha' = 1 - (1 - alpha)^step (alpha is per voxel of step).
+///  - Front-to-back compositing of premultiplied colour, stopping once alpha >= ertThreshold;
+///    the result is composited over the background colour.
+
+#include "render/Camera.h"
+
+#include <string>
+
+namespace volcast {
+
+enum class GradientMode {
+    PrecomputedCd6,   ///< the store's gradient channel (converted with --gradient cd6)
+    PrecomputedCd27,  ///< the store's gradient channel (converted with --gradient cd27)
+    DynamicCd6,       ///< eq. 2 on the trilinear reconstruction at distance d
+    Spherical,        ///< eq. 3: n samples at radius r, least-squares normalised
+};
+
+const char* toString(GradientMode m);
+/// "precomputed-cd6", "precomputed-cd27", "dynamic-cd6", "spherical"; Error(Usage) otherwise.
+GradientMode parseGradientMode(const std::string& name);
+
+/// How the GPU reconstructs between voxels (the reference always interpolates in double).
+enum class TextureFilter {
+    Shader,    ///< eight texel fetches, float weights: exact and bricking-invariant (default)
+    Hardware,  ///< the texture unit's linear filter: faster on GPUs, weights may be quantised
+};
+
+struct RenderSettings {
+    int width = 256, height = 256;
+    Camera camera;
+    double stepVoxels = 0.5;
+    GradientMode gradient = GradientMode::DynamicCd6;
+    double gradientDistance = 1.0;   ///< d of eq. 2 (voxels)
+    int sphereSamples = 16;          ///< n of eq. 3
+    double sphereRadius = 1.0;       ///< r of eq. 3 (voxels)
+    double ertThreshold = 0.99;      ///< early ray termination
+    std::array<double, 4> background{0, 0, 0, 0};  ///< straight RGBA under the volume
+    TextureFilter filter = TextureFilter::Shader;
+};
+
+/// The gradient magnitude below which shading fades out (w = |g|^2 / (|g|^2 + eps^2)): 1e-4 of
+/// the data's largest gradient magnitude, floored by a value-scale term so that a flat volume
+/// (largest magnitude 0) does not shade round-off. Both renderers use it.
+double shadingEpsilon(double gradientMagnitudeMax, double valueMagnitude, double minSpacingMm);
+
+}  // namespace volcast

@@ -1,0 +1,90 @@
+#pragma once
+/// @file VkContext.h
+/// Headless Vulkan 1.2 compute: instance, device choice, one compute queue, and the small
+/// helpers the renderer needs (buffers, images, one-shot command buffers). The only module,
+/// with VkRenderer, that includes Vulkan.
+
+#include <vulkan/vulkan.h>
+
+#include <functional>
+#include <string>
+#include <vector>
+
+namespace volcast::vk {
+
+/// Throws Error(Vulkan) with the VkResult when @p r is not VK_SUCCESS.
+void check(VkResult r, const char* what);
+
+struct DeviceChoice {
+    std::string spec;  ///< "" (first discrete GPU, else the first device), an index, or a name part
+};
+
+class Context {
+public:
+    /// @p validation: enable VK_LAYER_KHRONOS_validation when installed (errors are counted).
+    Context(const DeviceChoice& choice, bool validation);
+    ~Context();
+    Context(const Context&) = delete;
+    Context& operator=(const Context&) = delete;
+
+    VkDevice device() const { return mDevice; }
+    VkPhysicalDevice physicalDevice() const { return mPhysical; }
+    VkQueue queue() const { return mQueue; }
+    uint32_t queueFamily() const { return mQueueFamily; }
+    const VkPhysicalDeviceProperties& properties() const { return mProperties; }
+    std::string deviceName() const { return mProperties.deviceName; }
+    bool validationEnabled() const { return mMessenger != VK_NULL_HANDLE; }
+    /// Validation-layer errors reported so far (tests fail on any).
+    int validationErrors() const { return mValidationErrors; }
+    std::string lastValidationMessage() const { return mLastValidationMessage; }
+
+    uint32_t memoryType(uint32_t typeBits, VkMemoryPropertyFlags flags) const;
+    /// Records with @p record into a fresh command buffer, submits it and waits.
+    void submitAndWait(const std::function<void(VkCommandBuffer)>& record);
+
+    /// All devices the loader reports, "index: name (type)".
+    static std::vector<std::string> listDevices();
+
+    // Called by the debug messenger.
+    void reportValidation(const char* message, bool error);
+
+private:
+    void destroy();
+
+    VkInstance mInstance = VK_NULL_HANDLE;
+    VkDebugUtilsMessengerEXT mMessenger = VK_NULL_HANDLE;
+    VkPhysicalDevice mPhysical = VK_NULL_HANDLE;
+    VkPhysicalDeviceProperties mProperties{};
+    VkPhysicalDeviceMemoryProperties mMemory{};
+    VkDevice mDevice = VK_NULL_HANDLE;
+    VkQueue mQueue = VK_NULL_HANDLE;
+    uint32_t mQueueFamily = 0;
+    VkCommandPool mPool = VK_NULL_HANDLE;
+    int mValidationErrors = 0;
+    std::string mLastValidationMessage;
+};
+
+/// A buffer with its own memory (host-visible ones stay mapped).
+struct Buffer {
+    VkBuffer buffer = VK_NULL_HANDLE;
+    VkDeviceMemory memory = VK_NULL_HANDLE;
+    VkDeviceSize size = 0;
+    void* mapped = nullptr;
+    void destroy(VkDevice d);
+};
+Buffer createBuffer(const Context& c, VkDeviceSize size, VkBufferUsageFlags usage, bool hostVisible);
+
+struct GpuImage {
+    VkImage image = VK_NULL_HANDLE;
+    VkDeviceMemory memory = VK_NULL_HANDLE;
+    VkImageView view = VK_NULL_HANDLE;
+    VkExtent3D extent{};
+    void destroy(VkDevice d);
+};
+GpuImage createImage(const Context& c, VkImageType type, VkFormat format, VkExtent3D extent,
+                  VkImageUsageFlags usage);
+
+/// Records a layout transition of a whole colour image.
+void transition(VkCommandBuffer cmd, VkImage image, VkImageLayout from, VkImageLayout to);
+
+}  // namespace volcast::vk

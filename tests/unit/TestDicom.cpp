@@ -1,0 +1,834 @@
+// DICOM reader: synthetic series written with GDCM in a TempDir (geometry errors, tilt,
+// rescale, MONOCHROME1, padding, multi-frame, bad slices) and the real data in shared/data
+// (transfer syntaxes, 12-bit masking, broken files, a real CT and an oblique MR series).
+
+#include "converters/dicom/DicomReader.h"
+
+#include "core/Error.h"
+#include "TestSupport.h"
+
+#include <gdcmDataSet.h>
+#include <gdcmFile.h>
+#include <gdcmItem.h>
+#include <gdcmReader.h>
+#include <gdcmSequenceOfItems.h>
+#include <gdcmWriter.h>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <map>
+#include <numbers>
+#include <optional>
+#include <sstream>
+
+namespace volcast {
+namespace {
+
+namespace fs = std::filesystem;
+using test::TempDir;
+using testing::HasSubstr;
+
+// --- writing synthetic DICOM with GDCM -------------------------------------------------------
+
+void putText(gdcm::DataSet& ds, uint16_t g, uint16_t e, gdcm::VR vr, std::string v) {
+    if (v.size() % 2) v.push_back(vr == gdcm::VR::UI ? '\0' : ' ');
+    gdcm::DataElement de(gdcm::Tag(g, e));
+    de.SetVR(vr);
+    de.SetByteValue(v.data(), uint32_t(v.size()));
+    ds.Replace(de);
+}
+
+void putUS(gdcm::DataSet& ds, uint16_t g, uint16_t e, uint16_t v, gdcm::VR vr = gdcm::VR::US) {
+    gdcm::DataElement de(gdcm::Tag(g, e));
+    de.SetVR(vr);
+    de.SetByteValue(reinterpret_cast<const char*>(&v), 2);
+    ds.Replace(de);
+}
+
+void putSequence(gdcm::DataSet& ds, uint16_t g, uint16_t e, const std::vector<gdcm::DataSet>& items) {
+    gdcm::SmartPointer<gdcm::SequenceOfItems> sq = new gdcm::SequenceOfItems;
+    sq->SetLengthToUndefined();
+    for (const auto& d : items) {
+        gdcm::Item item;
+        item.SetVLToUndefined();
+        item.GetNestedDataSet() = d;
+        sq->AddItem(item);
+    }
+    gdcm::DataElement de(gdcm::Tag(g, e));
+    de.SetVR(gdcm::VR::SQ);
+    de.SetValue(*sq);
+    de.SetVLToUndefined();
+    ds.Replace(de);
+}
+
+std::string numbers(std::initializer_list<double> v) {
+    std::ostringstream os;
+    os.precision(10);
+    bool firstValue = true;
+    for (double x : v) {
+        os << (firstValue ? "" : "\\") << x;
+        firstValue = false;
+    }
+    return os.str();
+}
+
+using Vec3 = std::array<double, 3>;
+using Iop = std::array<double, 6>;
+
+/// What every synthetic slice of a series shares.
+struct Series {
+    std::string uid = "1.2.826.0.1.3680043.9.7777.1";
+    std::string seriesNumber = "3";
+    std::string modality = "CT";
+    int64_t rows = 6;
+    int64_t columns = 5;  // not square: catches x/y swaps
+    double rowSpacing = 0.5;  // PixelSpacing[0]: between rows (along j)
+    double colSpacing = 0.8;  // PixelSpacing[1]: between columns (along i)
+    int bitsStored = 16;
+    bool isSigned = true;
+    std::string photometric = "MONOCHROME2";
+    std::optional<int> padding;
+};
+
+struct Slice {
+    Vec3 ipp{0, 0, 0};
+    Iop iop{1, 0, 0, 0, 1, 0};
+    double slope = 1.0;
+    double intercept = 0.0;
+    int instance = 1;
+};
+
+/// The stored value of synthetic voxel (i, j) of slice k.
+int stored(int64_t i, int64_t j, int64_t k) { return int(i + 10 * j + 100 * k); }
+
+gdcm::DataSet baseDataSet(const Series& s, int64_t frames, int instance) {
+    gdcm::DataSet ds;
+    const std::string sop = frames > 1 ? "1.2.840.10008.5.1.4.1.1.2.1" : "1.2.840.10008.5.1.4.1.1.2";
+    putText(ds, 0x0008, 0x0016, gdcm::VR::UI, sop);
+    putText(ds, 0x0008, 0x0018, gdcm::VR::UI, s.uid + ".9." + std::to_string(instance));
+    putText(ds, 0x0008, 0x0060, gdcm::VR::CS, s.modality);
+    putText(ds, 0x0008, 0x0070, gdcm::VR::LO, "VOLCAST TEST");
+    putText(ds, 0x0008, 0x103E, gdcm::VR::LO, "synthetic");
+    putText(ds, 0x0010, 0x0010, gdcm::VR::PN, "Secret^Patient");
+    putText(ds, 0x0010, 0x0020, gdcm::VR::LO, "ID-12345");
+    putText(ds, 0x0020, 0x000D, gdcm::VR::UI, s.uid + ".0");
+    putText(ds, 0x0020, 0x000E, gdcm::VR::UI, s.uid);
+    putText(ds, 0x0020, 0x0011, gdcm::VR::IS, s.seriesNumber);
+    putText(ds, 0x0020, 0x0013, gdcm::VR::IS, std::to_string(instance));
+    putUS(ds, 0x0028, 0x0002, 1);
+    putText(ds, 0x0028, 0x0004, gdcm::VR::CS, s.photometric);
+    if (frames > 1) putText(ds, 0x0028, 0x0008, gdcm::VR::IS, std::to_string(frames));
+    putUS(ds, 0x0028, 0x0010, uint16_t(s.rows));
+    putUS(ds, 0x0028, 0x0011, uint16_t(s.columns));
+    putUS(ds, 0x0028, 0x0100, 16);
+    putUS(ds, 0x0028, 0x0101, uint16_t(s.bitsStored));
+    putUS(ds, 0x0028, 0x0102, uint16_t(s.bitsStored - 1));
+    putUS(ds, 0x0028, 0x0103, s.isSigned ? 1 : 0);
+    if (s.padding)
+        putUS(ds, 0x0028, 0x0120, uint16_t(int16_t(*s.padding)),
+              s.isSigned ? gdcm::VR::SS : gdcm::VR::US);
+    putText(ds, 0x0028, 0x1050, gdcm::VR::DS, "40");
+    putText(ds, 0x0028, 0x1051, gdcm::VR::DS, "400");
+    return ds;
+}
+
+void putPixels(gdcm::DataSet& ds, const std::vector<uint16_t>& words) {
+    gdcm::DataElement de(gdcm::Tag(0x7FE0, 0x0010));
+    de.SetVR(gdcm::VR::OW);
+    de.SetByteValue(reinterpret_cast<const char*>(words.data()), uint32_t(words.size() * 2));
+    ds.Replace(de);
+}
+
+void writeDataSet(const fs::path& path, const gdcm::DataSet& ds) {
+    gdcm::Writer w;
+    w.SetFileName(path.string().c_str());
+    w.GetFile().SetDataSet(ds);
+    w.GetFile().GetHeader().SetDataSetTransferSyntax(gdcm::TransferSyntax::ExplicitVRLittleEndian);
+    ASSERT_TRUE(w.Write()) << path;
+}
+
+/// The pixels of slice @p k: stored(i, j, k), or @p value everywhere when given.
+std::vector<uint16_t> slicePixels(const Series& s, int64_t k, std::optional<int> value = {}) {
+    std::vector<uint16_t> px(size_t(s.rows * s.columns));
+    for (int64_t j = 0; j < s.rows; ++j)
+        for (int64_t i = 0; i < s.columns; ++i)
+            px[size_t(j * s.columns + i)] = uint16_t(value ? *value : stored(i, j, k));
+    return px;
+}
+
+/// One single-frame file per slice; pixel values stored(i, j, pixelIndex[n]).
+void writeSlice(const fs::path& path, const Series& s, const Slice& sl, int64_t pixelIndex) {
+    gdcm::DataSet ds = baseDataSet(s, 1, sl.instance);
+    putText(ds, 0x0020, 0x0032, gdcm::VR::DS, numbers({sl.ipp[0], sl.ipp[1], sl.ipp[2]}));
+    putText(ds, 0x0020, 0x0037, gdcm::VR::DS,
+            numbers({sl.iop[0], sl.iop[1], sl.iop[2], sl.iop[3], sl.iop[4], sl.iop[5]}));
+    putText(ds, 0x0028, 0x0030, gdcm::VR::DS, numbers({s.rowSpacing, s.colSpacing}));
+    putText(ds, 0x0018, 0x0050, gdcm::VR::DS, "1.0");
+    putText(ds, 0x0018, 0x0088, gdcm::VR::DS, "0.625");  // wrong on purpose: positions rule
+    putText(ds, 0x0028, 0x1052, gdcm::VR::DS, numbers({sl.intercept}));
+    putText(ds, 0x0028, 0x1053, gdcm::VR::DS, numbers({sl.slope}));
+    putPixels(ds, slicePixels(s, pixelIndex));
+    writeDataSet(path, ds);
+}
+
+/// Axial slices at z = z0 + k * dz, written in reverse order with reversed instance numbers.
+std::vector<fs::path> writeAxialSeries(const fs::path& dir, const Series& s,
+                                       const std::vector<double>& z) {
+    std::vector<fs::path> files;
+    for (size_t k = 0; k < z.size(); ++k) {
+        Slice sl;
+        sl.ipp = {-10.0, 20.0, z[k]};
+        sl.instance = int(z.size() - k);
+        sl.intercept = s.modality == "CT" ? -1024 : 0;
+        const fs::path p = dir / ("IM" + std::to_string(sl.instance) + ".dcm");
+        writeSlice(p, s, sl, int64_t(k));
+        files.push_back(p);
+    }
+    return files;
+}
+
+std::vector<float> readAll(VolumeSource& src) {
+    const auto& d = src.info().dims;
+    std::vector<float> v(size_t(d[0] * d[1] * d[2]));
+    src.readPlanes(d[2], v.data());
+    return v;
+}
+
+std::vector<float> readAll(const std::vector<std::string>& paths, const DicomOptions& o = {}) {
+    auto src = openDicom(paths, o);
+    return readAll(*src);
+}
+
+/// World position (mm) of voxel (i, j, k): origin + direction * (spacing .* index).
+Vec3 world(const VolumeInfo& info, double i, double j, double k) {
+    const double idx[3] = {i * info.spacingMm[0], j * info.spacingMm[1], k * info.spacingMm[2]};
+    Vec3 p = info.originMm;
+    for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c) p[size_t(r)] += info.direction[size_t(r * 3 + c)] * idx[c];
+    return p;
+}
+
+std::string errorOf(const std::function<void()>& f) {
+    try {
+        f();
+    } catch (const Error& e) {
+        return e.message();
+    }
+    return "";
+}
+
+class Dicom : public testing::Test {};
+
+// --- synthetic series ----------------------------------------------------------------------------
+
+TEST_F(Dicom, OrdersSlicesByPositionWithSpacingFromPositions) {
+    TempDir dir;
+    Series s;
+    writeAxialSeries(dir.path(), s, {12.0, 14.5, 17.0, 19.5});
+    auto src = openDicom({dir.path().string()});
+    const VolumeInfo& info = src->info();
+    EXPECT_EQ(info.dims, (std::array<int64_t, 3>{5, 6, 4}));
+    EXPECT_DOUBLE_EQ(info.spacingMm[0], 0.8);  // PixelSpacing[1]: along a row
+    EXPECT_DOUBLE_EQ(info.spacingMm[1], 0.5);  // PixelSpacing[0]: down a column
+    EXPECT_NEAR(info.spacingMm[2], 2.5, 1e-9);  // positions, not SpacingBetweenSlices 0.625
+    EXPECT_EQ(info.originMm, (Vec3{-10, 20, 12}));
+    EXPECT_EQ(info.direction, (std::array<double, 9>{1, 0, 0, 0, 1, 0, 0, 0, 1}));
+    EXPECT_EQ(info.format, "dicom");
+    EXPECT_EQ(info.units, "HU");
+    EXPECT_EQ(info.dtype, DType::Int16);
+    EXPECT_EQ(info.metadata.at("frame"), "LPS");
+    EXPECT_EQ(info.metadata.at("seriesUid"), s.uid);
+    EXPECT_EQ(info.metadata.at("windowCenter"), "40");
+    EXPECT_EQ(info.metadata.at("fileCount"), "4");
+    EXPECT_EQ(info.metadata.at("fileListDigest").size(), 16u);
+    for (const auto& [key, value] : info.metadata) {
+        EXPECT_THAT(value, testing::Not(HasSubstr("Secret"))) << key;
+        EXPECT_THAT(value, testing::Not(HasSubstr("12345"))) << key;
+    }
+    const auto v = readAll(*src);
+    for (int64_t k = 0; k < 4; ++k)
+        for (int64_t j = 0; j < 6; ++j)
+            for (int64_t i = 0; i < 5; ++i)
+                ASSERT_EQ(v[size_t((k * 6 + j) * 5 + i)], float(stored(i, j, k) - 1024))
+                    << i << " " << j << " " << k;
+
+    // The scan lists the files in slice order, not by name or InstanceNumber.
+    const auto scan = scanDicom({dir.path().string()});
+    ASSERT_EQ(scan.volumes.size(), 1u);
+    EXPECT_EQ(fs::path(scan.volumes[0].files.front()).filename(), "IM4.dcm");
+    EXPECT_EQ(scan.volumes[0].slices, 4);
+    EXPECT_TRUE(scan.volumes[0].problem.empty());
+}
+
+TEST_F(Dicom, StreamsInAnyChunkSizeAndRewinds) {
+    TempDir dir;
+    Series s;
+    std::vector<double> z;
+    for (int k = 0; k < 11; ++k) z.push_back(2.0 * k);
+    writeAxialSeries(dir.path(), s, z);
+    const auto whole = readAll({dir.path().string()});
+    DicomOptions o;
+    o.lookAheadPlanes = 3;
+    auto src = openDicom({dir.path().string()}, o);
+    const size_t plane = 30;
+    std::vector<float> got(whole.size());
+    int64_t z0 = 0;
+    for (int64_t count : {1, 4, 2, 3, 1}) {
+        src->readPlanes(count, got.data() + size_t(z0) * plane);
+        z0 += count;
+        EXPECT_EQ(src->nextPlane(), z0);
+    }
+    EXPECT_EQ(got, whole);
+    src->rewind();
+    std::vector<float> first(plane);
+    src->readPlanes(1, first.data());
+    EXPECT_TRUE(std::equal(first.begin(), first.end(), whole.begin()));
+}
+
+TEST_F(Dicom, MissingSliceIsAnErrorUnlessFilled) {
+    TempDir dir;
+    Series s;
+    s.padding = -2000;
+    writeAxialSeries(dir.path(), s, {0.0, 3.0, 9.0, 12.0});
+    const std::string err = errorOf([&] { openDicom({dir.path().string()}); });
+    EXPECT_THAT(err, HasSubstr("missing slice"));
+    EXPECT_THAT(err, HasSubstr("IM2.dcm"));  // the slice after the gap (z = 9)
+    EXPECT_THAT(scanDicom({dir.path().string()}).volumes.at(0).problem, HasSubstr("missing slice"));
+
+    DicomOptions o;
+    o.fillMissingSlices = true;
+    auto src = openDicom({dir.path().string()}, o);
+    EXPECT_EQ(src->info().dims[2], 5);
+    EXPECT_NEAR(src->info().spacingMm[2], 3.0, 1e-9);
+    ASSERT_TRUE(src->info().backgroundHint);
+    const auto v = readAll(*src);
+    for (size_t i = 0; i < 30; ++i) EXPECT_EQ(v[2 * 30 + i], float(*src->info().backgroundHint));
+    EXPECT_EQ(v[3 * 30], float(stored(0, 0, 2) - 1024));
+}
+
+TEST_F(Dicom, DuplicatePositionIsAnError) {
+    TempDir dir;
+    Series s;
+    writeAxialSeries(dir.path(), s, {0.0, 2.0, 2.0, 4.0});
+    EXPECT_THAT(errorOf([&] { openDicom({dir.path().string()}); }),
+                HasSubstr("duplicate position"));
+}
+
+TEST_F(Dicom, NonUniformSpacingIsAnError) {
+    TempDir dir;
+    Series s;
+    writeAxialSeries(dir.path(), s, {0.0, 2.0, 4.0, 6.5, 8.5});
+    const std::string err = errorOf([&] { openDicom({dir.path().string()}); });
+    EXPECT_THAT(err, HasSubstr("non-uniform spacing"));
+    EXPECT_THAT(err, HasSubstr("IM2.dcm"));
+
+    // Within the tolerance (1% of the spacing): accepted.
+    TempDir ok;
+    writeAxialSeries(ok.path(), s, {0.0, 2.0, 4.01, 6.0, 8.0});
+    EXPECT_NO_THROW(openDicom({ok.path().string()}));
+}
+
+TEST_F(Dicom, GantryTiltIsRepresentedExactlyInDirection) {
+    // A tilted gantry: the image plane is tilted, the table (the positions) moves along z.
+    TempDir dir;
+    Series s;
+    const double tilt = 15.0 * std::numbers::pi / 180.0;
+    const Iop iop{1, 0, 0, 0, std::cos(tilt), -std::sin(tilt)};
+    for (int k = 0; k < 4; ++k) {
+        Slice sl;
+        sl.iop = iop;
+        sl.ipp = {-5.0, 7.0, 3.0 * k};
+        sl.instance = k + 1;
+        writeSlice(dir / ("t" + std::to_string(k) + ".dcm"), s, sl, k);
+    }
+    auto src = openDicom({dir.path().string()});
+    const VolumeInfo& info = src->info();
+    EXPECT_NEAR(info.spacingMm[2], 3.0, 1e-9);
+    EXPECT_NEAR(info.direction[2], 0.0, 1e-12);  // third column: the step, (0, 0, 1)
+    EXPECT_NEAR(info.direction[5], 0.0, 1e-12);
+    EXPECT_NEAR(info.direction[8], 1.0, 1e-12);
+    EXPECT_NEAR(info.direction[4], std::cos(tilt), 1e-9);  // second column: IOP's column
+    EXPECT_NEAR(info.direction[7], -std::sin(tilt), 1e-9);
+    EXPECT_NEAR(std::stod(info.metadata.at("sliceAxisTiltDeg")), 15.0, 1e-6);
+    // Every voxel lands where its slice's ImagePositionPatient and orientation put it.
+    for (int k = 0; k < 4; ++k) {
+        const Vec3 p = world(info, 2, 3, k);
+        const Vec3 expect{-5.0 + 2 * 0.8, 7.0 + 3 * 0.5 * std::cos(tilt),
+                          3.0 * k - 3 * 0.5 * std::sin(tilt)};
+        for (int c = 0; c < 3; ++c) EXPECT_NEAR(p[size_t(c)], expect[size_t(c)], 1e-9);
+    }
+    EXPECT_EQ(info.dims[2], 4);  // not resampled
+}
+
+TEST_F(Dicom, PerSliceRescale) {
+    TempDir dir;
+    Series s;
+    const double slopes[3] = {1.0, 2.5, 0.5};
+    for (int k = 0; k < 3; ++k) {
+        Slice sl;
+        sl.ipp = {0, 0, double(k)};
+        sl.slope = slopes[k];
+        sl.intercept = -100.0 * k;
+        sl.instance = k + 1;
+        writeSlice(dir / ("r" + std::to_string(k) + ".dcm"), s, sl, k);
+    }
+    auto src = openDicom({dir.path().string()});
+    EXPECT_EQ(src->info().dtype, DType::Float32);
+    const auto v = readAll(*src);
+    for (int k = 0; k < 3; ++k)
+        EXPECT_FLOAT_EQ(v[size_t(k * 30 + 7)],
+                        float(slopes[k] * stored(2, 1, k) - 100.0 * k));
+
+    // Slope 1 with integer intercepts that differ: still the stored type.
+    TempDir ints;
+    for (int k = 0; k < 3; ++k) {
+        Slice sl;
+        sl.ipp = {0, 0, double(k)};
+        sl.intercept = -1024 + k;
+        sl.instance = k + 1;
+        writeSlice(ints / ("r" + std::to_string(k) + ".dcm"), s, sl, k);
+    }
+    auto src2 = openDicom({ints.path().string()});
+    EXPECT_EQ(src2->info().dtype, DType::Int16);
+    EXPECT_EQ(readAll(*src2)[2 * 30], float(stored(0, 0, 2) - 1024 + 2));
+}
+
+TEST_F(Dicom, Monochrome1IsInvertedOverTheStoredRange) {
+    TempDir dir;
+    Series s;
+    s.modality = "MR";
+    s.photometric = "MONOCHROME1";
+    s.bitsStored = 12;
+    s.isSigned = false;
+    writeAxialSeries(dir.path(), s, {0.0, 1.0});
+    const auto v = readAll({dir.path().string()});
+    for (int64_t k = 0; k < 2; ++k)
+        for (int64_t i = 0; i < 30; ++i)
+            ASSERT_EQ(v[size_t(k * 30 + i)], float(4095 - stored(i % 5, i / 5, k)));
+}
+
+TEST_F(Dicom, PaddingBecomesTheBackgroundHint) {
+    TempDir dir;
+    Series s;
+    s.padding = -2000;
+    for (int k = 0; k < 2; ++k) {
+        gdcm::DataSet ds = baseDataSet(s, 1, k + 1);
+        putText(ds, 0x0020, 0x0032, gdcm::VR::DS, numbers({0, 0, double(k)}));
+        putText(ds, 0x0020, 0x0037, gdcm::VR::DS, "1\\0\\0\\0\\1\\0");
+        putText(ds, 0x0028, 0x0030, gdcm::VR::DS, "1\\1");
+        putText(ds, 0x0028, 0x1052, gdcm::VR::DS, "-1024");
+        putText(ds, 0x0028, 0x1053, gdcm::VR::DS, "1");
+        // Padding range -2000 .. -1990 (PixelPaddingRangeLimit) on the first row.
+        putUS(ds, 0x0028, 0x0121, uint16_t(int16_t(-1990)), gdcm::VR::SS);
+        auto px = slicePixels(s, k);
+        for (int i = 0; i < 5; ++i) px[size_t(i)] = uint16_t(int16_t(-2000 + 2 * i));
+        putPixels(ds, px);
+        writeDataSet(dir / ("p" + std::to_string(k) + ".dcm"), ds);
+    }
+    auto src = openDicom({dir.path().string()});
+    ASSERT_TRUE(src->info().backgroundHint);
+    EXPECT_EQ(*src->info().backgroundHint, -3024.0);
+    const auto v = readAll(*src);
+    for (int i = 0; i < 5; ++i) EXPECT_EQ(v[size_t(i)], -3024.0f);
+    EXPECT_EQ(v[5], float(stored(0, 1, 0) - 1024));
+}
+
+TEST_F(Dicom, EnhancedMultiFrameWithPerFrameGroups) {
+    TempDir dir;
+    Series s;
+    s.modality = "MR";
+    const int frames = 4;
+    gdcm::DataSet ds = baseDataSet(s, frames, 1);
+    gdcm::DataSet measures;
+    putText(measures, 0x0028, 0x0030, gdcm::VR::DS, "0.5\\0.8");
+    putText(measures, 0x0018, 0x0050, gdcm::VR::DS, "9");
+    gdcm::DataSet orientation;
+    putText(orientation, 0x0020, 0x0037, gdcm::VR::DS, "1\\0\\0\\0\\1\\0");
+    gdcm::DataSet shared;
+    putSequence(shared, 0x0028, 0x9110, {measures});
+    putSequence(shared, 0x0020, 0x9116, {orientation});
+    putSequence(ds, 0x5200, 0x9229, {shared});
+    std::vector<gdcm::DataSet> perFrame;
+    std::vector<uint16_t> px;
+    for (int f = 0; f < frames; ++f) {
+        // Frames stored from top to bottom (z = 6, 4, 2, 0), each with its own rescale.
+        gdcm::DataSet position, transform, item;
+        putText(position, 0x0020, 0x0032, gdcm::VR::DS, numbers({1, 2, 6.0 - 2.0 * f}));
+        putText(transform, 0x0028, 0x1052, gdcm::VR::DS, numbers({10.0 * f}));
+        putText(transform, 0x0028, 0x1053, gdcm::VR::DS, "1");
+        putSequence(item, 0x0020, 0x9113, {position});
+        putSequence(item, 0x0028, 0x9145, {transform});
+        perFrame.push_back(item);
+        const auto p = slicePixels(s, f);
+        px.insert(px.end(), p.begin(), p.end());
+    }
+    putSequence(ds, 0x5200, 0x9230, perFrame);
+    putPixels(ds, px);
+    writeDataSet(dir / "enhanced.dcm", ds);
+
+    auto src = openDicom({(dir / "enhanced.dcm").string()});
+    const VolumeInfo& info = src->info();
+    EXPECT_EQ(info.dims, (std::array<int64_t, 3>{5, 6, 4}));
+    EXPECT_NEAR(info.spacingMm[2], 2.0, 1e-9);
+    EXPECT_EQ(info.originMm, (Vec3{1, 2, 0}));
+    EXPECT_EQ(info.dtype, DType::Int16);
+    const auto v = readAll(*src);
+    for (int k = 0; k < 4; ++k) {
+        const int f = 3 - k;  // plane k (z = 2k) is frame 3 - k
+        EXPECT_EQ(v[size_t(k * 30 + 6)], float(stored(1, 1, f) + 10 * f)) << k;
+    }
+
+    // The same file with one frame in another orientation: an error naming the frame.
+    gdcm::DataSet tilted;
+    putText(tilted, 0x0020, 0x0037, gdcm::VR::DS, "0\\1\\0\\0\\0\\-1");
+    gdcm::DataSet item = perFrame[2];
+    putSequence(item, 0x0020, 0x9116, {tilted});
+    perFrame[2] = item;
+    putSequence(ds, 0x5200, 0x9230, perFrame);
+    writeDataSet(dir / "mixed.dcm", ds);
+    const std::string err = errorOf([&] { openDicom({(dir / "mixed.dcm").string()}); });
+    EXPECT_THAT(err, HasSubstr("mixed orientations"));
+    EXPECT_THAT(err, HasSubstr("mixed.dcm frame 3"));
+}
+
+TEST_F(Dicom, FolderWithSeveralSeriesAndOtherFiles) {
+    TempDir dir;
+    Series a, b;
+    b.uid = "1.2.826.0.1.3680043.9.7777.2";
+    b.seriesNumber = "4";
+    fs::create_directories(dir / "a" / "deep");
+    fs::create_directories(dir / "b");
+    writeAxialSeries(dir / "a" / "deep", a, {0.0, 1.0, 2.0});
+    writeAxialSeries(dir / "b", b, {0.0, 1.5});
+    std::ofstream(dir / "README.txt") << "not DICOM\n";
+    gdcm::DataSet sr;  // a structured report: DICOM, no pixel data
+    putText(sr, 0x0008, 0x0016, gdcm::VR::UI, "1.2.840.10008.5.1.4.1.1.88.11");
+    putText(sr, 0x0008, 0x0018, gdcm::VR::UI, "1.2.826.0.1.3680043.9.7777.99");
+    putText(sr, 0x0008, 0x0060, gdcm::VR::CS, "SR");
+    putText(sr, 0x0020, 0x000E, gdcm::VR::UI, "1.2.826.0.1.3680043.9.7777.3");
+    writeDataSet(dir / "report.dcm", sr);
+
+    const auto scan = scanDicom({dir.path().string()});
+    EXPECT_EQ(scan.files, 7);
+    EXPECT_EQ(scan.nonDicomFiles, 1);
+    EXPECT_EQ(scan.nonImageObjects, 1);
+    ASSERT_EQ(scan.volumes.size(), 2u);
+    EXPECT_EQ(scan.volumes[0].seriesUid, a.uid);  // series number 3 before 4
+    EXPECT_EQ(scan.volumes[1].dims, (std::array<int64_t, 3>{5, 6, 2}));
+    const std::string table = describeDicomScan(scan);
+    EXPECT_THAT(table, HasSubstr(a.uid));
+    EXPECT_THAT(table, HasSubstr("5x6x2"));
+
+    const std::string err = errorOf([&] { openDicom({dir.path().string()}); });
+    EXPECT_THAT(err, HasSubstr("2 volumes found"));
+    EXPECT_THAT(err, HasSubstr("--series"));
+    EXPECT_THAT(err, HasSubstr(b.uid));
+    DicomOptions o;
+    o.series = b.uid;
+    EXPECT_EQ(openDicom({dir.path().string()}, o)->info().dims[2], 2);
+    o.series = "0";
+    EXPECT_EQ(openDicom({dir.path().string()}, o)->info().dims[2], 3);
+    o.series = "1.2.3.4";
+    EXPECT_THAT(errorOf([&] { openDicom({dir.path().string()}, o); }), HasSubstr("no volume"));
+
+    // Files can be given one by one as well.
+    std::vector<std::string> files;
+    for (const auto& f : scan.volumes[0].files) files.push_back(f);
+    EXPECT_EQ(openDicom(files)->info().dims[2], 3);
+}
+
+TEST_F(Dicom, MixedOrientationsInOneSeriesAreSeparateVolumes) {
+    TempDir dir;
+    Series s;
+    writeAxialSeries(dir.path(), s, {0.0, 1.0, 2.0});
+    Slice coronal;
+    coronal.iop = {1, 0, 0, 0, 0, -1};
+    coronal.instance = 9;
+    writeSlice(dir / "coronal.dcm", s, coronal, 0);
+    const auto scan = scanDicom({dir.path().string()});
+    ASSERT_EQ(scan.volumes.size(), 2u);
+    DicomOptions o;
+    o.series = s.uid;
+    const std::string err = errorOf([&] { openDicom({dir.path().string()}, o); });
+    EXPECT_THAT(err, HasSubstr("mixed orientations"));
+}
+
+TEST_F(Dicom, BadSliceStopsTheConversionUnlessSkipped) {
+    TempDir dir;
+    Series s;
+    const std::vector<double> z{0.0, 1.0, 2.0, 3.0, 4.0};
+    auto files = writeAxialSeries(dir.path(), s, z);
+    // Truncate the last slice (z = 4, IM1.dcm) in its pixel data.
+    fs::resize_file(files[4], fs::file_size(files[4]) - 10);
+    std::string err = errorOf([&] { openDicom({dir.path().string()}); });
+    EXPECT_THAT(err, HasSubstr("IM1.dcm"));
+    EXPECT_THAT(err, HasSubstr("truncated"));
+    EXPECT_EQ(scanDicom({dir.path().string()}).volumes.at(0).badFiles.size(), 1u);
+    DicomOptions o;
+    o.skipBadSlices = true;
+    EXPECT_EQ(openDicom({dir.path().string()}, o)->info().dims[2], 4);
+
+    // An interior bad slice leaves a gap: the missing-slice check still applies.
+    TempDir interior;
+    files = writeAxialSeries(interior.path(), s, z);
+    fs::resize_file(files[2], fs::file_size(files[2]) - 10);
+    err = errorOf([&] { openDicom({interior.path().string()}, o); });
+    EXPECT_THAT(err, HasSubstr("missing slice"));
+
+    // A file whose header cannot be read at all blocks every volume of the folder.
+    TempDir other;
+    writeAxialSeries(other.path(), s, {0.0, 1.0});
+    std::ofstream(other / "junk.dcm") << "this is not DICOM";
+    err = errorOf([&] { openDicom({other.path().string()}); });
+    EXPECT_THAT(err, HasSubstr("junk.dcm"));
+    EXPECT_EQ(openDicom({other.path().string()}, o)->info().dims[2], 2);
+}
+
+TEST_F(Dicom, EmptyFolderAndMissingPath) {
+    TempDir dir;
+    std::ofstream(dir / "notes.txt") << "hello";
+    const std::string err = errorOf([&] { openDicom({dir.path().string()}); });
+    EXPECT_THAT(err, HasSubstr("no DICOM images"));
+    try {
+        openDicom({(dir / "absent").string()});
+        FAIL() << "no error";
+    } catch (const Error& e) {
+        EXPECT_EQ(e.category(), ErrorCategory::Io);
+        EXPECT_THAT(e.message(), HasSubstr("absent"));
+    }
+}
+
+TEST_F(Dicom, LooksLikeDicom) {
+    TempDir dir;
+    Series s;
+    writeAxialSeries(dir.path(), s, {0.0});
+    fs::copy_file(dir / "IM1.dcm", dir / "noextension");
+    std::ofstream(dir / "volume.raw") << std::string(200, 'x');
+    EXPECT_TRUE(looksLikeDicom(dir.path().string()));
+    EXPECT_TRUE(looksLikeDicom((dir / "IM1.dcm").string()));
+    EXPECT_TRUE(looksLikeDicom((dir / "noextension").string()));
+    EXPECT_FALSE(looksLikeDicom((dir / "volume.raw").string()));
+}
+
+// --- real data -------------------------------------------------------------------------------
+
+std::string data(const std::string& rel) { return (test::dataDir() / rel).string(); }
+
+TEST_F(Dicom, AllTransferSyntaxesDecodeToIdenticalVoxels) {
+    VOLCAST_REQUIRE_DATA("dicom_ts_variants_dcmqa");
+    const auto reference = readAll({data("dicom_ts_variants_dcmqa/1.dcm")});
+    ASSERT_EQ(reference.size(), size_t(384 * 384));
+    EXPECT_EQ(*std::max_element(reference.begin(), reference.end()), 2362.0f);
+    for (int n = 2; n <= 9; ++n) {
+        const std::string f = data("dicom_ts_variants_dcmqa/" + std::to_string(n) + ".dcm");
+        EXPECT_EQ(readAll({f}), reference) << f;
+    }
+}
+
+TEST_F(Dicom, PydicomVariantsDecodeToIdenticalVoxels) {
+    VOLCAST_REQUIRE_DATA("dicom_edgecases_pydicom");
+    const std::string d = "dicom_edgecases_pydicom/debian_python3-pydicom/";
+    const auto mr = readAll({data(d + "MR_small.dcm")});
+    // pydicom's reference values: arr[0, 31:34], arr[-1, -3:]
+    EXPECT_EQ(mr[31], 422.0f);
+    EXPECT_EQ(mr[32], 319.0f);
+    EXPECT_EQ(mr[33], 361.0f);
+    EXPECT_EQ(mr[64 * 64 - 1], 862.0f);
+    for (const char* v : {"MR_small_RLE.dcm", "MR_small_bigendian.dcm", "MR_small_expb.dcm",
+                          "MR_small_implicit.dcm", "MR_small_jp2klossless.dcm",
+                          "MR_small_jpeg_ls_lossless.dcm", "MR_small_padded.dcm"})
+        EXPECT_EQ(readAll({data(d + v)}), mr) << v;
+
+    const std::string e = "dicom_edgecases_pydicom/pydicom-data/";
+    auto src = openDicom({data(e + "emri_small.dcm")});
+    EXPECT_EQ(src->info().dims, (std::array<int64_t, 3>{64, 64, 10}));
+    const auto emri = readAll(*src);
+    const size_t frame = 64 * 64;
+    EXPECT_EQ(emri[31], 206.0f);               // frame 1 [0, 31]
+    EXPECT_EQ(emri[4 * frame + 32], 82.0f);    // frame 5 [0, 32]
+    EXPECT_EQ(emri[9 * frame + frame - 1], 147.0f);  // frame 10 [-1, -1]
+    for (const char* v : {"emri_small_RLE.dcm", "emri_small_big_endian.dcm",
+                          "emri_small_jpeg_2k_lossless.dcm", "emri_small_jpeg_ls_lossless.dcm"})
+        EXPECT_EQ(readAll({data(e + v)}), emri) << v;
+
+    // RT Dose, 32-bit multi-frame: stored * DoseGridScaling, same in all three encodings.
+    const auto dose = readAll({data(d + "rtdose.dcm")});
+    EXPECT_NEAR(dose[0], 1249000 * 1e-6, 1e-6);
+    EXPECT_NEAR(dose[14 * 100 + 99], 799000 * 1e-6, 1e-6);
+    EXPECT_EQ(readAll({data(d + "rtdose_expb.dcm")}), dose);
+    EXPECT_EQ(readAll({data(d + "rtdose_rle.dcm")}), dose);
+}
+
+TEST_F(Dicom, SignedStreamsFollowTheHeader) {
+    VOLCAST_REQUIRE_DATA("dicom_edgecases_pydicom");
+    // JPEG-LS holds signed data as unsigned bit patterns: sign-extended from BitsStored 15
+    // (pydicom's reference arr[59:65, 58]).
+    const auto jls = readAll({data("dicom_edgecases_pydicom/pydicom-data/JLSL_16_15_1_1F.dcm")});
+    const float expect[6] = {-2073, -2629, -1167, 5566, 11808, 15604};
+    for (int r = 0; r < 6; ++r) EXPECT_EQ(jls[size_t((59 + r) * 128 + 58)], expect[r]) << r;
+    // J2K stream unsigned, header signed 13-bit: read per the header (warning), as pydicom
+    // does: -2000 .. 1896.
+    const auto j2k =
+        readAll({data("dicom_edgecases_pydicom/debian_python3-pydicom/J2K_pixelrep_mismatch.dcm")});
+    EXPECT_EQ(*std::min_element(j2k.begin(), j2k.end()), -2000.0f);
+    EXPECT_EQ(*std::max_element(j2k.begin(), j2k.end()), 1896.0f);
+}
+
+TEST_F(Dicom, TwelveBitMaskingAndSignExtension) {
+    VOLCAST_REQUIRE_DATA("dicom_12bit_dcmqa");
+    const auto plain = readAll({data("dicom_12bit_dcmqa/12bitUnsigned.dcm")});
+    const auto junk = readAll({data("dicom_12bit_dcmqa/12bitUnsigned_0x0F0F.dcm")});
+    const auto sgn = readAll({data("dicom_12bit_dcmqa/12bitSigned_0x0F0F.dcm")});
+    ASSERT_EQ(plain.size(), junk.size());
+    ASSERT_EQ(plain.size(), sgn.size());
+    int64_t stripes = 0;
+    for (size_t i = 0; i < plain.size(); ++i) {
+        ASSERT_GE(junk[i], 0.0f);
+        ASSERT_LE(junk[i], 4095.0f);  // the junk high bits are masked
+        const bool stripe = junk[i] != plain[i];
+        if (stripe) {
+            ++stripes;
+            ASSERT_TRUE(junk[i] == 3855.0f || junk[i] == 4095.0f) << i << " " << junk[i];
+            ASSERT_EQ(sgn[i], junk[i] - 4096.0f);  // 0x0F0F -> -241, 0xFFFF -> -1
+        } else {
+            // Sign extension from bit 11: bit patterns >= 2048 are negative.
+            ASSERT_EQ(sgn[i], plain[i] >= 2048 ? plain[i] - 4096 : plain[i]) << i;
+        }
+    }
+    EXPECT_GT(stripes, 0);
+}
+
+TEST_F(Dicom, EveryBrokenFileGivesAClearError) {
+    VOLCAST_REQUIRE_DATA("dicom_edgecases_pydicom");
+    VOLCAST_REQUIRE_DATA("dicom_edgecases_nibabel");
+    // The expected outcome of each problem file (a substring of the error).
+    const std::map<std::string, std::string> expected{
+        {"MR_truncated.dcm", "truncated"},
+        {"badVR.dcm", "NumberOfFrames"},
+        {"meta_missing_tsyntax.dcm", "not readable as DICOM"},
+        {"no_meta.dcm", "not readable as DICOM"},
+        {"ExplVR_BigEndNoMeta.dcm", "without PixelData"},
+        {"csa_slice_norm.dcm", "without PixelData"},
+        {"emri_small_jpeg_2k_lossless_too_short.dcm", "cannot decode"},
+        {"JPEG2000-embedded-sequence-delimiter.dcm", "cannot decode"},
+        {"SC_rgb_small_odd.dcm", "colour image"},
+        {"ExplVR_BigEnd.dcm", "colour image"},
+        {"liver_1frame.dcm", "SEG"},
+    };
+    int64_t files = 0;
+    for (const char* folder : {"dicom_edgecases_pydicom", "dicom_edgecases_nibabel"}) {
+        for (const auto& entry : fs::recursive_directory_iterator(test::dataDir() / folder)) {
+            if (entry.path().extension() != ".dcm") continue;
+            ++files;
+            const std::string name = entry.path().filename().string();
+            std::string err;
+            try {
+                auto src = openDicom({entry.path().string()});
+                readAll(*src);
+            } catch (const Error& e) {
+                err = e.message();
+                EXPECT_EQ(e.category(), ErrorCategory::Input) << err;
+                EXPECT_THAT(err, HasSubstr(name));
+            }
+            if (auto it = expected.find(name); it != expected.end())
+                EXPECT_THAT(err, HasSubstr(it->second)) << name;
+            else
+                EXPECT_EQ(err, "") << name;
+        }
+        // The folder as a whole: scanned, nothing thrown.
+        const auto scan = scanDicom({(test::dataDir() / folder).string()});
+        EXPECT_GT(scan.volumes.size(), 0u);
+        EXPECT_GT(scan.nonImageObjects, 0);
+    }
+    EXPECT_GT(files, 40);
+}
+
+TEST_F(Dicom, CtPhantomGeometryAndHounsfieldUnits) {
+    VOLCAST_REQUIRE_DATA("ct_atcm_phantom_ge");
+    const std::string dir = data("ct_atcm_phantom_ge/dicom");
+    const auto scan = scanDicom({dir});
+    ASSERT_EQ(scan.volumes.size(), 1u);
+    const auto& vol = scan.volumes[0];
+    EXPECT_EQ(vol.dims, (std::array<int64_t, 3>{512, 512, 169}));
+    EXPECT_TRUE(vol.problem.empty()) << vol.problem;
+    // InstanceNumber runs opposite to z: instance 169 (z = -420) comes first.
+    EXPECT_THAT(vol.files.front(), testing::EndsWith("_169.dcm"));
+    EXPECT_THAT(vol.files.back(), testing::EndsWith("_1.dcm"));
+
+    auto src = openDicom({dir});
+    const VolumeInfo& info = src->info();
+    EXPECT_EQ(info.dims, (std::array<int64_t, 3>{512, 512, 169}));
+    EXPECT_NEAR(info.spacingMm[0], 0.976562, 1e-5);
+    EXPECT_NEAR(info.spacingMm[1], 0.976562, 1e-5);
+    EXPECT_NEAR(info.spacingMm[2], 5.0, 1e-6);  // from positions; the tag says 0.625
+    EXPECT_NEAR(world(info, 0, 0, 0)[2], -420.0, 1e-6);
+    EXPECT_NEAR(world(info, 0, 0, 168)[2], 420.0, 1e-6);
+    EXPECT_EQ(info.dtype, DType::Int16);
+    EXPECT_EQ(info.units, "HU");
+    EXPECT_EQ(info.modality, "CT");
+    ASSERT_TRUE(info.backgroundHint);
+    EXPECT_EQ(*info.backgroundHint, -3024.0);  // PixelPaddingValue -2000, rescaled
+    EXPECT_EQ(info.metadata.at("manufacturer"), "GE MEDICAL SYSTEMS");
+
+    // The first plane against the stored values of its file (instance 169).
+    gdcm::Reader r;
+    r.SetFileName(vol.files.front().c_str());
+    ASSERT_TRUE(r.Read());
+    const auto& pd = r.GetFile().GetDataSet().GetDataElement(gdcm::Tag(0x7FE0, 0x0010));
+    ASSERT_TRUE(pd.GetByteValue());
+    std::vector<int16_t> storedValues(512 * 512);
+    std::memcpy(storedValues.data(), pd.GetByteValue()->GetPointer(), storedValues.size() * 2);
+    std::vector<float> plane(512 * 512);
+    src->readPlanes(1, plane.data());
+    int64_t padded = 0, tissue = 0;
+    for (size_t i = 0; i < plane.size(); ++i) {
+        if (storedValues[i] == -2000) {
+            ++padded;
+            ASSERT_EQ(plane[i], -3024.0f);
+        } else {
+            ++tissue;
+            ASSERT_EQ(plane[i], float(storedValues[i] - 1024)) << i;
+        }
+    }
+    EXPECT_GT(padded, 0);
+    EXPECT_GT(tissue, 0);
+    EXPECT_EQ(plane[256 * 512 + 256], float(storedValues[256 * 512 + 256] - 1024));
+}
+
+TEST_F(Dicom, ObliqueMrVoxelLandsOnItsSlicePosition) {
+    VOLCAST_REQUIRE_DATA("mr_acr_phantom_siemens");
+    const std::string dir = data("mr_acr_phantom_siemens/dicom");
+    auto src = openDicom({dir});
+    const VolumeInfo& info = src->info();
+    EXPECT_EQ(info.dims, (std::array<int64_t, 3>{256, 256, 12}));
+    EXPECT_NEAR(info.spacingMm[2], 10.0, 1e-3);
+    EXPECT_EQ(info.dtype, DType::UInt16);
+    // ImagePositionPatient of every file; the last slice is the one furthest along the normal.
+    const auto scan = scanDicom({dir});
+    ASSERT_EQ(scan.volumes.size(), 1u);
+    ASSERT_EQ(scan.volumes[0].files.size(), 12u);
+    for (size_t k = 0; k < 12; k += 11) {
+        gdcm::Reader r;
+        r.SetFileName(scan.volumes[0].files[k].c_str());
+        ASSERT_TRUE(r.Read());
+        const auto& de = r.GetFile().GetDataSet().GetDataElement(gdcm::Tag(0x0020, 0x0032));
+        std::string ipp(de.GetByteValue()->GetPointer(), de.GetByteValue()->GetLength());
+        std::replace(ipp.begin(), ipp.end(), '\\', ' ');
+        std::istringstream in(ipp);
+        Vec3 expect{};
+        in >> expect[0] >> expect[1] >> expect[2];
+        const Vec3 p = world(info, 0, 0, double(k));
+        for (int c = 0; c < 3; ++c) EXPECT_NEAR(p[size_t(c)], expect[size_t(c)], 1e-3) << k;
+    }
+    EXPECT_NE(info.direction[2], 0.0);  // oblique: the slice axis is not z
+}
+
+}  // namespace
+}  // namespace volcast

@@ -1,0 +1,138 @@
+// The CPU reference renderer against closed-form expectations.
+#include "TestSupport.h"
+
+#include "converters/Convert.h"
+#include "reference/ReferenceRenderer.h"
+#include "render/Geometry.h"
+#include "synth/Phantom.h"
+
+#include <cmath>
+
+using namespace volcast;
+
+namespace {
+
+std::filesystem::path makeStore(const test::TempDir& dir, const std::string& name,
+                                std::array<int64_t, 3> dims, synth::VoxelFunction f,
+                                std::array<double, 3> spacing = {1, 1, 1}) {
+    auto src = synth::makeFunctionSource(dims, spacing, DType::Float32, std::move(f), name);
+    ConvertOptions o;
+    o.brickSize = 8;
+    o.chunkBricks = {2, 2, 2};
+    o.background.reset();
+    const auto path = dir / (name + ".volcast");
+    convertToStore(*src, path, o);
+    return path;
+}
+
+TransferFunction constantTf(double alpha, bool shaded) {
+    const std::string shading = shaded ? R"("phong", "ambient": 0.2, "diffuse": 0.7, "specular": 0.3, "shininess": 16)"
+                                       : R"("none")";
+    return parseTransferFunction(
+        R"({"type": "data", "data": {"points": [{"x": 0, "rgba": [1, 0.5, 0.25, )" +
+            std::to_string(alpha) + R"(]}]}, "shading": {"model": )" + shading + "}}",
+        "test TF");
+}
+
+/// An orthographic camera looking along +y through the box centre of a dims^3 unit-spacing
+/// volume, covering exactly the box's x-z extent.
+Camera frontal(const std::array<int64_t, 3>& dims) {
+    Camera c;
+    const double cx = (double(dims[0]) - 1) / 2, cz = (double(dims[2]) - 1) / 2;
+    c.eye = {cx, -100, cz};
+    c.target = {cx, 0, cz};
+    c.up = {0, 0, 1};
+    c.orthographicWidth = double(dims[0]);
+    return c;
+}
+
+}  // namespace
+
+TEST(ReferenceRenderer, CompositingAndOpacityCorrectionMatchTheClosedForm) {
+    test::TempDir dir;
+    const std::array<int64_t, 3> dims{12, 20, 12};
+    const auto store = makeStore(dir, "uniform", dims, [](int64_t, int64_t, int64_t) { return 1.0; });
+    store::StoreReader reader(store);
+    const double alpha = 0.05;
+    for (double step : {1.0, 0.5, 0.3}) {
+        RenderSettings s;
+        s.width = s.height = 8;
+        s.camera = frontal(dims);
+        s.stepVoxels = step;
+        s.ertThreshold = 1.0;
+        const Image img = renderReference(reader, constantTf(alpha, false), s);
+        // The ray crosses y in [-0.5, 19.5] (t from the eye at y = -100); samples at t = k*step.
+        const double t0 = 99.5, t1 = 119.5;
+        const double n = std::floor(t1 / step) - std::ceil(t0 / step) + 1;
+        const double expected = 1 - std::pow(1 - alpha, n * step);
+        const float* p = img.pixel(4, 4);
+        EXPECT_NEAR(p[3], expected, /*maxAbsError=*/1e-6) << "step " << step;
+        EXPECT_NEAR(p[0], expected * 1.0, 1e-6);   // premultiplied colour
+        EXPECT_NEAR(p[1], expected * 0.5, 1e-6);
+        // Opacity correction: ~ the continuous answer 1 - (1 - a)^20 whatever the step.
+        EXPECT_NEAR(p[3], 1 - std::pow(1 - alpha, 20.0), 0.02);
+    }
+}
+
+TEST(ReferenceRenderer, FlatRegionsShadeWithoutNaN) {
+    test::TempDir dir;
+    const std::array<int64_t, 3> dims{10, 10, 10};
+    const auto store = makeStore(dir, "flat", dims, [](int64_t, int64_t, int64_t) { return 3.0; });
+    store::StoreReader reader(store);
+    for (GradientMode g : {GradientMode::DynamicCd6, GradientMode::Spherical}) {
+        RenderSettings s;
+        s.width = s.height = 16;
+        s.camera = frontal(dims);
+        s.gradient = g;
+        const Image img = renderReference(reader, constantTf(0.1, true), s);
+        checkFinite(img, "flat volume");
+        // Zero gradient: shading fades out, the colour is the unshaded TF colour.
+        const float* p = img.pixel(8, 8);
+        EXPECT_NEAR(p[0] / p[3], 1.0, 1e-6) << toString(g);
+        EXPECT_NEAR(p[1] / p[3], 0.5, 1e-6) << toString(g);
+    }
+}
+
+TEST(ReferenceRenderer, HeadOnSurfaceGetsFullDiffuseAndSpecular) {
+    // A linear ramp along -y (values rise towards the viewer's side), an opaque data TF: the
+    // first sample is fully lit (normal towards the eye: n.l = 1, R.v = 1).
+    test::TempDir dir;
+    const std::array<int64_t, 3> dims{10, 10, 10};
+    const auto store = makeStore(dir, "ramp", dims,
+                                 [](int64_t, int64_t j, int64_t) { return 10.0 - double(j); });
+    store::StoreReader reader(store);
+    RenderSettings s;
+    s.width = s.height = 8;
+    s.camera = frontal(dims);
+    s.ertThreshold = 0.5;
+    const Image img = renderReference(reader, constantTf(1.0, true), s);
+    const float* p = img.pixel(4, 4);
+    EXPECT_NEAR(p[3], 1.0, 1e-9);
+    EXPECT_NEAR(p[0], 1.0 * (0.2 + 0.7) + 0.3, 1e-6);
+    EXPECT_NEAR(p[2], 0.25 * (0.2 + 0.7) + 0.3, 1e-6);
+}
+
+TEST(ReferenceRenderer, SphericalEstimatorIsExactOnLinearFields) {
+    for (int n : {16, 64, 1024}) {
+        const SphericalStencil st = makeSphericalStencil(n, 1.5);
+        EXPECT_FALSE(st.rankDeficient) << n;
+        // For V = g.x the estimate inverse * sum(2 r (g.pos) pos) must return g.
+        const Vec3d g{0.3, -1.2, 2.0};
+        Vec3d sum{};
+        for (const Vec3d& d : st.directions) {
+            const double diff = 2 * 1.5 * (g[0] * d[0] + g[1] * d[1] + g[2] * d[2]);
+            for (int a = 0; a < 3; ++a) sum[size_t(a)] += diff * d[size_t(a)];
+        }
+        for (int r = 0; r < 3; ++r) {
+            const double e = st.inverse[size_t(r * 3)] * sum[0] +
+                             st.inverse[size_t(r * 3 + 1)] * sum[1] +
+                             st.inverse[size_t(r * 3 + 2)] * sum[2];
+            EXPECT_NEAR(e, g[size_t(r)], 1e-9) << "n " << n;
+        }
+    }
+    // n = 2 and 4 give one and two directions, and for n = 8 eq. 3 puts all four on the z
+    // axis (sin(2 i pi sqrt(2/8)) = sin(i pi) = 0): none can span 3D.
+    EXPECT_TRUE(makeSphericalStencil(2, 1.0).rankDeficient);
+    EXPECT_TRUE(makeSphericalStencil(4, 1.0).rankDeficient);
+    EXPECT_TRUE(makeSphericalStencil(8, 1.0).rankDeficient);
+}
