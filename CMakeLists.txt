@@ -93,12 +93,23 @@ add_custom_command(
             ${PROJECT_SOURCE_DIR}/shaders/raycast.comp
     DEPENDS shaders/raycast.comp shaders/include/Shared.h
     COMMENT "Compiling shaders/raycast.comp")
-add_custom_target(volcast_shaders DEPENDS ${VOLCAST_SHADER_DIR}/raycast.spv.h)
+# The compiler's own view of the uniform block layout, checked against the C++ struct by
+# tests/unit/TestShaderLayout.cpp.
+add_custom_command(
+    OUTPUT ${VOLCAST_SHADER_DIR}/raycast.reflection.txt
+    COMMAND Vulkan::glslangValidator -V --target-env vulkan1.2 -I${PROJECT_SOURCE_DIR}/shaders -q
+            -o ${VOLCAST_SHADER_DIR}/raycast.reflect.spv ${PROJECT_SOURCE_DIR}/shaders/raycast.comp
+            > ${VOLCAST_SHADER_DIR}/raycast.reflection.txt
+    DEPENDS shaders/raycast.comp shaders/include/Shared.h
+    COMMENT "Reflecting shaders/raycast.comp")
+add_custom_target(volcast_shaders DEPENDS ${VOLCAST_SHADER_DIR}/raycast.spv.h
+    ${VOLCAST_SHADER_DIR}/raycast.reflection.txt)
 
 # The only module that includes Vulkan.
 volcast_module(vk
     SOURCES src/vk/VkContext.cpp src/vk/VkRenderer.cpp
-    PUBLIC volcast::volume volcast::classify volcast::render Vulkan::Vulkan)
+    PUBLIC volcast::volume volcast::classify volcast::render Vulkan::Vulkan
+    PRIVATE TBB::tbb)
 target_include_directories(volcast_vk PRIVATE ${VOLCAST_SHADER_DIR} ${PROJECT_SOURCE_DIR}/shaders)
 # Vulkan's idiom `VkXCreateInfo info{VK_STRUCTURE_TYPE_...}` value-initialises the rest.
 target_compile_options(volcast_vk PRIVATE -Wno-missing-field-initializers)

@@ -15,6 +15,10 @@ layout(binding = BINDING_TABLE2D) uniform sampler2D table2D;
 layout(binding = BINDING_OUTPUT, rgba32f) uniform writeonly image2D outImage;
 layout(std430, binding = BINDING_COUNTERS) buffer Counters { uint sampleCount; };
 layout(binding = BINDING_GRADIENT_ATLAS) uniform sampler3D gradientAtlas;
+// Per pixel, set up on the host in double: the index-space position of the ray's first sample
+// (xyz) and its sample count (w). A camera or a volume far from the origin would lose the
+// sample positions to float round-off if the shader intersected the box itself.
+layout(std430, binding = BINDING_RAYS) readonly buffer Rays { vec4 rays[]; };
 
 // Features a scene does not use are compiled out (specialization constants).
 layout(constant_id = 0) const uint TF_KIND = TF_DATA;
@@ -34,9 +38,9 @@ const bool PRECOMPUTED = GRADIENT_MODE == GRADIENT_PRECOMPUTED_CD6 ||
 // centres at integers). Positions are clamped to [0, dims - 1] first: trilinear interpolation
 // over edge-clamped voxels is constant beyond that box, so this is exact.
 struct AtlasPos {
-    ivec3 base;  // the slot's first texel
-    vec3 local;  // p - brick origin + apron: exact in float, so interpolation weights do not
-                 // depend on the brick size or slot (adding the slot offset would round)
+    ivec3 cell;  // atlas texel of the voxel at floor(p)
+    vec3 w;      // p - floor(p): exact in float, so the interpolation weights do not depend on
+                 // the brick size or slot (any arithmetic on p first would round differently)
 };
 
 uint lookup(vec3 p, out AtlasPos a) {
@@ -44,13 +48,14 @@ uint lookup(vec3 p, out AtlasPos a) {
     ivec3 b = clamp(ivec3(floor(p / float(P.bricks.w))), ivec3(0), P.bricks.xyz - 1);
     uint page = pages[(b.z * P.bricks.y + b.y) * P.bricks.x + b.x];
     uint slotIndex = page & PAGE_SLOT_MASK;
-    a.base = ivec3(0);
-    a.local = vec3(0.0);
+    a.cell = ivec3(0);
+    a.w = vec3(0.0);
     if ((page & PAGE_CONSTANT) == 0u && slotIndex != PAGE_NO_SLOT) {
         uint sx = uint(P.slots.x), sy = uint(P.slots.y);
         ivec3 slot = ivec3(slotIndex % sx, (slotIndex / sx) % sy, slotIndex / (sx * sy));
-        a.base = slot * P.slots.w;
-        a.local = (p - vec3(b * P.bricks.w)) + P.atlasScale.w;  // apron offset
+        vec3 f = floor(p);
+        a.cell = slot * P.slots.w + (ivec3(f) - b * P.bricks.w) + int(P.atlasScale.w);
+        a.w = p - f;
     }
     return page;
 }
@@ -64,10 +69,9 @@ bool resident(uint page) {
 // texture units may quantise the weights, e.g. to 8 bits).
 vec4 sampleAtlas(sampler3D s, AtlasPos a) {
     if (!FILTER_IN_SHADER)
-        return textureLod(s, (vec3(a.base) + a.local + 0.5) * P.atlasScale.xyz, 0.0);
-    vec3 f0 = floor(a.local);
-    vec3 w = a.local - f0;
-    ivec3 i = a.base + ivec3(f0);
+        return textureLod(s, (vec3(a.cell) + a.w + 0.5) * P.atlasScale.xyz, 0.0);
+    vec3 w = a.w;
+    ivec3 i = a.cell;
     vec4 c000 = texelFetch(s, i, 0), c100 = texelFetch(s, i + ivec3(1, 0, 0), 0);
     vec4 c010 = texelFetch(s, i + ivec3(0, 1, 0), 0), c110 = texelFetch(s, i + ivec3(1, 1, 0), 0);
     vec4 c001 = texelFetch(s, i + ivec3(0, 0, 1), 0), c101 = texelFetch(s, i + ivec3(1, 0, 1), 0);
@@ -183,60 +187,44 @@ void main() {
     if (px.x >= P.image.x || px.y >= P.image.y) return;
     float u = 2.0 * (float(px.x) + 0.5) / float(P.image.x) - 1.0;
     float v = 1.0 - 2.0 * (float(px.y) + 0.5) / float(P.image.y);
-    vec3 origin, dir;
+    // World direction of the pixel's ray (only directions are formed here: no positions).
+    vec3 dir;
     if (P.eye.w > 0.0) {
-        origin = P.eye.xyz + u * P.eye.w * P.right.xyz + v * (P.eye.w / P.right.w) * P.up.xyz;
         dir = P.forward.xyz;
     } else {
         float t = P.forward.w;
         dir = normalize(P.forward.xyz + u * t * P.right.w * P.right.xyz + v * t * P.up.xyz);
-        origin = P.eye.xyz;
     }
-    vec3 o = vec3(dot(P.worldToIndex0, vec4(origin, 1.0)), dot(P.worldToIndex1, vec4(origin, 1.0)),
-                  dot(P.worldToIndex2, vec4(origin, 1.0)));
-    vec3 d = vec3(dot(P.worldToIndex0.xyz, dir), dot(P.worldToIndex1.xyz, dir),
-                  dot(P.worldToIndex2.xyz, dir));
-    d = normalize(d);
-
-    // Slab test against [-0.5, dims - 0.5].
-    vec3 lo = vec3(-0.5), hi = P.dims.xyz - 0.5;
-    float t0 = -1e30, t1 = 1e30;
-    for (int a = 0; a < 3; ++a) {
-        if (d[a] == 0.0) {
-            if (o[a] < lo[a] || o[a] > hi[a]) t1 = -1e30;
-            continue;
-        }
-        float ta = (lo[a] - o[a]) / d[a], tb = (hi[a] - o[a]) / d[a];
-        t0 = max(t0, min(ta, tb));
-        t1 = min(t1, max(ta, tb));
-    }
+    vec3 d = normalize(vec3(dot(P.worldToIndex0.xyz, dir), dot(P.worldToIndex1.xyz, dir),
+                            dot(P.worldToIndex2.xyz, dir)));
+    vec4 ray = rays[px.y * P.image.x + px.x];
+    vec3 first = ray.xyz;
+    int count = int(ray.w);
     vec4 acc = vec4(0.0);
     uint taken = 0u;
     float step = P.dims.w;
-    if (t0 <= t1 && t1 >= 0.0) {
-        for (float k = ceil(max(t0, 0.0) / step); k * step <= t1; k += 1.0) {
-            vec3 p = o + (k * step) * d;
-            AtlasPos t;
-            uint page = lookup(p, t);
-            if ((page & PAGE_SKIP) != 0u) continue;  // transparent under this TF
-            ++taken;
-            bool here = resident(page);
-            float value = here ? sampleAtlas(atlas, t).r : P.misc.y;
-            vec3 gw = vec3(0.0);
-            float gmag = 0.0;
-            if (NEEDS_GRADIENT) {
-                gw = toWorldGradient(gradientIndex(p));
-                gmag = length(gw);
-                if (PRECOMPUTED) gmag = here ? sampleAtlas(gradientAtlas, t).w : 0.0;
-            }
-            vec4 c = classify(value, gmag, p);
-            if (c.a <= 0.0) continue;
-            c = shade(c, gw, dir);
-            float a = 1.0 - pow(1.0 - min(c.a, 1.0), step);
-            float w = (1.0 - acc.a) * a;
-            acc += vec4(w * c.rgb, w);
-            if (acc.a >= P.misc.x) break;
+    for (int k = 0; k < count; ++k) {
+        vec3 p = first + (float(k) * step) * d;
+        AtlasPos t;
+        uint page = lookup(p, t);
+        if ((page & PAGE_SKIP) != 0u) continue;  // transparent under this TF
+        ++taken;
+        bool here = resident(page);
+        float value = here ? sampleAtlas(atlas, t).r : P.misc.y;
+        vec3 gw = vec3(0.0);
+        float gmag = 0.0;
+        if (NEEDS_GRADIENT) {
+            gw = toWorldGradient(gradientIndex(p));
+            gmag = length(gw);
+            if (PRECOMPUTED) gmag = here ? sampleAtlas(gradientAtlas, t).w : 0.0;
         }
+        vec4 c = classify(value, gmag, p);
+        if (c.a <= 0.0) continue;
+        c = shade(c, gw, dir);
+        float a = 1.0 - pow(1.0 - min(c.a, 1.0), step);
+        float w = (1.0 - acc.a) * a;
+        acc += vec4(w * c.rgb, w);
+        if (acc.a >= P.misc.x) break;
     }
     atomicAdd(sampleCount, taken);
     vec4 bg = P.background;

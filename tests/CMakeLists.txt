@@ -8,6 +8,7 @@ add_executable(volcast_tests
     unit/TestStore.cpp
     unit/TestTransferFunction.cpp
     unit/TestReference.cpp
+    unit/TestShaderLayout.cpp
     integration/TestConvert.cpp
     integration/TestVulkan.cpp)
 target_link_libraries(volcast_tests PRIVATE volcast::converters volcast::synth volcast::reference
@@ -15,6 +16,8 @@ target_link_libraries(volcast_tests PRIVATE volcast::converters volcast::synth v
     GTest::gtest GTest::gmock GTest::gtest_main ZLIB::ZLIB TBB::tbb)
 target_include_directories(volcast_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 target_compile_definitions(volcast_tests PRIVATE VOLCAST_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-    VOLCAST_BINARY="$<TARGET_FILE:volcast>")
+    VOLCAST_BINARY="$<TARGET_FILE:volcast>"
+    VOLCAST_SHADER_REFLECTION="${VOLCAST_SHADER_DIR}/raycast.reflection.txt")
+target_include_directories(volcast_tests PRIVATE ${PROJECT_SOURCE_DIR}/shaders)
 add_dependencies(volcast_tests volcast)
 gtest_discover_tests(volcast_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)

@@ -18,8 +18,8 @@ using Vec3 = std::array<double, 3>;
 /// The per-frame facts (one entry for a single-frame file). Enhanced multi-frame files take
 /// them from their per-frame, then shared functional groups, then the top-level data set.
 struct FrameInfo {
-    std::optional<Vec3> positionMm;                  ///< ImagePositionPatient (LPS, mm)
-    std::optional<std::array<double, 6>> orientation;  ///< ImageOrientationPatient
+    std::optional<Vec3> positionMm;                       ///< ImagePositionPatient (LPS, mm)
+    std::optional<std::array<double, 6>> orientation;     ///< ImageOrientationPatient
     std::optional<std::array<double, 2>> pixelSpacingMm;  ///< PixelSpacing: row\column spacing
     double slope = 1.0;
     double intercept = 0.0;

@@ -22,6 +22,8 @@
 #include <algorithm>
 #include <cerrno>
 #include <cmath>
+#include <csetjmp>
+#include <csignal>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
@@ -121,6 +123,55 @@ public:
 private:
     std::string mPath;
 };
+
+// --- GDCM's assertions ---------------------------------------------------------------------------
+
+// Debian builds GDCM with assert() enabled, and its parser asserts (aborts the process) when a
+// file ends inside an element header: `head -c 700 CT_small.dcm` kills gdcmdump, and would
+// kill volcast. Each GDCM call on file data runs under abortGuarded(), which turns that abort
+// into a failed call on this thread. Objects GDCM was building when it aborted are leaked
+// (a few bytes per broken file); the reader objects live outside the guarded call and are
+// destroyed normally.
+thread_local sigjmp_buf* tAbortJump = nullptr;
+struct sigaction gPreviousAbortAction;
+
+extern "C" void onAbortSignal(int sig) {
+    if (tAbortJump) siglongjmp(*tAbortJump, 1);
+    // Not ours: the previous behaviour (normally the default: terminate with a core).
+    sigaction(SIGABRT, &gPreviousAbortAction, nullptr);
+    raise(sig);
+}
+
+/// Runs @p f; false when it aborted. Exceptions from @p f propagate.
+template <typename F>
+bool abortGuarded(F&& f) {
+    static std::once_flag once;
+    std::call_once(once, [] {
+        struct sigaction action {};
+        action.sa_handler = onAbortSignal;
+        sigemptyset(&action.sa_mask);
+        sigaction(SIGABRT, &action, &gPreviousAbortAction);
+    });
+    sigjmp_buf env;
+    sigjmp_buf* const outer = tAbortJump;
+    if (sigsetjmp(env, 1) != 0) {
+        tAbortJump = outer;
+        return false;
+    }
+    tAbortJump = &env;
+    try {
+        f();
+    } catch (...) {
+        tAbortJump = outer;
+        throw;
+    }
+    tAbortJump = outer;
+    return true;
+}
+
+constexpr const char* GDCM_ABORTED =
+    "GDCM stopped on an internal assertion: the file is truncated "
+    "or malformed";
 
 // --- reading values ----------------------------------------------------------------------------
 
@@ -233,8 +284,9 @@ std::optional<int64_t> integerString(const gdcm::DataSet& ds, uint16_t g, uint16
 
 /// Items of a sequence element, kept alive by @p keep (GDCM may build the sequence on the
 /// fly from a UN element).
-std::vector<const gdcm::DataSet*> items(const gdcm::DataSet& ds, uint16_t g, uint16_t e,
-                                        std::vector<gdcm::SmartPointer<gdcm::SequenceOfItems>>& keep) {
+std::vector<const gdcm::DataSet*> items(
+    const gdcm::DataSet& ds, uint16_t g, uint16_t e,
+    std::vector<gdcm::SmartPointer<gdcm::SequenceOfItems>>& keep) {
     std::vector<const gdcm::DataSet*> out;
     const gdcm::Tag t(g, e);
     if (!ds.FindDataElement(t)) return out;
@@ -272,6 +324,19 @@ std::string lowerExtension(const std::string& path) {
     std::string ext = fs::path(path).extension().string();
     for (char& c : ext) c = char(std::tolower(static_cast<unsigned char>(c)));
     return ext;
+}
+
+/// Whether a file without preamble starts like a bare data set: its first tag in group 0000,
+/// 0002 or 0008 (either byte order). Keeps GDCM away from large non-DICOM files, which it
+/// would otherwise try to parse as implicit VR data.
+bool plausibleDataSetStart(const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    uint8_t b[4];
+    if (!in.read(reinterpret_cast<char*>(b), sizeof b)) return false;
+    const unsigned le = unsigned(b[0]) | unsigned(b[1]) << 8;
+    const unsigned be = unsigned(b[1]) | unsigned(b[0]) << 8;
+    auto group = [](unsigned g) { return g == 0x0000 || g == 0x0002 || g == 0x0008; };
+    return group(le) || group(be);
 }
 
 bool dicomExtension(const std::string& path) {
@@ -440,11 +505,11 @@ void readImageHeader(DicomFileHeader& h, const gdcm::DataSet& ds, int& samplesPe
     samplesPerPixel = int(binary16(ds, 0x0028, 0x0002, false).value_or(1));
     h.photometric = text(ds, 0x0028, 0x0004);
     if (h.photometric == "PALETTE COLOR")
-        problem(FileKind::Unsupported, "palette colour image (PhotometricInterpretation "
-                                       "PALETTE COLOR): volcast reads greyscale volumes only");
-    if (samplesPerPixel != 1 ||
-        (!h.photometric.empty() && h.photometric != "MONOCHROME1" &&
-         h.photometric != "MONOCHROME2"))
+        problem(FileKind::Unsupported,
+                "palette colour image (PhotometricInterpretation "
+                "PALETTE COLOR): volcast reads greyscale volumes only");
+    if (samplesPerPixel != 1 || (!h.photometric.empty() && h.photometric != "MONOCHROME1" &&
+                                 h.photometric != "MONOCHROME2"))
         problem(FileKind::Unsupported,
                 str("colour image (PhotometricInterpretation ",
                     h.photometric.empty() ? "unset" : h.photometric, ", ", samplesPerPixel,
@@ -472,14 +537,14 @@ void readImageHeader(DicomFileHeader& h, const gdcm::DataSet& ds, int& samplesPe
         problem(h.bitsAllocated == 64 ? FileKind::Unsupported : FileKind::Bad,
                 str("BitsAllocated ", h.bitsAllocated, " (expected 8, 16 or 32)"));
     if (h.bitsStored < 1 || h.bitsStored > h.bitsAllocated)
-        problem(FileKind::Bad, str("BitsStored ", h.bitsStored, " does not fit BitsAllocated ",
-                                   h.bitsAllocated));
+        problem(FileKind::Bad,
+                str("BitsStored ", h.bitsStored, " does not fit BitsAllocated ", h.bitsAllocated));
     if (h.highBit < h.bitsStored - 1 || h.highBit >= h.bitsAllocated)
-        problem(FileKind::Bad, str("HighBit ", h.highBit, " does not fit BitsStored ",
-                                   h.bitsStored, " and BitsAllocated ", h.bitsAllocated));
+        problem(FileKind::Bad, str("HighBit ", h.highBit, " does not fit BitsStored ", h.bitsStored,
+                                   " and BitsAllocated ", h.bitsAllocated));
     if (h.pixelRepresentation != 0 && h.pixelRepresentation != 1)
-        problem(FileKind::Bad, str("PixelRepresentation ", h.pixelRepresentation,
-                                   " (expected 0 or 1)"));
+        problem(FileKind::Bad,
+                str("PixelRepresentation ", h.pixelRepresentation, " (expected 0 or 1)"));
 
     const bool sgn = h.pixelRepresentation == 1;
     h.paddingValue = binary16(ds, 0x0028, 0x0120, sgn);
@@ -489,8 +554,7 @@ void readImageHeader(DicomFileHeader& h, const gdcm::DataSet& ds, int& samplesPe
     h.spacingBetweenSlicesMm = decimal(ds, 0x0018, 0x0088, "SpacingBetweenSlices");
     readFrames(h, ds);
     for (const auto& fi : h.frameInfo)
-        if (!(fi.slope != 0.0))
-            problem(FileKind::Bad, "RescaleSlope (0028,1053) is 0");
+        if (!(fi.slope != 0.0)) problem(FileKind::Bad, "RescaleSlope (0028,1053) is 0");
 
     if (h.modality == "CT")
         h.units = "HU";
@@ -554,6 +618,10 @@ DicomFileHeader readDicomHeader(const std::string& path) {
     }
     const bool preamble = hasDicmPreamble(path);
     const bool dicomName = dicomExtension(path);
+    if (!preamble && !dicomName && !plausibleDataSetStart(path)) {
+        h.kind = FileKind::NotDicom;
+        return h;
+    }
 
     GdcmScope scope(path);
     gdcm::Reader reader;
@@ -562,7 +630,11 @@ DicomFileHeader readDicomHeader(const std::string& path) {
     std::string exceptionText;
     try {
         const std::set<gdcm::Tag> skip{gdcm::Tag(0x7FE0, 0x0010)};
-        ok = reader.ReadUpToTag(gdcm::Tag(0x7FE0, 0x0010), skip);
+        if (!abortGuarded([&] { ok = reader.ReadUpToTag(gdcm::Tag(0x7FE0, 0x0010), skip); })) {
+            h.kind = FileKind::Bad;
+            h.reason = GDCM_ABORTED;
+            return h;
+        }
     } catch (const std::exception& e) {
         exceptionText = splitTrace(e.what()).empty() ? e.what() : splitTrace(e.what()).back();
     }
@@ -594,7 +666,8 @@ DicomFileHeader readDicomHeader(const std::string& path) {
         h.deflated = ts == gdcm::TransferSyntax::DeflatedExplicitVRLittleEndian;
 
         h.sopClassUid = text(ds, 0x0008, 0x0016);
-        if (h.sopClassUid.empty()) h.sopClassUid = text(reader.GetFile().GetHeader(), 0x0002, 0x0002);
+        if (h.sopClassUid.empty())
+            h.sopClassUid = text(reader.GetFile().GetHeader(), 0x0002, 0x0002);
         h.modality = text(ds, 0x0008, 0x0060);
         h.seriesUid = text(ds, 0x0020, 0x000E);
         h.seriesNumber = text(ds, 0x0020, 0x0011);
@@ -609,8 +682,11 @@ DicomFileHeader readDicomHeader(const std::string& path) {
             // Offsets are in the inflated stream: read it all and look.
             gdcm::Reader full;
             full.SetFileName(path.c_str());
-            if (full.Read() && full.GetFile().GetDataSet().FindDataElement(gdcm::Tag(0x7FE0, 0x10))) {
-                const auto& pd = full.GetFile().GetDataSet().GetDataElement(gdcm::Tag(0x7FE0, 0x10));
+            bool fullOk = false;
+            if (!abortGuarded([&] { fullOk = full.Read(); })) problem(FileKind::Bad, GDCM_ABORTED);
+            if (fullOk && full.GetFile().GetDataSet().FindDataElement(gdcm::Tag(0x7FE0, 0x10))) {
+                const auto& pd =
+                    full.GetFile().GetDataSet().GetDataElement(gdcm::Tag(0x7FE0, 0x10));
                 hasPixelData = !pd.IsEmpty();
                 if (pd.GetByteValue()) valueLength = pd.GetByteValue()->GetLength();
             }
@@ -623,27 +699,32 @@ DicomFileHeader readDicomHeader(const std::string& path) {
                 if (pd.found && pd.valueLength != 0xFFFFFFFF) {
                     const uint64_t available = h.fileSize - pos;
                     if (available < pd.valueLength)
-                        problem(FileKind::Bad,
-                                str("pixel data truncated: the file holds ", available, " of ",
-                                    pd.valueLength, " bytes"));
+                        problem(FileKind::Bad, str("pixel data truncated: the file holds ",
+                                                   available, " of ", pd.valueLength, " bytes"));
                 }
             }
         }
         if (!hasPixelData) {
-            const std::string what = !h.modality.empty() ? h.modality + " object"
-                                                         : sopClassName(h.sopClassUid);
-            problem(FileKind::NonImage, str(what.empty() ? "DICOM object" : what,
-                                            " without PixelData"));
+            // An image header without pixels is stripped on purpose or cut short at an element
+            // boundary: a bad slice of its series (never dropped silently), unlike SR or
+            // RTSTRUCT objects.
+            if (findElement(ds, 0x0028, 0x0010) && findElement(ds, 0x0028, 0x0100))
+                problem(FileKind::Bad,
+                        "image attributes but no PixelData (a header-only file, "
+                        "or truncated before the pixel data)");
+            const std::string what =
+                !h.modality.empty() ? h.modality + " object" : sopClassName(h.sopClassUid);
+            problem(FileKind::NonImage,
+                    str(what.empty() ? "DICOM object" : what, " without PixelData"));
         }
         int samplesPerPixel = 1;
         readImageHeader(h, ds, samplesPerPixel);
         if (valueLength != 0xFFFFFFFF && !h.encapsulated) {
             const uint64_t expected = expectedPixelBytes(h, samplesPerPixel);
             if (valueLength < expected)
-                problem(FileKind::Bad,
-                        str("pixel data too short: ", valueLength, " bytes for ", h.columns,
-                            " x ", h.rows, " x ", h.frames, " voxels of ", h.bitsAllocated,
-                            " bits (", expected, " bytes)"));
+                problem(FileKind::Bad, str("pixel data too short: ", valueLength, " bytes for ",
+                                           h.columns, " x ", h.rows, " x ", h.frames, " voxels of ",
+                                           h.bitsAllocated, " bits (", expected, " bytes)"));
         }
         if (h.seriesUid.empty()) h.seriesUid = "(no SeriesInstanceUID)";
         h.kind = FileKind::Image;
@@ -685,7 +766,7 @@ int64_t convertFrame(const U* src, float* dst, size_t n, const DicomFileHeader& 
     const int64_t signBit = int64_t(1) << (bs - 1);
     const int64_t wrap = int64_t(1) << bs;
     const int64_t flip = h.storedMin() + h.storedMax();  // MONOCHROME1: min + max - v
-    int64_t padLo = 1, padHi = 0;  // empty unless the file has padding
+    int64_t padLo = 1, padHi = 0;                        // empty unless the file has padding
     if (h.paddingValue) {
         padLo = std::min(*h.paddingValue, h.paddingLimit.value_or(*h.paddingValue));
         padHi = std::max(*h.paddingValue, h.paddingLimit.value_or(*h.paddingValue));
@@ -719,17 +800,18 @@ int64_t convertFrameBytes(const char* frameBytes, float* dst, const DicomFileHea
                           const FrameInfo& fi, const OutputMapping& m) {
     const size_t n = size_t(h.rows * h.columns);
     switch (h.bitsAllocated) {
-    case 8: return convertFrame(reinterpret_cast<const uint8_t*>(frameBytes), dst, n, h, fi, m);
-    case 16: {
-        std::vector<uint16_t> tmp(n);  // GDCM's buffer carries no alignment promise
-        std::memcpy(tmp.data(), frameBytes, n * 2);
-        return convertFrame(tmp.data(), dst, n, h, fi, m);
-    }
-    default: {
-        std::vector<uint32_t> tmp(n);
-        std::memcpy(tmp.data(), frameBytes, n * 4);
-        return convertFrame(tmp.data(), dst, n, h, fi, m);
-    }
+        case 8:
+            return convertFrame(reinterpret_cast<const uint8_t*>(frameBytes), dst, n, h, fi, m);
+        case 16: {
+            std::vector<uint16_t> tmp(n);  // GDCM's buffer carries no alignment promise
+            std::memcpy(tmp.data(), frameBytes, n * 2);
+            return convertFrame(tmp.data(), dst, n, h, fi, m);
+        }
+        default: {
+            std::vector<uint32_t> tmp(n);
+            std::memcpy(tmp.data(), frameBytes, n * 4);
+            return convertFrame(tmp.data(), dst, n, h, fi, m);
+        }
     }
 }
 
@@ -741,7 +823,10 @@ void decodeWhole(const DicomFileHeader& h, std::vector<char>& bytes) {
     reader.SetFileName(h.path.c_str());
     bool ok = false;
     try {
-        ok = reader.Read();
+        if (!abortGuarded([&] { ok = reader.Read(); }))
+            fail(ErrorCategory::Input, h.path, ": cannot read the image (", GDCM_ABORTED, ")");
+    } catch (const Error&) {
+        throw;
     } catch (const std::exception& e) {
         fail(ErrorCategory::Input, h.path, ": cannot read the image (GDCM: ",
              splitTrace(e.what()).empty() ? e.what() : splitTrace(e.what()).back(), ")");
@@ -768,10 +853,15 @@ void decodeWhole(const DicomFileHeader& h, std::vector<char>& bytes) {
     bytes.resize(expected);
     bool decoded = false;
     try {
-        decoded = img.GetBuffer(bytes.data());
+        if (!abortGuarded([&] { decoded = img.GetBuffer(bytes.data()); }))
+            fail(ErrorCategory::Input, h.path, ": cannot decode the pixel data (", tsName, "; ",
+                 GDCM_ABORTED, ")");
+    } catch (const Error&) {
+        throw;
     } catch (const std::exception& e) {
-        fail(ErrorCategory::Input, h.path, ": cannot decode the pixel data (", tsName, "; GDCM: ",
-             splitTrace(e.what()).empty() ? e.what() : splitTrace(e.what()).back(), ")");
+        fail(ErrorCategory::Input, h.path, ": cannot decode the pixel data (", tsName,
+             "; GDCM: ", splitTrace(e.what()).empty() ? e.what() : splitTrace(e.what()).back(),
+             ")");
     }
     if (!decoded)
         fail(ErrorCategory::Input, h.path, ": cannot decode the pixel data (",
@@ -795,8 +885,9 @@ void decodeWhole(const DicomFileHeader& h, std::vector<char>& bytes) {
             const auto streamSigned = j2kSigned(bv->GetPointer(), bv->GetLength());
             if (streamSigned && *streamSigned != (h.pixelRepresentation == 1))
                 logWarning(str(h.path, ": pixel representation mismatch: the JPEG 2000 stream is ",
-                               *streamSigned ? "signed" : "unsigned", " but PixelRepresentation is ",
-                               h.pixelRepresentation, "; values are read as ",
+                               *streamSigned ? "signed" : "unsigned",
+                               " but PixelRepresentation is ", h.pixelRepresentation,
+                               "; values are read as ",
                                h.pixelRepresentation ? "signed" : "unsigned", " ", h.bitsStored,
                                "-bit per the DICOM header"));
         }
@@ -812,7 +903,8 @@ bool decodeRegions(const DicomFileHeader& h, const std::vector<int64_t>& frames,
     try {
         gdcm::ImageRegionReader reader;
         reader.SetFileName(h.path.c_str());
-        if (!reader.ReadInformation()) return false;
+        bool ok = false;
+        if (!abortGuarded([&] { ok = reader.ReadInformation(); }) || !ok) return false;
         const size_t frameBytes = size_t(h.rows * h.columns) * size_t(h.bitsAllocated / 8);
         std::vector<char> buf(frameBytes);
         for (size_t i = 0; i < frames.size(); ++i) {
@@ -821,7 +913,8 @@ bool decodeRegions(const DicomFileHeader& h, const std::vector<int64_t>& frames,
             box.SetDomain(0, unsigned(h.columns - 1), 0, unsigned(h.rows - 1), f, f);
             reader.SetRegion(box);
             if (reader.ComputeBufferLength() != frameBytes) return false;
-            if (!reader.ReadIntoBuffer(buf.data(), buf.size())) return false;
+            if (!abortGuarded([&] { ok = reader.ReadIntoBuffer(buf.data(), buf.size()); }) || !ok)
+                return false;
             clamped += convertFrameBytes(buf.data(), out[i], h, h.frameInfo[size_t(f)], mapping);
         }
         return true;
@@ -843,8 +936,8 @@ int64_t decodeFrames(const DicomFileHeader& h, const std::vector<int64_t>& frame
     const size_t frameBytes = size_t(h.rows * h.columns) * size_t(h.bitsAllocated / 8);
     for (size_t i = 0; i < frames.size(); ++i) {
         const auto f = size_t(frames[i]);
-        clamped += convertFrameBytes(bytes.data() + f * frameBytes, out[i], h, h.frameInfo[f],
-                                     mapping);
+        clamped +=
+            convertFrameBytes(bytes.data() + f * frameBytes, out[i], h, h.frameInfo[f], mapping);
     }
     return clamped;
 }

@@ -40,11 +40,21 @@ constexpr size_t LOOK_AHEAD_BYTES_MAX = size_t(256) << 20;
 
 // --- small vector helpers --------------------------------------------------------------------
 
-Vec3 sub(const Vec3& a, const Vec3& b) { return {a[0] - b[0], a[1] - b[1], a[2] - b[2]}; }
-Vec3 add(const Vec3& a, const Vec3& b) { return {a[0] + b[0], a[1] + b[1], a[2] + b[2]}; }
-Vec3 scale(const Vec3& a, double s) { return {a[0] * s, a[1] * s, a[2] * s}; }
-double dot(const Vec3& a, const Vec3& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
-double norm(const Vec3& a) { return std::sqrt(dot(a, a)); }
+Vec3 sub(const Vec3& a, const Vec3& b) {
+    return {a[0] - b[0], a[1] - b[1], a[2] - b[2]};
+}
+Vec3 add(const Vec3& a, const Vec3& b) {
+    return {a[0] + b[0], a[1] + b[1], a[2] + b[2]};
+}
+Vec3 scale(const Vec3& a, double s) {
+    return {a[0] * s, a[1] * s, a[2] * s};
+}
+double dot(const Vec3& a, const Vec3& b) {
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+}
+double norm(const Vec3& a) {
+    return std::sqrt(dot(a, a));
+}
 Vec3 cross(const Vec3& a, const Vec3& b) {
     return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
 }
@@ -112,12 +122,11 @@ void collectFiles(const std::vector<std::string>& paths, std::vector<std::string
     for (const std::string& p : paths) {
         std::error_code ec;
         const auto st = fs::status(p, ec);
-        if (ec || !fs::exists(st))
-            fail(ErrorCategory::Io, p, ": no such file or folder");
+        if (ec || !fs::exists(st)) fail(ErrorCategory::Io, p, ": no such file or folder");
         if (fs::is_directory(st)) {
             std::vector<std::string> found;
-            fs::recursive_directory_iterator it(
-                p, fs::directory_options::skip_permission_denied, ec);
+            fs::recursive_directory_iterator it(p, fs::directory_options::skip_permission_denied,
+                                                ec);
             if (ec) fail(ErrorCategory::Io, p, ": cannot list the folder (", ec.message(), ")");
             for (; it != fs::recursive_directory_iterator(); it.increment(ec)) {
                 if (ec) break;
@@ -182,19 +191,21 @@ Geometry computeGeometry(const ScanData& sd, const VolumeGroup& g, bool fillMiss
     const auto& iop0 = entries[0].info->orientation;
     for (const Entry& e : entries)
         if (!sameOrientation(e.info->orientation, iop0))
-            fail(ErrorCategory::Input, label(sd, e.ref), ": mixed orientations: "
-                 "ImageOrientationPatient ",
+            fail(ErrorCategory::Input, label(sd, e.ref),
+                 ": mixed orientations: ImageOrientationPatient ",
                  e.info->orientation ? joinValues(e.info->orientation->data(), 6) : "none",
                  " differs from ", label(sd, entries[0].ref), " (",
                  iop0 ? joinValues(iop0->data(), 6) : "none", ")");
     if (iop0)
         geo.orientation = *iop0;
     else
-        geo.warnings.push_back(str(first.path, ": no ImageOrientationPatient; assuming axial "
-                                               "(1\\0\\0\\0\\1\\0)"));
+        geo.warnings.push_back(str(first.path,
+                                   ": no ImageOrientationPatient; assuming axial "
+                                   "(1\\0\\0\\0\\1\\0)"));
     Vec3 row{geo.orientation[0], geo.orientation[1], geo.orientation[2]};
     Vec3 col{geo.orientation[3], geo.orientation[4], geo.orientation[5]};
-    if (norm(row) < 0.5 || norm(col) < 0.5 || std::abs(dot(row, col)) > 0.01 * norm(row) * norm(col))
+    if (norm(row) < 0.5 || norm(col) < 0.5 ||
+        std::abs(dot(row, col)) > 0.01 * norm(row) * norm(col))
         fail(ErrorCategory::Input, first.path, ": ImageOrientationPatient ",
              joinValues(geo.orientation.data(), 6), " is not two orthogonal unit vectors");
     row = scale(row, 1.0 / norm(row));
@@ -205,8 +216,7 @@ Geometry computeGeometry(const ScanData& sd, const VolumeGroup& g, bool fillMiss
     Vec3 origin{0, 0, 0};
     bool positions = true;
     for (const Entry& e : entries) positions &= bool(e.info->positionMm);
-    const bool multiFrameWithoutPositions =
-        g.multiFrame && !first.framePositionsKnown;
+    const bool multiFrameWithoutPositions = g.multiFrame && !first.framePositionsKnown;
 
     if (entries.size() == 1 || multiFrameWithoutPositions) {
         // No positions to measure the step from: the header's slice spacing, along the normal.
@@ -216,8 +226,8 @@ Geometry computeGeometry(const ScanData& sd, const VolumeGroup& g, bool fillMiss
         else if (first.sliceThicknessMm && *first.sliceThicknessMm > 0)
             dz = *first.sliceThicknessMm;
         if (entries.size() > 1)
-            geo.warnings.push_back(str(first.path, ": the frames have no positions; assuming ",
-                                       dz, " mm between frames along the normal, in file order"));
+            geo.warnings.push_back(str(first.path, ": the frames have no positions; assuming ", dz,
+                                       " mm between frames along the normal, in file order"));
         step = scale(normal, dz);
         if (entries[0].info->positionMm) origin = *entries[0].info->positionMm;
         for (const Entry& e : entries) geo.slices.push_back(e.ref);
@@ -228,16 +238,15 @@ Geometry computeGeometry(const ScanData& sd, const VolumeGroup& g, bool fillMiss
                     fail(ErrorCategory::Input, label(sd, e.ref),
                          ": no ImagePositionPatient; the slices cannot be ordered");
         for (Entry& e : entries) e.s = dot(*e.info->positionMm, normal);
-        std::stable_sort(entries.begin(), entries.end(), [&](const Entry& a, const Entry& b) {
-            return a.s < b.s;
-        });
+        std::stable_sort(entries.begin(), entries.end(),
+                         [&](const Entry& a, const Entry& b) { return a.s < b.s; });
         std::vector<double> ds;
         for (size_t k = 0; k + 1 < entries.size(); ++k) {
             const double d = entries[k + 1].s - entries[k].s;
             if (d < SPACING_ABSOLUTE_TOLERANCE_MM)
                 fail(ErrorCategory::Input, label(sd, entries[k + 1].ref),
-                     ": duplicate position: same slice position as ",
-                     label(sd, entries[k].ref), " ", fmt(*entries[k].info->positionMm),
+                     ": duplicate position: same slice position as ", label(sd, entries[k].ref),
+                     " ", fmt(*entries[k].info->positionMm),
                      " (several acquisitions, echoes or phases in one series?)");
             ds.push_back(d);
         }
@@ -255,12 +264,12 @@ Geometry computeGeometry(const ScanData& sd, const VolumeGroup& g, bool fillMiss
                     fail(ErrorCategory::Input, label(sd, b.ref), ": missing slice",
                          m > 2 ? "s" : "", ": ", int64_t(m) - 1, " between ", label(sd, a.ref),
                          " and this one (step ", ds[k], " mm where the spacing is ", h,
-                         " mm; fill missing slices to convert anyway)");
+                         " mm; --fill-missing-slices fills the gap)");
                 geo.filled += int64_t(m) - 1;
             } else if (m != 1 || std::abs(ds[k] - h) > tol) {
                 fail(ErrorCategory::Input, label(sd, b.ref), ": non-uniform spacing: ", ds[k],
-                     " mm from ", label(sd, a.ref), " where the spacing is ", h,
-                     " mm (tolerance ", tol, " mm)");
+                     " mm from ", label(sd, a.ref), " where the spacing is ", h, " mm (tolerance ",
+                     tol, " mm)");
             }
             index[k + 1] = index[k] + int64_t(std::max(m, 1.0));
         }
@@ -273,10 +282,10 @@ Geometry computeGeometry(const ScanData& sd, const VolumeGroup& g, bool fillMiss
             const double off = norm(sub(*entries[k].info->positionMm, expect));
             if (off > tol)
                 fail(ErrorCategory::Input, label(sd, entries[k].ref),
-                     ": non-uniform spacing: position ", fmt(*entries[k].info->positionMm),
-                     " is ", off, " mm off the regular slice grid from ",
-                     label(sd, entries.front().ref), " to ", label(sd, entries.back().ref),
-                     " (step ", fmt(step), ", tolerance ", tol, " mm)");
+                     ": non-uniform spacing: position ", fmt(*entries[k].info->positionMm), " is ",
+                     off, " mm off the regular slice grid from ", label(sd, entries.front().ref),
+                     " to ", label(sd, entries.back().ref), " (step ", fmt(step), ", tolerance ",
+                     tol, " mm)");
         }
         origin = p0;
         for (size_t k = 0; k < entries.size(); ++k) {
@@ -310,42 +319,47 @@ ScanData scanInternal(const std::vector<std::string>& paths) {
     collectFiles(paths, files);
     sd.headers.resize(files.size());
     installGdcmTrace();
-    tbb::parallel_for(size_t(0), files.size(), [&](size_t i) {
-        sd.headers[i] = readDicomHeader(files[i]);
-    });
+    tbb::parallel_for(size_t(0), files.size(),
+                      [&](size_t i) { sd.headers[i] = readDicomHeader(files[i]); });
 
     DicomScanResult& r = sd.result;
     r.files = int64_t(files.size());
     for (size_t i = 0; i < sd.headers.size(); ++i) {
         const DicomFileHeader& h = sd.headers[i];
         switch (h.kind) {
-        case FileKind::NotDicom: ++r.nonDicomFiles; break;
-        case FileKind::NonImage: ++r.nonImageObjects; break;
-        case FileKind::Unsupported: r.skipped.push_back(str(h.path, ": ", h.reason)); break;
-        case FileKind::Bad:
-            if (!h.seriesUid.empty())
-                sd.badBySeries[h.seriesUid].push_back(str(h.path, ": ", h.reason));
-            else
-                sd.unknownSeriesBad.push_back(str(h.path, ": ", h.reason));
-            break;
-        case FileKind::Image: {
-            const auto& iop = h.frameInfo[0].orientation;
-            VolumeGroup* target = nullptr;
-            if (h.frames == 1)
-                for (VolumeGroup& g : sd.groups)
-                    if (!g.multiFrame && g.seriesUid == h.seriesUid && g.rows == h.rows &&
-                        g.columns == h.columns && sameOrientation(g.orientation, iop)) {
-                        target = &g;
-                        break;
-                    }
-            if (!target) {
-                sd.groups.push_back(VolumeGroup{h.seriesUid, iop, h.rows, h.columns,
-                                                h.frames > 1, {}});
-                target = &sd.groups.back();
+            case FileKind::NotDicom:
+                ++r.nonDicomFiles;
+                break;
+            case FileKind::NonImage:
+                ++r.nonImageObjects;
+                break;
+            case FileKind::Unsupported:
+                r.skipped.push_back(str(h.path, ": ", h.reason));
+                break;
+            case FileKind::Bad:
+                if (!h.seriesUid.empty())
+                    sd.badBySeries[h.seriesUid].push_back(str(h.path, ": ", h.reason));
+                else
+                    sd.unknownSeriesBad.push_back(str(h.path, ": ", h.reason));
+                break;
+            case FileKind::Image: {
+                const auto& iop = h.frameInfo[0].orientation;
+                VolumeGroup* target = nullptr;
+                if (h.frames == 1)
+                    for (VolumeGroup& g : sd.groups)
+                        if (!g.multiFrame && g.seriesUid == h.seriesUid && g.rows == h.rows &&
+                            g.columns == h.columns && sameOrientation(g.orientation, iop)) {
+                            target = &g;
+                            break;
+                        }
+                if (!target) {
+                    sd.groups.push_back(
+                        VolumeGroup{h.seriesUid, iop, h.rows, h.columns, h.frames > 1, {}});
+                    target = &sd.groups.back();
+                }
+                target->headers.push_back(i);
+                break;
             }
-            target->headers.push_back(i);
-            break;
-        }
         }
     }
     // Bad files of a series none of whose images survived stay visible as broken.
@@ -384,7 +398,8 @@ ScanData scanInternal(const std::vector<std::string>& paths) {
             const Geometry geo = computeGeometry(sd, g, false);
             v.dims = geo.dims;
             for (const SliceRef& s : geo.slices)
-                if (s.file >= 0 && (v.files.empty() || v.files.back() != sd.headers[size_t(s.file)].path))
+                if (s.file >= 0 &&
+                    (v.files.empty() || v.files.back() != sd.headers[size_t(s.file)].path))
                     v.files.push_back(sd.headers[size_t(s.file)].path);
         } catch (const Error& e) {
             v.problem = e.message();
@@ -406,8 +421,8 @@ std::string hex64(uint64_t v) {
 std::string fileListDigest(const std::vector<const DicomFileHeader*>& files) {
     std::vector<std::string> lines;
     for (const auto* h : files)
-        lines.push_back(fs::path(h->path).filename().string() + '\0' +
-                        std::to_string(h->fileSize) + '\n');
+        lines.push_back(fs::path(h->path).filename().string() + '\0' + std::to_string(h->fileSize) +
+                        '\n');
     std::sort(lines.begin(), lines.end());
     uint64_t hash = 0xcbf29ce484222325ull;
     for (const auto& line : lines)
@@ -420,22 +435,33 @@ std::string fileListDigest(const std::vector<const DicomFileHeader*>& files) {
 
 std::pair<double, double> dtypeRange(DType t) {
     switch (t) {
-    case DType::UInt8: return {0, 255};
-    case DType::Int8: return {-128, 127};
-    case DType::UInt16: return {0, 65535};
-    case DType::Int16: return {-32768, 32767};
-    case DType::UInt32: return {0, 4294967295.0};
-    case DType::Int32: return {-2147483648.0, 2147483647.0};
-    default: return {-std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity()};
+        case DType::UInt8:
+            return {0, 255};
+        case DType::Int8:
+            return {-128, 127};
+        case DType::UInt16:
+            return {0, 65535};
+        case DType::Int16:
+            return {-32768, 32767};
+        case DType::UInt32:
+            return {0, 4294967295.0};
+        case DType::Int32:
+            return {-2147483648.0, 2147483647.0};
+        default:
+            return {-std::numeric_limits<double>::infinity(),
+                    std::numeric_limits<double>::infinity()};
     }
 }
 
 DType storedDType(const DicomFileHeader& h) {
     const bool s = h.pixelRepresentation == 1;
     switch (h.bitsAllocated) {
-    case 8: return s ? DType::Int8 : DType::UInt8;
-    case 16: return s ? DType::Int16 : DType::UInt16;
-    default: return s ? DType::Int32 : DType::UInt32;
+        case 8:
+            return s ? DType::Int8 : DType::UInt8;
+        case 16:
+            return s ? DType::Int16 : DType::UInt16;
+        default:
+            return s ? DType::Int32 : DType::UInt32;
     }
 }
 
@@ -446,8 +472,12 @@ public:
     DicomVolumeSource(VolumeInfo info, std::vector<DicomFileHeader> headers,
                       std::vector<SliceRef> slices, OutputMapping mapping, float fillValue,
                       bool skipBadSlices, int lookAhead)
-        : mInfo(std::move(info)), mHeaders(std::move(headers)), mSlices(std::move(slices)),
-          mMapping(mapping), mFill(fillValue), mSkipBad(skipBadSlices),
+        : mInfo(std::move(info)),
+          mHeaders(std::move(headers)),
+          mSlices(std::move(slices)),
+          mMapping(mapping),
+          mFill(fillValue),
+          mSkipBad(skipBadSlices),
           mPlaneSize(size_t(mInfo.dims[0] * mInfo.dims[1])) {
         int w = lookAhead;
         if (w <= 0) w = std::clamp(2 * tbb::this_task_arena::max_concurrency(), 4, 32);
@@ -500,8 +530,8 @@ private:
         tbb::parallel_for(size_t(0), tasks.size(), [&](size_t t) {
             Task& task = tasks[t];
             try {
-                task.clamped = decodeFrames(mHeaders[size_t(task.file)], task.frames, task.out,
-                                            mMapping);
+                task.clamped =
+                    decodeFrames(mHeaders[size_t(task.file)], task.frames, task.out, mMapping);
             } catch (const Error& e) {
                 task.error = e.message();
             } catch (const std::exception& e) {
@@ -513,7 +543,7 @@ private:
             if (!task.error.empty()) {
                 if (!mSkipBad)
                     fail(ErrorCategory::Input, task.error,
-                         " (skip bad slices to convert without it)");
+                         " (--skip-bad-slices converts without it)");
                 logWarning(str(task.error, "; skipped: ", task.frames.size(),
                                " plane(s) filled with ", mFill));
                 for (float* p : task.out) std::fill(p, p + mPlaneSize, mFill);
@@ -555,17 +585,19 @@ std::string joinPaths(const std::vector<std::string>& paths) {
     const DicomScanResult& r = sd.result;
     std::vector<std::string> reasons = r.broken;
     reasons.insert(reasons.end(), r.skipped.begin(), r.skipped.end());
-    if (r.files == 1 && reasons.size() == 1) fail(ErrorCategory::Input, reasons[0]);
-    if (r.files == 1 && r.nonImageObjects == 1) {
+    std::error_code ec;
+    if (paths.size() == 1 && r.files == 1 && !fs::is_directory(paths[0], ec)) {
+        // One file given: its own problem is the message.
         const DicomFileHeader& h = sd.headers[0];
-        fail(ErrorCategory::Input, h.path, ": ", h.reason, "; no image to convert");
+        if (!reasons.empty()) fail(ErrorCategory::Input, reasons[0]);
+        if (h.kind == FileKind::NonImage)
+            fail(ErrorCategory::Input, h.path, ": ", h.reason, "; no image to convert");
+        fail(ErrorCategory::Input, h.path, ": not a DICOM file");
     }
-    if (r.files == 1 && r.nonDicomFiles == 1)
-        fail(ErrorCategory::Input, sd.headers[0].path, ": not a DICOM file");
-    std::string msg = str(joinPaths(paths), ": no DICOM images found (", r.files, " files: ",
-                          r.nonDicomFiles, " not DICOM, ", r.nonImageObjects,
-                          " DICOM objects without pixel data, ", r.skipped.size(),
-                          " unsupported, ", r.broken.size(), " broken)");
+    std::string msg = str(joinPaths(paths), ": no DICOM images found (", r.files,
+                          r.files == 1 ? " file: " : " files: ", r.nonDicomFiles, " not DICOM, ",
+                          r.nonImageObjects, " DICOM objects without pixel data, ",
+                          r.skipped.size(), " unsupported, ", r.broken.size(), " broken)");
     for (size_t i = 0; i < reasons.size() && i < 10; ++i) msg += "\n  " + reasons[i];
     if (reasons.size() > 10) msg += str("\n  ... and ", reasons.size() - 10, " more");
     fail(ErrorCategory::Input, msg);
@@ -573,7 +605,8 @@ std::string joinPaths(const std::vector<std::string>& paths) {
 
 }  // namespace
 
-// --- public API ------------------------------------------------------------------------------------
+// --- public API
+// ------------------------------------------------------------------------------------
 
 DicomScanResult scanDicom(const std::vector<std::string>& paths) {
     return scanInternal(paths).result;
@@ -596,13 +629,14 @@ std::string describeDicomScan(const DicomScanResult& scan) {
         size_t uidWidth = 10;
         for (const auto& v : scan.volumes) uidWidth = std::max(uidWidth, v.seriesUid.size());
         os << std::left << std::setw(4) << "#" << std::setw(int(uidWidth) + 2) << "series UID"
-           << std::setw(8) << "number" << std::setw(10) << "modality" << std::setw(16)
-           << "dims" << std::setw(8) << "slices" << "description\n";
+           << std::setw(8) << "number" << std::setw(10) << "modality" << std::setw(16) << "dims"
+           << std::setw(8) << "slices"
+           << "description\n";
         for (size_t i = 0; i < scan.volumes.size(); ++i) {
             const auto& v = scan.volumes[i];
             os << std::left << std::setw(4) << i << std::setw(int(uidWidth) + 2) << v.seriesUid
-               << std::setw(8) << (v.seriesNumber.empty() ? "-" : v.seriesNumber)
-               << std::setw(10) << (v.modality.empty() ? "-" : v.modality) << std::setw(16)
+               << std::setw(8) << (v.seriesNumber.empty() ? "-" : v.seriesNumber) << std::setw(10)
+               << (v.modality.empty() ? "-" : v.modality) << std::setw(16)
                << str(v.dims[0], "x", v.dims[1], "x", v.dims[2]) << std::setw(8) << v.slices
                << v.description << "\n";
             if (!v.problem.empty()) os << "    problem: " << v.problem << "\n";
@@ -610,9 +644,9 @@ std::string describeDicomScan(const DicomScanResult& scan) {
         }
     }
     os << scan.files << " files: " << scan.volumes.size() << " volume"
-       << (scan.volumes.size() == 1 ? "" : "s") << ", " << scan.nonDicomFiles
-       << " not DICOM, " << scan.nonImageObjects << " without pixel data (SR, RTSTRUCT, ...), "
-       << scan.skipped.size() << " unsupported, " << scan.broken.size() << " broken\n";
+       << (scan.volumes.size() == 1 ? "" : "s") << ", " << scan.nonDicomFiles << " not DICOM, "
+       << scan.nonImageObjects << " without pixel data (SR, RTSTRUCT, ...), " << scan.skipped.size()
+       << " unsupported, " << scan.broken.size() << " broken\n";
     for (const auto& s : scan.skipped) os << "  unsupported: " << s << "\n";
     for (const auto& s : scan.broken) os << "  broken: " << s << "\n";
     return os.str();
@@ -628,9 +662,14 @@ std::unique_ptr<VolumeSource> openDicom(const std::vector<std::string>& paths,
     // Choose the volume.
     size_t chosen = 0;
     if (options.series.empty()) {
-        if (r.volumes.size() > 1)
-            fail(ErrorCategory::Input, joinPaths(paths), ": ", r.volumes.size(),
-                 " volumes found; choose one with --series (UID or #):\n", describeDicomScan(r));
+        if (r.volumes.size() > 1) {
+            const bool oneSeries =
+                std::all_of(r.volumes.begin(), r.volumes.end(),
+                            [&](const auto& v) { return v.seriesUid == r.volumes[0].seriesUid; });
+            fail(ErrorCategory::Input, joinPaths(paths), ": ", r.volumes.size(), " volumes found",
+                 oneSeries ? " in one series (mixed orientations or matrix sizes)" : "",
+                 "; choose one with --series (UID or #):\n", describeDicomScan(r));
+        }
     } else {
         const std::string& want = options.series;
         const bool isIndex = std::all_of(want.begin(), want.end(), [](char c) {
@@ -652,8 +691,10 @@ std::unique_ptr<VolumeSource> openDicom(const std::vector<std::string>& paths,
                  describeDicomScan(r));
         if (matches.size() > 1)
             fail(ErrorCategory::Input, joinPaths(paths), ": series ", want, " holds ",
-                 matches.size(), " volumes (mixed orientations or matrix sizes); choose one by "
-                 "#:\n", describeDicomScan(r));
+                 matches.size(),
+                 " volumes (mixed orientations or matrix sizes); choose one by "
+                 "#:\n",
+                 describeDicomScan(r));
         chosen = matches[0];
     }
     const DicomSeriesSummary& summary = r.volumes[chosen];
@@ -666,7 +707,7 @@ std::unique_ptr<VolumeSource> openDicom(const std::vector<std::string>& paths,
         if (!options.skipBadSlices)
             fail(ErrorCategory::Input, bad[0],
                  bad.size() > 1 ? str(" (and ", bad.size() - 1, " more bad files)") : "",
-                 "; skip bad slices to convert without ", bad.size() > 1 ? "them" : "it");
+                 "; --skip-bad-slices converts without ", bad.size() > 1 ? "them" : "it");
         for (const auto& b : bad) logWarning(str(b, "; skipped"));
     }
 
@@ -701,15 +742,16 @@ std::unique_ptr<VolumeSource> openDicom(const std::vector<std::string>& paths,
         hi = std::max({hi, a, b});
         if (h.paddingValue && !anyPadding) {
             anyPadding = true;
-            const int64_t v = h.monochrome1 ? h.storedMin() + h.storedMax() - *h.paddingValue
-                                            : *h.paddingValue;
+            const int64_t v =
+                h.monochrome1 ? h.storedMin() + h.storedMax() - *h.paddingValue : *h.paddingValue;
             padOut = fi.slope * double(v) + fi.intercept;
         }
     }
     CHECK(firstImage != nullptr);
     const double zeroOut =
-        firstFrame->slope *
-            double(firstImage->monochrome1 ? firstImage->storedMin() + firstImage->storedMax() : 0) +
+        firstFrame->slope * double(firstImage->monochrome1
+                                       ? firstImage->storedMin() + firstImage->storedMax()
+                                       : 0) +
         firstFrame->intercept;
     double fillValue = anyPadding ? padOut : zeroOut;
     lo = std::min({lo, padOut, fillValue});

@@ -26,6 +26,7 @@ VC_CONST BINDING_TABLE2D = 4;     // sampler2D: 2D (value, |grad|) table
 VC_CONST BINDING_OUTPUT = 5;      // image2D rgba32f
 VC_CONST BINDING_COUNTERS = 6;    // storage buffer: uint counters (samples)
 VC_CONST BINDING_GRADIENT_ATLAS = 7;  // sampler3D rgba32f: precomputed gradients (index units)
+VC_CONST BINDING_RAYS = 8;        // storage buffer: vec4 per pixel (first sample, sample count)
 
 // Page-table entries: bits 0-29 an atlas slot (PAGE_NO_SLOT: not resident), plus flags.
 // A brick is resident unless it is constant (it and its 26 neighbours hold only background)

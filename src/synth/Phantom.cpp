@@ -112,8 +112,17 @@ std::unique_ptr<VolumeSource> makeSheppLogan(int64_t n) {
     info.units = "HU";
     info.backgroundHint = -1000.0;  // air: the sparse background
     return makeFunctionSource(std::move(info), [h](int64_t i, int64_t j, int64_t k) {
-        // Index y runs down the image (radiological rows): flip so that the head is upright.
-        return sheppLoganHu(-1 + h * double(i), 1 - h * double(j), -1 + h * double(k));
+        // 2x2x2 samples per voxel: edges get the partial-volume blur of a real scanner instead
+        // of staircases (which alias into rings when rendered). Index y runs down the image
+        // (radiological rows): flipped so that the head is upright.
+        double sum = 0;
+        for (int s = 0; s < 8; ++s) {
+            const double dx = (s & 1 ? 0.25 : -0.25) * h, dy = (s & 2 ? 0.25 : -0.25) * h,
+                         dz = (s & 4 ? 0.25 : -0.25) * h;
+            sum += sheppLoganHu(-1 + h * double(i) + dx, 1 - h * double(j) + dy,
+                                -1 + h * double(k) + dz);
+        }
+        return sum / 8;
     });
 }
 

@@ -24,7 +24,8 @@ std::unique_ptr<VolumeSource> makeFunctionSource(const std::array<int64_t, 3>& d
 
 /// The 3D Shepp-Logan phantom (Kak & Slaney's ten ellipsoids) on n^3 voxels spanning 200 mm,
 /// as int16 HU = 1000 * (density - 1): air -1000 outside the head (the sparse background),
-/// skull 1000, brain 20, ventricles 0, small tumours 10..40. Point-sampled at voxel centres.
+/// skull 1000, brain 20, ventricles 0, small tumours 10..40. Each voxel averages 2x2x2 point
+/// samples (partial-volume edges, like a scanner's).
 std::unique_ptr<VolumeSource> makeSheppLogan(int64_t n);
 /// The phantom's HU value at normalised coordinates in [-1, 1]^3 (x right, y up, z head-foot).
 double sheppLoganHu(double x, double y, double z);

@@ -8,6 +8,8 @@
 #include "include/Shared.h"
 #include "raycast.spv.h"
 
+#include <tbb/parallel_for.h>
+
 #include <chrono>
 #include <cmath>
 #include <cstring>
@@ -340,6 +342,39 @@ Image renderVulkan(Context& ctx, store::StoreReader& reader, const TransferFunct
     Buffer& params = R.buffer(ctx, sizeof(gpu::RenderParams), VK_BUFFER_USAGE_UNIFORM_BUFFER_BIT, true);
     Buffer& pageTable = R.buffer(ctx, plan.pages.size() * 4, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
     Buffer& counters = R.buffer(ctx, 16, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
+    // Ray setup in double on the host (see BINDING_RAYS in the shader): first sample and count.
+    const size_t pixels = size_t(s.width) * size_t(s.height);
+    if (pixels * 16 > ctx.properties().limits.maxStorageBufferRange)
+        fail(ErrorCategory::Usage, s.width, "x", s.height, " pixels exceed this device's storage "
+             "buffer range for ray setup (", ctx.properties().limits.maxStorageBufferRange,
+             " bytes)");
+    Buffer& rays = R.buffer(ctx, pixels * 16, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
+    {
+        const Affine w2i = inverseAffine(m.levels[0].indexToWorld);
+        const Vec3d lo{-0.5, -0.5, -0.5};
+        const Vec3d hi{double(L.dims[0]) - 0.5, double(L.dims[1]) - 0.5, double(L.dims[2]) - 0.5};
+        auto* out = static_cast<float*>(rays.mapped);
+        tbb::parallel_for(0, s.height, [&](int y) {
+            for (int x = 0; x < s.width; ++x) {
+                const Ray ray = cameraRay(s.camera, s.width, s.height, x, y);
+                const Vec3d o = transformPoint(w2i, ray.origin);
+                Vec3d d = transformVector(w2i, ray.direction);
+                const double dl = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+                d = {d[0] / dl, d[1] / dl, d[2] / dl};
+                double t0, t1, kFirst = 0, count = 0;
+                if (intersectBox(o, d, lo, hi, t0, t1) && t1 >= 0) {
+                    kFirst = std::ceil(std::max(t0, 0.0) / s.stepVoxels);
+                    count = std::max(0.0, std::floor(t1 / s.stepVoxels) - kFirst + 1);
+                }
+                float* r = out + 4 * (size_t(y) * size_t(s.width) + size_t(x));
+                const double t = kFirst * s.stepVoxels;
+                r[0] = float(o[0] + t * d[0]);
+                r[1] = float(o[1] + t * d[1]);
+                r[2] = float(o[2] + t * d[2]);
+                r[3] = float(count);
+            }
+        });
+    }
     std::memcpy(pageTable.mapped, plan.pages.data(), plan.pages.size() * 4);
     std::memset(counters.mapped, 0, 16);
     {
@@ -355,8 +390,7 @@ Image renderVulkan(Context& ctx, store::StoreReader& reader, const TransferFunct
         r = {r[0] / rl, r[1] / rl, r[2] / rl};
         const Vec3d u{r[1] * f[2] - r[2] * f[1], r[2] * f[0] - r[0] * f[2], r[0] * f[1] - r[1] * f[0]};
         const double aspect = double(s.width) / double(s.height);
-        // The eye is sent relative to nothing: world coordinates far from the origin lose float
-        // precision here (issue 7 stress-tests this).
+        // Only the orthographic flag of eye is used by the shader: positions come with the rays.
         p->eye = v4(c.eye[0], c.eye[1], c.eye[2], c.orthographic() ? c.orthographicWidth / 2 : 0.0);
         p->forward = v4(f[0], f[1], f[2], std::tan(c.fovYDeg * M_PI / 360));
         p->right = v4(r[0], r[1], r[2], aspect);
@@ -411,13 +445,15 @@ Image renderVulkan(Context& ctx, store::StoreReader& reader, const TransferFunct
     si.mipmapMode = VK_SAMPLER_MIPMAP_MODE_NEAREST;
     si.addressModeU = si.addressModeV = si.addressModeW = VK_SAMPLER_ADDRESS_MODE_CLAMP_TO_EDGE;
     check(vkCreateSampler(ctx.device(), &si, nullptr, &R.sampler), "vkCreateSampler");
-    const VkDescriptorType types[8] = {
+    constexpr uint32_t BINDINGS = 9;
+    const VkDescriptorType types[BINDINGS] = {
         VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER,         VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,
         VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER,
         VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE,
-        VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,         VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER};
+        VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,         VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER,
+        VK_DESCRIPTOR_TYPE_STORAGE_BUFFER};
     std::vector<VkDescriptorSetLayoutBinding> bindings;
-    for (uint32_t b = 0; b < 8; ++b)
+    for (uint32_t b = 0; b < BINDINGS; ++b)
         bindings.push_back({b, types[b], 1, VK_SHADER_STAGE_COMPUTE_BIT, nullptr});
     VkDescriptorSetLayoutCreateInfo li{VK_STRUCTURE_TYPE_DESCRIPTOR_SET_LAYOUT_CREATE_INFO};
     li.bindingCount = uint32_t(bindings.size());
@@ -449,7 +485,7 @@ Image renderVulkan(Context& ctx, store::StoreReader& reader, const TransferFunct
           "compute pipeline");
 
     VkDescriptorPoolSize sizes[4] = {{VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER, 1},
-                                     {VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, 2},
+                                     {VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, 3},
                                      {VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, 4},
                                      {VK_DESCRIPTOR_TYPE_STORAGE_IMAGE, 1}};
     VkDescriptorPoolCreateInfo dpi{VK_STRUCTURE_TYPE_DESCRIPTOR_POOL_CREATE_INFO};
@@ -471,8 +507,9 @@ Image renderVulkan(Context& ctx, store::StoreReader& reader, const TransferFunct
     VkDescriptorImageInfo iTable{R.sampler, table.view, VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL};
     VkDescriptorImageInfo iOut{VK_NULL_HANDLE, output.view, VK_IMAGE_LAYOUT_GENERAL};
     VkDescriptorImageInfo iGrad{R.sampler, gradAtlas.view, VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL};
-    std::vector<VkWriteDescriptorSet> writes(8, VkWriteDescriptorSet{VK_STRUCTURE_TYPE_WRITE_DESCRIPTOR_SET});
-    for (uint32_t b = 0; b < 8; ++b) {
+    VkDescriptorBufferInfo bRays{rays.buffer, 0, VK_WHOLE_SIZE};
+    std::vector<VkWriteDescriptorSet> writes(BINDINGS, VkWriteDescriptorSet{VK_STRUCTURE_TYPE_WRITE_DESCRIPTOR_SET});
+    for (uint32_t b = 0; b < BINDINGS; ++b) {
         writes[b].dstSet = set;
         writes[b].dstBinding = b;
         writes[b].descriptorCount = 1;
@@ -486,7 +523,8 @@ Image renderVulkan(Context& ctx, store::StoreReader& reader, const TransferFunct
     writes[5].pImageInfo = &iOut;
     writes[6].pBufferInfo = &bCounters;
     writes[7].pImageInfo = &iGrad;
-    vkUpdateDescriptorSets(ctx.device(), 8, writes.data(), 0, nullptr);
+    writes[8].pBufferInfo = &bRays;
+    vkUpdateDescriptorSets(ctx.device(), BINDINGS, writes.data(), 0, nullptr);
 
     // --- dispatch and read back --------------------------------------------------------------
     VkQueryPoolCreateInfo qpi{VK_STRUCTURE_TYPE_QUERY_POOL_CREATE_INFO};

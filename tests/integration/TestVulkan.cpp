@@ -5,6 +5,7 @@
 #include "reference/ReferenceRenderer.h"
 #include "synth/Phantom.h"
 #include "vk/VkContext.h"
+#include "render/Geometry.h"
 #include "vk/VkRenderer.h"
 
 #include <cmath>
@@ -84,9 +85,7 @@ TEST(Vulkan, BrickSizeDoesNotShow) {
         RenderSettings s = settings(r8.manifest(), g);
         const ImageDifference d = compareImages(vk::renderVulkan(context(), r8, tf, s),
                                                 vk::renderVulkan(context(), r32, tf, s));
-        // Exact for the estimators on the voxel grid; the spherical sum differs by float
-        // round-off (measured 8e-7), far below any seam.
-        EXPECT_LE(d.maxAbs, g == GradientMode::Spherical ? 1e-5 : 0.0)
+        EXPECT_EQ(d.maxAbs, 0.0)
             << toString(g) << " seam at " << d.worstX << "," << d.worstY;
         s.filter = TextureFilter::Hardware;
         const ImageDifference h = compareImages(vk::renderVulkan(context(), r8, tf, s),
@@ -134,5 +133,126 @@ TEST(Vulkan, InvisibleAndConstantBricksAreNeverUploaded) {
     EXPECT_LT(stats.bricksRead, stats.bricks / 2);
     const ImageDifference d = compareImages(gpu, renderReference(reader, bone, s));
     EXPECT_LT(d.maxAbs, 1e-4);
+    EXPECT_EQ(context().validationErrors(), 0) << context().lastValidationMessage();
+}
+
+namespace {
+const char* TF_BY_KIND[] = {
+    // data
+    R"({"type": "data", "data": {"points": [{"x": 300, "rgba": [1, 1, 1, 0]}, {"x": 1000, "rgba": [1, 0.9, 0.8, 0.7]}]}})",
+    // gradient (eq. 4)
+    R"({"type": "gradient", "gradient": {"points": [{"x": 50, "rgba": [0.2, 0.8, 0.3, 0]}, {"x": 400, "rgba": [0.2, 0.9, 0.3, 0.2]}]}})",
+    // thresholded
+    R"({"type": "thresholded", "threshold": 300,
+        "data": {"points": [{"x": 300, "rgba": [1, 1, 1, 0]}, {"x": 1000, "rgba": [1, 1, 1, 0.8]}]},
+        "gradient": {"points": [{"x": 100, "rgba": [0.9, 0.6, 0.5, 0]}, {"x": 400, "rgba": [0.9, 0.6, 0.5, 0.3]}]}})",
+    // 2d-weighted (eq. 5-6)
+    R"({"type": "2d-weighted", "weights": {"data": 0.7, "gradient": 0.5},
+        "data": {"points": [{"x": 0, "rgba": [0.8, 0.4, 0.4, 0]}, {"x": 40, "rgba": [0.8, 0.4, 0.4, 0.05]}, {"x": 1000, "rgba": [1, 1, 1, 0.6]}]},
+        "gradient": {"points": [{"x": 100, "rgba": [0.3, 0.5, 1, 0]}, {"x": 500, "rgba": [0.3, 0.5, 1, 0.3]}]}})",
+    // 2d-table (Kniss)
+    R"({"type": "2d-table", "table": {"valueRange": [-1000, 1200], "gradientRange": [0, 600], "size": [3, 2],
+        "rgba": [0, 0, 0, 0,  0.8, 0.5, 0.4, 0.05,  1, 1, 1, 0.6,
+                 0, 0, 0, 0,  0.9, 0.6, 0.5, 0.3,   1, 1, 0.9, 0.9]}})",
+    // curvature (eq. 7-8) with a decreasing map
+    R"({"type": "curvature", "weights": {"data": 1, "gradient": 1, "curvature": 1},
+        "curvature": {"distance": 1, "map": {"points": [{"x": 1.5, "rgba": [1, 1, 1, 1]}, {"x": 1.72, "rgba": [1, 1, 1, 0.2]}]}},
+        "data": {"points": [{"x": 300, "rgba": [1, 1, 1, 0]}, {"x": 1000, "rgba": [1, 1, 1, 0.6]}]},
+        "gradient": {"points": [{"x": 100, "rgba": [0.9, 0.6, 0.5, 0]}, {"x": 400, "rgba": [0.9, 0.6, 0.5, 0.3]}]}})",
+};
+}  // namespace
+
+TEST(Vulkan, EveryTransferFunctionKindMatchesTheReference) {
+    test::TempDir dir;
+    auto src = synth::makeSheppLogan(48);
+    ConvertOptions o;
+    o.background = -1000.0;
+    o.brickSize = 16;
+    o.storeGradient = true;
+    o.estimator = GradientEstimator::Cd27;
+    convertToStore(*src, dir / "cd27.volcast", o);
+    store::StoreReader cd27(dir / "cd27.volcast");
+    store::StoreReader cd6(sheppLoganStore(dir.path(), 16, true));
+    int kind = 0;
+    for (const char* json : TF_BY_KIND) {
+        TransferFunction tf = parseTransferFunction(json, "kind " + std::to_string(kind));
+        for (GradientMode g : {GradientMode::PrecomputedCd6, GradientMode::PrecomputedCd27,
+                               GradientMode::DynamicCd6, GradientMode::Spherical}) {
+            store::StoreReader& reader = g == GradientMode::PrecomputedCd27 ? cd27 : cd6;
+            RenderSettings s = settings(reader.manifest(), g);
+            s.width = s.height = 48;
+            const Image gpu = vk::renderVulkan(context(), reader, tf, s);
+            const Image ref = renderReference(reader, tf, s);
+            const ImageDifference d = compareImages(gpu, ref);
+            std::printf("%-12s %-16s rmse %.3g max %.3g\n", toString(tf.kind), toString(g), d.rmse,
+                        d.maxAbs);
+            EXPECT_LT(d.rmse, 1e-4) << toString(tf.kind) << " " << toString(g);
+            EXPECT_LT(d.maxAbs, 1e-2) << toString(tf.kind) << " " << toString(g);
+        }
+        ++kind;
+    }
+    EXPECT_EQ(context().validationErrors(), 0) << context().lastValidationMessage();
+}
+
+TEST(Vulkan, CameraEdgeCasesStayFiniteAndMatch) {
+    test::TempDir dir;
+    // Anisotropic spacing (1 x 1.5 x 4 mm) and an oblique, tilted frame (like a tilted gantry:
+    // the slice axis is not perpendicular to the rows and columns), far from the origin.
+    VolumeInfo info;
+    info.dims = {40, 36, 20};
+    info.spacingMm = {1.0, 1.5, 4.0};
+    info.originMm = {1000, -2000, 500};
+    const double a = 0.3, tilt = 0.25;
+    info.direction = {std::cos(a), -std::sin(a), 0,  std::sin(a), std::cos(a), std::sin(tilt),
+                      0, 0, std::cos(tilt)};
+    info.dtype = DType::Float32;
+    info.source = "oblique";
+    auto src = synth::makeFunctionSource(info, [](int64_t i, int64_t j, int64_t k) {
+        const double x = (i - 20) / 14.0, y = (j - 18) / 12.0, z = (k - 10) / 7.0;
+        return 1000 * std::exp(-(x * x + y * y + z * z)) - 200;
+    });
+    ConvertOptions o;
+    o.background.reset();
+    o.brickSize = 8;
+    convertToStore(*src, dir / "o.volcast", o);
+    store::StoreReader reader(dir / "o.volcast");
+    const TransferFunction tf = parseTransferFunction(SKIN_BONE, "skin-bone");
+    const Vec3d c = transformPoint(reader.manifest().levels[0].indexToWorld, {19.5, 17.5, 9.5});
+    struct Case {
+        const char* name;
+        Camera camera;
+    };
+    std::vector<Case> cases;
+    cases.push_back({"orbit", orbitCamera(c, 120, 40, 25, 1.0)});
+    Camera inside;
+    inside.eye = c;
+    inside.target = {c[0] + 1, c[1] + 0.3, c[2] + 0.2};
+    inside.fovYDeg = 70;
+    cases.push_back({"inside", inside});
+    Camera ortho = orbitCamera(c, 120, 0, 0, 1.0);
+    ortho.orthographicWidth = 90;
+    cases.push_back({"orthographic", ortho});
+    Camera axis;  // exactly along the volume's slice axis, through the centre
+    const Vec3d slice = transformVector(reader.manifest().levels[0].indexToWorld, {0, 0, 1});
+    axis.eye = {c[0] - 300 * slice[0], c[1] - 300 * slice[1], c[2] - 300 * slice[2]};
+    axis.target = c;
+    axis.up = {1, 0, 0};
+    cases.push_back({"along slice axis", axis});
+    // 137 m away with a 0.05 degree field of view (the volume still fills the view).
+    cases.push_back({"far away", orbitCamera(c, 120, 10, 5, 1.0, 0.05)});
+    for (const Case& cs : cases) {
+        RenderSettings s;
+        s.width = s.height = 48;
+        s.camera = cs.camera;
+        const Image gpu = vk::renderVulkan(context(), reader, tf, s);
+        checkFinite(gpu, cs.name);
+        const ImageDifference d = compareImages(gpu, renderReference(reader, tf, s));
+        std::printf("%-18s rmse %.3g max %.3g\n", cs.name, d.rmse, d.maxAbs);
+        EXPECT_LT(d.rmse, 1e-4) << cs.name;
+        EXPECT_LT(d.maxAbs, 1e-2) << cs.name;
+        double alpha = 0;
+        for (size_t i = 3; i < gpu.rgba.size(); i += 4) alpha += gpu.rgba[i];
+        EXPECT_GT(alpha, 0.0) << cs.name << ": nothing visible";
+    }
     EXPECT_EQ(context().validationErrors(), 0) << context().lastValidationMessage();
 }

@@ -4,8 +4,8 @@
 
 #include "converters/dicom/DicomReader.h"
 
-#include "core/Error.h"
 #include "TestSupport.h"
+#include "core/Error.h"
 
 #include <gdcmDataSet.h>
 #include <gdcmFile.h>
@@ -52,7 +52,8 @@ void putUS(gdcm::DataSet& ds, uint16_t g, uint16_t e, uint16_t v, gdcm::VR vr = 
     ds.Replace(de);
 }
 
-void putSequence(gdcm::DataSet& ds, uint16_t g, uint16_t e, const std::vector<gdcm::DataSet>& items) {
+void putSequence(gdcm::DataSet& ds, uint16_t g, uint16_t e,
+                 const std::vector<gdcm::DataSet>& items) {
     gdcm::SmartPointer<gdcm::SequenceOfItems> sq = new gdcm::SequenceOfItems;
     sq->SetLengthToUndefined();
     for (const auto& d : items) {
@@ -88,7 +89,7 @@ struct Series {
     std::string seriesNumber = "3";
     std::string modality = "CT";
     int64_t rows = 6;
-    int64_t columns = 5;  // not square: catches x/y swaps
+    int64_t columns = 5;      // not square: catches x/y swaps
     double rowSpacing = 0.5;  // PixelSpacing[0]: between rows (along j)
     double colSpacing = 0.8;  // PixelSpacing[1]: between columns (along i)
     int bitsStored = 16;
@@ -106,11 +107,14 @@ struct Slice {
 };
 
 /// The stored value of synthetic voxel (i, j) of slice k.
-int stored(int64_t i, int64_t j, int64_t k) { return int(i + 10 * j + 100 * k); }
+int stored(int64_t i, int64_t j, int64_t k) {
+    return int(i + 10 * j + 100 * k);
+}
 
 gdcm::DataSet baseDataSet(const Series& s, int64_t frames, int instance) {
     gdcm::DataSet ds;
-    const std::string sop = frames > 1 ? "1.2.840.10008.5.1.4.1.1.2.1" : "1.2.840.10008.5.1.4.1.1.2";
+    const std::string sop =
+        frames > 1 ? "1.2.840.10008.5.1.4.1.1.2.1" : "1.2.840.10008.5.1.4.1.1.2";
     putText(ds, 0x0008, 0x0016, gdcm::VR::UI, sop);
     putText(ds, 0x0008, 0x0018, gdcm::VR::UI, s.uid + ".9." + std::to_string(instance));
     putText(ds, 0x0008, 0x0060, gdcm::VR::CS, s.modality);
@@ -163,8 +167,9 @@ std::vector<uint16_t> slicePixels(const Series& s, int64_t k, std::optional<int>
     return px;
 }
 
-/// One single-frame file per slice; pixel values stored(i, j, pixelIndex[n]).
-void writeSlice(const fs::path& path, const Series& s, const Slice& sl, int64_t pixelIndex) {
+/// One single-frame file per slice with the given pixels.
+void writeSlice(const fs::path& path, const Series& s, const Slice& sl,
+                const std::vector<uint16_t>& pixels) {
     gdcm::DataSet ds = baseDataSet(s, 1, sl.instance);
     putText(ds, 0x0020, 0x0032, gdcm::VR::DS, numbers({sl.ipp[0], sl.ipp[1], sl.ipp[2]}));
     putText(ds, 0x0020, 0x0037, gdcm::VR::DS,
@@ -174,8 +179,13 @@ void writeSlice(const fs::path& path, const Series& s, const Slice& sl, int64_t 
     putText(ds, 0x0018, 0x0088, gdcm::VR::DS, "0.625");  // wrong on purpose: positions rule
     putText(ds, 0x0028, 0x1052, gdcm::VR::DS, numbers({sl.intercept}));
     putText(ds, 0x0028, 0x1053, gdcm::VR::DS, numbers({sl.slope}));
-    putPixels(ds, slicePixels(s, pixelIndex));
+    putPixels(ds, pixels);
     writeDataSet(path, ds);
+}
+
+/// One single-frame file per slice; pixel values stored(i, j, pixelIndex).
+void writeSlice(const fs::path& path, const Series& s, const Slice& sl, int64_t pixelIndex) {
+    writeSlice(path, s, sl, slicePixels(s, pixelIndex));
 }
 
 /// Axial slices at z = z0 + k * dz, written in reverse order with reversed instance numbers.
@@ -235,8 +245,8 @@ TEST_F(Dicom, OrdersSlicesByPositionWithSpacingFromPositions) {
     auto src = openDicom({dir.path().string()});
     const VolumeInfo& info = src->info();
     EXPECT_EQ(info.dims, (std::array<int64_t, 3>{5, 6, 4}));
-    EXPECT_DOUBLE_EQ(info.spacingMm[0], 0.8);  // PixelSpacing[1]: along a row
-    EXPECT_DOUBLE_EQ(info.spacingMm[1], 0.5);  // PixelSpacing[0]: down a column
+    EXPECT_DOUBLE_EQ(info.spacingMm[0], 0.8);   // PixelSpacing[1]: along a row
+    EXPECT_DOUBLE_EQ(info.spacingMm[1], 0.5);   // PixelSpacing[0]: down a column
     EXPECT_NEAR(info.spacingMm[2], 2.5, 1e-9);  // positions, not SpacingBetweenSlices 0.625
     EXPECT_EQ(info.originMm, (Vec3{-10, 20, 12}));
     EXPECT_EQ(info.direction, (std::array<double, 9>{1, 0, 0, 0, 1, 0, 0, 0, 1}));
@@ -383,8 +393,7 @@ TEST_F(Dicom, PerSliceRescale) {
     EXPECT_EQ(src->info().dtype, DType::Float32);
     const auto v = readAll(*src);
     for (int k = 0; k < 3; ++k)
-        EXPECT_FLOAT_EQ(v[size_t(k * 30 + 7)],
-                        float(slopes[k] * stored(2, 1, k) - 100.0 * k));
+        EXPECT_FLOAT_EQ(v[size_t(k * 30 + 7)], float(slopes[k] * stored(2, 1, k) - 100.0 * k));
 
     // Slope 1 with integer intercepts that differ: still the stored type.
     TempDir ints;
@@ -398,6 +407,38 @@ TEST_F(Dicom, PerSliceRescale) {
     auto src2 = openDicom({ints.path().string()});
     EXPECT_EQ(src2->info().dtype, DType::Int16);
     EXPECT_EQ(readAll(*src2)[2 * 30], float(stored(0, 0, 2) - 1024 + 2));
+}
+
+TEST_F(Dicom, Int16WithAnInterceptKeepsInt16AndSaturatesTheExtremes) {
+    // int16 stored with intercept -1024 (the GE CT case): the rescaled range exceeds int16
+    // only below -32768 HU, which no scanner measures; those values saturate.
+    TempDir dir;
+    Series s;
+    Slice sl;
+    sl.intercept = -1024;
+    auto px = slicePixels(s, 0);
+    px[0] = uint16_t(int16_t(-32768));
+    px[1] = uint16_t(int16_t(32767));
+    writeSlice(dir / "a.dcm", s, sl, px);
+    auto src = openDicom({dir.path().string()});
+    EXPECT_EQ(src->info().dtype, DType::Int16);
+    const auto v = readAll(*src);
+    EXPECT_EQ(v[0], -32768.0f);  // -33792 saturated (with a warning)
+    EXPECT_EQ(v[1], 31743.0f);
+    EXPECT_EQ(v[2], float(stored(2, 0, 0) - 1024));
+
+    // uint16 12-bit with intercept -1024 becomes int16, exactly.
+    TempDir u;
+    s.isSigned = false;
+    s.bitsStored = 12;
+    px[0] = 4095;
+    px[1] = 0;
+    writeSlice(u / "a.dcm", s, sl, px);
+    auto src2 = openDicom({u.path().string()});
+    EXPECT_EQ(src2->info().dtype, DType::Int16);
+    const auto w = readAll(*src2);
+    EXPECT_EQ(w[0], 3071.0f);
+    EXPECT_EQ(w[1], -1024.0f);
 }
 
 TEST_F(Dicom, Monochrome1IsInvertedOverTheStoredRange) {
@@ -554,6 +595,8 @@ TEST_F(Dicom, MixedOrientationsInOneSeriesAreSeparateVolumes) {
     writeSlice(dir / "coronal.dcm", s, coronal, 0);
     const auto scan = scanDicom({dir.path().string()});
     ASSERT_EQ(scan.volumes.size(), 2u);
+    EXPECT_THAT(errorOf([&] { openDicom({dir.path().string()}); }),
+                HasSubstr("in one series (mixed orientations"));
     DicomOptions o;
     o.series = s.uid;
     const std::string err = errorOf([&] { openDicom({dir.path().string()}, o); });
@@ -591,6 +634,25 @@ TEST_F(Dicom, BadSliceStopsTheConversionUnlessSkipped) {
     EXPECT_EQ(openDicom({other.path().string()}, o)->info().dims[2], 2);
 }
 
+TEST_F(Dicom, FilesCutAnywhereGiveErrorsNotCrashes) {
+    // GDCM asserts (aborts) when a file ends inside an element header; every cut must give an
+    // Error naming the file instead.
+    TempDir dir;
+    Series s;
+    const auto files = writeAxialSeries(dir.path(), s, {0.0});
+    std::ifstream in(files[0], std::ios::binary);
+    const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    int errors = 0;
+    for (size_t cut = 1; cut < bytes.size(); cut += 7) {
+        const fs::path p = dir / "cut.dcm";
+        std::ofstream(p, std::ios::binary).write(bytes.data(), std::streamsize(cut));
+        const std::string err = errorOf([&] { readAll({p.string()}); });
+        EXPECT_THAT(err, HasSubstr("cut.dcm")) << cut;
+        errors += !err.empty();
+    }
+    EXPECT_GT(errors, 0);
+}
+
 TEST_F(Dicom, EmptyFolderAndMissingPath) {
     TempDir dir;
     std::ofstream(dir / "notes.txt") << "hello";
@@ -619,7 +681,9 @@ TEST_F(Dicom, LooksLikeDicom) {
 
 // --- real data -------------------------------------------------------------------------------
 
-std::string data(const std::string& rel) { return (test::dataDir() / rel).string(); }
+std::string data(const std::string& rel) {
+    return (test::dataDir() / rel).string();
+}
 
 TEST_F(Dicom, AllTransferSyntaxesDecodeToIdenticalVoxels) {
     VOLCAST_REQUIRE_DATA("dicom_ts_variants_dcmqa");
@@ -651,8 +715,8 @@ TEST_F(Dicom, PydicomVariantsDecodeToIdenticalVoxels) {
     EXPECT_EQ(src->info().dims, (std::array<int64_t, 3>{64, 64, 10}));
     const auto emri = readAll(*src);
     const size_t frame = 64 * 64;
-    EXPECT_EQ(emri[31], 206.0f);               // frame 1 [0, 31]
-    EXPECT_EQ(emri[4 * frame + 32], 82.0f);    // frame 5 [0, 32]
+    EXPECT_EQ(emri[31], 206.0f);                     // frame 1 [0, 31]
+    EXPECT_EQ(emri[4 * frame + 32], 82.0f);          // frame 5 [0, 32]
     EXPECT_EQ(emri[9 * frame + frame - 1], 147.0f);  // frame 10 [-1, -1]
     for (const char* v : {"emri_small_RLE.dcm", "emri_small_big_endian.dcm",
                           "emri_small_jpeg_2k_lossless.dcm", "emri_small_jpeg_ls_lossless.dcm"})
@@ -715,7 +779,7 @@ TEST_F(Dicom, EveryBrokenFileGivesAClearError) {
         {"meta_missing_tsyntax.dcm", "not readable as DICOM"},
         {"no_meta.dcm", "not readable as DICOM"},
         {"ExplVR_BigEndNoMeta.dcm", "without PixelData"},
-        {"csa_slice_norm.dcm", "without PixelData"},
+        {"csa_slice_norm.dcm", "no PixelData"},
         {"emri_small_jpeg_2k_lossless_too_short.dcm", "cannot decode"},
         {"JPEG2000-embedded-sequence-delimiter.dcm", "cannot decode"},
         {"SC_rgb_small_odd.dcm", "colour image"},
@@ -745,7 +809,7 @@ TEST_F(Dicom, EveryBrokenFileGivesAClearError) {
         // The folder as a whole: scanned, nothing thrown.
         const auto scan = scanDicom({(test::dataDir() / folder).string()});
         EXPECT_GT(scan.volumes.size(), 0u);
-        EXPECT_GT(scan.nonImageObjects, 0);
+        EXPECT_GT(scan.nonImageObjects + int64_t(scan.broken.size()), 0);
     }
     EXPECT_GT(files, 40);
 }
