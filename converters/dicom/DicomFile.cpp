@@ -20,10 +20,12 @@
 #include <gdcmUIDs.h>
 
 #include <algorithm>
+#include <cctype>
 #include <cerrno>
 #include <cmath>
 #include <csetjmp>
 #include <csignal>
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
@@ -142,9 +144,7 @@ extern "C" void onAbortSignal(int sig) {
     raise(sig);
 }
 
-/// Runs @p f; false when it aborted. Exceptions from @p f propagate.
-template <typename F>
-bool abortGuarded(F&& f) {
+void installAbortHandler() {
     static std::once_flag once;
     std::call_once(once, [] {
         struct sigaction action {};
@@ -152,6 +152,12 @@ bool abortGuarded(F&& f) {
         sigemptyset(&action.sa_mask);
         sigaction(SIGABRT, &action, &gPreviousAbortAction);
     });
+}
+
+/// Runs @p f; false when it aborted. Exceptions from @p f propagate.
+template <typename F>
+bool abortGuarded(F&& f) {
+    installAbortHandler();
     sigjmp_buf env;
     sigjmp_buf* const outer = tAbortJump;
     if (sigsetjmp(env, 1) != 0) {
@@ -170,8 +176,7 @@ bool abortGuarded(F&& f) {
 }
 
 constexpr const char* GDCM_ABORTED =
-    "GDCM stopped on an internal assertion: the file is truncated "
-    "or malformed";
+    "GDCM stopped on an internal assertion: the file is truncated or malformed";
 
 // --- reading values ----------------------------------------------------------------------------
 

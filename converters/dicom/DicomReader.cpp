@@ -11,7 +11,10 @@
 #include <tbb/task_arena.h>
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -605,8 +608,7 @@ std::string joinPaths(const std::vector<std::string>& paths) {
 
 }  // namespace
 
-// --- public API
-// ------------------------------------------------------------------------------------
+// --- public API ------------------------------------------------------------------------------
 
 DicomScanResult scanDicom(const std::vector<std::string>& paths) {
     return scanInternal(paths).result;
@@ -643,10 +645,10 @@ std::string describeDicomScan(const DicomScanResult& scan) {
             for (const auto& b : v.badFiles) os << "    bad slice: " << b << "\n";
         }
     }
-    os << scan.files << " files: " << scan.volumes.size() << " volume"
-       << (scan.volumes.size() == 1 ? "" : "s") << ", " << scan.nonDicomFiles << " not DICOM, "
-       << scan.nonImageObjects << " without pixel data (SR, RTSTRUCT, ...), " << scan.skipped.size()
-       << " unsupported, " << scan.broken.size() << " broken\n";
+    os << scan.files << (scan.files == 1 ? " file: " : " files: ") << scan.volumes.size()
+       << " volume" << (scan.volumes.size() == 1 ? "" : "s") << ", " << scan.nonDicomFiles
+       << " not DICOM, " << scan.nonImageObjects << " without pixel data (SR, RTSTRUCT, ...), "
+       << scan.skipped.size() << " unsupported, " << scan.broken.size() << " broken\n";
     for (const auto& s : scan.skipped) os << "  unsupported: " << s << "\n";
     for (const auto& s : scan.broken) os << "  broken: " << s << "\n";
     return os.str();
@@ -692,8 +694,7 @@ std::unique_ptr<VolumeSource> openDicom(const std::vector<std::string>& paths,
         if (matches.size() > 1)
             fail(ErrorCategory::Input, joinPaths(paths), ": series ", want, " holds ",
                  matches.size(),
-                 " volumes (mixed orientations or matrix sizes); choose one by "
-                 "#:\n",
+                 " volumes (mixed orientations or matrix sizes); choose one by #:\n",
                  describeDicomScan(r));
         chosen = matches[0];
     }
@@ -754,8 +755,8 @@ std::unique_ptr<VolumeSource> openDicom(const std::vector<std::string>& paths,
                                        : 0) +
         firstFrame->intercept;
     double fillValue = anyPadding ? padOut : zeroOut;
-    lo = std::min({lo, padOut, fillValue});
-    hi = std::max({hi, padOut, fillValue});
+    lo = std::min(lo, fillValue);
+    hi = std::max(hi, fillValue);
 
     VolumeInfo info;
     OutputMapping mapping;

@@ -15,24 +15,37 @@
 ///    and direction's third column its unit vector. With gantry tilt or a sheared stack that
 ///    column is not the normal; the volume is represented exactly, never resampled.
 ///    SliceThickness and SpacingBetweenSlices are ignored when positions exist.
-///  - Every step must match the mean step vector within max(1% of the spacing, 0.01 mm);
-///    otherwise openDicom throws naming the files: "non-uniform spacing", "missing slice"
-///    (a step of about a whole multiple of the spacing), "duplicate position". Orientations
-///    within 1e-3 (direction cosines) count as equal; a series with several orientations or
-///    matrix sizes becomes several volumes.
+///  - Each step along the normal must equal the median step, and every position must lie on
+///    the line from the first to the last slice, within max(1% of the spacing, 0.01 mm);
+///    otherwise openDicom throws naming the files: "non-uniform spacing", "missing slice" (a
+///    step of about a whole multiple of the spacing), "duplicate position". The slices of a
+///    volume must share PixelSpacing (to 1e-4 relative). Orientations within 1e-3 (direction
+///    cosines) count as equal; a series with several orientations or matrix sizes becomes
+///    several volumes, and frames of one multi-frame file in different orientations are an
+///    error ("mixed orientations").
+///  - Without positions (one slice, or a multi-frame file without per-frame positions) the
+///    step is SpacingBetweenSlices, else SliceThickness, else 1 mm, along the normal.
 ///
 /// Values: stored values are masked to BitsStored at HighBit and sign-extended when
-/// PixelRepresentation is 1 (the header wins over what a codestream declares); MONOCHROME1 is
+/// PixelRepresentation is 1 (the header wins over what a codestream declares, as JPEG-LS
+/// requires; a JPEG 2000 stream of the other signedness gets a warning); MONOCHROME1 is
 /// inverted as (min + max - value) over the stored range (4095 - v for unsigned 12-bit), before
 /// rescale; then value = RescaleSlope * v + RescaleIntercept with each slice's (or frame's)
 /// own slope and intercept (RT Dose: DoseGridScaling). CT is in HU. Voxels in the
-/// PixelPaddingValue [.. PixelPaddingRangeLimit] range all get one value, the padding value
-/// rescaled with the first slice's rescale, reported as VolumeInfo::backgroundHint.
-/// VolumeInfo::dtype is the stored type when every slope is 1 and every intercept an integer
-/// and the rescaled range fits it, else the 16-bit signed type when it fits; 16-bit data
-/// whose rescaled extremes overflow int16 (int16 stored with intercept -1024: values below
-/// -32768 HU) keeps int16 and saturates, with a warning naming the file when a voxel does;
-/// any other slope or intercept gives float32.
+/// PixelPaddingValue [.. PixelPaddingRangeLimit] range (compared with the stored value) all
+/// get one value, the padding value rescaled with the first slice's rescale (-3024 for stored
+/// -2000 and intercept -1024), reported as VolumeInfo::backgroundHint.
+/// VolumeInfo::dtype bounds every value the source produces: the stored type when every slope
+/// is 1, every intercept an integer and the rescaled range fits it; else int16 when it fits;
+/// 16-bit data whose rescaled extremes overflow int16 (int16 stored with intercept -1024:
+/// values below -32768) keeps int16 and saturates, with a warning naming the file when a
+/// voxel does; 32-bit data int32 when it fits; any other slope or intercept gives float32.
+///
+/// Decoding streams: single-frame files are decoded a look-ahead window at a time in parallel
+/// (TBB), frames of a multi-frame file one by one with gdcm::ImageRegionReader (big-endian and
+/// deflated multi-frame files are decoded whole per window). GDCM's messages go to logVerbose;
+/// a GDCM assertion on a malformed file becomes an Error. The JPEG and JPEG 2000 libraries
+/// below GDCM still print a few lines to stderr on corrupt or 12-bit JPEG streams.
 ///
 /// Metadata (no patient or study identifiers): modality, manufacturer, manufacturerModel,
 /// seriesUid, seriesNumber, seriesDescription, windowCenter, windowWidth, units, orientation
@@ -98,17 +111,20 @@ struct DicomOptions {
     /// becomes a plane of the fill value (the geometry is fixed by then), with a warning.
     bool skipBadSlices = false;
     /// Missing slices (steps of a whole multiple of the spacing) become planes of the fill
-    /// value (backgroundHint when there is padding, else the rescaled stored value 0) instead
+    /// value (backgroundHint when there is padding, else what a stored 0 maps to) instead
     /// of an error. Never interpolated.
     bool fillMissingSlices = false;
-    /// Slices decoded ahead in parallel (0: twice the worker threads, at least 4, at most 32).
-    /// Memory is this many planes, however many slices the series has.
+    /// Slices decoded ahead in parallel (0: twice the worker threads, at least 4, at most 32;
+    /// never more than 256 MiB of planes). Memory is this many planes, however many slices
+    /// the series has.
     int lookAheadPlanes = 0;
 };
 
 /// Opens one volume for streaming. Throws Error(Input) naming the file and the problem: no
 /// images (with the reason of a single unsupported or broken file), several volumes and none
-/// chosen (listing them), bad slices (unless skipBadSlices), geometry problems.
+/// chosen (listing them), bad slices (unless skipBadSlices), geometry problems; Error(Io) when
+/// a path does not exist. readPlanes() throws Error(Input) naming the file whose pixel data
+/// cannot be decoded (unless skipBadSlices).
 std::unique_ptr<VolumeSource> openDicom(const std::vector<std::string>& paths,
                                         const DicomOptions& options = {});
 

@@ -2,6 +2,7 @@
 #include "TestSupport.h"
 
 #include "converters/Convert.h"
+#include "converters/raw/RawReader.h"
 #include "reference/ReferenceRenderer.h"
 #include "synth/Phantom.h"
 #include "vk/VkContext.h"
@@ -254,5 +255,40 @@ TEST(Vulkan, CameraEdgeCasesStayFiniteAndMatch) {
         for (size_t i = 3; i < gpu.rgba.size(); i += 4) alpha += gpu.rgba[i];
         EXPECT_GT(alpha, 0.0) << cs.name << ": nothing visible";
     }
+    EXPECT_EQ(context().validationErrors(), 0) << context().lastValidationMessage();
+}
+
+TEST(Vulkan, RealChestCtBoneCoverage) {
+    VOLCAST_REQUIRE_DATA("raw_ct_chest_lidc2_vtkjs");
+    test::TempDir dir;
+    RawOptions ro;
+    ro.dims = std::array<int64_t, 3>{256, 256, 133};
+    ro.dtype = DType::UInt8;
+    ro.spacingMm = std::array<double, 3>{1.40625, 1.40625, 2.5};
+    auto src = openRawFamily(
+        (test::dataDir() / "raw_ct_chest_lidc2_vtkjs/LIDC2.vti/data/b1ad142a1ebc80f957fcdc329e876d51.gz")
+            .string(),
+        ro);
+    convertToStore(*src, dir / "lidc.volcast", ConvertOptions{});
+    store::StoreReader reader(dir / "lidc.volcast");
+    const TransferFunction bone = parseTransferFunction(
+        R"({"type": "data", "data": {"points": [{"x": 150, "rgba": [1, 1, 1, 0]}, {"x": 200, "rgba": [1, 0.95, 0.85, 1]}]}})",
+        "bone (8-bit CT)");
+    RenderSettings s;
+    s.width = s.height = 128;
+    const auto& m = reader.manifest();
+    const Vec3d centre = transformPoint(m.levels[0].indexToWorld,
+                                        {(m.dims[0] - 1) / 2.0, (m.dims[1] - 1) / 2.0, (m.dims[2] - 1) / 2.0});
+    s.camera = orbitCamera(centre, 560, 0, 0, 1.0);
+    vk::GpuStats stats;
+    const Image img = vk::renderVulkan(context(), reader, bone, s, &stats);
+    checkFinite(img, "chest CT");
+    int opaque = 0;
+    for (size_t i = 3; i < img.rgba.size(); i += 4) opaque += img.rgba[i] > 0.5f;
+    const double coverage = double(opaque) / (128.0 * 128.0);
+    std::printf("chest CT bone coverage %.4f, bricks resident %lld of %lld\n", coverage,
+                (long long)stats.bricksResident, (long long)stats.bricks);
+    // Measured 0.0805 on lavapipe (2026-12-12); a GPU may differ by float round-off at edges.
+    EXPECT_NEAR(coverage, /*measured=*/0.0805, /*tolerance=*/0.005);
     EXPECT_EQ(context().validationErrors(), 0) << context().lastValidationMessage();
 }
