@@ -249,7 +249,7 @@ bool parseDouble(const std::string& s, double& out) {
     return end == s.c_str() + s.size() && errno == 0 && std::isfinite(out);
 }
 
-/// A DS element with exactly @p count values; nullopt when absent or empty, Bad otherwise.
+/// A DS element with exactly @p N values; nullopt when absent or empty, Bad otherwise.
 template <size_t N>
 std::optional<std::array<double, N>> decimals(const gdcm::DataSet& ds, uint16_t g, uint16_t e,
                                               const char* name) {
@@ -297,7 +297,8 @@ std::vector<const gdcm::DataSet*> items(
     if (!ds.FindDataElement(t)) return out;
     gdcm::SmartPointer<gdcm::SequenceOfItems> sq;
     try {
-        sq = ds.GetDataElement(t).GetValueAsSQ();
+        // A UN element is parsed here, as implicit VR: GDCM may assert on a broken one.
+        if (!abortGuarded([&] { sq = ds.GetDataElement(t).GetValueAsSQ(); })) sq = nullptr;
     } catch (const std::exception&) {
         sq = nullptr;
     }

@@ -814,6 +814,21 @@ TEST_F(Dicom, EveryBrokenFileGivesAClearError) {
     EXPECT_GT(files, 40);
 }
 
+TEST_F(Dicom, UndecodableSliceIsFilledWhenSkipped) {
+    VOLCAST_REQUIRE_DATA("dicom_edgecases_pydicom");
+    // The header is fine, the JPEG 2000 stream too short: found only while streaming.
+    const std::string f =
+        data("dicom_edgecases_pydicom/pydicom-data/emri_small_jpeg_2k_lossless_too_short.dcm");
+    auto strict = openDicom({f});
+    std::vector<float> plane(64 * 64);
+    EXPECT_THAT(errorOf([&] { strict->readPlanes(1, plane.data()); }), HasSubstr("cannot decode"));
+    DicomOptions o;
+    o.skipBadSlices = true;
+    const auto v = readAll({f}, o);
+    ASSERT_EQ(v.size(), size_t(64 * 64 * 10));
+    EXPECT_TRUE(std::all_of(v.begin(), v.end(), [](float x) { return x == 0.0f; }));
+}
+
 TEST_F(Dicom, CtPhantomGeometryAndHounsfieldUnits) {
     VOLCAST_REQUIRE_DATA("ct_atcm_phantom_ge");
     const std::string dir = data("ct_atcm_phantom_ge/dicom");
