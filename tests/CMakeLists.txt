@@ -8,6 +8,7 @@ add_executable(volcast_tests
     unit/TestStore.cpp
     unit/TestTransferFunction.cpp
     unit/TestReference.cpp
+    unit/TestCamera.cpp
     unit/TestShaderLayout.cpp
     integration/TestConvert.cpp
     integration/TestVulkan.cpp)

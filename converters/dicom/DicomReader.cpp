@@ -487,6 +487,7 @@ public:
         const size_t byMemory = std::max<size_t>(1, LOOK_AHEAD_BYTES_MAX / (mPlaneSize * 4));
         mWindow = int64_t(std::min<size_t>(size_t(w), byMemory));
         mSaturationWarned.assign(mHeaders.size(), false);
+        mDecodeWarned.assign(mHeaders.size(), false);
     }
 
     const VolumeInfo& info() const override { return mInfo; }
@@ -547,8 +548,9 @@ private:
                 if (!mSkipBad)
                     fail(ErrorCategory::Input, task.error,
                          " (--skip-bad-slices converts without it)");
-                logWarning(str(task.error, "; skipped: ", task.frames.size(),
-                               " plane(s) filled with ", mFill));
+                if (!mDecodeWarned[size_t(task.file)])
+                    logWarning(str(task.error, "; skipped: its plane(s) are filled with ", mFill));
+                mDecodeWarned[size_t(task.file)] = true;
                 for (float* p : task.out) std::fill(p, p + mPlaneSize, mFill);
             }
             if (task.clamped > 0 && !mSaturationWarned[size_t(task.file)]) {
@@ -574,7 +576,8 @@ private:
     std::vector<std::vector<float>> mCache;
     int64_t mCacheFirst = -1;
     size_t mCacheCount = 0;
-    std::vector<bool> mSaturationWarned;
+    std::vector<bool> mSaturationWarned;  // per file: warn once
+    std::vector<bool> mDecodeWarned;
 };
 
 std::string joinPaths(const std::vector<std::string>& paths) {

@@ -330,7 +330,9 @@ int renderToFile(const std::string& storePath, const Args& a, const TransferFunc
         seconds = stats.seconds;
     } else if (backend == "vulkan") {
         const char* env = std::getenv("VOLCAST_VALIDATION");
-        const bool validation = a.has("validation") || (env && std::string(env) == "1");
+        // Debug builds validate by default (VOLCAST_VALIDATION=0 turns it off).
+        const bool validation = a.has("validation") ||
+                                (env ? std::string(env) == "1" : VOLCAST_VALIDATION_DEFAULT != 0);
         vk::Context context(vk::DeviceChoice{a.getOr("device", "")}, validation);
         logInfo(str("rendering on ", context.deviceName()));
         vk::GpuStats stats;
