@@ -22,6 +22,8 @@ find_package(ZLIB REQUIRED)
 find_package(nlohmann_json 3 CONFIG REQUIRED)
 find_package(Threads REQUIRED)
 find_package(Vulkan REQUIRED COMPONENTS glslangValidator)
+# GDCM_LIBRARIES is empty on Debian: link the imported targets (gdcmMSFF brings the rest).
+find_package(GDCM REQUIRED)
 find_package(OpenImageIO CONFIG REQUIRED)
 # Debian's OpenImageIO target lists /usr/include/opencv4, which does not exist and breaks
 # generation: keep only the include folders that exist.
@@ -119,8 +121,10 @@ volcast_module(converters
     SOURCES converters/DType.cpp converters/raw/RawReader.cpp converters/raw/MetaImage.cpp
             converters/raw/Nrrd.cpp converters/raw/RawNaming.cpp
             converters/Pipeline.cpp converters/Convert.cpp
+            converters/dicom/DicomReader.cpp converters/dicom/DicomFile.cpp
     PUBLIC volcast::volume volcast::classify
-    PRIVATE ZLIB::ZLIB TBB::tbb)
+    PRIVATE ZLIB::ZLIB TBB::tbb gdcmMSFF)
+target_include_directories(volcast_converters PRIVATE ${GDCM_INCLUDE_DIRS})
 
 volcast_module(synth
     SOURCES src/synth/Phantom.cpp

@@ -5,6 +5,7 @@ add_executable(volcast_tests
     unit/TestCore.cpp
     unit/TestGradient.cpp
     unit/TestRawReaders.cpp
+    unit/TestDicom.cpp
     unit/TestStore.cpp
     unit/TestTransferFunction.cpp
     unit/TestReference.cpp
@@ -14,7 +15,8 @@ add_executable(volcast_tests
     integration/TestVulkan.cpp)
 target_link_libraries(volcast_tests PRIVATE volcast::converters volcast::synth volcast::reference
     volcast::vk volcast::warnings
-    GTest::gtest GTest::gmock GTest::gtest_main ZLIB::ZLIB TBB::tbb)
+    GTest::gtest GTest::gmock GTest::gtest_main ZLIB::ZLIB TBB::tbb gdcmMSFF)
+target_include_directories(volcast_tests PRIVATE ${GDCM_INCLUDE_DIRS})
 target_include_directories(volcast_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 target_compile_definitions(volcast_tests PRIVATE VOLCAST_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     VOLCAST_BINARY="$<TARGET_FILE:volcast>"

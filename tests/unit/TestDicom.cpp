@@ -23,6 +23,7 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <iterator>
 #include <map>
 #include <numbers>
 #include <optional>
@@ -69,7 +70,7 @@ void putSequence(gdcm::DataSet& ds, uint16_t g, uint16_t e,
     ds.Replace(de);
 }
 
-std::string numbers(std::initializer_list<double> v) {
+std::string dsValues(std::initializer_list<double> v) {
     std::ostringstream os;
     os.precision(10);
     bool firstValue = true;
@@ -171,14 +172,14 @@ std::vector<uint16_t> slicePixels(const Series& s, int64_t k, std::optional<int>
 void writeSlice(const fs::path& path, const Series& s, const Slice& sl,
                 const std::vector<uint16_t>& pixels) {
     gdcm::DataSet ds = baseDataSet(s, 1, sl.instance);
-    putText(ds, 0x0020, 0x0032, gdcm::VR::DS, numbers({sl.ipp[0], sl.ipp[1], sl.ipp[2]}));
+    putText(ds, 0x0020, 0x0032, gdcm::VR::DS, dsValues({sl.ipp[0], sl.ipp[1], sl.ipp[2]}));
     putText(ds, 0x0020, 0x0037, gdcm::VR::DS,
-            numbers({sl.iop[0], sl.iop[1], sl.iop[2], sl.iop[3], sl.iop[4], sl.iop[5]}));
-    putText(ds, 0x0028, 0x0030, gdcm::VR::DS, numbers({s.rowSpacing, s.colSpacing}));
+            dsValues({sl.iop[0], sl.iop[1], sl.iop[2], sl.iop[3], sl.iop[4], sl.iop[5]}));
+    putText(ds, 0x0028, 0x0030, gdcm::VR::DS, dsValues({s.rowSpacing, s.colSpacing}));
     putText(ds, 0x0018, 0x0050, gdcm::VR::DS, "1.0");
     putText(ds, 0x0018, 0x0088, gdcm::VR::DS, "0.625");  // wrong on purpose: positions rule
-    putText(ds, 0x0028, 0x1052, gdcm::VR::DS, numbers({sl.intercept}));
-    putText(ds, 0x0028, 0x1053, gdcm::VR::DS, numbers({sl.slope}));
+    putText(ds, 0x0028, 0x1052, gdcm::VR::DS, dsValues({sl.intercept}));
+    putText(ds, 0x0028, 0x1053, gdcm::VR::DS, dsValues({sl.slope}));
     putPixels(ds, pixels);
     writeDataSet(path, ds);
 }
@@ -461,7 +462,7 @@ TEST_F(Dicom, PaddingBecomesTheBackgroundHint) {
     s.padding = -2000;
     for (int k = 0; k < 2; ++k) {
         gdcm::DataSet ds = baseDataSet(s, 1, k + 1);
-        putText(ds, 0x0020, 0x0032, gdcm::VR::DS, numbers({0, 0, double(k)}));
+        putText(ds, 0x0020, 0x0032, gdcm::VR::DS, dsValues({0, 0, double(k)}));
         putText(ds, 0x0020, 0x0037, gdcm::VR::DS, "1\\0\\0\\0\\1\\0");
         putText(ds, 0x0028, 0x0030, gdcm::VR::DS, "1\\1");
         putText(ds, 0x0028, 0x1052, gdcm::VR::DS, "-1024");
@@ -501,8 +502,8 @@ TEST_F(Dicom, EnhancedMultiFrameWithPerFrameGroups) {
     for (int f = 0; f < frames; ++f) {
         // Frames stored from top to bottom (z = 6, 4, 2, 0), each with its own rescale.
         gdcm::DataSet position, transform, item;
-        putText(position, 0x0020, 0x0032, gdcm::VR::DS, numbers({1, 2, 6.0 - 2.0 * f}));
-        putText(transform, 0x0028, 0x1052, gdcm::VR::DS, numbers({10.0 * f}));
+        putText(position, 0x0020, 0x0032, gdcm::VR::DS, dsValues({1, 2, 6.0 - 2.0 * f}));
+        putText(transform, 0x0028, 0x1052, gdcm::VR::DS, dsValues({10.0 * f}));
         putText(transform, 0x0028, 0x1053, gdcm::VR::DS, "1");
         putSequence(item, 0x0020, 0x9113, {position});
         putSequence(item, 0x0028, 0x9145, {transform});

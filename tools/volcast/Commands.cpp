@@ -2,6 +2,7 @@
 
 #include "Bench.h"
 #include "converters/Convert.h"
+#include "converters/dicom/DicomReader.h"
 #include "converters/raw/RawReader.h"
 #include "core/Log.h"
 #include "core/OutputPath.h"
@@ -85,8 +86,21 @@ void applyVerbosity(const Args& a) {
     else if (a.has("verbose")) setVerbosity(Verbosity::Verbose);
 }
 
-/// "synthetic:shepp-logan[:N]" or "synthetic:marschner-lobb[:N]", else a raw-family path.
-std::unique_ptr<VolumeSource> openInput(const std::string& input, const Args& a) {
+DicomOptions dicomOptions(const Args& a) {
+    DicomOptions o;
+    o.series = a.getOr("series", "");
+    o.skipBadSlices = a.has("skip-bad-slices");
+    o.fillMissingSlices = a.has("fill-missing-slices");
+    return o;
+}
+
+/// "synthetic:shepp-logan[:N]" or "synthetic:marschner-lobb[:N]", DICOM (folders, .dcm/.ima
+/// files, files with the DICM preamble; several may be given), else a raw-family path.
+std::unique_ptr<VolumeSource> openInput(const std::vector<std::string>& inputs, const Args& a) {
+    bool dicom = inputs.size() > 1;
+    for (const auto& i : inputs) dicom = dicom || looksLikeDicom(i);
+    if (dicom) return openDicom(inputs, dicomOptions(a));
+    const std::string& input = inputs[0];
     if (input.rfind("synthetic:", 0) == 0) {
         auto parts = splitList(input, ':');
         const int64_t n = parts.size() > 2 ? parseInteger(parts[2], input) : 128;
@@ -122,10 +136,10 @@ std::unique_ptr<VolumeSource> openInput(const std::string& input, const Args& a)
 
 int runConvert(const Args& a) {
     applyVerbosity(a);
-    if (a.positional.size() != 1)
-        fail(ErrorCategory::Usage, "volcast convert: expected one INPUT (see 'volcast help convert')");
+    if (a.positional.empty())
+        fail(ErrorCategory::Usage, "volcast convert: expected an INPUT (see 'volcast help convert')");
     if (!a.has("output")) fail(ErrorCategory::Usage, "volcast convert: -o STORE is required");
-    auto source = openInput(a.positional[0], a);
+    auto source = openInput(a.positional, a);
     ConvertOptions o;
     o.estimator = parseGradientEstimator(a.getOr("gradient", "cd6"), "--gradient");
     o.storeGradient = a.has("store-gradient");
@@ -180,8 +194,14 @@ std::string triple(const std::array<int64_t, 3>& v, const char* sep = " x ") {
 int runInfo(const Args& a) {
     applyVerbosity(a);
     if (a.positional.size() != 1)
-        fail(ErrorCategory::Usage, "volcast info: expected one STORE (see 'volcast help info')");
-    store::StoreReader reader(a.positional[0]);
+        fail(ErrorCategory::Usage, "volcast info: expected one STORE or DICOM folder (see 'volcast help info')");
+    const std::string& path = a.positional[0];
+    if (!std::filesystem::exists(fs::path(path) / store::MANIFEST_FILE) && looksLikeDicom(path)) {
+        // A DICOM folder or file: list the volumes it holds.
+        std::cout << describeDicomScan(scanDicom({path}));
+        return 0;
+    }
+    store::StoreReader reader(path);
     const store::StoreManifest& m = reader.manifest();
     if (a.has("json")) {
         auto j = nlohmann::json::parse(store::manifestJson(m, false));
@@ -446,8 +466,9 @@ std::vector<OptionSpec> withCommon(std::vector<OptionSpec> o) {
 const std::vector<CommandSpec>& commands() {
     static const std::vector<CommandSpec> table = {
         {"convert", "Convert a volume into a volcast brick store (OpenVDB chunks + manifest).",
-         "volcast convert INPUT -o STORE [options]\n"
-         "  INPUT: raw (.raw, .raw.gz, Open SciVis names like skull_256x256x256_uint8.raw),\n"
+         "volcast convert INPUT... -o STORE [options]\n"
+         "  INPUT: a DICOM folder (scanned recursively) or files, raw (.raw, .raw.gz, Open\n"
+         "         SciVis names like skull_256x256x256_uint8.raw),\n"
          "         MetaImage (.mhd/.mha), NRRD (.nrrd/.nhdr), a slice stack ('dir/quarter.%d'),\n"
          "         or synthetic:shepp-logan[:N] / synthetic:marschner-lobb[:N]",
          withCommon({
@@ -460,6 +481,9 @@ const std::vector<CommandSpec>& commands() {
              {"offset", 0, "BYTES", "raw: header bytes to skip (default 0)"},
              {"slice-range", 0, "FIRST:LAST", "slice stack: file numbers (default: detected)"},
              {"modality", 0, "CT|MR|...", "raw: modality metadata (CT implies HU)"},
+             {"series", 0, "UID|N", "DICOM: the volume to convert when several are found"},
+             {"skip-bad-slices", 0, "", "DICOM: leave out corrupt slices (reported)"},
+             {"fill-missing-slices", 0, "", "DICOM: fill missing slices with the background"},
              {"gradient", 0, "cd6|cd27", "gradient estimator (default cd6)"},
              {"store-gradient", 0, "", "also store gradient vectors (Vec3f channel)"},
              {"brick-size", 0, "N", "brick edge in voxels, multiple of 8 (default 32)"},
@@ -477,7 +501,8 @@ const std::vector<CommandSpec>& commands() {
           "volcast convert 'headsq/quarter.%d' --dims 64x64 --dtype uint16 --spacing 3.2,3.2,1.5 "
           "-o headsq.volcast"},
          runConvert},
-        {"info", "Describe a brick store.", "volcast info STORE [--json]",
+        {"info", "Describe a brick store, or list the volumes of a DICOM folder.",
+         "volcast info STORE|DICOM_DIR [--json]",
          withCommon({{"json", 0, "", "machine-readable output (the manifest, without chunk lists)"}}),
          {"volcast info scan.volcast", "volcast info scan.volcast --json"}, runInfo},
         {"export", "Write one level of a store as one ordinary .vdb (for scans that fit in RAM).",
