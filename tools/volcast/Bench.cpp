@@ -4,6 +4,9 @@
 #include "core/Error.h"
 #include "core/Log.h"
 #include "core/System.h"
+#include "volume/StoreReader.h"
+
+#include <algorithm>
 
 #include <nlohmann/json.hpp>
 
@@ -61,10 +64,10 @@ struct ChildResult {
     int64_t peakRss = 0;
 };
 
-/// Runs this binary with @p args in a child process: its own peak RSS is what we report.
-ChildResult runSelf(const std::vector<std::string>& args) {
+/// Runs @p program with @p args in a child process (output discarded): its own peak RSS is
+/// what we report.
+ChildResult runProgram(std::string self, const std::vector<std::string>& args) {
     std::vector<char*> argv;
-    std::string self = fs::read_symlink("/proc/self/exe").string();
     argv.push_back(self.data());
     std::vector<std::string> copy = args;
     for (auto& a : copy) argv.push_back(a.data());
@@ -72,6 +75,7 @@ ChildResult runSelf(const std::vector<std::string>& args) {
     const double t0 = now();
     const pid_t pid = fork();
     if (pid == 0) {
+        if (std::FILE* null = std::fopen("/dev/null", "w")) dup2(fileno(null), STDOUT_FILENO);
         execv(self.c_str(), argv.data());
         _exit(127);
     }
@@ -83,11 +87,63 @@ ChildResult runSelf(const std::vector<std::string>& args) {
     return r;
 }
 
+ChildResult runSelf(const std::vector<std::string>& args) {
+    return runProgram(fs::read_symlink("/proc/self/exe").string(), args);
+}
+
 }  // namespace
 
+/// volcast bench dicom DIR: our conversion (gradients, pyramid, Blosc) against dcm2niix, the
+/// peer a user would otherwise reach for, on the same folder in the same run.
+int benchDicom(const Args& a) {
+    if (a.positional.size() != 2)
+        fail(ErrorCategory::Usage, "volcast bench dicom: expected a DICOM folder");
+    const fs::path dir = a.getOr("dir", fs::temp_directory_path().string());
+    const std::string input = a.positional[1];
+    const int repeats = 3;
+    std::vector<double> ours, peer;
+    int64_t oursRss = 0, peerRss = 0;
+    const fs::path store = dir / "volcast-bench-dicom.volcast";
+    const fs::path niiDir = dir / "volcast-bench-dcm2niix";
+    const bool havePeer = std::system("command -v dcm2niix >/dev/null 2>&1") == 0;
+    for (int i = 0; i < repeats; ++i) {
+        const ChildResult r = runSelf({"convert", input, "-o", store.string(), "--force", "-q"});
+        if (!WIFEXITED(r.status) || WEXITSTATUS(r.status) != 0)
+            fail(ErrorCategory::Internal, "bench: the conversion of ", input, " failed");
+        ours.push_back(r.seconds);
+        oursRss = std::max(oursRss, r.peakRss);
+        if (havePeer) {
+            fs::remove_all(niiDir);
+            fs::create_directories(niiDir);
+            const ChildResult p = runProgram("/usr/bin/dcm2niix",
+                                             {"-o", niiDir.string(), "-f", "out", input});
+            peer.push_back(p.seconds);
+            peerRss = std::max(peerRss, p.peakRss);
+        }
+    }
+    auto median = [](std::vector<double> v) {
+        std::sort(v.begin(), v.end());
+        return v[v.size() / 2];
+    };
+    store::StoreReader reader(store);
+    const double voxels = double(reader.manifest().levels[0].layout.voxelCount());
+    std::printf("volcast convert: median %.2f s of %d (%.1f M voxels/s), peak RSS %s, %s written\n",
+                median(ours), repeats, voxels / median(ours) / 1e6, formatBytes(oursRss).c_str(),
+                formatBytes(folderBytes(store)).c_str());
+    if (havePeer)
+        std::printf("dcm2niix:        median %.2f s of %d, peak RSS %s (no gradients, no pyramid)\n",
+                    median(peer), repeats, formatBytes(peerRss).c_str());
+    else
+        std::printf("dcm2niix: not installed (apt-get install dcm2niix)\n");
+    fs::remove_all(store);
+    fs::remove_all(niiDir);
+    return 0;
+}
+
 int runBench(const Args& a) {
+    if (!a.positional.empty() && a.positional[0] == "dicom") return benchDicom(a);
     if (a.positional.empty() || a.positional[0] != "convert")
-        fail(ErrorCategory::Usage, "volcast bench: expected 'convert' (see 'volcast help bench')");
+        fail(ErrorCategory::Usage, "volcast bench: expected 'convert' or 'dicom' (see 'volcast help bench')");
     std::vector<int64_t> sizes;
     std::string list = a.getOr("sizes", "512,1024");
     for (size_t start = 0; start <= list.size();) {

@@ -550,13 +550,15 @@ const std::vector<CommandSpec>& commands() {
          withCommon({{"output", 'o', "DIR", "output folder (default volcast-demo)"},
                      {"size", 0, "N", "phantom edge in voxels (default 128)"}}),
          {"volcast demo"}, runDemo},
-        {"bench", "Benchmarks (see README): bench convert.",
-         "volcast bench convert [--sizes 512,1024] [--dir DIR] [--gradient cd6|cd27]",
+        {"bench", "Benchmarks (see README): bench convert, bench dicom.",
+         "volcast bench convert [--sizes 512,1024] [--dir DIR] [--gradient cd6|cd27]\n"
+         "       volcast bench dicom DICOM_DIR [--dir DIR]   (against dcm2niix)",
          withCommon({{"sizes", 0, "N,N", "cube edges of the generated uint16 volumes"},
                      {"dir", 0, "DIR", "scratch folder (default: the system temp folder)"},
                      {"gradient", 0, "cd6|cd27", "gradient estimator (default cd6)"},
                      {"json", 0, "", "print results as JSON"}}),
-         {"volcast bench convert --sizes 512,1024"}, runBench},
+         {"volcast bench convert --sizes 512,1024",
+          "volcast bench dicom ../shared/data/ct_atcm_phantom_ge"}, runBench},
     };
     return table;
 }
