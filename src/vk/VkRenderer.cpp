@@ -227,8 +227,30 @@ Index3 atlasSlots(int64_t count, int edge, uint32_t maxDim) {
 
 }  // namespace
 
-Image renderVulkan(Context& ctx, store::StoreReader& reader, const TransferFunction& tf,
-                   const RenderSettings& s, GpuStats* stats) {
+struct VolumeRenderer::Impl {
+    Context& ctx;
+    store::StoreReader& reader;
+    const TransferFunction tf;
+    const RenderSettings s;
+    Resources R;
+    GpuStats prepared;  ///< what setting up cost (bricks, uploads)
+    Buffer* params = nullptr;
+    Buffer* rays = nullptr;
+    Buffer* counters = nullptr;
+    Buffer* readback = nullptr;
+    vk::GpuImage* output = nullptr;
+    VkDescriptorSet set = VK_NULL_HANDLE;
+    int framesRendered = 0;
+
+    Impl(Context& context, store::StoreReader& store, const TransferFunction& transfer,
+         const RenderSettings& settings);
+    void setCamera(const Camera& c);
+    Image render(GpuStats* stats);
+};
+
+VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
+                           const TransferFunction& transfer, const RenderSettings& settings)
+    : ctx(context), reader(store), tf(transfer), s(settings), R(context.device()) {
     const auto start = std::chrono::steady_clock::now();
     const store::StoreManifest& m = reader.manifest();
     const store::LevelLayout& L = m.levels[0].layout;
@@ -242,7 +264,6 @@ Image renderVulkan(Context& ctx, store::StoreReader& reader, const TransferFunct
             fail(ErrorCategory::Usage, reader.folder().string(), ": --gradient ", toString(s.gradient),
                  " needs a store converted with --gradient ", want, " --store-gradient");
     }
-    Resources R(ctx.device());
 
     // --- residency and atlas ---------------------------------------------------------------
     const PagePlan plan = planPages(reader, tf, gradientAtlas);
@@ -342,59 +363,17 @@ Image renderVulkan(Context& ctx, store::StoreReader& reader, const TransferFunct
     Buffer& params = R.buffer(ctx, sizeof(gpu::RenderParams), VK_BUFFER_USAGE_UNIFORM_BUFFER_BIT, true);
     Buffer& pageTable = R.buffer(ctx, plan.pages.size() * 4, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
     Buffer& counters = R.buffer(ctx, 16, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
-    // Ray setup in double on the host (see BINDING_RAYS in the shader): first sample and count.
     const size_t pixels = size_t(s.width) * size_t(s.height);
     if (pixels * 16 > ctx.properties().limits.maxStorageBufferRange)
         fail(ErrorCategory::Usage, s.width, "x", s.height, " pixels exceed this device's storage "
              "buffer range for ray setup (", ctx.properties().limits.maxStorageBufferRange,
              " bytes)");
     Buffer& rays = R.buffer(ctx, pixels * 16, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
-    {
-        const Affine w2i = inverseAffine(m.levels[0].indexToWorld);
-        const Vec3d lo{-0.5, -0.5, -0.5};
-        const Vec3d hi{double(L.dims[0]) - 0.5, double(L.dims[1]) - 0.5, double(L.dims[2]) - 0.5};
-        auto* out = static_cast<float*>(rays.mapped);
-        tbb::parallel_for(0, s.height, [&](int y) {
-            for (int x = 0; x < s.width; ++x) {
-                const Ray ray = cameraRay(s.camera, s.width, s.height, x, y);
-                const Vec3d o = transformPoint(w2i, ray.origin);
-                Vec3d d = transformVector(w2i, ray.direction);
-                const double dl = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
-                d = {d[0] / dl, d[1] / dl, d[2] / dl};
-                double t0, t1, kFirst = 0, count = 0;
-                if (intersectBox(o, d, lo, hi, t0, t1) && t1 >= 0) {
-                    kFirst = std::ceil(std::max(t0, 0.0) / s.stepVoxels);
-                    count = std::max(0.0, std::floor(t1 / s.stepVoxels) - kFirst + 1);
-                }
-                float* r = out + 4 * (size_t(y) * size_t(s.width) + size_t(x));
-                const double t = kFirst * s.stepVoxels;
-                r[0] = float(o[0] + t * d[0]);
-                r[1] = float(o[1] + t * d[1]);
-                r[2] = float(o[2] + t * d[2]);
-                r[3] = float(count);
-            }
-        });
-    }
     std::memcpy(pageTable.mapped, plan.pages.data(), plan.pages.size() * 4);
     std::memset(counters.mapped, 0, 16);
     {
         auto* p = static_cast<gpu::RenderParams*>(params.mapped);
         std::memset(p, 0, sizeof *p);
-        const Camera& c = s.camera;
-        const Vec3d f0{c.target[0] - c.eye[0], c.target[1] - c.eye[1], c.target[2] - c.eye[2]};
-        const double fl = std::sqrt(f0[0] * f0[0] + f0[1] * f0[1] + f0[2] * f0[2]);
-        const Vec3d f{f0[0] / fl, f0[1] / fl, f0[2] / fl};
-        Vec3d r{f[1] * c.up[2] - f[2] * c.up[1], f[2] * c.up[0] - f[0] * c.up[2],
-                f[0] * c.up[1] - f[1] * c.up[0]};
-        const double rl = std::sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2]);
-        r = {r[0] / rl, r[1] / rl, r[2] / rl};
-        const Vec3d u{r[1] * f[2] - r[2] * f[1], r[2] * f[0] - r[0] * f[2], r[0] * f[1] - r[1] * f[0]};
-        const double aspect = double(s.width) / double(s.height);
-        // Only the orthographic flag of eye is used by the shader: positions come with the rays.
-        p->eye = v4(c.eye[0], c.eye[1], c.eye[2], c.orthographic() ? c.orthographicWidth / 2 : 0.0);
-        p->forward = v4(f[0], f[1], f[2], std::tan(c.fovYDeg * M_PI / 360));
-        p->right = v4(r[0], r[1], r[2], aspect);
-        p->up = v4(u[0], u[1], u[2], 0);
         const Affine w2i = inverseAffine(m.levels[0].indexToWorld);
         p->worldToIndex0 = v4(w2i[0], w2i[1], w2i[2], w2i[3]);
         p->worldToIndex1 = v4(w2i[4], w2i[5], w2i[6], w2i[7]);
@@ -525,14 +504,79 @@ Image renderVulkan(Context& ctx, store::StoreReader& reader, const TransferFunct
     writes[7].pImageInfo = &iGrad;
     writes[8].pBufferInfo = &bRays;
     vkUpdateDescriptorSets(ctx.device(), BINDINGS, writes.data(), 0, nullptr);
-
-    // --- dispatch and read back --------------------------------------------------------------
+    this->params = &params;
+    this->rays = &rays;
+    this->counters = &counters;
+    this->output = &output;
+    this->set = set;
+    readback = &R.buffer(ctx, pixels * 16, VK_BUFFER_USAGE_TRANSFER_DST_BIT, true);
     VkQueryPoolCreateInfo qpi{VK_STRUCTURE_TYPE_QUERY_POOL_CREATE_INFO};
     qpi.queryType = VK_QUERY_TYPE_TIMESTAMP;
     qpi.queryCount = 2;
     check(vkCreateQueryPool(ctx.device(), &qpi, nullptr, &R.queries), "query pool");
+    prepared.device = ctx.deviceName();
+    prepared.bricks = L.brickCount();
+    prepared.bricksResident = int64_t(plan.resident.size());
+    prepared.bricksConstant = plan.constant;
+    prepared.bricksTransparent = plan.transparent;
+    prepared.bricksRead = bricksRead;
+    prepared.uploadBytes = int64_t(densityBytes + gradientBytes + lutBytes + tableBytes);
+    prepared.uploadMs = uploadMs;
+    prepared.totalMs = 1e3 * seconds(start);
+}
+
+void VolumeRenderer::Impl::setCamera(const Camera& c) {
+    const store::StoreManifest& m = reader.manifest();
+    const store::LevelLayout& L = m.levels[0].layout;
+    auto* p = static_cast<gpu::RenderParams*>(params->mapped);
+    const Vec3d f0{c.target[0] - c.eye[0], c.target[1] - c.eye[1], c.target[2] - c.eye[2]};
+    const double fl = std::sqrt(f0[0] * f0[0] + f0[1] * f0[1] + f0[2] * f0[2]);
+    const Vec3d f{f0[0] / fl, f0[1] / fl, f0[2] / fl};
+    Vec3d r{f[1] * c.up[2] - f[2] * c.up[1], f[2] * c.up[0] - f[0] * c.up[2],
+            f[0] * c.up[1] - f[1] * c.up[0]};
+    const double rl = std::sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2]);
+    r = {r[0] / rl, r[1] / rl, r[2] / rl};
+    const Vec3d u{r[1] * f[2] - r[2] * f[1], r[2] * f[0] - r[0] * f[2], r[0] * f[1] - r[1] * f[0]};
+    const double aspect = double(s.width) / double(s.height);
+    // Only the orthographic flag of eye is used by the shader: positions come with the rays.
+    p->eye = v4(c.eye[0], c.eye[1], c.eye[2], c.orthographic() ? c.orthographicWidth / 2 : 0.0);
+    p->forward = v4(f[0], f[1], f[2], std::tan(c.fovYDeg * M_PI / 360));
+    p->right = v4(r[0], r[1], r[2], aspect);
+    p->up = v4(u[0], u[1], u[2], 0);
+    // Ray setup in double on the host (see BINDING_RAYS in the shader): first sample and count.
+    {
+        const Affine w2i = inverseAffine(m.levels[0].indexToWorld);
+        const Vec3d lo{-0.5, -0.5, -0.5};
+        const Vec3d hi{double(L.dims[0]) - 0.5, double(L.dims[1]) - 0.5, double(L.dims[2]) - 0.5};
+        auto* out = static_cast<float*>(rays->mapped);
+        tbb::parallel_for(0, s.height, [&](int y) {
+            for (int x = 0; x < s.width; ++x) {
+                const Ray ray = cameraRay(c, s.width, s.height, x, y);
+                const Vec3d o = transformPoint(w2i, ray.origin);
+                Vec3d d = transformVector(w2i, ray.direction);
+                const double dl = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+                d = {d[0] / dl, d[1] / dl, d[2] / dl};
+                double t0, t1, kFirst = 0, count = 0;
+                if (intersectBox(o, d, lo, hi, t0, t1) && t1 >= 0) {
+                    kFirst = std::ceil(std::max(t0, 0.0) / s.stepVoxels);
+                    count = std::max(0.0, std::floor(t1 / s.stepVoxels) - kFirst + 1);
+                }
+                float* r = out + 4 * (size_t(y) * size_t(s.width) + size_t(x));
+                const double t = kFirst * s.stepVoxels;
+                r[0] = float(o[0] + t * d[0]);
+                r[1] = float(o[1] + t * d[1]);
+                r[2] = float(o[2] + t * d[2]);
+                r[3] = float(count);
+            }
+        });
+    }
+}
+
+Image VolumeRenderer::Impl::render(GpuStats* stats) {
+    const auto start = std::chrono::steady_clock::now();
+    std::memset(counters->mapped, 0, 16);
+    // --- dispatch and read back --------------------------------------------------------------
     const size_t outBytes = size_t(s.width) * size_t(s.height) * 16;
-    Buffer& readback = R.buffer(ctx, outBytes, VK_BUFFER_USAGE_TRANSFER_DST_BIT, true);
     ctx.submitAndWait([&](VkCommandBuffer cmd) {
         vkCmdResetQueryPool(cmd, R.queries, 0, 2);
         vkCmdBindPipeline(cmd, VK_PIPELINE_BIND_POINT_COMPUTE, R.pipeline);
@@ -541,11 +585,11 @@ Image renderVulkan(Context& ctx, store::StoreReader& reader, const TransferFunct
         vkCmdDispatch(cmd, (uint32_t(s.width) + gpu::WORKGROUP_SIZE_X - 1) / gpu::WORKGROUP_SIZE_X,
                       (uint32_t(s.height) + gpu::WORKGROUP_SIZE_Y - 1) / gpu::WORKGROUP_SIZE_Y, 1);
         vkCmdWriteTimestamp(cmd, VK_PIPELINE_STAGE_BOTTOM_OF_PIPE_BIT, R.queries, 1);
-        transition(cmd, output.image, VK_IMAGE_LAYOUT_GENERAL, VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL);
+        transition(cmd, output->image, VK_IMAGE_LAYOUT_GENERAL, VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL);
         VkBufferImageCopy r{};
         r.imageSubresource = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 0, 1};
         r.imageExtent = {uint32_t(s.width), uint32_t(s.height), 1};
-        vkCmdCopyImageToBuffer(cmd, output.image, VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL, readback.buffer, 1, &r);
+        vkCmdCopyImageToBuffer(cmd, output->image, VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL, readback->buffer, 1, &r);
     });
     uint64_t ts[2] = {0, 0};
     check(vkGetQueryPoolResults(ctx.device(), R.queries, 0, 2, sizeof ts, ts, sizeof(uint64_t),
@@ -555,21 +599,38 @@ Image renderVulkan(Context& ctx, store::StoreReader& reader, const TransferFunct
     image.width = s.width;
     image.height = s.height;
     image.rgba.resize(size_t(s.width) * size_t(s.height) * 4);
-    std::memcpy(image.rgba.data(), readback.mapped, outBytes);
+    std::memcpy(image.rgba.data(), readback->mapped, outBytes);
     if (stats) {
-        stats->device = ctx.deviceName();
-        stats->samples = int64_t(*static_cast<const uint32_t*>(counters.mapped));
-        stats->bricks = L.brickCount();
-        stats->bricksResident = int64_t(plan.resident.size());
-        stats->bricksConstant = plan.constant;
-        stats->bricksTransparent = plan.transparent;
-        stats->bricksRead = bricksRead;
-        stats->uploadBytes = int64_t(densityBytes + gradientBytes + lutBytes + tableBytes);
-        stats->uploadMs = uploadMs;
+        *stats = prepared;
+        stats->samples = int64_t(*static_cast<const uint32_t*>(counters->mapped));
         stats->gpuMs = double(ts[1] - ts[0]) * ctx.properties().limits.timestampPeriod * 1e-6;
-        stats->totalMs = 1e3 * seconds(start);
+        stats->totalMs = prepared.totalMs + 1e3 * seconds(start);
     }
     return image;
 }
+
+VolumeRenderer::VolumeRenderer(Context& context, store::StoreReader& store,
+                               const TransferFunction& tf, const RenderSettings& settings)
+    : mImpl(std::make_unique<Impl>(context, store, tf, settings)) {}
+
+VolumeRenderer::~VolumeRenderer() = default;
+
+Image VolumeRenderer::render(const Camera& camera, GpuStats* stats) {
+    mImpl->setCamera(camera);
+    GpuStats frame;
+    Image image = mImpl->render(&frame);
+    // Setting up is paid once: later frames report only their own time.
+    if (mImpl->framesRendered++ > 0) frame.totalMs -= mImpl->prepared.totalMs, frame.uploadMs = 0;
+    if (stats) *stats = frame;
+    return image;
+}
+
+Image renderVulkan(Context& context, store::StoreReader& store, const TransferFunction& tf,
+                   const RenderSettings& settings, GpuStats* stats) {
+    VolumeRenderer renderer(context, store, tf, settings);
+    return renderer.render(settings.camera, stats);
+}
+
+
 
 }  // namespace volcast::vk

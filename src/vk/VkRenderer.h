@@ -29,7 +29,27 @@ struct GpuStats {
     double uploadMs = 0, gpuMs = 0, totalMs = 0;
 };
 
-/// Renders @p store's level 0 with @p tf and @p settings on @p context's device.
+/// A prepared scene: residency decided, bricks and tables uploaded, pipeline built (once);
+/// then any number of frames from different cameras (the settings' image size, estimator, TF
+/// and step stay fixed).
+class VolumeRenderer {
+public:
+    VolumeRenderer(Context& context, store::StoreReader& store, const TransferFunction& tf,
+                   const RenderSettings& settings);
+    ~VolumeRenderer();
+    VolumeRenderer(const VolumeRenderer&) = delete;
+    VolumeRenderer& operator=(const VolumeRenderer&) = delete;
+
+    /// One frame. @p stats: the first frame includes the set-up (uploads); later ones only
+    /// their own time.
+    Image render(const Camera& camera, GpuStats* stats = nullptr);
+
+private:
+    struct Impl;
+    std::unique_ptr<Impl> mImpl;
+};
+
+/// Renders @p store's level 0 with @p tf and @p settings on @p context's device (one frame).
 Image renderVulkan(Context& context, store::StoreReader& store, const TransferFunction& tf,
                    const RenderSettings& settings, GpuStats* stats = nullptr);
 

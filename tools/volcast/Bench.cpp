@@ -4,6 +4,12 @@
 #include "core/Error.h"
 #include "core/Log.h"
 #include "core/System.h"
+#include "converters/Convert.h"
+#include "reference/ReferenceRenderer.h"
+#include "render/Geometry.h"
+#include "synth/Phantom.h"
+#include "vk/VkContext.h"
+#include "vk/VkRenderer.h"
 #include "volume/StoreReader.h"
 
 #include <algorithm>
@@ -140,8 +146,107 @@ int benchDicom(const Args& a) {
     return 0;
 }
 
+/// volcast bench render: frame time (median of 5 after a warm-up frame) and samples/s of the
+/// Vulkan ray caster per estimator and transfer function, each with its error against the CPU
+/// reference at the same settings.
+int benchRender(const Args& a) {
+    const bool quick = a.has("quick");
+    const fs::path dir = fs::path(a.getOr("dir", fs::temp_directory_path().string())) /
+                         str("volcast-bench-render-", getpid());
+    fs::create_directories(dir);
+    struct Volume {
+        std::string name;
+        std::unique_ptr<VolumeSource> source;
+    };
+    std::vector<Volume> volumes;
+    const int64_t n = quick ? 64 : 256;
+    volumes.push_back({str("marschner-lobb-", n), synth::makeMarschnerLobb(n)});
+    if (!quick) volumes.push_back({"shepp-logan-256", synth::makeSheppLogan(256)});
+    const std::vector<int> sizes = quick ? std::vector<int>{128} : std::vector<int>{512};
+    struct Tf {
+        const char* name;
+        std::string json;
+    };
+    auto tfFor = [](const std::string& volume) {
+        const bool ml = volume.rfind("marschner", 0) == 0;  // values 0..1 versus HU
+        const std::string lo = ml ? "0.45" : "300", hi = ml ? "0.55" : "1000";
+        const std::string glo = ml ? "0.5" : "100", ghi = ml ? "4" : "500";
+        return std::vector<Tf>{
+            {"data unshaded", R"({"type": "data", "data": {"points": [{"x": )" + lo +
+                                  R"(, "rgba": [1, 1, 1, 0]}, {"x": )" + hi +
+                                  R"(, "rgba": [1, 0.9, 0.8, 0.8]}]}, "shading": {"model": "none"}})"},
+            {"data phong", R"({"type": "data", "data": {"points": [{"x": )" + lo +
+                               R"(, "rgba": [1, 1, 1, 0]}, {"x": )" + hi +
+                               R"(, "rgba": [1, 0.9, 0.8, 0.8]}]}})"},
+            {"thresholded", R"({"type": "thresholded", "threshold": )" + lo +
+                                R"(, "data": {"points": [{"x": )" + lo + R"(, "rgba": [1, 1, 1, 0]}, {"x": )" +
+                                hi + R"(, "rgba": [1, 1, 1, 0.8]}]}, "gradient": {"points": [{"x": )" + glo +
+                                R"(, "rgba": [0.9, 0.6, 0.5, 0]}, {"x": )" + ghi +
+                                R"(, "rgba": [0.9, 0.6, 0.5, 0.3]}]}})"},
+        };
+    };
+    vk::Context context(vk::DeviceChoice{a.getOr("device", "")}, false);
+    std::printf("device: %s\n", context.deviceName().c_str());
+    std::printf("%-18s %5s %-16s %-14s %10s %12s %10s %10s\n", "volume", "size", "estimator",
+                "tf", "median ms", "Msamples/s", "rmse", "max abs");
+    nlohmann::json results = nlohmann::json::array();
+    for (Volume& v : volumes) {
+        ConvertOptions o;
+        o.storeGradient = true;
+        o.background = v.source->info().backgroundHint;
+        if (!o.background) o.background.reset();
+        const fs::path storePath = dir / (v.name + ".volcast");
+        convertToStore(*v.source, storePath, o);
+        store::StoreReader reader(storePath);
+        const auto& m = reader.manifest();
+        const Vec3d centre = transformPoint(m.levels[0].indexToWorld,
+                                            {(m.dims[0] - 1) / 2.0, (m.dims[1] - 1) / 2.0, (m.dims[2] - 1) / 2.0});
+        double diagonal = 0;
+        for (int ax = 0; ax < 3; ++ax)
+            diagonal += std::pow(double(m.dims[size_t(ax)]) * m.spacingMm[size_t(ax)], 2);
+        for (int size : sizes)
+            for (const Tf& tfSpec : tfFor(v.name))
+                for (GradientMode g : {GradientMode::PrecomputedCd6, GradientMode::DynamicCd6,
+                                       GradientMode::Spherical}) {
+                    const TransferFunction tf = parseTransferFunction(tfSpec.json, tfSpec.name);
+                    if (!tf.usesShading() && !tf.usesGradientMagnitude() && g != GradientMode::DynamicCd6)
+                        continue;  // the estimator does not matter: run it once
+                    RenderSettings s;
+                    s.width = s.height = size;
+                    s.gradient = g;
+                    s.camera = orbitCamera(centre, std::sqrt(diagonal), 30, 20, 1.0);
+                    vk::VolumeRenderer renderer(context, reader, tf, s);
+                    vk::GpuStats stats;
+                    renderer.render(s.camera, &stats);  // warm-up
+                    std::vector<double> ms;
+                    Image image;
+                    for (int f = 0; f < 5; ++f) {
+                        image = renderer.render(s.camera, &stats);
+                        ms.push_back(stats.gpuMs);
+                    }
+                    std::sort(ms.begin(), ms.end());
+                    const Image ref = renderReference(reader, tf, s);
+                    const ImageDifference d = compareImages(image, ref);
+                    const double msps = double(stats.samples) / (ms[2] * 1e3);
+                    std::printf("%-18s %5d %-16s %-14s %10.1f %12.1f %10.2g %10.2g\n", v.name.c_str(),
+                                size, toString(g), tfSpec.name, ms[2], msps, d.rmse, d.maxAbs);
+                    std::fflush(stdout);
+                    results.push_back({{"volume", v.name}, {"size", size}, {"estimator", toString(g)},
+                                       {"tf", tfSpec.name}, {"medianMs", ms[2]},
+                                       {"minMs", ms.front()}, {"maxMs", ms.back()},
+                                       {"samples", stats.samples}, {"msamplesPerSecond", msps},
+                                       {"rmse", d.rmse}, {"maxAbs", d.maxAbs},
+                                       {"device", stats.device}});
+                }
+    }
+    fs::remove_all(dir);
+    if (a.has("json")) std::cout << results.dump(2) << "\n";
+    return 0;
+}
+
 int runBench(const Args& a) {
     if (!a.positional.empty() && a.positional[0] == "dicom") return benchDicom(a);
+    if (!a.positional.empty() && a.positional[0] == "render") return benchRender(a);
     if (a.positional.empty() || a.positional[0] != "convert")
         fail(ErrorCategory::Usage, "volcast bench: expected 'convert' or 'dicom' (see 'volcast help bench')");
     std::vector<int64_t> sizes;

@@ -319,6 +319,10 @@ RenderSettings renderSettings(const Args& a, const store::StoreManifest& m) {
         fail(ErrorCategory::Usage, "--gradient-distance must be in [0.001, 8] voxels");
     s.sphereSamples = int(parseInteger(a.getOr("sphere-samples", "16"), "--sphere-samples"));
     s.sphereRadius = parseNumber(a.getOr("sphere-radius", "1"), "--sphere-radius");
+    const std::string filter = a.getOr("filter", "shader");
+    if (filter == "shader") s.filter = TextureFilter::Shader;
+    else if (filter == "hardware") s.filter = TextureFilter::Hardware;
+    else fail(ErrorCategory::Usage, "--filter: '", filter, "' (shader or hardware)");
     s.ertThreshold = parseNumber(a.getOr("ert", "0.99"), "--ert");
     if (!(s.ertThreshold > 0 && s.ertThreshold <= 1))
         fail(ErrorCategory::Usage, "--ert must be in (0, 1]");
@@ -529,6 +533,7 @@ const std::vector<CommandSpec>& commands() {
              {"sphere-samples", 0, "N", "spherical: n of eq. 3 (default 16)"},
              {"sphere-radius", 0, "R", "spherical: r of eq. 3 in voxels (default 1)"},
              {"ert", 0, "A", "early ray termination opacity (default 0.99)"},
+             {"filter", 0, "shader|hardware", "GPU trilinear: exact in-shader (default) or texture unit"},
              {"background", 0, "R,G,B,A", "background colour (default 0,0,0,0)"},
              {"backend", 0, "NAME", "vulkan (default) or reference (the double-precision CPU oracle)"},
              {"device", 0, "N|NAME", "Vulkan device (default: the first discrete GPU, else the first)"},
@@ -550,12 +555,15 @@ const std::vector<CommandSpec>& commands() {
          withCommon({{"output", 'o', "DIR", "output folder (default volcast-demo)"},
                      {"size", 0, "N", "phantom edge in voxels (default 128)"}}),
          {"volcast demo"}, runDemo},
-        {"bench", "Benchmarks (see README): bench convert, bench dicom.",
+        {"bench", "Benchmarks (see README): bench convert, bench dicom, bench render.",
          "volcast bench convert [--sizes 512,1024] [--dir DIR] [--gradient cd6|cd27]\n"
-         "       volcast bench dicom DICOM_DIR [--dir DIR]   (against dcm2niix)",
+         "       volcast bench dicom DICOM_DIR [--dir DIR]   (against dcm2niix)\n"
+         "       volcast bench render [--quick] [--device N]  (Vulkan against the reference)",
          withCommon({{"sizes", 0, "N,N", "cube edges of the generated uint16 volumes"},
                      {"dir", 0, "DIR", "scratch folder (default: the system temp folder)"},
                      {"gradient", 0, "cd6|cd27", "gradient estimator (default cd6)"},
+                     {"quick", 0, "", "render: a small sweep (64^3, 128^2) that runs in seconds"},
+                     {"device", 0, "N|NAME", "render: Vulkan device"},
                      {"json", 0, "", "print results as JSON"}}),
          {"volcast bench convert --sizes 512,1024",
           "volcast bench dicom ../shared/data/ct_atcm_phantom_ge"}, runBench},
