@@ -26,6 +26,8 @@ layout(constant_id = 1) const uint GRADIENT_MODE = GRADIENT_DYNAMIC_CD6;
 layout(constant_id = 2) const uint SHADING_MODEL = SHADING_NONE;
 layout(constant_id = 3) const bool NEEDS_GRADIENT = false;
 layout(constant_id = 4) const bool FILTER_IN_SHADER = true;
+// A constant, so that the divisions by it below compile to multiplications and shifts.
+layout(constant_id = 5) const int BRICK_SIZE = 32;
 
 const bool USES_GMAG = TF_KIND == TF_GRADIENT || TF_KIND == TF_THRESHOLDED ||
                        TF_KIND == TF_WEIGHTED_2D || TF_KIND == TF_TABLE_2D ||
@@ -45,16 +47,18 @@ struct AtlasPos {
 
 uint lookup(vec3 p, out AtlasPos a) {
     p = clamp(p, vec3(0.0), P.dims.xyz - 1.0);
-    ivec3 b = clamp(ivec3(floor(p / float(P.bricks.w))), ivec3(0), P.bricks.xyz - 1);
+    vec3 f = floor(p);
+    ivec3 v = ivec3(f);  // non-negative after the clamp
+    ivec3 b = min(v / BRICK_SIZE, P.bricks.xyz - 1);
     uint page = pages[(b.z * P.bricks.y + b.y) * P.bricks.x + b.x];
-    uint slotIndex = page & PAGE_SLOT_MASK;
+    uint slotBits = page & PAGE_SLOT_MASK;
     a.cell = ivec3(0);
     a.w = vec3(0.0);
-    if ((page & PAGE_CONSTANT) == 0u && slotIndex != PAGE_NO_SLOT) {
-        uint sx = uint(P.slots.x), sy = uint(P.slots.y);
-        ivec3 slot = ivec3(slotIndex % sx, (slotIndex / sx) % sy, slotIndex / (sx * sy));
-        vec3 f = floor(p);
-        a.cell = slot * P.slots.w + (ivec3(f) - b * P.bricks.w) + int(P.atlasScale.w);
+    if ((page & PAGE_CONSTANT) == 0u && slotBits != PAGE_NO_SLOT) {
+        const uint m = (1u << PAGE_SLOT_BITS) - 1u;
+        ivec3 slot = ivec3(slotBits & m, (slotBits >> PAGE_SLOT_BITS) & m,
+                           (slotBits >> (2u * PAGE_SLOT_BITS)) & m);
+        a.cell = slot * P.slots.w + (v - b * BRICK_SIZE) + int(P.atlasScale.w);
         a.w = p - f;
     }
     return page;

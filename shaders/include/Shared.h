@@ -28,11 +28,13 @@ VC_CONST BINDING_COUNTERS = 6;    // storage buffer: uint counters (samples)
 VC_CONST BINDING_GRADIENT_ATLAS = 7;  // sampler3D rgba32f: precomputed gradients (index units)
 VC_CONST BINDING_RAYS = 8;        // storage buffer: vec4 per pixel (first sample, sample count)
 
-// Page-table entries: bits 0-29 an atlas slot (PAGE_NO_SLOT: not resident), plus flags.
+// Page-table entries: bits 0-29 the atlas slot as x | y << 10 | z << 20 (slot coordinates, so
+// the shader needs no division; PAGE_NO_SLOT: not resident), plus flags.
 // A brick is resident unless it is constant (it and its 26 neighbours hold only background)
 // or it is transparent and so are all its neighbours (no visible sample's stencil reaches it).
 VC_CONST PAGE_SLOT_MASK = 0x3FFFFFFFu;
 VC_CONST PAGE_NO_SLOT = 0x3FFFFFFFu;
+VC_CONST PAGE_SLOT_BITS = 10;           // per axis: at most 1023 slots (atlases are <= 4096^3)
 VC_CONST PAGE_CONSTANT = 0x40000000u;  // every voxel it can be sampled at is the background
 VC_CONST PAGE_SKIP = 0x80000000u;      // the TF makes every sample in it transparent
 

@@ -143,10 +143,7 @@ PagePlan planPages(const store::StoreReader& reader, const TransferFunction& tf,
                                     continue;
                                 needed = !skip[idx(bx, by, bz)];
                             }
-                    if (needed) {
-                        page = (page & ~gpu::PAGE_SLOT_MASK) | uint32_t(plan.resident.size());
-                        plan.resident.push_back({x, y, z});
-                    }
+                    if (needed) plan.resident.push_back({x, y, z});
                 }
                 plan.pages[i] = page;
             }
@@ -266,10 +263,24 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
     }
 
     // --- residency and atlas ---------------------------------------------------------------
-    const PagePlan plan = planPages(reader, tf, gradientAtlas);
+    PagePlan plan = planPages(reader, tf, gradientAtlas);
     const int slotEdge = m.brickSize + 2 * APRON;
     const uint32_t maxDim = ctx.properties().limits.maxImageDimension3D;
     const Index3 slots = atlasSlots(std::max<int64_t>(1, int64_t(plan.resident.size())), slotEdge, maxDim);
+    // Page entries hold slot coordinates (see Shared.h), in the order of slotRegions below.
+    {
+        const auto idx = [&](const Index3& b) {
+            return size_t((b[2] * L.bricks[1] + b[1]) * L.bricks[0] + b[0]);
+        };
+        for (size_t i = 0; i < plan.resident.size(); ++i) {
+            const uint32_t sx = uint32_t(i % size_t(slots[0]));
+            const uint32_t sy = uint32_t(i / size_t(slots[0]) % size_t(slots[1]));
+            const uint32_t sz = uint32_t(i / size_t(slots[0] * slots[1]));
+            uint32_t& page = plan.pages[idx(plan.resident[i])];
+            page = (page & ~gpu::PAGE_SLOT_MASK) | sx | (sy << gpu::PAGE_SLOT_BITS) |
+                   (sz << (2 * gpu::PAGE_SLOT_BITS));
+        }
+    }
     const VkExtent3D atlasExtent{uint32_t(slots[0] * slotEdge), uint32_t(slots[1] * slotEdge),
                                  uint32_t(slots[2] * slotEdge)};
     const VkImageUsageFlags sampled = VK_IMAGE_USAGE_SAMPLED_BIT | VK_IMAGE_USAGE_TRANSFER_DST_BIT;
@@ -447,12 +458,13 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
     smi.pCode = spv_raycast;
     check(vkCreateShaderModule(ctx.device(), &smi, nullptr, &R.shader), "shader module");
     // Specialization: what the scene does not use is compiled out.
-    const uint32_t spec[5] = {uint32_t(tf.kind), uint32_t(s.gradient), uint32_t(tf.shading.model),
+    const uint32_t spec[6] = {uint32_t(tf.kind), uint32_t(s.gradient), uint32_t(tf.shading.model),
                               needGradient ? 1u : 0u,
-                              s.filter == TextureFilter::Shader ? 1u : 0u};
-    VkSpecializationMapEntry entries[5];
-    for (uint32_t i = 0; i < 5; ++i) entries[i] = {i, i * 4, 4};
-    VkSpecializationInfo spi{5, entries, sizeof spec, spec};
+                              s.filter == TextureFilter::Shader ? 1u : 0u,
+                              uint32_t(m.brickSize)};
+    VkSpecializationMapEntry entries[6];
+    for (uint32_t i = 0; i < 6; ++i) entries[i] = {i, i * 4, 4};
+    VkSpecializationInfo spi{6, entries, sizeof spec, spec};
     VkComputePipelineCreateInfo cpi{VK_STRUCTURE_TYPE_COMPUTE_PIPELINE_CREATE_INFO};
     cpi.stage = {VK_STRUCTURE_TYPE_PIPELINE_SHADER_STAGE_CREATE_INFO};
     cpi.stage.stage = VK_SHADER_STAGE_COMPUTE_BIT;
