@@ -207,11 +207,25 @@ void main() {
     vec4 acc = vec4(0.0);
     uint taken = 0u;
     float step = P.dims.w;
+    vec3 sd = step * d;
     for (int k = 0; k < count; ++k) {
-        vec3 p = first + (float(k) * step) * d;
+        vec3 p = first + float(k) * sd;
         AtlasPos t;
         uint page = lookup(p, t);
-        if ((page & PAGE_SKIP) != 0u) continue;  // transparent under this TF
+        if ((page & PAGE_SKIP) != 0u) {
+            // Transparent under this TF: jump to the last sample before the ray leaves the
+            // brick (one sample early, so round-off can never skip a sample of the next one).
+            ivec3 b = min(ivec3(clamp(p, vec3(0.0), P.dims.xyz - 1.0)) / BRICK_SIZE, P.bricks.xyz - 1);
+            float exitK = 1e30;
+            for (int a = 0; a < 3; ++a) {
+                if (sd[a] > 0.0 && b[a] < P.bricks[a] - 1)
+                    exitK = min(exitK, (float((b[a] + 1) * BRICK_SIZE) - first[a]) / sd[a]);
+                else if (sd[a] < 0.0 && b[a] > 0)
+                    exitK = min(exitK, (float(b[a] * BRICK_SIZE) - first[a]) / sd[a]);
+            }
+            k = max(k, int(min(ceil(exitK), float(count))) - 2);  // the loop's ++k adds one
+            continue;
+        }
         ++taken;
         bool here = resident(page);
         float value = here ? sampleAtlas(atlas, t).r : P.misc.y;
