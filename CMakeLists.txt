@@ -125,6 +125,9 @@ volcast_module(converters
     PUBLIC volcast::volume volcast::classify
     PRIVATE ZLIB::ZLIB TBB::tbb gdcmMSFF)
 target_include_directories(volcast_converters PRIVATE ${GDCM_INCLUDE_DIRS})
+# The bricking loops call sqrt on non-negative values and never read errno: without errno
+# semantics the compiler can vectorise them.
+set_source_files_properties(converters/Pipeline.cpp PROPERTIES COMPILE_OPTIONS "-fno-math-errno")
 
 volcast_module(synth
     SOURCES src/synth/Phantom.cpp

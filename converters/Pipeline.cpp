@@ -137,25 +137,45 @@ void LevelBuilder::processSlab() {
                     const bool interiorRow = y > 0 && y + 1 < dims[1] && z > 0 &&
                                              z + 1 < dims[2];
                     if (mEstimator == GradientEstimator::Cd6 && interiorRow) {
-                        // Hot path: eq. 1 in float on raw row pointers. The faces, and any
-                        // voxel whose float arithmetic overflows (extreme float data), go to
-                        // the generic estimator, which works in double and saturates.
+                        // Hot path: eq. 1 in float on raw row pointers, in a branch-free loop
+                        // the compiler vectorises. The row's ends at the volume's faces, and
+                        // any voxel whose float arithmetic overflowed (extreme float data: a
+                        // non-finite magnitude), go to the generic estimator, which works in
+                        // double and saturates.
                         const float* ym = row - nx;
                         const float* yp = row + nx;
                         const float* zm = planes[size_t(z - 1 - zBase)] + y * nx;
                         const float* zp = planes[size_t(z + 1 - zBase)] + y * nx;
-                        for (int64_t x = x0; x < x0 + b.extent[0]; ++x, ++v) {
-                            if (x == 0 || x + 1 == nx) {
-                                generic(v, x, y, z);
-                                continue;
+                        const int64_t x1 = x0 + b.extent[0];
+                        const int64_t xa = std::max<int64_t>(x0, 1), xb = std::min(x1, nx - 1);
+                        for (int64_t x = x0; x < xa; ++x) generic(v + size_t(x - x0), x, y, z);
+                        // Row-relative pointers: element i is voxel x = x0 + i.
+                        float* gm = b.gradientMagnitude.data() + v;
+                        const float *r = row + x0, *rym = ym + x0, *ryp = yp + x0,
+                                    *rzm = zm + x0, *rzp = zp + x0;
+                        const int64_t ia = xa - x0, ib = xb - x0;
+                        if (withGradient) {
+                            float* gv = b.gradient.data() + 3 * v;
+                            for (int64_t i = ia; i < ib; ++i) {
+                                const float gx = (r[i + 1] - r[i - 1]) * sx;
+                                const float gy = (ryp[i] - rym[i]) * sy;
+                                const float gz = (rzp[i] - rzm[i]) * sz;
+                                gv[3 * i] = gx, gv[3 * i + 1] = gy, gv[3 * i + 2] = gz;
+                                gm[i] = std::sqrt(gx * gx + gy * gy + gz * gz);
                             }
-                            const std::array<float, 3> g{(row[x + 1] - row[x - 1]) * sx,
-                                                         (yp[x] - ym[x]) * sy,
-                                                         (zp[x] - zm[x]) * sz};
-                            const float m2 = g[0] * g[0] + g[1] * g[1] + g[2] * g[2];
-                            if (std::isfinite(m2)) store(v, g, std::sqrt(m2));
-                            else generic(v, x, y, z);
+                        } else {
+                            for (int64_t i = ia; i < ib; ++i) {
+                                const float gx = (r[i + 1] - r[i - 1]) * sx;
+                                const float gy = (ryp[i] - rym[i]) * sy;
+                                const float gz = (rzp[i] - rzm[i]) * sz;
+                                gm[i] = std::sqrt(gx * gx + gy * gy + gz * gz);
+                            }
                         }
+                        for (int64_t i = ia; i < ib; ++i)
+                            if (!std::isfinite(gm[i])) generic(v + size_t(i), x0 + i, y, z);
+                        for (int64_t x = std::max(xb, xa); x < x1; ++x)
+                            generic(v + size_t(x - x0), x, y, z);
+                        v += size_t(b.extent[0]);
                         continue;
                     }
                     for (int64_t x = x0; x < x0 + b.extent[0]; ++x, ++v) generic(v, x, y, z);

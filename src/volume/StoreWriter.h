@@ -3,6 +3,7 @@
 /// Writes a brick store chunk by chunk: memory is one chunk's bricks at a time, whatever the
 /// size of the scan, and chunks may be written from several threads at once.
 
+#include "core/Buffer.h"
 #include "volume/Manifest.h"
 
 #include <memory>
@@ -15,9 +16,9 @@ namespace volcast::store {
 struct BrickBuffers {
     Index3 brick{};
     Index3 extent{};
-    std::vector<float> density;            ///< extent voxels
-    std::vector<float> gradientMagnitude;  ///< extent voxels
-    std::vector<float> gradient;           ///< 3 per voxel, empty unless the store has it
+    FloatBuffer density;            ///< extent voxels
+    FloatBuffer gradientMagnitude;  ///< extent voxels
+    FloatBuffer gradient;           ///< 3 per voxel, empty unless the store has it
 };
 
 class StoreWriter {
