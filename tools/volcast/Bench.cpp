@@ -259,7 +259,9 @@ int runBench(const Args& a) {
     }
     const fs::path dir = a.getOr("dir", fs::temp_directory_path().string());
     const std::string gradient = a.getOr("gradient", "cd6");
+    const int repeats = std::max(1, int(std::stol(a.getOr("repeat", "3"))));
     nlohmann::json results = nlohmann::json::array();
+    std::printf("median of %d conversions per size\n", repeats);
     std::printf("%-6s %10s %10s %12s %12s %10s %12s\n", "size", "read s", "convert s",
                 "Mvox/s", "read Mvox/s", "peak RSS", "written");
     for (int64_t n : sizes) {
@@ -274,10 +276,18 @@ int runBench(const Args& a) {
             for (int64_t z = 0; z < n; ++z) src->readPlanes(1, plane.data());
         }
         const double readSeconds = now() - t0;
-        const ChildResult r = runSelf({"convert", raw.string(), "-o", store.string(), "--force",
-                                       "-q", "--gradient", gradient});
-        if (!WIFEXITED(r.status) || WEXITSTATUS(r.status) != 0)
-            fail(ErrorCategory::Internal, "bench: the conversion of ", raw.string(), " failed");
+        // The median of several runs: this machine is shared, single runs vary by ~10%.
+        std::vector<ChildResult> runs;
+        for (int i = 0; i < repeats; ++i) {
+            runs.push_back(runSelf({"convert", raw.string(), "-o", store.string(), "--force",
+                                    "-q", "--gradient", gradient}));
+            if (!WIFEXITED(runs.back().status) || WEXITSTATUS(runs.back().status) != 0)
+                fail(ErrorCategory::Internal, "bench: the conversion of ", raw.string(), " failed");
+        }
+        std::sort(runs.begin(), runs.end(),
+                  [](const ChildResult& x, const ChildResult& y) { return x.seconds < y.seconds; });
+        ChildResult r = runs[runs.size() / 2];
+        for (const auto& run : runs) r.peakRss = std::max(r.peakRss, run.peakRss);
         const int64_t written = folderBytes(store);
         const double voxels = double(n) * double(n) * double(n);
         std::printf("%-6lld %10.2f %10.2f %12.1f %12.1f %10s %12s\n", (long long)n, readSeconds,

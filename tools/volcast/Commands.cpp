@@ -563,6 +563,7 @@ const std::vector<CommandSpec>& commands() {
                      {"dir", 0, "DIR", "scratch folder (default: the system temp folder)"},
                      {"gradient", 0, "cd6|cd27", "gradient estimator (default cd6)"},
                      {"quick", 0, "", "render: a small sweep (64^3, 128^2) that runs in seconds"},
+                     {"repeat", 0, "N", "convert: runs per size, the median is reported (default 3)"},
                      {"device", 0, "N|NAME", "render: Vulkan device"},
                      {"json", 0, "", "print results as JSON"}}),
          {"volcast bench convert --sizes 512,1024",
