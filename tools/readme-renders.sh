@@ -10,7 +10,7 @@ trap 'rm -rf "$work"' EXIT
 mkdir -p "$out"
 "$v" convert synthetic:shepp-logan:128 -o "$work/p.volcast" --store-gradient -q
 "$v" convert synthetic:shepp-logan:128 -o "$work/p27.volcast" --store-gradient --gradient cd27 -q
-view=(--width 256 --azimuth 30 --elevation 15 --background 0,0,0,1 --force -q)
+view=(--width 256 --azimuth 30 --elevation 15 --background 0,0,0,1 --jitter --force -q)
 tf="$root/examples/tf"
 # Paper Fig. 2: the four gradient estimators with Phong shading.
 "$v" render "$work/p.volcast" -o "$out/fig2a-precomputed-cd6.png" --tf "$tf/ct-bone.json" --gradient precomputed-cd6 "${view[@]}"

@@ -177,8 +177,9 @@ public:
                        double(mV.dims[2]) - 0.5};
         if (intersectBox(o, d, lo, hi, t0, t1) && t1 >= 0) {
             const double step = mS.stepVoxels;
-            for (double k = std::ceil(std::max(t0, 0.0) / step); k * step <= t1; k += 1) {
-                const double t = k * step;
+            const double j = mS.jitter ? jitterOffset(px, py) : 0.0;
+            for (double k = std::ceil(std::max(t0, 0.0) / step - j); (k + j) * step <= t1; k += 1) {
+                const double t = (k + j) * step;
                 const Vec3d p{o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]};
                 ++samples;
                 const Rgba c = shade(p, ray.direction);

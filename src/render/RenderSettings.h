@@ -5,14 +5,17 @@
 ///  - Index space is level-0 voxel coordinates (voxel centres at integers); the volume is the
 ///    box [-0.5, dims - 0.5]^3 and values are trilinear over voxels clamped to the edge.
 ///  - A ray is carried into index space by the inverse index-to-world map; its index-space
-///    direction is normalised, and samples lie at t = k * step (k integer, t >= 0 from the
-///    ray origin), inside the box, so the same samples are taken whatever the bricking.
+///    direction is normalised, and samples lie at t = (k + j) * step (k integer, t >= 0 from
+///    the ray origin), inside the box, so the same samples are taken whatever the bricking;
+///    j is 0, or with jitter on, jitterOffset(px, py) in [0, 1): a fixed per-pixel offset
+///    that turns the wood-grain rings of regular sampling into fine noise, deterministically.
 ///  - Opacity correction: alpha' = 1 - (1 - alpha)^step (alpha is per voxel of step).
 ///  - Front-to-back compositing of premultiplied colour, stopping once alpha >= ertThreshold;
 ///    the result is composited over the background colour.
 
 #include "render/Camera.h"
 
+#include <cstdint>
 #include <string>
 
 namespace volcast {
@@ -45,7 +48,17 @@ struct RenderSettings {
     double ertThreshold = 0.99;      ///< early ray termination
     std::array<double, 4> background{0, 0, 0, 0};  ///< straight RGBA under the volume
     TextureFilter filter = TextureFilter::Shader;
+    bool jitter = false;             ///< per-pixel sample offset (see jitterOffset)
 };
+
+/// The deterministic jitter of pixel (px, py), in [0, 1): a PCG hash of the pixel index.
+inline double jitterOffset(int px, int py) {
+    uint32_t h = uint32_t(px) * 0x9E3779B1u ^ uint32_t(py) * 0x85EBCA77u;
+    h = h * 747796405u + 2891336453u;
+    h = ((h >> ((h >> 28u) + 4u)) ^ h) * 277803737u;
+    h = (h >> 22u) ^ h;
+    return double(h) / 4294967296.0;
+}
 
 /// The gradient magnitude below which shading fades out (w = |g|^2 / (|g|^2 + eps^2)): 1e-4 of
 /// the data's largest gradient magnitude, floored by a value-scale term so that a flat volume

@@ -568,13 +568,15 @@ void VolumeRenderer::Impl::setCamera(const Camera& c) {
                 Vec3d d = transformVector(w2i, ray.direction);
                 const double dl = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
                 d = {d[0] / dl, d[1] / dl, d[2] / dl};
+                // Samples at t = (k + j) * step, k integer, t in [max(t0, 0), t1].
+                const double j = s.jitter ? jitterOffset(x, y) : 0.0;
                 double t0, t1, kFirst = 0, count = 0;
                 if (intersectBox(o, d, lo, hi, t0, t1) && t1 >= 0) {
-                    kFirst = std::ceil(std::max(t0, 0.0) / s.stepVoxels);
-                    count = std::max(0.0, std::floor(t1 / s.stepVoxels) - kFirst + 1);
+                    kFirst = std::ceil(std::max(t0, 0.0) / s.stepVoxels - j);
+                    count = std::max(0.0, std::floor(t1 / s.stepVoxels - j) - kFirst + 1);
                 }
                 float* r = out + 4 * (size_t(y) * size_t(s.width) + size_t(x));
-                const double t = kFirst * s.stepVoxels;
+                const double t = (kFirst + j) * s.stepVoxels;
                 r[0] = float(o[0] + t * d[0]);
                 r[1] = float(o[1] + t * d[1]);
                 r[2] = float(o[2] + t * d[2]);

@@ -241,10 +241,12 @@ TEST(Vulkan, CameraEdgeCasesStayFiniteAndMatch) {
     cases.push_back({"along slice axis", axis});
     // 137 m away with a 0.05 degree field of view (the volume still fills the view).
     cases.push_back({"far away", orbitCamera(c, 120, 10, 5, 1.0, 0.05)});
+    cases.push_back({"jittered", orbitCamera(c, 120, -50, 30, 1.2)});
     for (const Case& cs : cases) {
         RenderSettings s;
         s.width = s.height = 48;
         s.camera = cs.camera;
+        s.jitter = std::string(cs.name) == "jittered";
         const Image gpu = vk::renderVulkan(context(), reader, tf, s);
         checkFinite(gpu, cs.name);
         const ImageDifference d = compareImages(gpu, renderReference(reader, tf, s));

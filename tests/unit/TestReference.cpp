@@ -136,3 +136,32 @@ TEST(ReferenceRenderer, SphericalEstimatorIsExactOnLinearFields) {
     EXPECT_TRUE(makeSphericalStencil(4, 1.0).rankDeficient);
     EXPECT_TRUE(makeSphericalStencil(8, 1.0).rankDeficient);
 }
+
+TEST(ReferenceRenderer, JitterIsDeterministicAndKeepsTheClosedForm) {
+    double sum = 0;
+    for (int y = 0; y < 64; ++y)
+        for (int x = 0; x < 64; ++x) {
+            const double j = jitterOffset(x, y);
+            ASSERT_GE(j, 0.0);
+            ASSERT_LT(j, 1.0);
+            EXPECT_EQ(j, jitterOffset(x, y));
+            sum += j;
+        }
+    EXPECT_NEAR(sum / 4096, 0.5, 0.02);  // spread over [0, 1), not clustered
+    test::TempDir dir;
+    const std::array<int64_t, 3> dims{12, 20, 12};
+    const auto store = makeStore(dir, "uniform", dims, [](int64_t, int64_t, int64_t) { return 1.0; });
+    store::StoreReader reader(store);
+    RenderSettings s;
+    s.width = s.height = 8;
+    s.camera = frontal(dims);
+    s.stepVoxels = 0.7;
+    s.ertThreshold = 1.0;
+    s.jitter = true;
+    const Image img = renderReference(reader, constantTf(0.05, false), s);
+    for (int px : {1, 4, 6}) {
+        const double j = jitterOffset(px, 4), t0 = 99.5, t1 = 119.5;
+        const double n = std::floor(t1 / 0.7 - j) - std::ceil(t0 / 0.7 - j) + 1;
+        EXPECT_NEAR(img.pixel(px, 4)[3], 1 - std::pow(0.95, n * 0.7), 1e-6) << px;
+    }
+}

@@ -319,6 +319,7 @@ RenderSettings renderSettings(const Args& a, const store::StoreManifest& m) {
         fail(ErrorCategory::Usage, "--gradient-distance must be in [0.001, 8] voxels");
     s.sphereSamples = int(parseInteger(a.getOr("sphere-samples", "16"), "--sphere-samples"));
     s.sphereRadius = parseNumber(a.getOr("sphere-radius", "1"), "--sphere-radius");
+    s.jitter = a.has("jitter");
     const std::string filter = a.getOr("filter", "shader");
     if (filter == "shader") s.filter = TextureFilter::Shader;
     else if (filter == "hardware") s.filter = TextureFilter::Hardware;
@@ -534,6 +535,7 @@ const std::vector<CommandSpec>& commands() {
              {"sphere-radius", 0, "R", "spherical: r of eq. 3 in voxels (default 1)"},
              {"ert", 0, "A", "early ray termination opacity (default 0.99)"},
              {"filter", 0, "shader|hardware", "GPU trilinear: exact in-shader (default) or texture unit"},
+             {"jitter", 0, "", "deterministic per-pixel sample offset (no wood-grain rings)"},
              {"background", 0, "R,G,B,A", "background colour (default 0,0,0,0)"},
              {"backend", 0, "NAME", "vulkan (default) or reference (the double-precision CPU oracle)"},
              {"device", 0, "N|NAME", "Vulkan device (default: the first discrete GPU, else the first)"},
