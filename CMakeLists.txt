@@ -139,6 +139,7 @@ add_executable(volcast tools/volcast/main.cpp tools/volcast/Cli.cpp tools/volcas
 target_link_libraries(volcast PRIVATE volcast::converters volcast::synth volcast::reference
     volcast::vk volcast::warnings TBB::tbb)
 target_compile_definitions(volcast PRIVATE VOLCAST_VERSION="${PROJECT_VERSION}"
+    VOLCAST_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     VOLCAST_VALIDATION_DEFAULT=$<IF:$<CONFIG:Debug>,1,0>)
 
 if(VOLCAST_BUILD_TESTS)

@@ -71,7 +71,7 @@ void writeImage(const Image& image, const std::filesystem::path& path, bool forc
     out.commit();
 }
 
-Image readImage(const std::filesystem::path& path) {
+Image readImage(const std::filesystem::path& path, bool pngIsLinear) {
     auto in = OIIO::ImageInput::open(path.string());
     if (!in) fail(ErrorCategory::Io, path.string(), ": cannot read image (", OIIO::geterror(), ")");
     const OIIO::ImageSpec& spec = in->spec();
@@ -88,7 +88,8 @@ Image readImage(const std::filesystem::path& path) {
         for (int c = 0; c < std::min(4, spec.nchannels); ++c)
             dst[c] = pixels[p * size_t(spec.nchannels) + size_t(c)];
         if (png) {
-            for (int c = 0; c < 3; ++c) dst[c] = srgbToLinear(dst[c]) * dst[3];
+            for (int c = 0; c < 3; ++c)
+                dst[c] = (pngIsLinear ? dst[c] : srgbToLinear(dst[c])) * dst[3];
         }
     }
     return image;

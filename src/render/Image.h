@@ -26,8 +26,9 @@ void checkFinite(const Image& image, const std::string& what);
 /// renamed on success. Refuses an existing file unless @p force.
 void writeImage(const Image& image, const std::filesystem::path& path, bool force);
 
-/// Reads a PNG/EXR back as linear premultiplied float RGBA (tests, image comparison).
-Image readImage(const std::filesystem::path& path);
+/// Reads a PNG/EXR back as linear premultiplied float RGBA (tests, image comparison). PNGs are
+/// sRGB unless @p pngIsLinear (as VTK writes its windows); a PNG without alpha is opaque.
+Image readImage(const std::filesystem::path& path, bool pngIsLinear = false);
 
 /// Differences of linear float images of equal size, over all four channels.
 struct ImageDifference {

@@ -13,6 +13,7 @@
 #include "volume/StoreReader.h"
 
 #include <algorithm>
+#include <optional>
 
 #include <nlohmann/json.hpp>
 
@@ -146,6 +147,74 @@ int benchDicom(const Args& a) {
     return 0;
 }
 
+struct PeerResult {
+    double medianSeconds = 0;
+    Image image;
+};
+
+/// RGB differences only (VTK's window has no meaningful alpha).
+ImageDifference compareRgb(Image a, Image b) {
+    for (Image* i : {&a, &b})
+        for (size_t p = 3; p < i->rgba.size(); p += 4) i->rgba[p] = 1;
+    return compareImages(a, b);
+}
+
+/// Renders the scene with VTK's fixed-point or GPU mapper (tools/bench/vtk_peer.py under
+/// Xvfb); nothing when VTK or Xvfb is missing.
+std::optional<PeerResult> runVtkPeer(const fs::path& dir, store::StoreReader& reader,
+                                     const TransferFunction& tf, const RenderSettings& s,
+                                     const std::string& mapper) {
+    static const bool available =
+        std::system("command -v xvfb-run >/dev/null 2>&1 && /usr/bin/python3 -c "
+                    "'import vtkmodules.vtkRenderingVolumeOpenGL2' >/dev/null 2>&1") == 0;
+    if (!available) {
+        static bool said = false;
+        if (!said) logWarning("VTK peer skipped: apt-get install python3-vtk9 xvfb xauth");
+        said = true;
+        return std::nullopt;
+    }
+    const auto& m = reader.manifest();
+    const fs::path raw = dir / "peer.raw";
+    if (!fs::exists(raw)) {
+        const std::vector<float> values = reader.readLevel(0, store::Channel::Density);
+        std::ofstream(raw, std::ios::binary)
+            .write(reinterpret_cast<const char*>(values.data()), std::streamsize(values.size() * 4));
+    }
+    nlohmann::json points = nlohmann::json::array();
+    for (const auto& p : tf.data.points())
+        points.push_back({p.x, p.rgba.r, p.rgba.g, p.rgba.b, p.rgba.a});
+    nlohmann::json scene = {
+        {"raw", raw.string()}, {"dims", m.dims}, {"spacing", m.spacingMm}, {"origin", m.originMm},
+        {"mapper", mapper}, {"width", s.width}, {"height", s.height}, {"eye", s.camera.eye},
+        {"target", s.camera.target}, {"up", s.camera.up}, {"fovYDeg", s.camera.fovYDeg},
+        {"stepMm", s.stepVoxels * std::min({m.spacingMm[0], m.spacingMm[1], m.spacingMm[2]})},
+        {"points", points}, {"output", (dir / "peer.png").string()}};
+    if (tf.usesShading())
+        scene["shading"] = {{"ambient", tf.shading.ambient}, {"diffuse", tf.shading.diffuse},
+                            {"specular", tf.shading.specular}, {"shininess", tf.shading.shininess}};
+    else
+        scene["shading"] = nullptr;
+    std::ofstream(dir / "scene.json") << scene.dump();
+    const std::string script = (fs::path(VOLCAST_SOURCE_DIR) / "tools/bench/vtk_peer.py").string();
+    const std::string cmd =
+        "xvfb-run -a -s '-screen 0 2048x2048x24 +extension GLX -noreset' env "
+        "LIBGL_ALWAYS_SOFTWARE=1 GALLIUM_DRIVER=llvmpipe LP_NUM_THREADS=2 VTK_SMP_MAX_THREADS=2 "
+        "/usr/bin/python3 '" + script + "' '" + (dir / "scene.json").string() + "' > '" +
+        (dir / "peer.json").string() + "' 2>/dev/null";
+    if (std::system(cmd.c_str()) != 0) {
+        logWarning(str("VTK peer (", mapper, ") failed"));
+        return std::nullopt;
+    }
+    std::ifstream in(dir / "peer.json");
+    std::string line, last;
+    while (std::getline(in, line))
+        if (!line.empty() && line[0] == '{') last = line;
+    PeerResult r;
+    r.medianSeconds = nlohmann::json::parse(last).at("medianSeconds").get<double>();
+    r.image = readImage(dir / "peer.png", /*pngIsLinear=*/true);
+    return r;
+}
+
 /// volcast bench render: frame time (median of 5 after a warm-up frame) and samples/s of the
 /// Vulkan ray caster per estimator and transfer function, each with its error against the CPU
 /// reference at the same settings.
@@ -231,6 +300,28 @@ int benchRender(const Args& a) {
                     std::printf("%-18s %5d %-16s %-14s %10.1f %12.1f %10.2g %10.2g\n", v.name.c_str(),
                                 size, toString(g), tfSpec.name, ms[2], msps, d.rmse, d.maxAbs);
                     std::fflush(stdout);
+                    // VTK's mappers take 1D data TFs only; run them once per TF (their
+                    // gradients are their own).
+                    if (a.has("vtk") && tf.kind == TfKind::Data1D &&
+                        (g == GradientMode::PrecomputedCd6 || !tf.usesShading())) {
+                        RenderSettings sb = s;
+                        sb.background = {0, 0, 0, 1};
+                        const Image refOverBlack = renderReference(reader, tf, sb);
+                        for (const char* mapper : {"fixed", "gpu"}) {
+                            const auto peer = runVtkPeer(dir, reader, tf, s, mapper);
+                            if (!peer) continue;
+                            const ImageDifference pd = compareRgb(peer->image, refOverBlack);
+                            std::printf("%-18s %5d %-16s %-14s %10.1f %12s %10.2g %10.2g\n",
+                                        v.name.c_str(), size,
+                                        mapper == std::string("fixed") ? "VTK fixed-point" : "VTK GPU (llvmpipe)",
+                                        tfSpec.name, 1e3 * peer->medianSeconds, "-", pd.rmse, pd.maxAbs);
+                            std::fflush(stdout);
+                            results.push_back({{"volume", v.name}, {"size", size},
+                                               {"estimator", str("vtk-", mapper)}, {"tf", tfSpec.name},
+                                               {"medianMs", 1e3 * peer->medianSeconds},
+                                               {"rmse", pd.rmse}, {"maxAbs", pd.maxAbs}});
+                        }
+                    }
                     results.push_back({{"volume", v.name}, {"size", size}, {"estimator", toString(g)},
                                        {"tf", tfSpec.name}, {"medianMs", ms[2]},
                                        {"minMs", ms.front()}, {"maxMs", ms.back()},
@@ -239,7 +330,8 @@ int benchRender(const Args& a) {
                                        {"device", stats.device}});
                 }
     }
-    fs::remove_all(dir);
+    if (a.has("keep")) std::printf("kept %s\n", dir.c_str());
+    else fs::remove_all(dir);
     if (a.has("json")) std::cout << results.dump(2) << "\n";
     return 0;
 }

@@ -566,6 +566,8 @@ const std::vector<CommandSpec>& commands() {
                      {"gradient", 0, "cd6|cd27", "gradient estimator (default cd6)"},
                      {"quick", 0, "", "render: a small sweep (64^3, 128^2) that runs in seconds"},
                      {"repeat", 0, "N", "convert: runs per size, the median is reported (default 3)"},
+                     {"keep", 0, "", "render: keep the scratch folder (stores, peer images)"},
+                     {"vtk", 0, "", "render: also time VTK's fixed-point and GPU mappers (python3-vtk9, xvfb)"},
                      {"device", 0, "N|NAME", "render: Vulkan device"},
                      {"json", 0, "", "print results as JSON"}}),
          {"volcast bench convert --sizes 512,1024",
