@@ -30,7 +30,7 @@
 ///   unused) when a map is given. Raw eq. 7 gives the LARGER factor to FLAT surfaces, so with
 ///   k' = k the flat skin would be emphasised over the curved brain, the opposite of Fig. 6(b)
 ///   (skin removed, brain kept). A decreasing map, e.g. k' = (sqrt(3) - k) / sqrt(3) or the
-///   steeper ramp of examples/tf/mr-brain-curvature.json (1 below k = 1.5, 0 above k = 1.72),
+///   steeper ramp of tools/tf/mr-brain-curvature.json (1 below k = 1.5, 0 above k = 1.72),
 ///   reproduces the paper's intent; that is the recommended use.
 ///
 /// All lookups are in double with no state and a fixed order of operations, so the CPU
@@ -64,7 +64,7 @@
 /// }
 /// @endcode
 /// (JSON has no comments; they are annotations here, and the example lists every key: a real
-/// file holds only the parts its type uses, see examples/tf/.) A function's "points" needs at least
+/// file holds only the parts its type uses, see tools/tf/.) A function's "points" needs at least
 /// one point (one point is a constant); x strictly increasing; rgba components in [0, 1]. Required
 /// parts: data: data; gradient: gradient; thresholded: data, gradient, threshold; 2d-weighted
 /// and curvature: data, gradient; 2d-table: table.

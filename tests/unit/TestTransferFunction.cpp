@@ -52,7 +52,7 @@ std::string withType(const std::string& type, const std::string& rest) {
 }
 
 std::filesystem::path examplesDir() {
-    return std::filesystem::path(VOLCAST_SOURCE_DIR) / "examples" / "tf";
+    return std::filesystem::path(VOLCAST_SOURCE_DIR) / "tools" / "tf";
 }
 
 }  // namespace

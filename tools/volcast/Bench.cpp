@@ -174,7 +174,7 @@ std::optional<PeerResult> runVtkPeer(const fs::path& dir, store::StoreReader& re
         return std::nullopt;
     }
     const auto& m = reader.manifest();
-    const fs::path raw = dir / "peer.raw";
+    const fs::path raw = dir / (reader.folder().filename().string() + ".raw");  // per volume
     if (!fs::exists(raw)) {
         const std::vector<float> values = reader.readLevel(0, store::Channel::Density);
         std::ofstream(raw, std::ios::binary)

@@ -542,7 +542,7 @@ const std::vector<CommandSpec>& commands() {
              {"validation", 0, "", "enable Vulkan validation layers (also VOLCAST_VALIDATION=1)"},
              {"stats", 0, "FILE.json", "write samples and timings"},
          }),
-         {"volcast render head.volcast -o head.png --tf examples/tf/ct-bone.json",
+         {"volcast render head.volcast -o head.png --tf tools/tf/ct-bone.json",
           "volcast render head.volcast -o head.exr --azimuth 90 --gradient spherical"},
          runRender},
         {"compare", "Compare two images in linear float (RMSE, max abs error, PSNR).",
