@@ -529,7 +529,7 @@ const std::vector<CommandSpec>& commands() {
              {"zoom", 0, "F", "orbit camera: > 1 moves closer (default 1)"},
              {"tf", 0, "FILE.json", "transfer function (default: a thresholded CT bone/skin TF)"},
              {"step", 0, "VOXELS", "sample spacing along rays (default 0.5)"},
-             {"gradient", 0, "MODE", "precomputed-cd6|precomputed-cd27|dynamic-cd6|spherical"},
+             {"gradient", 0, "MODE", "precomputed-cd6|precomputed-cd27|dynamic-cd6 (default)|spherical"},
              {"gradient-distance", 0, "D", "dynamic-cd6: d of eq. 2 in voxels (default 1)"},
              {"sphere-samples", 0, "N", "spherical: n of eq. 3 (default 16)"},
              {"sphere-radius", 0, "R", "spherical: r of eq. 3 in voxels (default 1)"},
