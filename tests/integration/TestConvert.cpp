@@ -157,6 +157,10 @@ TEST(ConvertCli, RealRawFamilyDataConverts) {
 }
 
 TEST(ConvertCli, MemoryIsBoundedByTheChunkSlabNotTheScan) {
+#if defined(__SANITIZE_ADDRESS__)
+    GTEST_SKIP() << "peak RSS is not meaningful under AddressSanitizer (shadow memory, "
+                    "quarantine); the release and ci presets run this test";
+#endif
     // 384 x 384 x 320 uint16 (90 MiB on disk, 180 MiB as float, 360 MiB with the gradient
     // magnitude). With 16^3 bricks in chunks of 2x2x1, level 0 holds 18 planes (10 MiB as
     // float), the reader 16 more, plus the small brick buffers of the chunks in flight; the
@@ -233,15 +237,19 @@ TEST(ConvertCli, InterruptLeavesNoPartialStore) {
               "-o", out.c_str(), nullptr);
         _exit(127);
     }
-    // Wait until the temporary store exists, so the signal lands mid-conversion.
+    // Wait until the temporary store exists, so the signal lands mid-conversion (slow builds,
+    // e.g. AddressSanitizer, take several seconds for the float range pass before it).
     bool started = false;
-    for (int i = 0; i < 400 && !started; ++i) {
+    for (int i = 0; i < 6000 && !started; ++i) {
         usleep(10000);
         for (const auto& e : fs::directory_iterator(dir.path()))
             started = started || e.path().filename().string().find(".partial-") != std::string::npos;
     }
-    ASSERT_TRUE(started) << "the conversion never started";
     kill(pid, SIGINT);
+    if (!started) {
+        waitpid(pid, nullptr, 0);  // no orphan writing into a removed folder
+        FAIL() << "the conversion never started";
+    }
     int status = 0;
     waitpid(pid, &status, 0);
     ASSERT_TRUE(WIFEXITED(status));
