@@ -9,7 +9,8 @@ namespace volcast::vk {
 
 void check(VkResult r, const char* what) {
     if (r != VK_SUCCESS)
-        throw Error(ErrorCategory::Vulkan, str(what, " failed (VkResult ", int(r), ")"), int32_t(r));
+        throw Error(ErrorCategory::Vulkan, str(what, " failed (VkResult ", int(r), ")"),
+                    int32_t(r));
 }
 
 namespace {
@@ -35,11 +36,16 @@ bool hasLayer(const char* name) {
 
 const char* typeName(VkPhysicalDeviceType t) {
     switch (t) {
-    case VK_PHYSICAL_DEVICE_TYPE_DISCRETE_GPU: return "discrete GPU";
-    case VK_PHYSICAL_DEVICE_TYPE_INTEGRATED_GPU: return "integrated GPU";
-    case VK_PHYSICAL_DEVICE_TYPE_VIRTUAL_GPU: return "virtual GPU";
-    case VK_PHYSICAL_DEVICE_TYPE_CPU: return "CPU";
-    default: return "other";
+        case VK_PHYSICAL_DEVICE_TYPE_DISCRETE_GPU:
+            return "discrete GPU";
+        case VK_PHYSICAL_DEVICE_TYPE_INTEGRATED_GPU:
+            return "integrated GPU";
+        case VK_PHYSICAL_DEVICE_TYPE_VIRTUAL_GPU:
+            return "virtual GPU";
+        case VK_PHYSICAL_DEVICE_TYPE_CPU:
+            return "CPU";
+        default:
+            return "other";
     }
 }
 
@@ -102,7 +108,8 @@ Context::Context(const DeviceChoice& choice, bool validation) {
         if (validationOn) {
             auto create = reinterpret_cast<PFN_vkCreateDebugUtilsMessengerEXT>(
                 vkGetInstanceProcAddr(mInstance, "vkCreateDebugUtilsMessengerEXT"));
-            VkDebugUtilsMessengerCreateInfoEXT m{VK_STRUCTURE_TYPE_DEBUG_UTILS_MESSENGER_CREATE_INFO_EXT};
+            VkDebugUtilsMessengerCreateInfoEXT m{
+                VK_STRUCTURE_TYPE_DEBUG_UTILS_MESSENGER_CREATE_INFO_EXT};
             m.messageSeverity = VK_DEBUG_UTILS_MESSAGE_SEVERITY_WARNING_BIT_EXT |
                                 VK_DEBUG_UTILS_MESSAGE_SEVERITY_ERROR_BIT_EXT;
             m.messageType = VK_DEBUG_UTILS_MESSAGE_TYPE_VALIDATION_BIT_EXT |
@@ -163,7 +170,9 @@ Context::Context(const DeviceChoice& choice, bool validation) {
     }
 }
 
-Context::~Context() { destroy(); }
+Context::~Context() {
+    destroy();
+}
 
 void Context::destroy() {
     if (mDevice) {
@@ -237,28 +246,42 @@ void Buffer::destroy(VkDevice d) {
     *this = Buffer{};
 }
 
-Buffer createBuffer(const Context& c, VkDeviceSize size, VkBufferUsageFlags usage, bool hostVisible) {
+namespace {
+/// Memory for @p req with @p flags; the caller binds it.
+VkDeviceMemory allocate(const Context& c, const VkMemoryRequirements& req,
+                        VkMemoryPropertyFlags flags, const char* what) {
+    VkMemoryAllocateInfo alloc{VK_STRUCTURE_TYPE_MEMORY_ALLOCATE_INFO};
+    alloc.allocationSize = req.size;
+    alloc.memoryTypeIndex = c.memoryType(req.memoryTypeBits, flags);
+    VkDeviceMemory memory = VK_NULL_HANDLE;
+    check(vkAllocateMemory(c.device(), &alloc, nullptr, &memory), what);
+    return memory;
+}
+}  // namespace
+
+Buffer createBuffer(const Context& c, VkDeviceSize size, VkBufferUsageFlags usage,
+                    bool hostVisible) {
     Buffer b;
     b.size = size;
     VkBufferCreateInfo info{VK_STRUCTURE_TYPE_BUFFER_CREATE_INFO};
     info.size = size;
     info.usage = usage;
     check(vkCreateBuffer(c.device(), &info, nullptr, &b.buffer), "vkCreateBuffer");
-    VkMemoryRequirements req;
-    vkGetBufferMemoryRequirements(c.device(), b.buffer, &req);
-    VkMemoryAllocateInfo alloc{VK_STRUCTURE_TYPE_MEMORY_ALLOCATE_INFO};
-    alloc.allocationSize = req.size;
-    alloc.memoryTypeIndex = c.memoryType(
-        req.memoryTypeBits, hostVisible ? VK_MEMORY_PROPERTY_HOST_VISIBLE_BIT |
-                                              VK_MEMORY_PROPERTY_HOST_COHERENT_BIT
-                                        : VK_MEMORY_PROPERTY_DEVICE_LOCAL_BIT);
-    const VkResult r = vkAllocateMemory(c.device(), &alloc, nullptr, &b.memory);
-    if (r != VK_SUCCESS) {
-        vkDestroyBuffer(c.device(), b.buffer, nullptr);
-        check(r, "vkAllocateMemory (buffer)");
+    try {  // a failure past this point must not leak what was already created
+        VkMemoryRequirements req;
+        vkGetBufferMemoryRequirements(c.device(), b.buffer, &req);
+        b.memory = allocate(
+            c, req,
+            hostVisible ? VK_MEMORY_PROPERTY_HOST_VISIBLE_BIT | VK_MEMORY_PROPERTY_HOST_COHERENT_BIT
+                        : VK_MEMORY_PROPERTY_DEVICE_LOCAL_BIT,
+            "vkAllocateMemory (buffer)");
+        check(vkBindBufferMemory(c.device(), b.buffer, b.memory, 0), "vkBindBufferMemory");
+        if (hostVisible)
+            check(vkMapMemory(c.device(), b.memory, 0, size, 0, &b.mapped), "vkMapMemory");
+    } catch (...) {
+        b.destroy(c.device());
+        throw;
     }
-    check(vkBindBufferMemory(c.device(), b.buffer, b.memory, 0), "vkBindBufferMemory");
-    if (hostVisible) check(vkMapMemory(c.device(), b.memory, 0, size, 0, &b.mapped), "vkMapMemory");
     return b;
 }
 
@@ -270,7 +293,7 @@ void GpuImage::destroy(VkDevice d) {
 }
 
 GpuImage createImage(const Context& c, VkImageType type, VkFormat format, VkExtent3D extent,
-                  VkImageUsageFlags usage) {
+                     VkImageUsageFlags usage) {
     GpuImage img;
     img.extent = extent;
     VkImageCreateInfo info{VK_STRUCTURE_TYPE_IMAGE_CREATE_INFO};
@@ -284,25 +307,24 @@ GpuImage createImage(const Context& c, VkImageType type, VkFormat format, VkExte
     info.usage = usage;
     info.initialLayout = VK_IMAGE_LAYOUT_UNDEFINED;
     check(vkCreateImage(c.device(), &info, nullptr, &img.image), "vkCreateImage");
-    VkMemoryRequirements req;
-    vkGetImageMemoryRequirements(c.device(), img.image, &req);
-    VkMemoryAllocateInfo alloc{VK_STRUCTURE_TYPE_MEMORY_ALLOCATE_INFO};
-    alloc.allocationSize = req.size;
-    alloc.memoryTypeIndex = c.memoryType(req.memoryTypeBits, VK_MEMORY_PROPERTY_DEVICE_LOCAL_BIT);
-    const VkResult r = vkAllocateMemory(c.device(), &alloc, nullptr, &img.memory);
-    if (r != VK_SUCCESS) {
-        vkDestroyImage(c.device(), img.image, nullptr);
-        check(r, "vkAllocateMemory (image)");
+    try {  // a failure past this point must not leak what was already created
+        VkMemoryRequirements req;
+        vkGetImageMemoryRequirements(c.device(), img.image, &req);
+        img.memory =
+            allocate(c, req, VK_MEMORY_PROPERTY_DEVICE_LOCAL_BIT, "vkAllocateMemory (image)");
+        check(vkBindImageMemory(c.device(), img.image, img.memory, 0), "vkBindImageMemory");
+        VkImageViewCreateInfo v{VK_STRUCTURE_TYPE_IMAGE_VIEW_CREATE_INFO};
+        v.image = img.image;
+        v.viewType = type == VK_IMAGE_TYPE_3D   ? VK_IMAGE_VIEW_TYPE_3D
+                     : type == VK_IMAGE_TYPE_2D ? VK_IMAGE_VIEW_TYPE_2D
+                                                : VK_IMAGE_VIEW_TYPE_1D;
+        v.format = format;
+        v.subresourceRange = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 1, 0, 1};
+        check(vkCreateImageView(c.device(), &v, nullptr, &img.view), "vkCreateImageView");
+    } catch (...) {
+        img.destroy(c.device());
+        throw;
     }
-    check(vkBindImageMemory(c.device(), img.image, img.memory, 0), "vkBindImageMemory");
-    VkImageViewCreateInfo v{VK_STRUCTURE_TYPE_IMAGE_VIEW_CREATE_INFO};
-    v.image = img.image;
-    v.viewType = type == VK_IMAGE_TYPE_3D   ? VK_IMAGE_VIEW_TYPE_3D
-                 : type == VK_IMAGE_TYPE_2D ? VK_IMAGE_VIEW_TYPE_2D
-                                            : VK_IMAGE_VIEW_TYPE_1D;
-    v.format = format;
-    v.subresourceRange = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 1, 0, 1};
-    check(vkCreateImageView(c.device(), &v, nullptr, &img.view), "vkCreateImageView");
     return img;
 }
 
