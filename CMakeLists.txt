@@ -63,7 +63,7 @@ volcast_module(classify
 
 # Camera, render settings, geometry and images: shared by the Vulkan path and the reference.
 volcast_module(render
-    SOURCES src/render/Camera.cpp src/render/RenderSettings.cpp src/render/Geometry.cpp
+    SOURCES src/render/Camera.cpp src/render/RenderSettings.cpp src/render/Geometry.cpp src/render/Lod.cpp
             src/render/Image.cpp
     PUBLIC volcast::core nlohmann_json::nlohmann_json
     PRIVATE OpenImageIO::OpenImageIO)
@@ -72,7 +72,7 @@ volcast_module(render
 # The only module that includes OpenVDB (a TU with openvdb.h costs ~10 s and 0.6 GB to compile).
 volcast_module(volume
     SOURCES src/volume/StoreSchema.cpp src/volume/Manifest.cpp src/volume/StoreWriter.cpp
-            src/volume/StoreReader.cpp src/volume/BrickStats.cpp
+            src/volume/StoreReader.cpp src/volume/BrickStats.cpp src/volume/BrickCache.cpp
     PUBLIC volcast::core nlohmann_json::nlohmann_json
     PRIVATE OpenVDB::openvdb TBB::tbb)
 target_precompile_headers(volcast_volume PRIVATE src/volume/OpenVdbPch.h)
@@ -109,7 +109,7 @@ add_custom_target(volcast_shaders DEPENDS ${VOLCAST_SHADER_DIR}/raycast.spv.h
 
 # The only module that includes Vulkan.
 volcast_module(vk
-    SOURCES src/vk/VkContext.cpp src/vk/VkRenderer.cpp
+    SOURCES src/vk/VkContext.cpp src/vk/VkRenderer.cpp src/vk/AtlasSlots.cpp
     PUBLIC volcast::volume volcast::classify volcast::render Vulkan::Vulkan
     PRIVATE TBB::tbb)
 target_include_directories(volcast_vk PRIVATE ${VOLCAST_SHADER_DIR} ${PROJECT_SOURCE_DIR}/shaders)

@@ -1,6 +1,6 @@
 #version 450
-// The ray caster: one invocation per pixel, front-to-back over level 0 through the page table
-// and the brick atlas. It follows the sampling contract of src/render/RenderSettings.h, so that
+// The ray caster: one invocation per pixel, front-to-back over one pyramid level through the
+// page table and the brick atlas, resumable across passes (out-of-core streaming). It follows the sampling contract of src/render/RenderSettings.h, so that
 // it takes the same samples as the CPU reference (src/reference/), which checks every image.
 #extension GL_GOOGLE_include_directive : require
 #include "include/Shared.h"
@@ -13,7 +13,6 @@ layout(binding = BINDING_ATLAS) uniform sampler3D atlas;
 layout(binding = BINDING_LUT) uniform sampler2D lut;
 layout(binding = BINDING_TABLE2D) uniform sampler2D table2D;
 layout(binding = BINDING_OUTPUT, rgba32f) uniform writeonly image2D outImage;
-layout(std430, binding = BINDING_COUNTERS) buffer Counters { uint sampleCount; };
 layout(binding = BINDING_GRADIENT_ATLAS) uniform sampler3D gradientAtlas;
 // Per pixel, set up on the host in double: the index-space position of the ray's first sample
 // (xyz) and its sample count (w). A camera or a volume far from the origin would lose the
@@ -35,47 +34,26 @@ const bool USES_GMAG = TF_KIND == TF_GRADIENT || TF_KIND == TF_THRESHOLDED ||
 const bool PRECOMPUTED = GRADIENT_MODE == GRADIENT_PRECOMPUTED_CD6 ||
                          GRADIENT_MODE == GRADIENT_PRECOMPUTED_CD27;
 
-// The page-table entry of the brick holding index position p and, when that brick is
-// resident, where p lies in the atlas: the slot's first texel and p relative to it (voxel
-// centres at integers). Positions are clamped to [0, dims - 1] first: trilinear interpolation
-// over edge-clamped voxels is constant beyond that box, so this is exact.
-struct AtlasPos {
-    ivec3 cell;  // atlas texel of the voxel at floor(p)
-    vec3 w;      // p - floor(p): exact in float, so the interpolation weights do not depend on
-                 // the brick size or slot (any arithmetic on p first would round differently)
-};
+// The brick being sampled: every sample reads only the slot of the brick that holds it, whose
+// apron (atlasScale.w voxels) covers the sample's whole stencil (trilinear, gradient and
+// curvature offsets), so one page lookup serves all its fetches. gOffset maps a voxel index
+// to its atlas texel in that slot.
+ivec3 gOffset = ivec3(0);
+bool gResident = false;
 
-uint lookup(vec3 p, out AtlasPos a) {
-    p = clamp(p, vec3(0.0), P.dims.xyz - 1.0);
-    vec3 f = floor(p);
-    ivec3 v = ivec3(f);  // non-negative after the clamp
-    ivec3 b = min(v / BRICK_SIZE, P.bricks.xyz - 1);
-    uint page = pages[(b.z * P.bricks.y + b.y) * P.bricks.x + b.x];
-    uint slotBits = page & PAGE_SLOT_MASK;
-    a.cell = ivec3(0);
-    a.w = vec3(0.0);
-    if ((page & PAGE_CONSTANT) == 0u && slotBits != PAGE_NO_SLOT) {
-        const uint m = (1u << PAGE_SLOT_BITS) - 1u;
-        ivec3 slot = ivec3(slotBits & m, (slotBits >> PAGE_SLOT_BITS) & m,
-                           (slotBits >> (2u * PAGE_SLOT_BITS)) & m);
-        a.cell = slot * P.slots.w + (v - b * BRICK_SIZE) + int(P.atlasScale.w);
-        a.w = p - f;
-    }
-    return page;
-}
-
-bool resident(uint page) {
-    return (page & PAGE_CONSTANT) == 0u && (page & PAGE_SLOT_MASK) != PAGE_NO_SLOT;
-}
-
+// Index positions are clamped to [0, dims - 1] before interpolating: trilinear interpolation
+// over edge-clamped voxels is constant beyond that box, so this is exact. w = q - floor(q) is
+// exact in float, so the weights do not depend on the brick size or slot.
 // Trilinear reconstruction at an atlas position: by the texture unit, or in the shader from
 // eight texel fetches with float weights (exact weights, the same whatever the bricking;
 // texture units may quantise the weights, e.g. to 8 bits).
-vec4 sampleAtlas(sampler3D s, AtlasPos a) {
+vec4 sampleAtlas(sampler3D s, vec3 q) {
+    q = clamp(q, vec3(0.0), P.dims.xyz - 1.0);
+    vec3 f = floor(q);
+    vec3 w = q - f;
+    ivec3 i = ivec3(f) + gOffset;
     if (!FILTER_IN_SHADER)
-        return textureLod(s, (vec3(a.cell) + a.w + 0.5) * P.atlasScale.xyz, 0.0);
-    vec3 w = a.w;
-    ivec3 i = a.cell;
+        return textureLod(s, (vec3(i) + w + 0.5) * P.atlasScale.xyz, 0.0);
     vec4 c000 = texelFetch(s, i, 0), c100 = texelFetch(s, i + ivec3(1, 0, 0), 0);
     vec4 c010 = texelFetch(s, i + ivec3(0, 1, 0), 0), c110 = texelFetch(s, i + ivec3(1, 1, 0), 0);
     vec4 c001 = texelFetch(s, i + ivec3(0, 0, 1), 0), c101 = texelFetch(s, i + ivec3(1, 0, 1), 0);
@@ -86,21 +64,19 @@ vec4 sampleAtlas(sampler3D s, AtlasPos a) {
     return c0 + w.z * (c1 - c0);
 }
 
+// A brick that is not resident while being sampled is constant: every voxel its stencils
+// reach is the background, and so its gradients vanish.
 float density(vec3 p) {
-    AtlasPos t;
-    uint page = lookup(p, t);
-    return resident(page) ? sampleAtlas(atlas, t).r : P.misc.y;  // else background
+    return gResident ? sampleAtlas(atlas, p).r : P.misc.y;
 }
 
 // Index-space gradient at p by the chosen estimator.
 vec3 gradientIndex(vec3 p) {
     if (PRECOMPUTED) {
-        AtlasPos t;
-        uint page = lookup(p, t);
-        return resident(page) ? sampleAtlas(gradientAtlas, t).xyz : vec3(0.0);
+        return gResident ? sampleAtlas(gradientAtlas, p).xyz : vec3(0.0);
     } else if (GRADIENT_MODE == GRADIENT_SPHERICAL) {
         vec3 sum = vec3(0.0);
-        float r = P.sphereRadius.x;
+        float r = P.sampling.x;
         for (int i = 0; i < P.modes.w; ++i) {
             vec3 d = P.sphereDirections[i].xyz;
             sum += (density(p + r * d) - density(p - r * d)) * d;
@@ -186,9 +162,26 @@ vec4 shade(vec4 c, vec3 gWorld, vec3 viewDir) {
     return vec4(w * lit + (1.0 - w) * c.rgb, c.a);
 }
 
+layout(std430, binding = BINDING_MARKS) buffer Marks { uint marks[]; };
+layout(std430, binding = BINDING_STATE) buffer States { RayState states[]; };
+layout(std430, binding = BINDING_COUNTERS) buffer CounterBlock { Counters counters; };
+
+// Samples at first + k * step * d for k in [0, count). A ray stops at a brick that is needed
+// but not resident, records a request for it (marks[page] = pass stamp) and saves its state;
+// the host uploads requested bricks and dispatches again until no ray waits. A straight ray
+// crosses each (convex) brick in one run of samples, so a brick it has left is never needed
+// by it again: evicting it cannot stall the ray, and each pass makes progress.
 void main() {
     ivec2 px = ivec2(gl_GlobalInvocationID.xy);
     if (px.x >= P.image.x || px.y >= P.image.y) return;
+    uint pixel = uint(px.y * P.image.x + px.x);
+    vec4 acc = vec4(0.0);
+    int k0 = 0;
+    if (P.stream.z == 0) {
+        k0 = states[pixel].next.x;
+        if (k0 < 0) return;  // finished in an earlier pass: its pixel is written
+        acc = states[pixel].acc;
+    }
     float u = 2.0 * (float(px.x) + 0.5) / float(P.image.x) - 1.0;
     float v = 1.0 - 2.0 * (float(px.y) + 0.5) / float(P.image.y);
     // World direction of the pixel's ray (only directions are formed here: no positions).
@@ -201,21 +194,40 @@ void main() {
     }
     vec3 d = normalize(vec3(dot(P.worldToIndex0.xyz, dir), dot(P.worldToIndex1.xyz, dir),
                             dot(P.worldToIndex2.xyz, dir)));
-    vec4 ray = rays[px.y * P.image.x + px.x];
+    vec4 ray = rays[pixel];
     vec3 first = ray.xyz;
     int count = int(ray.w);
-    vec4 acc = vec4(0.0);
-    uint taken = 0u;
+    int taken = 0;
     float step = P.dims.w;
     vec3 sd = step * d;
-    for (int k = 0; k < count; ++k) {
+    int next = -1;  // where to resume; -1: finished
+    int current = -1;  // page index of the brick being sampled
+    uint page = 0u;
+    const uint m = (1u << PAGE_SLOT_BITS) - 1u;
+    for (int k = k0; k < count; ++k) {
         vec3 p = first + float(k) * sd;
-        AtlasPos t;
-        uint page = lookup(p, t);
+        ivec3 b = min(ivec3(clamp(p, vec3(0.0), P.dims.xyz - 1.0)) / BRICK_SIZE, P.bricks.xyz - 1);
+        int index = (b.z * P.bricks.y + b.y) * P.bricks.x + b.x;
+        if (index != current) {
+            current = index;
+            page = pages[P.stream.x + index];
+            uint slotBits = page & PAGE_SLOT_MASK;
+            gResident = (page & PAGE_CONSTANT) == 0u && slotBits != PAGE_NO_SLOT;
+            if ((page & (PAGE_SKIP | PAGE_CONSTANT)) == 0u && !gResident) {
+                marks[P.stream.x + index] = uint(P.stream.y);
+                next = k;
+                break;
+            }
+            if (gResident) {
+                marks[P.stream.w + P.stream.x + index] = uint(P.stream.y);
+                ivec3 slot = ivec3(slotBits & m, (slotBits >> PAGE_SLOT_BITS) & m,
+                                   (slotBits >> (2u * PAGE_SLOT_BITS)) & m);
+                gOffset = slot * P.slots.w - b * BRICK_SIZE + int(P.atlasScale.w);
+            }
+        }
         if ((page & PAGE_SKIP) != 0u) {
             // Transparent under this TF: jump to the last sample before the ray leaves the
             // brick (one sample early, so round-off can never skip a sample of the next one).
-            ivec3 b = min(ivec3(clamp(p, vec3(0.0), P.dims.xyz - 1.0)) / BRICK_SIZE, P.bricks.xyz - 1);
             float exitK = 1e30;
             for (int a = 0; a < 3; ++a) {
                 if (sd[a] > 0.0 && b[a] < P.bricks[a] - 1)
@@ -227,24 +239,27 @@ void main() {
             continue;
         }
         ++taken;
-        bool here = resident(page);
-        float value = here ? sampleAtlas(atlas, t).r : P.misc.y;
+        float value = density(p);
         vec3 gw = vec3(0.0);
         float gmag = 0.0;
         if (NEEDS_GRADIENT) {
             gw = toWorldGradient(gradientIndex(p));
             gmag = length(gw);
-            if (PRECOMPUTED) gmag = here ? sampleAtlas(gradientAtlas, t).w : 0.0;
+            if (PRECOMPUTED) gmag = gResident ? sampleAtlas(gradientAtlas, p).w : 0.0;
         }
         vec4 c = classify(value, gmag, p);
         if (c.a <= 0.0) continue;
         c = shade(c, gw, dir);
-        float a = 1.0 - pow(1.0 - min(c.a, 1.0), step);
+        float a = 1.0 - pow(1.0 - min(c.a, 1.0), P.sampling.y);
         float w = (1.0 - acc.a) * a;
         acc += vec4(w * c.rgb, w);
         if (acc.a >= P.misc.x) break;
     }
-    atomicAdd(sampleCount, taken);
+    atomicAdd(counters.counts.x, taken);
+    if (next >= 0) atomicAdd(counters.counts.y, 1);
+    states[pixel].acc = acc;
+    states[pixel].next = ivec4(next, 0, 0, 0);
+    // Written every pass: a waiting ray shows its partial composite (progressive preview).
     vec4 bg = P.background;
     float rest = 1.0 - acc.a;
     imageStore(outImage, px, vec4(acc.rgb + rest * bg.rgb * bg.a, acc.a + rest * bg.a));

@@ -12,7 +12,9 @@ add_executable(volcast_tests
     unit/TestCamera.cpp
     unit/TestShaderLayout.cpp
     integration/TestConvert.cpp
-    integration/TestVulkan.cpp)
+    integration/TestVulkan.cpp
+    integration/TestStreaming.cpp
+    unit/TestStreamingParts.cpp)
 target_link_libraries(volcast_tests PRIVATE volcast::converters volcast::synth volcast::reference
     volcast::vk volcast::warnings
     GTest::gtest GTest::gmock GTest::gtest_main ZLIB::ZLIB TBB::tbb gdcmMSFF)

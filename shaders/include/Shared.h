@@ -19,19 +19,22 @@ VC_CONST WORKGROUP_SIZE_X = 8;
 VC_CONST WORKGROUP_SIZE_Y = 8;
 
 VC_CONST BINDING_PARAMS = 0;      // uniform RenderParams
-VC_CONST BINDING_PAGE_TABLE = 1;  // storage buffer: uint per brick of level 0
-VC_CONST BINDING_ATLAS = 2;       // sampler3D: density bricks with a 1-voxel apron
+VC_CONST BINDING_PAGE_TABLE = 1;  // storage buffer: uint per brick of every level
+VC_CONST BINDING_ATLAS = 2;       // sampler3D: density bricks with their aprons
 VC_CONST BINDING_LUT = 3;         // sampler2D: row 0 data TF, row 1 gradient TF, row 2 curvature map
 VC_CONST BINDING_TABLE2D = 4;     // sampler2D: 2D (value, |grad|) table
 VC_CONST BINDING_OUTPUT = 5;      // image2D rgba32f
-VC_CONST BINDING_COUNTERS = 6;    // storage buffer: uint counters (samples)
+VC_CONST BINDING_COUNTERS = 6;    // storage buffer: Counters
 VC_CONST BINDING_GRADIENT_ATLAS = 7;  // sampler3D rgba32f: precomputed gradients (index units)
 VC_CONST BINDING_RAYS = 8;        // storage buffer: vec4 per pixel (first sample, sample count)
+VC_CONST BINDING_MARKS = 9;       // storage buffer: uint per page: requests, then last uses
+VC_CONST BINDING_STATE = 10;      // storage buffer: RayState per pixel (resumable rays)
 
 // Page-table entries: bits 0-29 the atlas slot as x | y << 10 | z << 20 (slot coordinates, so
-// the shader needs no division; PAGE_NO_SLOT: not resident), plus flags.
-// A brick is resident unless it is constant (it and its 26 neighbours hold only background)
-// or it is transparent and so are all its neighbours (no visible sample's stencil reaches it).
+// the shader needs no division; PAGE_NO_SLOT: not resident), plus flags. Every sample reads
+// only its own brick's slot (its apron covers the sample's whole stencil), so a brick that is
+// constant (it and its 26 neighbours hold only background) or transparent under the TF is
+// never resident; any other brick is streamed in when a ray asks for it.
 VC_CONST PAGE_SLOT_MASK = 0x3FFFFFFFu;
 VC_CONST PAGE_NO_SLOT = 0x3FFFFFFFu;
 VC_CONST PAGE_SLOT_BITS = 10;           // per axis: at most 1023 slots (atlases are <= 4096^3)
@@ -58,6 +61,17 @@ VC_CONST SHADING_BLINN_PHONG = 2;
 
 VC_CONST MAX_SPHERE_SAMPLES = 1024;  // n of eq. 3; n / 2 directions are stored
 
+// A ray's progress between passes: rays stop at a brick that is not resident, ask for it and
+// resume there in the next pass, with the same samples composited in the same order.
+struct RayState {
+    vec4 acc;       // premultiplied colour and opacity so far
+    ivec4 next;     // x: next sample index (-1 when finished); yzw: 0
+};
+
+struct Counters {
+    ivec4 counts;   // x: samples classified; y: rays waiting for bricks; zw: 0
+};
+
 struct RenderParams {
     vec4 eye;          // xyz: camera eye (world, mm); w: orthographic half width (0: perspective)
     vec4 forward;      // xyz: view direction; w: tan(fovY / 2)
@@ -78,7 +92,10 @@ struct RenderParams {
     vec4 misc;         // x: ERT threshold; y: background density; z: gradient d; w: shading eps
     ivec4 modes;       // x: TF kind; y: gradient mode; z: shading model; w: sphere directions
     ivec4 image;       // x: width; y: height; z: LUT size; w: 0
-    vec4 sphereRadius; // x: r; yzw: 0
+    ivec4 stream;      // x: first page of this level; y: pass stamp; z: 1 on a frame's first
+                       // pass; w: pages of all levels (the last-use marks follow the requests)
+    vec4 sampling;     // x: sphere radius r; y: opacity-correction exponent (the step in
+                       // level-0 voxels); zw: 0
     vec4 sphereInverse0, sphereInverse1, sphereInverse2;  // rows of the LS normalisation
     vec4 sphereDirections[MAX_SPHERE_SAMPLES / 2];
 };

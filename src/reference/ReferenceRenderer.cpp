@@ -2,6 +2,7 @@
 
 #include "core/Error.h"
 #include "render/Geometry.h"
+#include "render/Lod.h"
 
 #include <tbb/parallel_for.h>
 
@@ -17,7 +18,7 @@ using store::Channel;
 double dot(const Vec3d& a, const Vec3d& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
 double norm(const Vec3d& a) { return std::sqrt(dot(a, a)); }
 
-/// Level 0 of a store, dense, with the maps between index and world space.
+/// One level of a store, dense, with the maps between index and world space.
 struct Volume {
     store::Index3 dims{};
     std::vector<float> density, gradientMagnitude, gradient;
@@ -59,8 +60,8 @@ struct Volume {
 
 class Renderer {
 public:
-    Renderer(const Volume& v, const TransferFunction& tf, const RenderSettings& s)
-        : mV(v), mTf(tf), mS(s) {
+    Renderer(const Volume& v, const TransferFunction& tf, const RenderSettings& s, int level)
+        : mV(v), mTf(tf), mS(s), mExponent(opacityExponent(s.stepVoxels, level)) {
         if (s.gradient == GradientMode::Spherical)
             mSphere = makeSphericalStencil(s.sphereSamples, s.sphereRadius);
     }
@@ -184,7 +185,7 @@ public:
                 ++samples;
                 const Rgba c = shade(p, ray.direction);
                 if (c.a <= 0) continue;
-                const double a = 1 - std::pow(1 - std::min(c.a, 1.0), step);
+                const double a = 1 - std::pow(1 - std::min(c.a, 1.0), mExponent);
                 const double w = (1 - acc[3]) * a;
                 acc[0] += w * c.r;
                 acc[1] += w * c.g;
@@ -204,6 +205,7 @@ private:
     const TransferFunction& mTf;
     const RenderSettings& mS;
     SphericalStencil mSphere;
+    double mExponent;  ///< opacity correction (RenderSettings.h)
 };
 
 }  // namespace
@@ -212,12 +214,17 @@ Image renderReference(store::StoreReader& store, const TransferFunction& tf,
                       const RenderSettings& settings, ReferenceStats* stats) {
     const auto start = std::chrono::steady_clock::now();
     const store::StoreManifest& m = store.manifest();
+    std::vector<LevelGeometry> levels;
+    for (const auto& l : m.levels) levels.push_back({l.layout.dims, l.indexToWorld});
+    const int level =
+        chooseLevel(settings.camera, settings.width, settings.height, levels, settings.lod);
+    const store::LevelInfo& info = m.levels[size_t(level)];
     Volume v;
-    v.dims = m.dims;
-    v.spacing = m.spacingMm;
-    v.indexToWorld = m.levels[0].indexToWorld;
+    v.dims = info.layout.dims;
+    v.spacing = info.spacingMm;
+    v.indexToWorld = info.indexToWorld;
     v.worldToIndex = inverseAffine(v.indexToWorld);
-    v.density = store.readLevel(0, Channel::Density);
+    v.density = store.readLevel(level, Channel::Density);
     const bool precomputed = settings.gradient == GradientMode::PrecomputedCd6 ||
                              settings.gradient == GradientMode::PrecomputedCd27;
     const bool needGradient = tf.usesGradientMagnitude() || tf.usesShading() || tf.usesCurvature();
@@ -232,15 +239,15 @@ Image renderReference(store::StoreReader& store, const TransferFunction& tf,
             fail(ErrorCategory::Usage, store.folder().string(), ": --gradient ",
                  toString(settings.gradient),
                  " needs the gradient channel (convert with --store-gradient)");
-        v.gradient = store.readLevel(0, Channel::Gradient);
-        v.gradientMagnitude = store.readLevel(0, Channel::GradientMagnitude);
+        v.gradient = store.readLevel(level, Channel::Gradient);
+        v.gradientMagnitude = store.readLevel(level, Channel::GradientMagnitude);
     }
     v.gradientScale = shadingEpsilon(
-        m.levels[0].gradientMagnitudeRange[1],
+        info.gradientMagnitudeRange[1],
         std::max(std::fabs(m.valueRange[0]), std::fabs(m.valueRange[1])),
-        std::min({m.spacingMm[0], m.spacingMm[1], m.spacingMm[2]}));
+        std::min({info.spacingMm[0], info.spacingMm[1], info.spacingMm[2]}));
 
-    Renderer r(v, tf, settings);
+    Renderer r(v, tf, settings, level);
     Image image;
     image.width = settings.width;
     image.height = settings.height;
@@ -256,6 +263,7 @@ Image renderReference(store::StoreReader& store, const TransferFunction& tf,
     });
     if (stats) {
         stats->samples = samples;
+        stats->level = level;
         stats->seconds =
             std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     }

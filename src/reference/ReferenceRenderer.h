@@ -4,7 +4,8 @@
 /// voxels (read through StoreReader, never through the atlas). It computes sample positions,
 /// trilinear reconstruction, gradients, curvature, shading and compositing itself, sharing
 /// only the transfer-function model and the contract of RenderSettings.h with the GPU path.
-/// It favours clarity over speed (TBB over rows) and holds level 0 in memory: small volumes.
+/// It favours clarity over speed (TBB over rows) and holds the rendered level in memory: small
+/// volumes.
 
 #include "classify/TransferFunction.h"
 #include "render/Image.h"
@@ -15,10 +16,11 @@ namespace volcast {
 
 struct ReferenceStats {
     int64_t samples = 0;  ///< samples classified (inside the volume, before termination)
+    int level = 0;        ///< pyramid level rendered (settings.lod, or render/Lod.h's rule)
     double seconds = 0;
 };
 
-/// Renders @p store's level 0. Throws Error(Usage) when the settings need a channel the store
+/// Renders the level that settings.lod picks (render/Lod.h). Throws Error(Usage) when the settings need a channel the store
 /// lacks (precomputed gradients without --store-gradient, or of another estimator).
 Image renderReference(store::StoreReader& store, const TransferFunction& tf,
                       const RenderSettings& settings, ReferenceStats* stats = nullptr);

@@ -2,19 +2,24 @@
 /// @file RenderSettings.h
 /// What both renderers (Vulkan and the CPU reference) are asked to do, and the sampling
 /// contract they share:
-///  - Index space is level-0 voxel coordinates (voxel centres at integers); the volume is the
-///    box [-0.5, dims - 0.5]^3 and values are trilinear over voxels clamped to the edge.
+///  - A frame renders one pyramid level (`lod`, see render/Lod.h). Index space is that level's
+///    voxel coordinates (voxel centres at integers); the volume is the box
+///    [-0.5, dims - 0.5]^3 and values are trilinear over voxels clamped to the edge. Steps,
+///    gradient distances and radii are in that level's voxels.
 ///  - A ray is carried into index space by the inverse index-to-world map; its index-space
 ///    direction is normalised, and samples lie at t = (k + j) * step (k integer, t >= 0 from
 ///    the ray origin), inside the box, so the same samples are taken whatever the bricking;
 ///    j is 0, or with jitter on, jitterOffset(px, py) in [0, 1): a fixed per-pixel offset
 ///    that turns the wood-grain rings of regular sampling into fine noise, deterministically.
-///  - Opacity correction: alpha' = 1 - (1 - alpha)^step (alpha is per voxel of step).
+///  - Opacity correction: alpha' = 1 - (1 - alpha)^e with e the step in level-0 voxels
+///    (opacityExponent): TF opacities are per level-0 voxel, so a coarse level of the same
+///    scene composites the same optical depth with half as many samples per level.
 ///  - Front-to-back compositing of premultiplied colour, stopping once alpha >= ertThreshold;
 ///    the result is composited over the background colour.
 
 #include "render/Camera.h"
 
+#include <cmath>
 #include <cstdint>
 #include <string>
 
@@ -49,7 +54,14 @@ struct RenderSettings {
     std::array<double, 4> background{0, 0, 0, 0};  ///< straight RGBA under the volume
     TextureFilter filter = TextureFilter::Shader;
     bool jitter = false;             ///< per-pixel sample offset (see jitterOffset)
+    int lod = 0;                     ///< pyramid level, or LOD_AUTO (render/Lod.h's rule)
 };
+
+constexpr int LOD_AUTO = -1;
+
+/// The opacity-correction exponent of a step of @p stepVoxels voxels of level @p level (each
+/// level halves the resolution, see StoreSchema.h).
+inline double opacityExponent(double stepVoxels, int level) { return std::ldexp(stepVoxels, level); }
 
 /// The deterministic jitter of pixel (px, py), in [0, 1): a PCG hash of the pixel index.
 inline double jitterOffset(int px, int py) {

@@ -32,6 +32,7 @@ public:
     VkQueue queue() const { return mQueue; }
     uint32_t queueFamily() const { return mQueueFamily; }
     const VkPhysicalDeviceProperties& properties() const { return mProperties; }
+    const VkPhysicalDeviceMemoryProperties& memoryProperties() const { return mMemory; }
     std::string deviceName() const { return mProperties.deviceName; }
     bool validationEnabled() const { return mMessenger != VK_NULL_HANDLE; }
     /// Validation-layer errors reported so far (tests fail on any).
@@ -83,6 +84,9 @@ struct GpuImage {
 };
 GpuImage createImage(const Context& c, VkImageType type, VkFormat format, VkExtent3D extent,
                   VkImageUsageFlags usage);
+
+/// Records a full memory barrier (all writes before visible to all reads and writes after).
+void memoryBarrier(VkCommandBuffer cmd);
 
 /// Records a layout transition of a whole colour image.
 void transition(VkCommandBuffer cmd, VkImage image, VkImageLayout from, VkImageLayout to);

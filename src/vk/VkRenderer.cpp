@@ -2,27 +2,36 @@
 
 #include "core/Error.h"
 #include "core/Log.h"
+#include "core/System.h"
 #include "render/Geometry.h"
+#include "render/Lod.h"
+#include "vk/AtlasSlots.h"
 #include "vk/VkContext.h"
+#include "volume/BrickCache.h"
 
 #include "include/Shared.h"
 #include "raycast.spv.h"
 
 #include <tbb/parallel_for.h>
+#include <tbb/task_group.h>
 
+#include <unistd.h>
+
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstring>
 #include <deque>
 #include <limits>
-#include <map>
+#include <set>
 
 namespace volcast::vk {
 namespace {
 
 using store::Index3;
-constexpr int APRON = 1;  // trilinear needs one voxel beyond the brick; offsets look up pages
+using store::LevelLayout;
 constexpr uint32_t LUT_SIZE = 4096;
+constexpr int64_t STAGING_BYTES = 64ll << 20;  // bricks per upload batch: this much staging
 
 gpu::vec4 v4(double x, double y, double z, double w) {
     return {float(x), float(y), float(z), float(w)};
@@ -68,17 +77,17 @@ struct Resources {
     }
 };
 
-/// Residency decisions for level 0 (see Shared.h's page codes).
-struct PagePlan {
-    std::vector<uint32_t> pages;
-    std::vector<Index3> resident;  ///< in slot order
-    int64_t constant = 0, transparent = 0;
+/// Page flags of every level (see Shared.h's page codes), decided once per transfer function
+/// from the store's brick ranges.
+struct LevelPlan {
+    int64_t offset = 0;  ///< first page of the level in the page table
+    LevelLayout layout;
+    int64_t constant = 0, transparent = 0, visible = 0;
 };
 
-PagePlan planPages(const store::StoreReader& reader, const TransferFunction& tf,
-                   bool gradientFromStore) {
-    const store::StoreManifest& m = reader.manifest();
-    const store::LevelLayout& L = m.levels[0].layout;
+void planLevel(const store::StoreReader& reader, const TransferFunction& tf, int level,
+               bool gradientFromStore, LevelPlan& plan, uint32_t* pages) {
+    const LevelLayout& L = plan.layout;
     const auto idx = [&](int64_t x, int64_t y, int64_t z) {
         return size_t((z * L.bricks[1] + y) * L.bricks[0] + x);
     };
@@ -87,11 +96,10 @@ PagePlan planPages(const store::StoreReader& reader, const TransferFunction& tf,
     for (int64_t z = 0; z < L.bricks[2]; ++z)
         for (int64_t y = 0; y < L.bricks[1]; ++y)
             for (int64_t x = 0; x < L.bricks[0]; ++x)
-                sum[idx(x, y, z)] = reader.brickSummary(0, {x, y, z});
+                sum[idx(x, y, z)] = reader.brickSummary(level, {x, y, z});
     // A sample in a brick interpolates voxels of its neighbours too (the apron): decide on the
-    // union of the 3x3x3 neighbourhood's ranges.
-    std::vector<bool> empty(n), skip(n);
-    for (int64_t z = 0; z < L.bricks[2]; ++z)
+    // union of the 3x3x3 neighbourhood's ranges (aprons are at most a brick wide).
+    tbb::parallel_for(int64_t(0), L.bricks[2], [&](int64_t z) {
         for (int64_t y = 0; y < L.bricks[1]; ++y)
             for (int64_t x = 0; x < L.bricks[0]; ++x) {
                 double vlo = 1e300, vhi = -1e300, glo = 1e300, ghi = -1e300;
@@ -113,290 +121,250 @@ PagePlan planPages(const store::StoreReader& reader, const TransferFunction& tf,
                 // Gradients estimated on the fly differ from the stored magnitudes: then only
                 // a TF transparent for every magnitude may skip.
                 if (!gradientFromStore) glo = 0, ghi = std::numeric_limits<double>::max();
-                empty[idx(x, y, z)] = allEmpty;
-                skip[idx(x, y, z)] = tf.transparentOver(vlo, vhi, glo, ghi, LUT_SIZE);
-            }
-    PagePlan plan;
-    plan.pages.assign(n, gpu::PAGE_NO_SLOT);
-    for (int64_t z = 0; z < L.bricks[2]; ++z)
-        for (int64_t y = 0; y < L.bricks[1]; ++y)
-            for (int64_t x = 0; x < L.bricks[0]; ++x) {
-                const size_t i = idx(x, y, z);
                 uint32_t page = gpu::PAGE_NO_SLOT;
-                if (skip[i]) {
-                    page |= gpu::PAGE_SKIP;
-                    ++plan.transparent;
-                }
-                if (empty[i]) {
-                    page |= gpu::PAGE_CONSTANT;
-                    ++plan.constant;
-                } else {
-                    // Resident unless skipped with every neighbour skipped too: only then can
-                    // no visible sample's gradient or curvature stencil reach into it.
-                    bool needed = !skip[i];
-                    for (int64_t dz = -1; dz <= 1 && !needed; ++dz)
-                        for (int64_t dy = -1; dy <= 1 && !needed; ++dy)
-                            for (int64_t dx = -1; dx <= 1 && !needed; ++dx) {
-                                const int64_t bx = x + dx, by = y + dy, bz = z + dz;
-                                if (bx < 0 || by < 0 || bz < 0 || bx >= L.bricks[0] ||
-                                    by >= L.bricks[1] || bz >= L.bricks[2])
-                                    continue;
-                                needed = !skip[idx(bx, by, bz)];
-                            }
-                    if (needed) plan.resident.push_back({x, y, z});
-                }
-                plan.pages[i] = page;
+                if (tf.transparentOver(vlo, vhi, glo, ghi, LUT_SIZE)) page |= gpu::PAGE_SKIP;
+                if (allEmpty) page |= gpu::PAGE_CONSTANT;
+                pages[idx(x, y, z)] = page;
             }
-    return plan;
+    });
+    for (size_t i = 0; i < n; ++i) {
+        const uint32_t p = pages[i];
+        if (p & gpu::PAGE_CONSTANT) ++plan.constant;
+        if (p & gpu::PAGE_SKIP) ++plan.transparent;
+        if (!(p & (gpu::PAGE_CONSTANT | gpu::PAGE_SKIP))) ++plan.visible;
+    }
 }
 
-/// Copies resident bricks with their aprons (neighbour voxels, edge-clamped at the volume's
-/// faces) into slot-ordered staging memory. @p comps 1 (density) or 4 (gradient + |grad|).
-class BrickGatherer {
-public:
-    BrickGatherer(store::StoreReader& reader, bool gradient)
-        : mReader(reader), mGradient(gradient), mM(reader.manifest()),
-          mL(mM.levels[0].layout) {}
-
-    int64_t bricksRead() const { return int64_t(mCache.size()); }
-
-    void gather(const Index3& brick, float* out, int slotEdge) {
-        const int B = mM.brickSize;
-        const int comps = mGradient ? 4 : 1;
-        for (int z = 0; z < slotEdge; ++z)
-            for (int y = 0; y < slotEdge; ++y)
-                for (int x = 0; x < slotEdge; ++x) {
-                    const int64_t gx = std::clamp<int64_t>(brick[0] * B + x - APRON, 0, mL.dims[0] - 1);
-                    const int64_t gy = std::clamp<int64_t>(brick[1] * B + y - APRON, 0, mL.dims[1] - 1);
-                    const int64_t gz = std::clamp<int64_t>(brick[2] * B + z - APRON, 0, mL.dims[2] - 1);
-                    const Index3 nb{gx / B, gy / B, gz / B};
-                    const Entry& e = entry(nb);
-                    const Index3 ext = store::brickExtent(mL, B, nb);
-                    const size_t local = size_t((gx - nb[0] * B) +
-                                                ext[0] * ((gy - nb[1] * B) + ext[1] * (gz - nb[2] * B)));
-                    float* dst = out + comps * (size_t(x) + size_t(slotEdge) * (size_t(y) + size_t(slotEdge) * size_t(z)));
-                    if (!mGradient) {
-                        *dst = e.density[local];
-                    } else {
-                        // Stored per mm along each index axis: back to index units.
-                        for (int a = 0; a < 3; ++a)
-                            dst[a] = float(double(e.gradient[3 * local + size_t(a)]) * mM.spacingMm[size_t(a)]);
-                        dst[3] = e.gradientMagnitude[local];
-                    }
-                }
-    }
-
-private:
-    struct Entry {
-        std::vector<float> density, gradient, gradientMagnitude;
-    };
-    const Entry& entry(const Index3& b) {
-        auto it = mCache.find(b);
-        if (it != mCache.end()) return it->second;
-        Entry e;
-        if (mGradient) {
-            mReader.readBrick(0, store::Channel::Gradient, b, e.gradient);
-            mReader.readBrick(0, store::Channel::GradientMagnitude, b, e.gradientMagnitude);
-        } else {
-            mReader.readBrick(0, store::Channel::Density, b, e.density);
-        }
-        return mCache.emplace(b, std::move(e)).first->second;
-    }
-
-    store::StoreReader& mReader;
-    bool mGradient;
-    const store::StoreManifest& mM;
-    const store::LevelLayout& mL;
-    std::map<Index3, Entry> mCache;
-};
-
-/// Atlas slots per axis for @p count slots of @p edge texels within the device's 3D limit.
-Index3 atlasSlots(int64_t count, int edge, uint32_t maxDim) {
-    const int64_t perAxis = std::max<int64_t>(1, maxDim / uint32_t(edge));
+/// Slots per atlas axis for @p count slots of @p edge texels (plus one padding texel per
+/// axis) within the device's 3D limit; @p count is reduced to what fits.
+Index3 atlasSlots(int64_t& count, int edge, uint32_t maxDim) {
+    const int64_t perAxis = std::max<int64_t>(1, int64_t(maxDim - 1) / edge);
+    count = std::min(count, perAxis * perAxis * perAxis);
     const int64_t sx = std::min<int64_t>(perAxis, std::max<int64_t>(1, int64_t(std::ceil(std::cbrt(double(count))))));
     const int64_t sy = std::min<int64_t>(perAxis, std::max<int64_t>(1, (count + sx - 1) / sx));
     const int64_t sz = std::max<int64_t>(1, (count + sx * sy - 1) / (sx * sy));
-    if (sz > perAxis)
-        fail(ErrorCategory::Usage, count, " resident bricks do not fit in one atlas of ", maxDim,
-             "^3 texels (out-of-core streaming is the next step)");
     return {sx, sy, sz};
 }
 
+int64_t physicalRamBytes() {
+    const long pages = sysconf(_SC_PHYS_PAGES), size = sysconf(_SC_PAGE_SIZE);
+    return pages > 0 && size > 0 ? int64_t(pages) * int64_t(size) : int64_t(8) << 30;
+}
+
+std::string mib(int64_t bytes) { return str(std::llround(double(bytes) / (1 << 20)), " MiB"); }
+
+uint32_t packSlot(const Index3& slots, int64_t slot) {
+    const uint32_t sx = uint32_t(slot % slots[0]);
+    const uint32_t sy = uint32_t(slot / slots[0] % slots[1]);
+    const uint32_t sz = uint32_t(slot / (slots[0] * slots[1]));
+    return sx | (sy << gpu::PAGE_SLOT_BITS) | (sz << (2 * gpu::PAGE_SLOT_BITS));
+}
+
 }  // namespace
+
+int stencilApron(const TransferFunction& tf, const RenderSettings& s) {
+    const bool needGradient = tf.usesGradientMagnitude() || tf.usesShading() || tf.usesCurvature();
+    double reach = 0;
+    if (needGradient && s.gradient == GradientMode::DynamicCd6) reach = s.gradientDistance;
+    // The spherical directions are unit vectors in float: r * d may round just above r.
+    if (needGradient && s.gradient == GradientMode::Spherical) reach = s.sphereRadius * (1 + 1e-6);
+    if (tf.usesCurvature()) reach += tf.curvature.distance;
+    // The stencil reaches voxels floor(p - reach) .. floor(p + reach) + 1 for p in the brick.
+    return int(std::ceil(reach)) + 1;
+}
 
 struct VolumeRenderer::Impl {
     Context& ctx;
     store::StoreReader& reader;
     const TransferFunction tf;
     const RenderSettings s;
+    const store::StoreManifest& m;
     Resources R;
-    GpuStats prepared;  ///< what setting up cost (bricks, uploads)
-    Buffer* params = nullptr;
-    Buffer* rays = nullptr;
-    Buffer* counters = nullptr;
-    Buffer* readback = nullptr;
-    vk::GpuImage* output = nullptr;
+    bool gradientAtlas = false;
+    int apron = 1, slotEdge = 0;
+    int64_t slotTexels = 0, slotBytes = 0;
+    Index3 slotGrid{};
+    int64_t batchSlots = 1;
+    std::vector<LevelPlan> plans;
+    std::vector<LevelGeometry> geometry;
+    int64_t totalPages = 0;
+    std::unique_ptr<AtlasSlots> slots;
+    std::unique_ptr<store::BrickCache> cache;
+    GpuStats setup;  ///< budgets and what setting up cost
+    Buffer *params = nullptr, *pageTable = nullptr, *pageHost = nullptr, *marks = nullptr,
+           *rays = nullptr, *counters = nullptr, *staging = nullptr, *readback = nullptr;
+    GpuImage *atlas = nullptr, *gradAtlas = nullptr, *output = nullptr;
     VkDescriptorSet set = VK_NULL_HANDLE;
+    uint32_t stamp = 0;  ///< pass stamp written into the marks
     int framesRendered = 0;
 
     Impl(Context& context, store::StoreReader& store, const TransferFunction& transfer,
-         const RenderSettings& settings);
-    void setCamera(const Camera& c);
-    Image render(GpuStats* stats);
+         const RenderSettings& settings, const StreamingOptions& streaming);
+    uint32_t* pages() { return static_cast<uint32_t*>(pageHost->mapped); }
+    void setLevel(int level);
+    void setCamera(const Camera& c, int level);
+    int64_t countFrustum(const Camera& c, int level) const;
+    /// Makes as many of @p requested (page indices of @p level) resident as the atlas allows;
+    /// returns those that did not fit.
+    std::vector<int64_t> load(int level, const std::vector<int64_t>& requested, GpuStats& st);
+    /// Decodes what @p pagesWanted's slots need into the host cache.
+    void decode(int level, const std::vector<int64_t>& pagesWanted);
+    void gatherSlot(int level, const Index3& brick, float* density, float* gradient);
+    Image render(const Camera& camera, GpuStats& st);
 };
 
 VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
-                           const TransferFunction& transfer, const RenderSettings& settings)
-    : ctx(context), reader(store), tf(transfer), s(settings), R(context.device()) {
+                           const TransferFunction& transfer, const RenderSettings& settings,
+                           const StreamingOptions& streaming)
+    : ctx(context), reader(store), tf(transfer), s(settings), m(store.manifest()),
+      R(context.device()) {
     const auto start = std::chrono::steady_clock::now();
-    const store::StoreManifest& m = reader.manifest();
-    const store::LevelLayout& L = m.levels[0].layout;
     const bool needGradient = tf.usesGradientMagnitude() || tf.usesShading() || tf.usesCurvature();
     const bool precomputed = s.gradient == GradientMode::PrecomputedCd6 ||
                              s.gradient == GradientMode::PrecomputedCd27;
-    const bool gradientAtlas = precomputed && needGradient;
+    gradientAtlas = precomputed && needGradient;
     if (gradientAtlas) {
         const std::string want = s.gradient == GradientMode::PrecomputedCd6 ? "cd6" : "cd27";
         if (m.gradientEstimator != want || !m.hasChannel(store::Channel::Gradient))
             fail(ErrorCategory::Usage, reader.folder().string(), ": --gradient ", toString(s.gradient),
                  " needs a store converted with --gradient ", want, " --store-gradient");
     }
+    apron = stencilApron(tf, s);
+    if (apron > m.brickSize)
+        fail(ErrorCategory::Usage, "the gradient and curvature stencils reach ", apron - 1,
+             " voxels, more than the store's brick size ", m.brickSize,
+             " (use smaller distances or a store with larger bricks)");
+    slotEdge = m.brickSize + 2 * apron;
+    slotTexels = int64_t(slotEdge) * slotEdge * slotEdge;
+    slotBytes = slotTexels * int64_t(sizeof(float)) * (gradientAtlas ? 5 : 1);
 
-    // --- residency and atlas ---------------------------------------------------------------
-    PagePlan plan = planPages(reader, tf, gradientAtlas);
-    const int slotEdge = m.brickSize + 2 * APRON;
-    const uint32_t maxDim = ctx.properties().limits.maxImageDimension3D;
-    const Index3 slots = atlasSlots(std::max<int64_t>(1, int64_t(plan.resident.size())), slotEdge, maxDim);
-    // Page entries hold slot coordinates (see Shared.h), in the order of slotRegions below.
-    {
-        const auto idx = [&](const Index3& b) {
-            return size_t((b[2] * L.bricks[1] + b[1]) * L.bricks[0] + b[0]);
-        };
-        for (size_t i = 0; i < plan.resident.size(); ++i) {
-            const uint32_t sx = uint32_t(i % size_t(slots[0]));
-            const uint32_t sy = uint32_t(i / size_t(slots[0]) % size_t(slots[1]));
-            const uint32_t sz = uint32_t(i / size_t(slots[0] * slots[1]));
-            uint32_t& page = plan.pages[idx(plan.resident[i])];
-            page = (page & ~gpu::PAGE_SLOT_MASK) | sx | (sy << gpu::PAGE_SLOT_BITS) |
-                   (sz << (2 * gpu::PAGE_SLOT_BITS));
-        }
+    // --- pages of every level ------------------------------------------------------------------
+    for (size_t l = 0; l < m.levels.size(); ++l) {
+        LevelPlan p;
+        p.offset = totalPages;
+        p.layout = m.levels[l].layout;
+        totalPages += p.layout.brickCount();
+        plans.push_back(p);
+        geometry.push_back({m.levels[l].layout.dims, m.levels[l].indexToWorld});
     }
-    const VkExtent3D atlasExtent{uint32_t(slots[0] * slotEdge), uint32_t(slots[1] * slotEdge),
-                                 uint32_t(slots[2] * slotEdge)};
-    const VkImageUsageFlags sampled = VK_IMAGE_USAGE_SAMPLED_BIT | VK_IMAGE_USAGE_TRANSFER_DST_BIT;
-    vk::GpuImage& atlas = R.image(ctx, VK_IMAGE_TYPE_3D, VK_FORMAT_R32_SFLOAT, atlasExtent, sampled);
-    vk::GpuImage& gradAtlas = R.image(ctx, VK_IMAGE_TYPE_3D, VK_FORMAT_R32G32B32A32_SFLOAT,
-                                   gradientAtlas ? atlasExtent : VkExtent3D{1, 1, 1}, sampled);
+    std::vector<uint32_t> pageInit(static_cast<size_t>(totalPages));
+    int64_t visible = 0;
+    for (size_t l = 0; l < plans.size(); ++l) {
+        planLevel(reader, tf, int(l), gradientAtlas, plans[l], pageInit.data() + plans[l].offset);
+        visible += plans[l].visible;
+    }
 
-    const auto uploadStart = std::chrono::steady_clock::now();
-    const size_t slotTexels = size_t(slotEdge) * size_t(slotEdge) * size_t(slotEdge);
-    const size_t densityBytes = plan.resident.size() * slotTexels * sizeof(float);
-    const size_t gradientBytes = gradientAtlas ? plan.resident.size() * slotTexels * 4 * sizeof(float) : 0;
-    // Tables: LUT rows and the 2D table.
+    // --- budgets and atlas -------------------------------------------------------------------
+    const VkPhysicalDeviceMemoryProperties& mem = ctx.memoryProperties();
+    VkDeviceSize heap = 0;
+    for (uint32_t h = 0; h < mem.memoryHeapCount; ++h)
+        if (mem.memoryHeaps[h].flags & VK_MEMORY_HEAP_DEVICE_LOCAL_BIT)
+            heap = std::max(heap, mem.memoryHeaps[h].size);
+    constexpr int64_t IMAGE_LIMIT = int64_t(2) << 30;  // lavapipe binds no larger 3D image
+    const int64_t gpuBudget = streaming.gpuBudget > 0
+                                  ? streaming.gpuBudget
+                                  : std::min<int64_t>(int64_t(heap / 2), IMAGE_LIMIT);
+    const int64_t hostBudget = streaming.hostBudget > 0
+                                   ? streaming.hostBudget
+                                   : std::min<int64_t>(physicalRamBytes() / 4, int64_t(4) << 30);
+    if (gpuBudget < slotBytes)
+        fail(ErrorCategory::Usage, "--gpu-budget ", gpuBudget, " bytes is less than one atlas slot (",
+             slotBytes, " bytes: a ", m.brickSize, "^3 brick with a ", apron, "-voxel apron",
+             gradientAtlas ? ", density and gradient" : "", ")");
+    // No more slots than bricks that can ever be needed, nor than one image can hold.
+    int64_t capacity = std::min<int64_t>(gpuBudget / slotBytes, std::max<int64_t>(visible, 1));
+    capacity = std::min<int64_t>(capacity, IMAGE_LIMIT / (slotTexels * int64_t(sizeof(float)) * (gradientAtlas ? 4 : 1)));
+    slotGrid = atlasSlots(capacity, slotEdge, ctx.properties().limits.maxImageDimension3D);
+    slots = std::make_unique<AtlasSlots>(capacity);
+    cache = std::make_unique<store::BrickCache>(reader, hostBudget);
+    batchSlots = std::clamp<int64_t>(STAGING_BYTES / slotBytes, 1, capacity);
+    logVerbose(str("atlas: ", capacity, " slots of ", slotEdge, "^3 (", mib(capacity * slotBytes),
+                   " of a --gpu-budget of ", mib(gpuBudget), "), ", visible,
+                   " bricks visible under the TF over ", plans.size(), " levels; host brick cache ",
+                   mib(hostBudget)));
+
+    // One padding texel per axis beyond the last slot: a fetch with weight 0 just past a slot
+    // (round-off at a stencil's far end) stays inside the image.
+    const VkExtent3D atlasExtent{uint32_t(slotGrid[0] * slotEdge + 1), uint32_t(slotGrid[1] * slotEdge + 1),
+                                 uint32_t(slotGrid[2] * slotEdge + 1)};
+    const VkImageUsageFlags sampled = VK_IMAGE_USAGE_SAMPLED_BIT | VK_IMAGE_USAGE_TRANSFER_DST_BIT;
+    atlas = &R.image(ctx, VK_IMAGE_TYPE_3D, VK_FORMAT_R32_SFLOAT, atlasExtent, sampled);
+    gradAtlas = &R.image(ctx, VK_IMAGE_TYPE_3D, VK_FORMAT_R32G32B32A32_SFLOAT,
+                         gradientAtlas ? atlasExtent : VkExtent3D{1, 1, 1}, sampled);
     const BakedTransferFunction baked = tf.bake(LUT_SIZE);
     const size_t lutBytes = size_t(LUT_SIZE) * 3 * 4 * sizeof(float);
     const size_t tableBytes = baked.table.rgba.size() * sizeof(float);
-    Buffer& staging = R.buffer(ctx, densityBytes + gradientBytes + lutBytes + tableBytes,
-                               VK_BUFFER_USAGE_TRANSFER_SRC_BIT, true);
-    auto* base = static_cast<uint8_t*>(staging.mapped);
-    BrickGatherer densities(reader, false);
-    for (size_t i = 0; i < plan.resident.size(); ++i)
-        densities.gather(plan.resident[i], reinterpret_cast<float*>(base) + i * slotTexels, slotEdge);
-    int64_t bricksRead = densities.bricksRead();
-    if (gradientAtlas) {
-        BrickGatherer gradients(reader, true);
-        for (size_t i = 0; i < plan.resident.size(); ++i)
-            gradients.gather(plan.resident[i],
-                             reinterpret_cast<float*>(base + densityBytes) + i * slotTexels * 4, slotEdge);
-        bricksRead = std::max(bricksRead, gradients.bricksRead());
-    }
+    staging = &R.buffer(ctx, std::max<VkDeviceSize>(VkDeviceSize(batchSlots * slotBytes), lutBytes + tableBytes),
+                        VK_BUFFER_USAGE_TRANSFER_SRC_BIT, true);
+    auto* base = static_cast<uint8_t*>(staging->mapped);
     {
-        float* lut = reinterpret_cast<float*>(base + densityBytes + gradientBytes);
+        float* lut = reinterpret_cast<float*>(base);
         std::memcpy(lut, baked.data.rgba.data(), LUT_SIZE * 16);
         std::memcpy(lut + LUT_SIZE * 4, baked.gradient.rgba.data(), LUT_SIZE * 16);
         if (baked.curvatureMap) std::memcpy(lut + LUT_SIZE * 8, baked.curvatureMap->rgba.data(), LUT_SIZE * 16);
         else std::memset(lut + LUT_SIZE * 8, 0, LUT_SIZE * 16);
-        std::memcpy(base + densityBytes + gradientBytes + lutBytes, baked.table.rgba.data(), tableBytes);
+        std::memcpy(base + lutBytes, baked.table.rgba.data(), tableBytes);
     }
-    vk::GpuImage& lut = R.image(ctx, VK_IMAGE_TYPE_2D, VK_FORMAT_R32G32B32A32_SFLOAT, {LUT_SIZE, 3, 1}, sampled);
-    vk::GpuImage& table = R.image(ctx, VK_IMAGE_TYPE_2D, VK_FORMAT_R32G32B32A32_SFLOAT,
-                               {baked.table.sizeValue, baked.table.sizeGradient, 1}, sampled);
-    vk::GpuImage& output = R.image(ctx, VK_IMAGE_TYPE_2D, VK_FORMAT_R32G32B32A32_SFLOAT,
-                                {uint32_t(s.width), uint32_t(s.height), 1},
-                                VK_IMAGE_USAGE_STORAGE_BIT | VK_IMAGE_USAGE_TRANSFER_SRC_BIT);
+    GpuImage& lut = R.image(ctx, VK_IMAGE_TYPE_2D, VK_FORMAT_R32G32B32A32_SFLOAT, {LUT_SIZE, 3, 1}, sampled);
+    GpuImage& table = R.image(ctx, VK_IMAGE_TYPE_2D, VK_FORMAT_R32G32B32A32_SFLOAT,
+                              {baked.table.sizeValue, baked.table.sizeGradient, 1}, sampled);
+    output = &R.image(ctx, VK_IMAGE_TYPE_2D, VK_FORMAT_R32G32B32A32_SFLOAT,
+                      {uint32_t(s.width), uint32_t(s.height), 1},
+                      VK_IMAGE_USAGE_STORAGE_BIT | VK_IMAGE_USAGE_TRANSFER_SRC_BIT);
 
-    // One copy command with a region per brick (batched uploads are ~25x faster on lavapipe).
-    auto slotRegions = [&](VkDeviceSize offset, size_t texelBytes) {
-        std::vector<VkBufferImageCopy> regions;
-        for (size_t i = 0; i < plan.resident.size(); ++i) {
-            VkBufferImageCopy r{};
-            r.bufferOffset = offset + i * slotTexels * texelBytes;
-            r.imageSubresource = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 0, 1};
-            r.imageOffset = {int32_t((i % size_t(slots[0])) * size_t(slotEdge)),
-                             int32_t((i / size_t(slots[0]) % size_t(slots[1])) * size_t(slotEdge)),
-                             int32_t((i / size_t(slots[0] * slots[1])) * size_t(slotEdge))};
-            r.imageExtent = {uint32_t(slotEdge), uint32_t(slotEdge), uint32_t(slotEdge)};
-            regions.push_back(r);
-        }
-        return regions;
-    };
+    // --- buffers -----------------------------------------------------------------------------
+    const size_t pixels = size_t(s.width) * size_t(s.height);
+    const VkDeviceSize maxRange = ctx.properties().limits.maxStorageBufferRange;
+    if (pixels * sizeof(gpu::RayState) > maxRange || size_t(totalPages) * 8 > maxRange)
+        fail(ErrorCategory::Usage, s.width, "x", s.height, " pixels or ", totalPages,
+             " bricks exceed this device's storage buffer range (", maxRange, " bytes)");
+    params = &R.buffer(ctx, sizeof(gpu::RenderParams), VK_BUFFER_USAGE_UNIFORM_BUFFER_BIT, true);
+    // The page table lives in device memory; a host-visible mirror feeds incremental copies.
+    pageTable = &R.buffer(ctx, VkDeviceSize(totalPages) * 4,
+                          VK_BUFFER_USAGE_STORAGE_BUFFER_BIT | VK_BUFFER_USAGE_TRANSFER_DST_BIT, false);
+    pageHost = &R.buffer(ctx, VkDeviceSize(totalPages) * 4, VK_BUFFER_USAGE_TRANSFER_SRC_BIT, true);
+    std::memcpy(pageHost->mapped, pageInit.data(), pageInit.size() * 4);
+    marks = &R.buffer(ctx, VkDeviceSize(totalPages) * 8, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
+    std::memset(marks->mapped, 0, size_t(totalPages) * 8);
+    Buffer& states = R.buffer(ctx, pixels * sizeof(gpu::RayState), VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, false);
+    rays = &R.buffer(ctx, pixels * 16, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
+    counters = &R.buffer(ctx, sizeof(gpu::Counters), VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
+    readback = &R.buffer(ctx, pixels * 16, VK_BUFFER_USAGE_TRANSFER_DST_BIT, true);
+
+    // Allocated once and pre-touched (first writes to fresh memory are slow on lavapipe).
     ctx.submitAndWait([&](VkCommandBuffer cmd) {
-        for (vk::GpuImage* img : {&atlas, &gradAtlas, &lut, &table})
-            transition(cmd, img->image, VK_IMAGE_LAYOUT_UNDEFINED, VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL);
-        auto d = slotRegions(0, sizeof(float));
-        if (!d.empty())
-            vkCmdCopyBufferToImage(cmd, staging.buffer, atlas.image, VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL,
-                                   uint32_t(d.size()), d.data());
-        if (gradientAtlas) {
-            auto g = slotRegions(densityBytes, 4 * sizeof(float));
-            if (!g.empty())
-                vkCmdCopyBufferToImage(cmd, staging.buffer, gradAtlas.image,
-                                       VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, uint32_t(g.size()), g.data());
+        const VkClearColorValue zero{};
+        const VkImageSubresourceRange all{VK_IMAGE_ASPECT_COLOR_BIT, 0, 1, 0, 1};
+        for (GpuImage* img : {atlas, gradAtlas}) {
+            transition(cmd, img->image, VK_IMAGE_LAYOUT_UNDEFINED, VK_IMAGE_LAYOUT_GENERAL);
+            vkCmdClearColorImage(cmd, img->image, VK_IMAGE_LAYOUT_GENERAL, &zero, 1, &all);
         }
+        for (GpuImage* img : {&lut, &table})
+            transition(cmd, img->image, VK_IMAGE_LAYOUT_UNDEFINED, VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL);
         VkBufferImageCopy l{};
-        l.bufferOffset = densityBytes + gradientBytes;
         l.imageSubresource = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 0, 1};
         l.imageExtent = {LUT_SIZE, 3, 1};
-        vkCmdCopyBufferToImage(cmd, staging.buffer, lut.image, VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, 1, &l);
+        vkCmdCopyBufferToImage(cmd, staging->buffer, lut.image, VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, 1, &l);
         VkBufferImageCopy t{};
-        t.bufferOffset = densityBytes + gradientBytes + lutBytes;
+        t.bufferOffset = lutBytes;
         t.imageSubresource = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 0, 1};
         t.imageExtent = {baked.table.sizeValue, baked.table.sizeGradient, 1};
-        vkCmdCopyBufferToImage(cmd, staging.buffer, table.image, VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, 1, &t);
-        for (vk::GpuImage* img : {&atlas, &gradAtlas, &lut, &table})
+        vkCmdCopyBufferToImage(cmd, staging->buffer, table.image, VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, 1, &t);
+        for (GpuImage* img : {&lut, &table})
             transition(cmd, img->image, VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL,
                        VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL);
-        transition(cmd, output.image, VK_IMAGE_LAYOUT_UNDEFINED, VK_IMAGE_LAYOUT_GENERAL);
+        transition(cmd, output->image, VK_IMAGE_LAYOUT_UNDEFINED, VK_IMAGE_LAYOUT_GENERAL);
+        const VkBufferCopy pc{0, 0, VkDeviceSize(totalPages) * 4};
+        vkCmdCopyBuffer(cmd, pageHost->buffer, pageTable->buffer, 1, &pc);
+        memoryBarrier(cmd);
     });
-    const double uploadMs = 1e3 * seconds(uploadStart);
 
-    // --- parameters ------------------------------------------------------------------------
-    Buffer& params = R.buffer(ctx, sizeof(gpu::RenderParams), VK_BUFFER_USAGE_UNIFORM_BUFFER_BIT, true);
-    Buffer& pageTable = R.buffer(ctx, plan.pages.size() * 4, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
-    Buffer& counters = R.buffer(ctx, 16, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
-    const size_t pixels = size_t(s.width) * size_t(s.height);
-    if (pixels * 16 > ctx.properties().limits.maxStorageBufferRange)
-        fail(ErrorCategory::Usage, s.width, "x", s.height, " pixels exceed this device's storage "
-             "buffer range for ray setup (", ctx.properties().limits.maxStorageBufferRange,
-             " bytes)");
-    Buffer& rays = R.buffer(ctx, pixels * 16, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
-    std::memcpy(pageTable.mapped, plan.pages.data(), plan.pages.size() * 4);
-    std::memset(counters.mapped, 0, 16);
+    // --- parameters that do not change between frames ------------------------------------------
     {
-        auto* p = static_cast<gpu::RenderParams*>(params.mapped);
+        auto* p = static_cast<gpu::RenderParams*>(params->mapped);
         std::memset(p, 0, sizeof *p);
-        const Affine w2i = inverseAffine(m.levels[0].indexToWorld);
-        p->worldToIndex0 = v4(w2i[0], w2i[1], w2i[2], w2i[3]);
-        p->worldToIndex1 = v4(w2i[4], w2i[5], w2i[6], w2i[7]);
-        p->worldToIndex2 = v4(w2i[8], w2i[9], w2i[10], w2i[11]);
-        // World gradient = (world-to-index linear part)^T * index gradient.
-        p->indexToWorldT0 = v4(w2i[0], w2i[4], w2i[8], 0);
-        p->indexToWorldT1 = v4(w2i[1], w2i[5], w2i[9], 0);
-        p->indexToWorldT2 = v4(w2i[2], w2i[6], w2i[10], 0);
-        p->dims = v4(double(L.dims[0]), double(L.dims[1]), double(L.dims[2]), s.stepVoxels);
-        p->bricks = {int32_t(L.bricks[0]), int32_t(L.bricks[1]), int32_t(L.bricks[2]), m.brickSize};
-        p->slots = {int32_t(slots[0]), int32_t(slots[1]), int32_t(slots[2]), slotEdge};
-        p->atlasScale = v4(1.0 / atlasExtent.width, 1.0 / atlasExtent.height, 1.0 / atlasExtent.depth, APRON);
+        p->slots = {int32_t(slotGrid[0]), int32_t(slotGrid[1]), int32_t(slotGrid[2]), slotEdge};
+        p->atlasScale = v4(1.0 / atlasExtent.width, 1.0 / atlasExtent.height, 1.0 / atlasExtent.depth, apron);
         p->background = v4(s.background[0], s.background[1], s.background[2], s.background[3]);
         p->tfDomain = v4(baked.data.domainMin, baked.data.domainMax, baked.gradient.domainMin,
                          baked.gradient.domainMax);
@@ -406,10 +374,6 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
         p->curvature = v4(tf.curvature.distance, baked.curvatureMap ? baked.curvatureMap->domainMin : 0,
                           baked.curvatureMap ? baked.curvatureMap->domainMax : 1, baked.curvatureMap ? 1 : 0);
         p->shading = v4(tf.shading.ambient, tf.shading.diffuse, tf.shading.specular, tf.shading.shininess);
-        p->misc = v4(s.ertThreshold, m.background.value_or(0.0), s.gradientDistance,
-                     shadingEpsilon(m.levels[0].gradientMagnitudeRange[1],
-                                    std::max(std::fabs(m.valueRange[0]), std::fabs(m.valueRange[1])),
-                                    std::min({m.spacingMm[0], m.spacingMm[1], m.spacingMm[2]})));
         int directions = 0;
         if (s.gradient == GradientMode::Spherical) {
             if (s.sphereSamples > int(gpu::MAX_SPHERE_SAMPLES))
@@ -424,7 +388,6 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
             p->sphereInverse1 = v4(st.inverse[3], st.inverse[4], st.inverse[5], 0);
             p->sphereInverse2 = v4(st.inverse[6], st.inverse[7], st.inverse[8], 0);
         }
-        p->sphereRadius = v4(s.sphereRadius, 0, 0, 0);
         p->modes = {int32_t(tf.kind), int32_t(s.gradient), int32_t(tf.shading.model), directions};
         p->image = {s.width, s.height, int32_t(LUT_SIZE), 0};
     }
@@ -435,12 +398,13 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
     si.mipmapMode = VK_SAMPLER_MIPMAP_MODE_NEAREST;
     si.addressModeU = si.addressModeV = si.addressModeW = VK_SAMPLER_ADDRESS_MODE_CLAMP_TO_EDGE;
     check(vkCreateSampler(ctx.device(), &si, nullptr, &R.sampler), "vkCreateSampler");
-    constexpr uint32_t BINDINGS = 9;
+    constexpr uint32_t BINDINGS = 11;
     const VkDescriptorType types[BINDINGS] = {
         VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER,         VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,
         VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER,
         VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE,
         VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,         VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER,
+        VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,         VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,
         VK_DESCRIPTOR_TYPE_STORAGE_BUFFER};
     std::vector<VkDescriptorSetLayoutBinding> bindings;
     for (uint32_t b = 0; b < BINDINGS; ++b)
@@ -476,7 +440,7 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
           "compute pipeline");
 
     VkDescriptorPoolSize sizes[4] = {{VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER, 1},
-                                     {VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, 3},
+                                     {VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, 5},
                                      {VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, 4},
                                      {VK_DESCRIPTOR_TYPE_STORAGE_IMAGE, 1}};
     VkDescriptorPoolCreateInfo dpi{VK_STRUCTURE_TYPE_DESCRIPTOR_POOL_CREATE_INFO};
@@ -488,17 +452,18 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
     dai.descriptorPool = R.pool;
     dai.descriptorSetCount = 1;
     dai.pSetLayouts = &R.setLayout;
-    VkDescriptorSet set;
     check(vkAllocateDescriptorSets(ctx.device(), &dai, &set), "descriptor set");
-    VkDescriptorBufferInfo bParams{params.buffer, 0, VK_WHOLE_SIZE};
-    VkDescriptorBufferInfo bPages{pageTable.buffer, 0, VK_WHOLE_SIZE};
-    VkDescriptorBufferInfo bCounters{counters.buffer, 0, VK_WHOLE_SIZE};
-    VkDescriptorImageInfo iAtlas{R.sampler, atlas.view, VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL};
+    VkDescriptorBufferInfo bParams{params->buffer, 0, VK_WHOLE_SIZE};
+    VkDescriptorBufferInfo bPages{pageTable->buffer, 0, VK_WHOLE_SIZE};
+    VkDescriptorBufferInfo bCounters{counters->buffer, 0, VK_WHOLE_SIZE};
+    VkDescriptorImageInfo iAtlas{R.sampler, atlas->view, VK_IMAGE_LAYOUT_GENERAL};
     VkDescriptorImageInfo iLut{R.sampler, lut.view, VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL};
     VkDescriptorImageInfo iTable{R.sampler, table.view, VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL};
-    VkDescriptorImageInfo iOut{VK_NULL_HANDLE, output.view, VK_IMAGE_LAYOUT_GENERAL};
-    VkDescriptorImageInfo iGrad{R.sampler, gradAtlas.view, VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL};
-    VkDescriptorBufferInfo bRays{rays.buffer, 0, VK_WHOLE_SIZE};
+    VkDescriptorImageInfo iOut{VK_NULL_HANDLE, output->view, VK_IMAGE_LAYOUT_GENERAL};
+    VkDescriptorImageInfo iGrad{R.sampler, gradAtlas->view, VK_IMAGE_LAYOUT_GENERAL};
+    VkDescriptorBufferInfo bRays{rays->buffer, 0, VK_WHOLE_SIZE};
+    VkDescriptorBufferInfo bMarks{marks->buffer, 0, VK_WHOLE_SIZE};
+    VkDescriptorBufferInfo bStates{states.buffer, 0, VK_WHOLE_SIZE};
     std::vector<VkWriteDescriptorSet> writes(BINDINGS, VkWriteDescriptorSet{VK_STRUCTURE_TYPE_WRITE_DESCRIPTOR_SET});
     for (uint32_t b = 0; b < BINDINGS; ++b) {
         writes[b].dstSet = set;
@@ -515,31 +480,48 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
     writes[6].pBufferInfo = &bCounters;
     writes[7].pImageInfo = &iGrad;
     writes[8].pBufferInfo = &bRays;
+    writes[9].pBufferInfo = &bMarks;
+    writes[10].pBufferInfo = &bStates;
     vkUpdateDescriptorSets(ctx.device(), BINDINGS, writes.data(), 0, nullptr);
-    this->params = &params;
-    this->rays = &rays;
-    this->counters = &counters;
-    this->output = &output;
-    this->set = set;
-    readback = &R.buffer(ctx, pixels * 16, VK_BUFFER_USAGE_TRANSFER_DST_BIT, true);
     VkQueryPoolCreateInfo qpi{VK_STRUCTURE_TYPE_QUERY_POOL_CREATE_INFO};
     qpi.queryType = VK_QUERY_TYPE_TIMESTAMP;
     qpi.queryCount = 2;
     check(vkCreateQueryPool(ctx.device(), &qpi, nullptr, &R.queries), "query pool");
-    prepared.device = ctx.deviceName();
-    prepared.bricks = L.brickCount();
-    prepared.bricksResident = int64_t(plan.resident.size());
-    prepared.bricksConstant = plan.constant;
-    prepared.bricksTransparent = plan.transparent;
-    prepared.bricksRead = bricksRead;
-    prepared.uploadBytes = int64_t(densityBytes + gradientBytes + lutBytes + tableBytes);
-    prepared.uploadMs = uploadMs;
-    prepared.totalMs = 1e3 * seconds(start);
+    setup.device = ctx.deviceName();
+    setup.atlasSlots = capacity;
+    setup.atlasBytes = capacity * slotBytes;
+    setup.gpuBudget = gpuBudget;
+    setup.hostBudget = hostBudget;
+    setup.uploadBytes = int64_t(lutBytes + tableBytes) + totalPages * 4;
+    setup.totalMs = 1e3 * seconds(start);
 }
 
-void VolumeRenderer::Impl::setCamera(const Camera& c) {
-    const store::StoreManifest& m = reader.manifest();
-    const store::LevelLayout& L = m.levels[0].layout;
+void VolumeRenderer::Impl::setLevel(int level) {
+    const store::LevelInfo& info = m.levels[size_t(level)];
+    const LevelLayout& L = info.layout;
+    auto* p = static_cast<gpu::RenderParams*>(params->mapped);
+    const Affine w2i = inverseAffine(info.indexToWorld);
+    p->worldToIndex0 = v4(w2i[0], w2i[1], w2i[2], w2i[3]);
+    p->worldToIndex1 = v4(w2i[4], w2i[5], w2i[6], w2i[7]);
+    p->worldToIndex2 = v4(w2i[8], w2i[9], w2i[10], w2i[11]);
+    // World gradient = (world-to-index linear part)^T * index gradient.
+    p->indexToWorldT0 = v4(w2i[0], w2i[4], w2i[8], 0);
+    p->indexToWorldT1 = v4(w2i[1], w2i[5], w2i[9], 0);
+    p->indexToWorldT2 = v4(w2i[2], w2i[6], w2i[10], 0);
+    p->dims = v4(double(L.dims[0]), double(L.dims[1]), double(L.dims[2]), s.stepVoxels);
+    p->bricks = {int32_t(L.bricks[0]), int32_t(L.bricks[1]), int32_t(L.bricks[2]), m.brickSize};
+    p->misc = v4(s.ertThreshold, m.background.value_or(0.0), s.gradientDistance,
+                 shadingEpsilon(info.gradientMagnitudeRange[1],
+                                std::max(std::fabs(m.valueRange[0]), std::fabs(m.valueRange[1])),
+                                std::min({info.spacingMm[0], info.spacingMm[1], info.spacingMm[2]})));
+    p->sampling = v4(s.sphereRadius, opacityExponent(s.stepVoxels, level), 0, 0);
+    p->stream.x = int32_t(plans[size_t(level)].offset);
+    p->stream.w = int32_t(totalPages);
+}
+
+void VolumeRenderer::Impl::setCamera(const Camera& c, int level) {
+    const store::LevelInfo& info = m.levels[size_t(level)];
+    const LevelLayout& L = info.layout;
     auto* p = static_cast<gpu::RenderParams*>(params->mapped);
     const Vec3d f0{c.target[0] - c.eye[0], c.target[1] - c.eye[1], c.target[2] - c.eye[2]};
     const double fl = std::sqrt(f0[0] * f0[0] + f0[1] * f0[1] + f0[2] * f0[2]);
@@ -556,95 +538,347 @@ void VolumeRenderer::Impl::setCamera(const Camera& c) {
     p->right = v4(r[0], r[1], r[2], aspect);
     p->up = v4(u[0], u[1], u[2], 0);
     // Ray setup in double on the host (see BINDING_RAYS in the shader): first sample and count.
-    {
-        const Affine w2i = inverseAffine(m.levels[0].indexToWorld);
-        const Vec3d lo{-0.5, -0.5, -0.5};
-        const Vec3d hi{double(L.dims[0]) - 0.5, double(L.dims[1]) - 0.5, double(L.dims[2]) - 0.5};
-        auto* out = static_cast<float*>(rays->mapped);
-        tbb::parallel_for(0, s.height, [&](int y) {
-            for (int x = 0; x < s.width; ++x) {
-                const Ray ray = cameraRay(c, s.width, s.height, x, y);
-                const Vec3d o = transformPoint(w2i, ray.origin);
-                Vec3d d = transformVector(w2i, ray.direction);
-                const double dl = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
-                d = {d[0] / dl, d[1] / dl, d[2] / dl};
-                // Samples at t = (k + j) * step, k integer, t in [max(t0, 0), t1].
-                const double j = s.jitter ? jitterOffset(x, y) : 0.0;
-                double t0, t1, kFirst = 0, count = 0;
-                if (intersectBox(o, d, lo, hi, t0, t1) && t1 >= 0) {
-                    kFirst = std::ceil(std::max(t0, 0.0) / s.stepVoxels - j);
-                    count = std::max(0.0, std::floor(t1 / s.stepVoxels - j) - kFirst + 1);
-                }
-                float* r = out + 4 * (size_t(y) * size_t(s.width) + size_t(x));
-                const double t = (kFirst + j) * s.stepVoxels;
-                r[0] = float(o[0] + t * d[0]);
-                r[1] = float(o[1] + t * d[1]);
-                r[2] = float(o[2] + t * d[2]);
-                r[3] = float(count);
+    const Affine w2i = inverseAffine(info.indexToWorld);
+    const Vec3d lo{-0.5, -0.5, -0.5};
+    const Vec3d hi{double(L.dims[0]) - 0.5, double(L.dims[1]) - 0.5, double(L.dims[2]) - 0.5};
+    auto* out = static_cast<float*>(rays->mapped);
+    tbb::parallel_for(0, s.height, [&](int y) {
+        for (int x = 0; x < s.width; ++x) {
+            const Ray ray = cameraRay(c, s.width, s.height, x, y);
+            const Vec3d o = transformPoint(w2i, ray.origin);
+            Vec3d d = transformVector(w2i, ray.direction);
+            const double dl = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+            d = {d[0] / dl, d[1] / dl, d[2] / dl};
+            // Samples at t = (k + j) * step, k integer, t in [max(t0, 0), t1].
+            const double j = s.jitter ? jitterOffset(x, y) : 0.0;
+            double t0, t1, kFirst = 0, count = 0;
+            if (intersectBox(o, d, lo, hi, t0, t1) && t1 >= 0) {
+                kFirst = std::ceil(std::max(t0, 0.0) / s.stepVoxels - j);
+                count = std::max(0.0, std::floor(t1 / s.stepVoxels - j) - kFirst + 1);
             }
-        });
-    }
+            float* rr = out + 4 * (size_t(y) * size_t(s.width) + size_t(x));
+            const double t = (kFirst + j) * s.stepVoxels;
+            rr[0] = float(o[0] + t * d[0]);
+            rr[1] = float(o[1] + t * d[1]);
+            rr[2] = float(o[2] + t * d[2]);
+            rr[3] = float(count);
+        }
+    });
 }
 
-Image VolumeRenderer::Impl::render(GpuStats* stats) {
+int64_t VolumeRenderer::Impl::countFrustum(const Camera& c, int level) const {
+    const store::LevelInfo& info = m.levels[size_t(level)];
+    const LevelLayout& L = info.layout;
+    const int B = m.brickSize;
+    int64_t n = 0;
+    for (int64_t z = 0; z < L.bricks[2]; ++z)
+        for (int64_t y = 0; y < L.bricks[1]; ++y)
+            for (int64_t x = 0; x < L.bricks[0]; ++x) {
+                const Vec3d lo{double(x * B) - 0.5, double(y * B) - 0.5, double(z * B) - 0.5};
+                const Vec3d hi{double(std::min((x + 1) * B, L.dims[0])) - 0.5,
+                               double(std::min((y + 1) * B, L.dims[1])) - 0.5,
+                               double(std::min((z + 1) * B, L.dims[2])) - 0.5};
+                n += boxInFrustum(c, s.width, s.height, info.indexToWorld, lo, hi) ? 1 : 0;
+            }
+    return n;
+}
+
+namespace {
+Index3 brickOfPage(const LevelLayout& L, int64_t local) {
+    return {local % L.bricks[0], local / L.bricks[0] % L.bricks[1], local / (L.bricks[0] * L.bricks[1])};
+}
+}  // namespace
+
+void VolumeRenderer::Impl::decode(int level, const std::vector<int64_t>& pagesWanted) {
+    const LevelPlan& plan = plans[size_t(level)];
+    const LevelLayout& L = plan.layout;
+    // A slot's apron reaches into all 26 neighbours (aprons are 1..brickSize voxels).
+    std::vector<int64_t> needed;
+    for (int64_t key : pagesWanted) {
+        const Index3 b = brickOfPage(L, key - plan.offset);
+        for (int64_t dz = -1; dz <= 1; ++dz)
+            for (int64_t dy = -1; dy <= 1; ++dy)
+                for (int64_t dx = -1; dx <= 1; ++dx) {
+                    const Index3 n{b[0] + dx, b[1] + dy, b[2] + dz};
+                    if (n[0] < 0 || n[1] < 0 || n[2] < 0 || n[0] >= L.bricks[0] ||
+                        n[1] >= L.bricks[1] || n[2] >= L.bricks[2])
+                        continue;
+                    needed.push_back((n[2] * L.bricks[1] + n[1]) * L.bricks[0] + n[0]);
+                }
+    }
+    std::sort(needed.begin(), needed.end());
+    needed.erase(std::unique(needed.begin(), needed.end()), needed.end());
+    tbb::parallel_for(size_t(0), needed.size(), [&](size_t i) {
+        const Index3 b = brickOfPage(L, needed[i]);
+        cache->get(level, b, store::BrickCache::Kind::Density);
+        if (gradientAtlas) cache->get(level, b, store::BrickCache::Kind::Gradient);
+    });
+}
+
+void VolumeRenderer::Impl::gatherSlot(int level, const Index3& brick, float* density,
+                                      float* gradient) {
+    const LevelLayout& L = plans[size_t(level)].layout;
+    const std::array<double, 3>& spacing = m.levels[size_t(level)].spacingMm;
+    const int B = m.brickSize, E = slotEdge;
+    // Per axis and slot texel: which neighbour (0, 1, 2 for -1, 0, +1) and where in it; voxels
+    // beyond the volume's faces repeat the edge (the sampling contract's clamp).
+    std::array<std::vector<int>, 3> rel, loc;
+    std::array<std::array<int64_t, 3>, 3> extent{};
+    for (int a = 0; a < 3; ++a) {
+        rel[size_t(a)].resize(size_t(E));
+        loc[size_t(a)].resize(size_t(E));
+        for (int x = 0; x < E; ++x) {
+            const int64_t g = std::clamp<int64_t>(brick[size_t(a)] * B + x - apron, 0, L.dims[size_t(a)] - 1);
+            const int64_t nb = g / B;
+            rel[size_t(a)][size_t(x)] = int(nb - brick[size_t(a)] + 1);
+            loc[size_t(a)][size_t(x)] = int(g - nb * B);
+        }
+        for (int r = 0; r < 3; ++r) {
+            const int64_t nb = brick[size_t(a)] + r - 1;
+            extent[size_t(a)][size_t(r)] = std::clamp<int64_t>(L.dims[size_t(a)] - nb * B, 0, B);
+        }
+    }
+    std::array<std::shared_ptr<const store::BrickData>, 27> dens, grad;
+    for (int r = 0; r < 27; ++r) {
+        const Index3 nb{brick[0] + r % 3 - 1, brick[1] + r / 3 % 3 - 1, brick[2] + r / 9 - 1};
+        if (nb[0] < 0 || nb[1] < 0 || nb[2] < 0 || nb[0] >= L.bricks[0] || nb[1] >= L.bricks[1] ||
+            nb[2] >= L.bricks[2])
+            continue;
+        dens[size_t(r)] = cache->get(level, nb, store::BrickCache::Kind::Density);
+        if (gradient) grad[size_t(r)] = cache->get(level, nb, store::BrickCache::Kind::Gradient);
+    }
+    for (int z = 0; z < E; ++z)
+        for (int y = 0; y < E; ++y) {
+            const int rz = rel[2][size_t(z)], ry = rel[1][size_t(y)];
+            const int64_t lz = loc[2][size_t(z)], ly = loc[1][size_t(y)];
+            for (int x = 0; x < E; ++x) {
+                const int rx = rel[0][size_t(x)];
+                const size_t r = size_t(rx + 3 * (ry + 3 * rz));
+                const size_t local = size_t(loc[0][size_t(x)] + extent[0][size_t(rx)] *
+                                                                    (ly + extent[1][size_t(ry)] * lz));
+                const size_t t = size_t(x) + size_t(E) * (size_t(y) + size_t(E) * size_t(z));
+                density[t] = dens[r]->density[local];
+                if (gradient) {
+                    // Stored per mm along each index axis: back to index units of this level.
+                    const store::BrickData& g = *grad[r];
+                    for (int a = 0; a < 3; ++a)
+                        gradient[4 * t + size_t(a)] =
+                            float(double(g.gradient[3 * local + size_t(a)]) * spacing[size_t(a)]);
+                    gradient[4 * t + 3] = g.gradientMagnitude[local];
+                }
+            }
+        }
+}
+
+std::vector<int64_t> VolumeRenderer::Impl::load(int level, const std::vector<int64_t>& requested,
+                                                GpuStats& st) {
+    slots->beginBatch();
+    std::vector<std::pair<int64_t, int64_t>> assigned;  // page, slot
+    std::vector<int64_t> leftover, dirty;
+    uint32_t* pg = pages();
+    for (int64_t key : requested) {
+        const AtlasSlots::Assignment a = leftover.empty() ? slots->assign(key) : AtlasSlots::Assignment{};
+        if (a.slot == AtlasSlots::NONE) {
+            leftover.push_back(key);
+            continue;
+        }
+        if (a.evicted != AtlasSlots::NONE) {
+            pg[a.evicted] = (pg[a.evicted] & ~gpu::PAGE_SLOT_MASK) | gpu::PAGE_NO_SLOT;
+            dirty.push_back(a.evicted);
+            ++st.bricksEvicted;
+        }
+        assigned.emplace_back(key, a.slot);
+    }
+    const LevelPlan& plan = plans[size_t(level)];
+    auto* base = static_cast<uint8_t*>(staging->mapped);
+    const size_t densityBytes = size_t(batchSlots * slotTexels) * sizeof(float);
+    for (size_t first = 0; first < assigned.size(); first += size_t(batchSlots)) {
+        const size_t n = std::min(assigned.size() - first, size_t(batchSlots));
+        std::vector<int64_t> keys;
+        for (size_t i = 0; i < n; ++i) keys.push_back(assigned[first + i].first);
+        auto t0 = std::chrono::steady_clock::now();
+        decode(level, keys);
+        st.ioMs += 1e3 * seconds(t0);
+        t0 = std::chrono::steady_clock::now();
+        tbb::parallel_for(size_t(0), n, [&](size_t i) {
+            const Index3 b = brickOfPage(plan.layout, keys[i] - plan.offset);
+            gatherSlot(level, b, reinterpret_cast<float*>(base) + i * size_t(slotTexels),
+                       gradientAtlas ? reinterpret_cast<float*>(base + densityBytes) + 4 * i * size_t(slotTexels)
+                                     : nullptr);
+        });
+        std::vector<VkBufferImageCopy> dRegions, gRegions;
+        for (size_t i = 0; i < n; ++i) {
+            const auto [key, slot] = assigned[first + i];
+            pg[key] = (pg[key] & ~gpu::PAGE_SLOT_MASK) | packSlot(slotGrid, slot);
+            dirty.push_back(key);
+            VkBufferImageCopy r{};
+            r.bufferOffset = i * size_t(slotTexels) * sizeof(float);
+            r.imageSubresource = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 0, 1};
+            r.imageOffset = {int32_t(slot % slotGrid[0] * slotEdge),
+                             int32_t(slot / slotGrid[0] % slotGrid[1] * slotEdge),
+                             int32_t(slot / (slotGrid[0] * slotGrid[1]) * slotEdge)};
+            r.imageExtent = {uint32_t(slotEdge), uint32_t(slotEdge), uint32_t(slotEdge)};
+            dRegions.push_back(r);
+            r.bufferOffset = densityBytes + i * size_t(slotTexels) * 4 * sizeof(float);
+            gRegions.push_back(r);
+        }
+        // Changed page entries only, as runs of consecutive pages.
+        std::sort(dirty.begin(), dirty.end());
+        dirty.erase(std::unique(dirty.begin(), dirty.end()), dirty.end());
+        std::vector<VkBufferCopy> pageRegions;
+        for (int64_t d : dirty) {
+            if (!pageRegions.empty() && pageRegions.back().srcOffset + pageRegions.back().size == VkDeviceSize(d) * 4)
+                pageRegions.back().size += 4;
+            else
+                pageRegions.push_back({VkDeviceSize(d) * 4, VkDeviceSize(d) * 4, 4});
+        }
+        // One copy command with a region per brick (batched uploads are ~25x faster on lavapipe).
+        ctx.submitAndWait([&](VkCommandBuffer cmd) {
+            memoryBarrier(cmd);  // the previous pass has finished reading the slots
+            vkCmdCopyBufferToImage(cmd, staging->buffer, atlas->image, VK_IMAGE_LAYOUT_GENERAL,
+                                   uint32_t(dRegions.size()), dRegions.data());
+            if (gradientAtlas)
+                vkCmdCopyBufferToImage(cmd, staging->buffer, gradAtlas->image, VK_IMAGE_LAYOUT_GENERAL,
+                                       uint32_t(gRegions.size()), gRegions.data());
+            vkCmdCopyBuffer(cmd, pageHost->buffer, pageTable->buffer, uint32_t(pageRegions.size()),
+                            pageRegions.data());
+            memoryBarrier(cmd);
+        });
+        st.uploadMs += 1e3 * seconds(t0);
+        st.bricksUploaded += int64_t(n);
+        st.uploadBytes += int64_t(n) * slotBytes + int64_t(dirty.size()) * 4;
+        dirty.clear();
+    }
+    return leftover;
+}
+
+Image VolumeRenderer::Impl::render(const Camera& camera, GpuStats& st) {
     const auto start = std::chrono::steady_clock::now();
-    std::memset(counters->mapped, 0, 16);
-    // --- dispatch and read back --------------------------------------------------------------
-    const size_t outBytes = size_t(s.width) * size_t(s.height) * 16;
+    const int64_t read0 = processBytesRead();
+    const store::BrickCacheStats cache0 = cache->stats();
+    const int level = chooseLevel(camera, s.width, s.height, geometry, s.lod);
+    const LevelPlan& plan = plans[size_t(level)];
+    setLevel(level);
+    setCamera(camera, level);
+    st.level = level;
+    st.bricks = plan.layout.brickCount();
+    st.bricksConstant = plan.constant;
+    st.bricksTransparent = plan.transparent;
+    st.bricksVisible = plan.visible;
+    st.bricksInFrustum = countFrustum(camera, level);
+
+    auto* p = static_cast<gpu::RenderParams*>(params->mapped);
+    auto* cnt = static_cast<gpu::Counters*>(counters->mapped);
+    const uint32_t* mk = static_cast<const uint32_t*>(marks->mapped);
+    const int64_t n = plan.layout.brickCount();
+    std::set<int64_t> requestedAll;
+    std::vector<int64_t> leftover;
+    for (int pass = 0;; ++pass) {
+        if (++stamp == 0) {  // the stamp wrapped: old marks could match again
+            std::memset(marks->mapped, 0, size_t(totalPages) * 8);
+            stamp = 1;
+        }
+        p->stream.y = int32_t(stamp);
+        p->stream.z = pass == 0 ? 1 : 0;
+        std::memset(cnt, 0, sizeof *cnt);
+        // While the GPU works, decode the bricks that did not fit last time into the host
+        // cache (they are requested again by the rays waiting for them): as many as the next
+        // upload can take, and only when the cache can hold them with their neighbours.
+        if (leftover.size() > size_t(slots->capacity())) leftover.resize(size_t(slots->capacity()));
+        const int64_t brickBytes = int64_t(m.brickSize) * m.brickSize * m.brickSize * 4 * (gradientAtlas ? 5 : 1);
+        if (int64_t(leftover.size()) * 27 * brickBytes > cache->budget()) leftover.clear();
+        tbb::task_group prefetch;
+        std::exception_ptr prefetchError;
+        if (!leftover.empty())
+            prefetch.run([&] {
+                try {
+                    decode(level, leftover);
+                } catch (...) {
+                    prefetchError = std::current_exception();
+                }
+            });
+        ctx.submitAndWait([&](VkCommandBuffer cmd) {
+            vkCmdResetQueryPool(cmd, R.queries, 0, 2);
+            vkCmdBindPipeline(cmd, VK_PIPELINE_BIND_POINT_COMPUTE, R.pipeline);
+            vkCmdBindDescriptorSets(cmd, VK_PIPELINE_BIND_POINT_COMPUTE, R.pipelineLayout, 0, 1, &set, 0, nullptr);
+            vkCmdWriteTimestamp(cmd, VK_PIPELINE_STAGE_TOP_OF_PIPE_BIT, R.queries, 0);
+            vkCmdDispatch(cmd, (uint32_t(s.width) + gpu::WORKGROUP_SIZE_X - 1) / gpu::WORKGROUP_SIZE_X,
+                          (uint32_t(s.height) + gpu::WORKGROUP_SIZE_Y - 1) / gpu::WORKGROUP_SIZE_Y, 1);
+            vkCmdWriteTimestamp(cmd, VK_PIPELINE_STAGE_BOTTOM_OF_PIPE_BIT, R.queries, 1);
+            memoryBarrier(cmd);
+        });
+        prefetch.wait();
+        if (prefetchError) std::rethrow_exception(prefetchError);
+        uint64_t ts[2] = {0, 0};
+        check(vkGetQueryPoolResults(ctx.device(), R.queries, 0, 2, sizeof ts, ts, sizeof(uint64_t),
+                                    VK_QUERY_RESULT_64_BIT | VK_QUERY_RESULT_WAIT_BIT),
+              "timestamps");
+        st.gpuMs += double(ts[1] - ts[0]) * ctx.properties().limits.timestampPeriod * 1e-6;
+        st.samples += cnt->counts.x;
+        st.passes = pass + 1;
+        // Least recently used: the bricks this pass sampled are the newest.
+        std::vector<int64_t> requested;
+        for (int64_t i = 0; i < n; ++i) {
+            const int64_t key = plan.offset + i;
+            if (mk[totalPages + key] == stamp)
+                if (const int64_t slot = slots->find(key); slot != AtlasSlots::NONE) slots->touch(slot);
+            if (mk[key] == stamp) requested.push_back(key);
+        }
+        if (cnt->counts.y == 0) break;
+        if (requested.empty())
+            fail(ErrorCategory::Internal, cnt->counts.y, " rays wait for bricks but none was requested");
+        requestedAll.insert(requested.begin(), requested.end());
+        leftover = load(level, requested, st);
+    }
     ctx.submitAndWait([&](VkCommandBuffer cmd) {
-        vkCmdResetQueryPool(cmd, R.queries, 0, 2);
-        vkCmdBindPipeline(cmd, VK_PIPELINE_BIND_POINT_COMPUTE, R.pipeline);
-        vkCmdBindDescriptorSets(cmd, VK_PIPELINE_BIND_POINT_COMPUTE, R.pipelineLayout, 0, 1, &set, 0, nullptr);
-        vkCmdWriteTimestamp(cmd, VK_PIPELINE_STAGE_TOP_OF_PIPE_BIT, R.queries, 0);
-        vkCmdDispatch(cmd, (uint32_t(s.width) + gpu::WORKGROUP_SIZE_X - 1) / gpu::WORKGROUP_SIZE_X,
-                      (uint32_t(s.height) + gpu::WORKGROUP_SIZE_Y - 1) / gpu::WORKGROUP_SIZE_Y, 1);
-        vkCmdWriteTimestamp(cmd, VK_PIPELINE_STAGE_BOTTOM_OF_PIPE_BIT, R.queries, 1);
         transition(cmd, output->image, VK_IMAGE_LAYOUT_GENERAL, VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL);
         VkBufferImageCopy r{};
         r.imageSubresource = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 0, 1};
         r.imageExtent = {uint32_t(s.width), uint32_t(s.height), 1};
         vkCmdCopyImageToBuffer(cmd, output->image, VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL, readback->buffer, 1, &r);
+        transition(cmd, output->image, VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL, VK_IMAGE_LAYOUT_GENERAL);
     });
-    uint64_t ts[2] = {0, 0};
-    check(vkGetQueryPoolResults(ctx.device(), R.queries, 0, 2, sizeof ts, ts, sizeof(uint64_t),
-                                VK_QUERY_RESULT_64_BIT | VK_QUERY_RESULT_WAIT_BIT),
-          "timestamps");
     Image image;
     image.width = s.width;
     image.height = s.height;
     image.rgba.resize(size_t(s.width) * size_t(s.height) * 4);
-    std::memcpy(image.rgba.data(), readback->mapped, outBytes);
-    if (stats) {
-        *stats = prepared;
-        stats->samples = int64_t(*static_cast<const uint32_t*>(counters->mapped));
-        stats->gpuMs = double(ts[1] - ts[0]) * ctx.properties().limits.timestampPeriod * 1e-6;
-        stats->totalMs = prepared.totalMs + 1e3 * seconds(start);
+    std::memcpy(image.rgba.data(), readback->mapped, image.rgba.size() * sizeof(float));
+
+    st.bricksRequested = int64_t(requestedAll.size());
+    st.bricksLoaded = cache->stats().misses - cache0.misses;
+    for (int64_t i = 0; i < slots->capacity(); ++i) {
+        const int64_t key = slots->keyOf(i);
+        if (key >= plan.offset && key < plan.offset + n) ++st.bricksResident;
     }
+    const int64_t read1 = processBytesRead();
+    st.bytesRead = read0 >= 0 && read1 >= 0 ? read1 - read0 : -1;
+    st.totalMs = 1e3 * seconds(start);
     return image;
 }
 
 VolumeRenderer::VolumeRenderer(Context& context, store::StoreReader& store,
-                               const TransferFunction& tf, const RenderSettings& settings)
-    : mImpl(std::make_unique<Impl>(context, store, tf, settings)) {}
+                               const TransferFunction& tf, const RenderSettings& settings,
+                               const StreamingOptions& streaming)
+    : mImpl(std::make_unique<Impl>(context, store, tf, settings, streaming)) {}
 
 VolumeRenderer::~VolumeRenderer() = default;
 
 Image VolumeRenderer::render(const Camera& camera, GpuStats* stats) {
-    mImpl->setCamera(camera);
-    GpuStats frame;
-    Image image = mImpl->render(&frame);
-    // Setting up is paid once: later frames report only their own time.
-    if (mImpl->framesRendered++ > 0) frame.totalMs -= mImpl->prepared.totalMs, frame.uploadMs = 0;
-    if (stats) *stats = frame;
+    GpuStats st = mImpl->setup;
+    // Setting up is paid once: the first frame reports it, later ones only their own work.
+    if (mImpl->framesRendered++ > 0) st.totalMs = 0, st.uploadBytes = 0;
+    const double setupMs = st.totalMs;
+    Image image = mImpl->render(camera, st);
+    st.totalMs += setupMs;
+    if (stats) *stats = st;
     return image;
 }
 
 Image renderVulkan(Context& context, store::StoreReader& store, const TransferFunction& tf,
-                   const RenderSettings& settings, GpuStats* stats) {
-    VolumeRenderer renderer(context, store, tf, settings);
+                   const RenderSettings& settings, GpuStats* stats,
+                   const StreamingOptions& streaming) {
+    VolumeRenderer renderer(context, store, tf, settings, streaming);
     return renderer.render(settings.camera, stats);
 }
-
-
 
 }  // namespace volcast::vk

@@ -56,7 +56,7 @@ std::shared_ptr<OpenChunk> StoreReader::Impl::chunk(int level, const Index3& c,
     try {
         open->file = std::make_unique<openvdb::io::File>(path.string());
         open->file->open(/*delayLoad=*/false);  // never rely on delayed loading
-    } catch (const openvdb::Exception& e) {
+    } catch (const std::exception& e) {
         fail(ErrorCategory::Format, path.string(), ": cannot open chunk holding brick ", brick[0],
              ",", brick[1], ",", brick[2], " of level ", level, " (", e.what(), ")");
     }
@@ -146,9 +146,10 @@ void StoreReader::readBrick(int level, Channel channel, const Index3& brick,
         std::lock_guard<std::mutex> lock(open->mutex);
         try {
             grid = open->file->readGrid(name);
-        } catch (const openvdb::Exception& e) {
+        } catch (const std::exception& e) {  // OpenVDB, stream and Blosc errors alike
             fail(ErrorCategory::Format, (mImpl->folder / chunkPath(level, chunk)).string(),
-                 ": cannot read grid ", name, " of level ", level, " (", e.what(), ")");
+                 ": cannot read brick ", brick[0], ",", brick[1], ",", brick[2], " of level ",
+                 level, " (grid ", name, ": ", e.what(), ")");
         }
     }
     const CoordBBox box = brickBox(brick, extent, m.brickSize);

@@ -127,11 +127,12 @@ TEST(Vulkan, InvisibleAndConstantBricksAreNeverUploaded) {
     // Air fills bricks bx = 0..2, but bx = 2 holds the gradient at the tissue's face (not
     // empty) and bx = 1 neighbours it: only the plane bx = 0 is constant.
     EXPECT_EQ(stats.bricksConstant, 12 * 12);
-    // The ball (bricks 4..7 per axis) reaches bone in bricks 3..8 through their aprons; one
-    // more ring is resident for gradient stencils: at most 8^3, nothing far from the ball.
-    EXPECT_LE(stats.bricksResident, 8 * 8 * 8);
+    // The ball (bricks 4..7 per axis) reaches bone in bricks 3..8 through their aprons: only
+    // those can be uploaded; reading them needs one more ring for the aprons (8^3).
+    EXPECT_LE(stats.bricksResident, 6 * 6 * 6);
+    EXPECT_LE(stats.bricksUploaded, 6 * 6 * 6);
     EXPECT_GT(stats.bricksTransparent, 1000);
-    EXPECT_LT(stats.bricksRead, stats.bricks / 2);
+    EXPECT_LE(stats.bricksLoaded, 8 * 8 * 8);
     const ImageDifference d = compareImages(gpu, renderReference(reader, bone, s));
     EXPECT_LT(d.maxAbs, 1e-4);
     EXPECT_EQ(context().validationErrors(), 0) << context().lastValidationMessage();

@@ -43,7 +43,8 @@ TEST(ShaderLayout, RenderParamsMatchesGlslFieldByField) {
         VOLCAST_FIELD(slots),         VOLCAST_FIELD(atlasScale),    VOLCAST_FIELD(background),
         VOLCAST_FIELD(tfDomain),      VOLCAST_FIELD(tfParams),      VOLCAST_FIELD(table2D),
         VOLCAST_FIELD(curvature),     VOLCAST_FIELD(shading),       VOLCAST_FIELD(misc),
-        VOLCAST_FIELD(modes),         VOLCAST_FIELD(image),         VOLCAST_FIELD(sphereRadius),
+        VOLCAST_FIELD(modes),         VOLCAST_FIELD(image),         VOLCAST_FIELD(stream),
+        VOLCAST_FIELD(sampling),
         VOLCAST_FIELD(sphereInverse0), VOLCAST_FIELD(sphereInverse1), VOLCAST_FIELD(sphereInverse2),
         VOLCAST_FIELD(sphereDirections),
     };

@@ -10,6 +10,7 @@
 #include "synth/Phantom.h"
 #include "reference/ReferenceRenderer.h"
 #include "render/Geometry.h"
+#include "render/Lod.h"
 #include "vk/VkContext.h"
 #include "vk/VkRenderer.h"
 #include "volume/StoreReader.h"
@@ -327,6 +328,11 @@ RenderSettings renderSettings(const Args& a, const store::StoreManifest& m) {
     s.ertThreshold = parseNumber(a.getOr("ert", "0.99"), "--ert");
     if (!(s.ertThreshold > 0 && s.ertThreshold <= 1))
         fail(ErrorCategory::Usage, "--ert must be in (0, 1]");
+    const std::string lod = a.getOr("lod", "auto");
+    s.lod = lod == "auto" ? LOD_AUTO : int(parseInteger(lod, "--lod"));
+    if (s.lod != LOD_AUTO && (s.lod < 0 || size_t(s.lod) >= m.levels.size()))
+        fail(ErrorCategory::Usage, "--lod ", lod, ": 'auto' or a level of this store (0..",
+             m.levels.size() - 1, ")");
     if (a.has("background")) {
         const auto parts = splitList(a.get("background"), ',');
         if (parts.size() != 4) fail(ErrorCategory::Usage, "--background: expected R,G,B,A");
@@ -351,6 +357,7 @@ int renderToFile(const std::string& storePath, const Args& a, const TransferFunc
     if (backend == "reference") {
         ReferenceStats stats;
         image = renderReference(reader, tf, s, &stats);
+        j["level"] = stats.level;
         samples = stats.samples;
         seconds = stats.seconds;
     } else if (backend == "vulkan") {
@@ -360,22 +367,41 @@ int renderToFile(const std::string& storePath, const Args& a, const TransferFunc
                                 (env ? std::string(env) == "1" : VOLCAST_VALIDATION_DEFAULT != 0);
         vk::Context context(vk::DeviceChoice{a.getOr("device", "")}, validation);
         logInfo(str("rendering on ", context.deviceName()));
+        vk::StreamingOptions streaming;
+        if (a.has("gpu-budget")) streaming.gpuBudget = parseBytes(a.get("gpu-budget"), "--gpu-budget");
+        if (a.has("host-budget")) streaming.hostBudget = parseBytes(a.get("host-budget"), "--host-budget");
+        vk::VolumeRenderer renderer(context, reader, tf, s, streaming);
         vk::GpuStats stats;
-        image = renderVulkan(context, reader, tf, s, &stats);
+        image = renderer.render(s.camera, &stats);
+        if (a.has("lod-error") && stats.level > 0) {
+            // The price of the level of detail: the same view at full resolution.
+            RenderSettings full = s;
+            full.lod = 0;
+            vk::VolumeRenderer fine(context, reader, tf, full, streaming);
+            const ImageDifference d = compareImages(image, fine.render(s.camera));
+            j["lodErrorVsLevel0"] = {{"rmse", d.rmse}, {"maxAbs", d.maxAbs}};
+        }
         if (context.validationErrors() > 0)
             fail(ErrorCategory::Vulkan, context.validationErrors(),
                  " Vulkan validation errors; the last: ", context.lastValidationMessage());
         samples = stats.samples;
         seconds = stats.totalMs / 1e3;
         j["device"] = stats.device;
-        j["bricks"] = stats.bricks;
-        j["bricksResident"] = stats.bricksResident;
-        j["bricksConstant"] = stats.bricksConstant;
-        j["bricksTransparent"] = stats.bricksTransparent;
-        j["bricksRead"] = stats.bricksRead;
-        j["uploadBytes"] = stats.uploadBytes;
-        j["uploadMs"] = stats.uploadMs;
-        j["gpuMs"] = stats.gpuMs;
+        j["level"] = stats.level;
+        j["lod"] = s.lod == LOD_AUTO ? "auto" : std::to_string(s.lod);
+        j["bricks"] = {{"volume", stats.bricks}, {"inFrustum", stats.bricksInFrustum},
+                       {"visibleUnderTf", stats.bricksVisible}, {"constant", stats.bricksConstant},
+                       {"transparent", stats.bricksTransparent}, {"requested", stats.bricksRequested},
+                       {"loadedFromDisk", stats.bricksLoaded}, {"uploaded", stats.bricksUploaded},
+                       {"evicted", stats.bricksEvicted}, {"residentAtEnd", stats.bricksResident}};
+        j["bytesRead"] = stats.bytesRead;
+        j["bytesUploaded"] = stats.uploadBytes;
+        j["passes"] = stats.passes;
+        j["coarserFallback"] = false;  // every frame is exact at its level (no preview mode here)
+        j["atlas"] = {{"slots", stats.atlasSlots}, {"bytes", stats.atlasBytes},
+                      {"gpuBudget", stats.gpuBudget}, {"hostBudget", stats.hostBudget}};
+        j["ms"] = {{"io", stats.ioMs}, {"upload", stats.uploadMs}, {"gpu", stats.gpuMs},
+                   {"total", stats.totalMs}};
     } else {
         fail(ErrorCategory::Usage, "--backend: '", backend, "' (vulkan or reference)");
     }
@@ -388,9 +414,8 @@ int renderToFile(const std::string& storePath, const Args& a, const TransferFunc
         std::ofstream(out.temp()) << j.dump(2) << "\n";
         out.commit();
     }
-    ReferenceStats stats{samples, seconds};
-    logInfo(str("wrote ", a.get("output"), " (", s.width, "x", s.height, ", ", stats.samples,
-                " samples in ", stats.seconds, " s, ", backend, ")"));
+    logInfo(str("wrote ", a.get("output"), " (", s.width, "x", s.height, ", level ",
+                j.value("level", 0), ", ", samples, " samples in ", seconds, " s, ", backend, ")"));
     return 0;
 }
 
@@ -540,7 +565,11 @@ const std::vector<CommandSpec>& commands() {
              {"backend", 0, "NAME", "vulkan (default) or reference (the double-precision CPU oracle)"},
              {"device", 0, "N|NAME", "Vulkan device (default: the first discrete GPU, else the first)"},
              {"validation", 0, "", "enable Vulkan validation layers (also VOLCAST_VALIDATION=1)"},
-             {"stats", 0, "FILE.json", "write samples and timings"},
+             {"lod", 0, "auto|N", "pyramid level: auto (default: voxels no larger than a pixel) or N"},
+             {"lod-error", 0, "", "with --stats: also render level 0 and report the difference"},
+             {"gpu-budget", 0, "BYTES", "atlas memory, e.g. 256MiB (default: half the device, <= 2 GiB)"},
+             {"host-budget", 0, "BYTES", "decoded-brick cache in RAM, e.g. 1GiB (default: RAM/4, <= 4 GiB)"},
+             {"stats", 0, "FILE.json", "write bricks, bytes, passes and timings"},
          }),
          {"volcast render head.volcast -o head.png --tf tools/tf/ct-bone.json",
           "volcast render head.volcast -o head.exr --azimuth 90 --gradient spherical"},

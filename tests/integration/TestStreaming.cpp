@@ -1,0 +1,393 @@
+// Out-of-core streaming (issue 5) on lavapipe: images independent of the atlas budget, only
+// the bricks a view needs loaded, level of detail, faults named. Small sizes: CI runs these.
+#include "TestSupport.h"
+
+#include "converters/Convert.h"
+#include "core/Error.h"
+#include "reference/ReferenceRenderer.h"
+#include "render/Geometry.h"
+#include "render/Lod.h"
+#include "synth/Phantom.h"
+#include "vk/VkContext.h"
+#include "vk/VkRenderer.h"
+
+#include <cmath>
+#include <fstream>
+
+using namespace volcast;
+
+namespace {
+
+vk::Context& context() {
+    static vk::Context c(vk::DeviceChoice{}, /*validation=*/true);
+    return c;
+}
+
+std::filesystem::path phantomStore(const std::filesystem::path& dir, int brickSize = 8) {
+    auto src = synth::makeSheppLogan(64);
+    ConvertOptions o;
+    o.background = -1000.0;
+    o.brickSize = brickSize;
+    o.chunkBricks = {2, 2, 2};
+    o.storeGradient = true;
+    const auto path = dir / ("phantom" + std::to_string(brickSize) + ".volcast");
+    convertToStore(*src, path, o);
+    return path;
+}
+
+RenderSettings view(GradientMode g, int size = 64) {
+    RenderSettings s;
+    s.width = s.height = size;
+    s.camera = orbitCamera({0, 0, 0}, 346, 30, 20, 1.0);
+    s.gradient = g;
+    return s;
+}
+
+struct Scene {
+    const char* name;
+    const char* tf;
+    GradientMode gradient;
+};
+
+// The three kinds of scene the issue names: a data TF, a 2D TF with (precomputed) gradients,
+// and a curvature TF with an estimator on the fly (whose stencil needs the widest apron).
+const Scene SCENES[] = {
+    {"data", R"({"type": "data", "data": {"points": [{"x": 0, "rgba": [0.8, 0.6, 0.5, 0]},
+        {"x": 300, "rgba": [0.9, 0.8, 0.7, 0.05]}, {"x": 1000, "rgba": [1, 1, 0.9, 0.9]}]},
+        "shading": {"model": "none"}})",
+     GradientMode::DynamicCd6},
+    {"2d-weighted", R"({"type": "2d-weighted",
+        "data": {"points": [{"x": 0, "rgba": [0.8, 0.6, 0.5, 0]}, {"x": 1000, "rgba": [1, 1, 0.9, 0.6]}]},
+        "gradient": {"points": [{"x": 20, "rgba": [1, 0.8, 0.7, 0]}, {"x": 400, "rgba": [1, 0.8, 0.7, 0.5]}]},
+        "weights": {"data": 0.5, "gradient": 1.0},
+        "shading": {"model": "phong", "ambient": 0.3, "diffuse": 0.6, "specular": 0.2, "shininess": 16}})",
+     GradientMode::PrecomputedCd6},
+    {"curvature", R"({"type": "curvature",
+        "data": {"points": [{"x": 0, "rgba": [0.8, 0.6, 0.5, 0]}, {"x": 1000, "rgba": [1, 1, 0.9, 0.6]}]},
+        "gradient": {"points": [{"x": 20, "rgba": [1, 0.8, 0.7, 0]}, {"x": 400, "rgba": [1, 0.8, 0.7, 0.5]}]},
+        "weights": {"data": 1.0, "gradient": 0.5, "curvature": 1.0},
+        "curvature": {"distance": 1},
+        "shading": {"model": "phong", "ambient": 0.3, "diffuse": 0.6, "specular": 0.2, "shininess": 16}})",
+     GradientMode::DynamicCd6},
+};
+
+int64_t slotBytes(const vk::GpuStats& s) { return s.atlasBytes / s.atlasSlots; }
+
+}  // namespace
+
+TEST(Streaming, ImageDoesNotDependOnTheAtlasBudget) {
+    test::TempDir dir;
+    store::StoreReader reader(phantomStore(dir.path()));
+    for (const Scene& scene : SCENES) {
+        SCOPED_TRACE(scene.name);
+        const TransferFunction tf = parseTransferFunction(scene.tf, scene.name);
+        const RenderSettings s = view(scene.gradient);
+        vk::GpuStats all;
+        const Image full = vk::renderVulkan(context(), reader, tf, s, &all);
+        // Everything fitted: every requested brick uploaded once, nothing evicted. Rays stop
+        // at each missing brick, so a cold frame takes as many passes as a ray crosses
+        // non-transparent bricks (plus one that finds nothing missing).
+        EXPECT_GT(all.passes, 2);
+        EXPECT_EQ(all.bricksEvicted, 0);
+        EXPECT_EQ(all.bricksUploaded, all.bricksRequested);
+        ASSERT_GT(all.bricksRequested, 20);
+        // Correct, not merely consistent: the oracle's bounds of TestVulkan.
+        const ImageDifference ref = compareImages(full, renderReference(reader, tf, s));
+        EXPECT_LT(ref.rmse, 1e-4);
+        EXPECT_LT(ref.maxAbs, 1e-2);
+
+        for (int64_t slots : {all.bricksRequested / 2, int64_t(3)}) {
+            SCOPED_TRACE(slots);
+            vk::StreamingOptions budget;
+            budget.gpuBudget = slots * slotBytes(all);
+            vk::GpuStats st;
+            const Image img = vk::renderVulkan(context(), reader, tf, s, &st, budget);
+            EXPECT_EQ(st.atlasSlots, slots);
+            EXPECT_GE(st.passes, all.passes);
+            if (slots == 3) {
+                EXPECT_GT(st.passes, 2 * all.passes);
+            }
+            EXPECT_GT(st.bricksEvicted, 0);
+            EXPECT_GE(st.bricksUploaded, all.bricksRequested);
+            EXPECT_EQ(st.bricksRequested, all.bricksRequested);
+            // The same samples composited in the same order: identical, not merely close.
+            const ImageDifference d = compareImages(img, full);
+            EXPECT_EQ(d.maxAbs, 0.0) << "at " << d.worstX << "," << d.worstY;
+        }
+    }
+    EXPECT_EQ(context().validationErrors(), 0) << context().lastValidationMessage();
+}
+
+TEST(Streaming, ASingleSlotStillGivesTheExactImage) {
+    test::TempDir dir;
+    // 16^3 bricks: 64 of them, so that one slot takes hundreds of passes, not thousands.
+    store::StoreReader reader(phantomStore(dir.path(), 16));
+    const Scene& scene = SCENES[2];  // curvature: the widest stencil
+    const TransferFunction tf = parseTransferFunction(scene.tf, scene.name);
+    const RenderSettings s = view(scene.gradient, 32);
+    vk::GpuStats all, one;
+    const Image full = vk::renderVulkan(context(), reader, tf, s, &all);
+    vk::StreamingOptions budget;
+    budget.gpuBudget = slotBytes(all);
+    budget.hostBudget = 1;  // and a host cache of one brick: every slot is read again
+    const Image img = vk::renderVulkan(context(), reader, tf, s, &one, budget);
+    EXPECT_EQ(one.atlasSlots, 1);
+    // One brick per pass (plus the final pass, which finds nothing missing).
+    EXPECT_EQ(one.passes, one.bricksUploaded + 1);
+    EXPECT_GT(one.bricksUploaded, all.bricksRequested);
+    EXPECT_EQ(compareImages(img, full).maxAbs, 0.0);
+    std::printf("one slot: %d passes, %lld uploads, %lld bricks decoded\n", one.passes,
+                (long long)one.bricksUploaded, (long long)one.bricksLoaded);
+    EXPECT_EQ(context().validationErrors(), 0) << context().lastValidationMessage();
+}
+
+TEST(Streaming, BudgetSmallerThanOneSlotIsAClearError) {
+    test::TempDir dir;
+    store::StoreReader reader(phantomStore(dir.path()));
+    const TransferFunction tf = parseTransferFunction(SCENES[0].tf, "data");
+    vk::StreamingOptions budget;
+    budget.gpuBudget = 1000;
+    try {
+        vk::renderVulkan(context(), reader, tf, view(GradientMode::DynamicCd6), nullptr, budget);
+        FAIL() << "expected an error";
+    } catch (const Error& e) {
+        EXPECT_EQ(e.category(), ErrorCategory::Usage);
+        EXPECT_NE(std::string(e.what()).find("less than one atlas slot"), std::string::npos) << e.what();
+    }
+}
+
+namespace {
+
+/// A bone ball (1000 HU, radius 6) in soft tissue (20 HU) filling a cube of @p n voxels:
+/// every brick holds data, but under a bone TF only those near the ball can show.
+std::filesystem::path ballStore(const std::filesystem::path& dir, int64_t n, const std::string& name) {
+    const double c = 20.5;  // the ball sits at the same place in every store
+    auto src = synth::makeFunctionSource({n, n, n}, {1, 1, 1}, DType::Int16,
+                                         [c](int64_t i, int64_t j, int64_t k) {
+                                             const double r = std::hypot(i - c, j - c, k - c);
+                                             // Tissue varies so that bricks do not compress away.
+                                             return r < 6 ? 1000.0 : 20.0 + double((i * 7 + j * 13 + k * 5) % 11);
+                                         },
+                                         name);
+    ConvertOptions o;
+    o.background = -1000.0;
+    o.brickSize = 8;
+    o.chunkBricks = {2, 2, 2};
+    const auto path = dir / (name + ".volcast");
+    convertToStore(*src, path, o);
+    return path;
+}
+
+const char* BONE = R"({"type": "data", "data": {"points": [{"x": 300, "rgba": [1, 1, 1, 0]},
+    {"x": 1000, "rgba": [1, 1, 0.9, 1]}]}, "shading": {"model": "none"}})";
+
+int64_t folderBytes(const std::filesystem::path& p) {
+    int64_t n = 0;
+    for (const auto& e : std::filesystem::recursive_directory_iterator(p))
+        if (e.is_regular_file()) n += int64_t(e.file_size());
+    return n;
+}
+
+}  // namespace
+
+TEST(Streaming, LoadsOnlyBricksWhoseRangeReachesTheTf) {
+    test::TempDir dir;
+    store::StoreReader reader(ballStore(dir.path(), 48, "ball48"));
+    const TransferFunction bone = parseTransferFunction(BONE, "bone");
+    RenderSettings s;
+    s.width = s.height = 64;
+    s.camera = orbitCamera({23.5, 23.5, 23.5}, 83, 20, 10, 1.0);
+    vk::GpuStats st;
+    const Image img = vk::renderVulkan(context(), reader, bone, s, &st);
+    // From the store: bricks whose samples can reach bone, i.e. whose own range or a
+    // neighbour's (the one-voxel rim they interpolate into) goes above the TF's 300 HU.
+    const auto& L = reader.manifest().levels[0].layout;
+    int64_t reach = 0;
+    for (int64_t z = 0; z < L.bricks[2]; ++z)
+        for (int64_t y = 0; y < L.bricks[1]; ++y)
+            for (int64_t x = 0; x < L.bricks[0]; ++x) {
+                float hi = -1e30f;
+                for (int64_t dz = -1; dz <= 1; ++dz)
+                    for (int64_t dy = -1; dy <= 1; ++dy)
+                        for (int64_t dx = -1; dx <= 1; ++dx) {
+                            const store::Index3 b{x + dx, y + dy, z + dz};
+                            if (b[0] < 0 || b[1] < 0 || b[2] < 0 || b[0] >= L.bricks[0] ||
+                                b[1] >= L.bricks[1] || b[2] >= L.bricks[2])
+                                continue;
+                            hi = std::max(hi, reader.brickSummary(0, b).densityMax);
+                        }
+                reach += hi > 300 ? 1 : 0;
+            }
+    EXPECT_EQ(st.bricks, 216);
+    EXPECT_EQ(st.bricksVisible, reach);
+    EXPECT_LE(st.bricksUploaded, reach);
+    EXPECT_LE(st.bricksRequested, reach);
+    EXPECT_GT(st.bricksUploaded, 0);
+    EXPECT_LT(reach, st.bricks / 2);
+    const ImageDifference d = compareImages(img, renderReference(reader, bone, s));
+    EXPECT_LT(d.maxAbs, 1e-4);
+    EXPECT_EQ(context().validationErrors(), 0) << context().lastValidationMessage();
+}
+
+TEST(Streaming, ZoomedInLoadsOnlyFrustumBricks) {
+    test::TempDir dir;
+    store::StoreReader reader(phantomStore(dir.path()));
+    const TransferFunction tf = parseTransferFunction(SCENES[0].tf, "data");
+    RenderSettings s = view(GradientMode::DynamicCd6);
+    vk::GpuStats whole, zoomed;
+    vk::renderVulkan(context(), reader, tf, s, &whole);
+    s.camera = orbitCamera({0, 0, 0}, 346, 30, 20, 5.0);  // close up on the centre
+    const Image img = vk::renderVulkan(context(), reader, tf, s, &zoomed);
+    EXPECT_EQ(whole.bricksInFrustum, whole.bricks);
+    EXPECT_LT(zoomed.bricksInFrustum, zoomed.bricks / 2);
+    EXPECT_LE(zoomed.bricksUploaded, zoomed.bricksInFrustum);
+    EXPECT_LT(zoomed.bricksUploaded, whole.bricksUploaded);
+    EXPECT_LT(compareImages(img, renderReference(reader, tf, s)).maxAbs, 1e-2);
+}
+
+TEST(Streaming, BricksBehindAnOpaqueSlabAreNotLoaded) {
+    test::TempDir dir;
+    // An opaque slab at y in [4, 12) (bricks by = 0, 1) in front of a ball at y ~ 40.
+    auto src = synth::makeFunctionSource({64, 64, 64}, {1, 1, 1}, DType::Int16,
+                                         [](int64_t i, int64_t j, int64_t k) {
+                                             if (j >= 4 && j < 12) return 1000.0;
+                                             return std::hypot(i - 32.0, j - 40.0, k - 32.0) < 12 ? 1000.0 : -1000.0;
+                                         },
+                                         "slab");
+    ConvertOptions o;
+    o.background = -1000.0;
+    o.brickSize = 8;
+    convertToStore(*src, dir / "slab.volcast", o);
+    store::StoreReader reader(dir / "slab.volcast");
+    const TransferFunction bone = parseTransferFunction(BONE, "bone");
+    RenderSettings s;
+    s.width = s.height = 64;
+    // Orthographic, looking along +y: every ray enters through the front and meets the slab.
+    s.camera.eye = {31.5, -100, 31.5};
+    s.camera.target = {31.5, 0, 31.5};
+    s.camera.up = {0, 0, 1};
+    s.camera.orthographicWidth = 64;
+    vk::GpuStats st;
+    const Image img = vk::renderVulkan(context(), reader, bone, s, &st);
+    // Visible under the TF: the slab's bricks (y 0..1, neighbours to y 2) and the ball's.
+    EXPECT_GT(st.bricksVisible, 8 * 8 * 3);
+    // Loaded: only the slab's two brick layers (the rays terminate inside them).
+    EXPECT_LE(st.bricksUploaded, 8 * 8 * 2);
+    EXPECT_LE(st.bricksLoaded, 8 * 8 * 3);  // with the aprons' neighbours
+    EXPECT_LT(compareImages(img, renderReference(reader, bone, s)).maxAbs, 1e-4);
+}
+
+TEST(Streaming, FarCameraUsesACoarseLevel) {
+    test::TempDir dir;
+    store::StoreReader reader(phantomStore(dir.path()));
+    const TransferFunction tf = parseTransferFunction(SCENES[0].tf, "data");
+    RenderSettings s = view(GradientMode::DynamicCd6, 64);
+    s.camera = orbitCamera({0, 0, 0}, 346, 30, 20, 0.25);  // four times farther away
+    s.lod = LOD_AUTO;
+    vk::GpuStats st, fine;
+    const Image coarse = vk::renderVulkan(context(), reader, tf, s, &st);
+    EXPECT_GE(st.level, 1);
+    // The oracle renders the same level (it applies the same rule).
+    ReferenceStats rs;
+    const Image ref = renderReference(reader, tf, s, &rs);
+    EXPECT_EQ(rs.level, st.level);
+    EXPECT_LT(compareImages(coarse, ref).rmse, 1e-4);
+    // --lod 0 forces full resolution; what the coarse level costs in image error is bounded.
+    s.lod = 0;
+    const Image full = vk::renderVulkan(context(), reader, tf, s, &fine);
+    EXPECT_EQ(fine.level, 0);
+    const ImageDifference d = compareImages(coarse, full);
+    std::printf("lod %d against lod 0: rmse %.4g, max %.4g\n", st.level, d.rmse, d.maxAbs);
+    // Measured: level 2, rmse 0.058. The phantom's 1000 HU skull is two to three voxels thick:
+    // averaged 4x4x4 with air and brain, much of it falls below the TF's ramp (filtering
+    // before classification), the classic cost of a coarse level on thin bright structures.
+    EXPECT_EQ(st.level, 2);
+    EXPECT_LT(d.rmse, 0.075);
+    EXPECT_LT(st.bricksUploaded, fine.bricksUploaded);
+    // Close up, auto is level 0.
+    s.lod = LOD_AUTO;
+    s.camera = orbitCamera({0, 0, 0}, 346, 30, 20, 1.0);
+    s.width = s.height = 256;
+    vk::GpuStats near;
+    vk::renderVulkan(context(), reader, tf, s, &near);
+    EXPECT_EQ(near.level, 0);
+}
+
+TEST(Streaming, BytesReadFollowTheWorkingSetNotTheStoreSize) {
+    test::TempDir dir;
+    const auto small = ballStore(dir.path(), 48, "ball48");
+    const auto large = ballStore(dir.path(), 128, "ball128");
+    const TransferFunction bone = parseTransferFunction(BONE, "bone");
+    RenderSettings s;
+    s.width = s.height = 64;
+    // The same view of the ball (at the same place in both stores).
+    s.camera = orbitCamera({20.5, 20.5, 20.5}, 40, 20, 10, 1.0);
+    vk::GpuStats a, b;
+    {
+        store::StoreReader r(small);
+        vk::renderVulkan(context(), r, bone, s, &a);
+    }
+    {
+        store::StoreReader r(large);
+        vk::renderVulkan(context(), r, bone, s, &b);
+    }
+    const int64_t smallBytes = folderBytes(small), largeBytes = folderBytes(large);
+    std::printf("store %lld vs %lld bytes; read %lld vs %lld bytes\n", (long long)smallBytes,
+                (long long)largeBytes, (long long)a.bytesRead, (long long)b.bytesRead);
+    ASSERT_GT(largeBytes, 10 * smallBytes);
+    EXPECT_EQ(a.bricksUploaded, b.bricksUploaded);
+    EXPECT_LT(b.bytesRead, 2 * a.bytesRead + 65536);
+    EXPECT_LT(b.bytesRead, largeBytes / 10);
+}
+
+TEST(Streaming, MissingOrCorruptChunkNamesTheBrick) {
+    test::TempDir dir;
+    const auto path = phantomStore(dir.path());
+    // Faint everywhere, so that rays cross the whole phantom.
+    const TransferFunction tf = parseTransferFunction(
+        R"({"type": "data", "data": {"points": [{"x": -900, "rgba": [1, 1, 1, 0]},
+            {"x": 1000, "rgba": [1, 1, 1, 0.01]}]}, "shading": {"model": "none"}})", "faint");
+    // A chunk inside the skull: every ray through the centre needs it.
+    const auto chunk = path / "L0" / "c_2_2_2.vdb";
+    ASSERT_TRUE(std::filesystem::exists(chunk));
+    for (bool corrupt : {false, true}) {
+        SCOPED_TRACE(corrupt ? "corrupt" : "missing");
+        const auto saved = dir / "saved.vdb";
+        std::filesystem::copy_file(chunk, saved, std::filesystem::copy_options::overwrite_existing);
+        if (corrupt) {
+            std::filesystem::resize_file(chunk, std::filesystem::file_size(chunk) / 2);
+        } else {
+            std::filesystem::remove(chunk);
+        }
+        store::StoreReader reader(path);
+        try {
+            vk::renderVulkan(context(), reader, tf, view(GradientMode::DynamicCd6));
+            FAIL() << "expected an error";
+        } catch (const Error& e) {
+            const std::string what = e.what();
+            EXPECT_EQ(e.category(), ErrorCategory::Format) << what;
+            EXPECT_NE(what.find("c_2_2_2.vdb"), std::string::npos) << what;
+            EXPECT_NE(what.find("brick"), std::string::npos) << what;
+        }
+        std::filesystem::copy_file(saved, chunk, std::filesystem::copy_options::overwrite_existing);
+    }
+}
+
+TEST(Streaming, LaterFramesReuseResidentBricks) {
+    test::TempDir dir;
+    store::StoreReader reader(phantomStore(dir.path()));
+    const TransferFunction tf = parseTransferFunction(SCENES[0].tf, "data");
+    const RenderSettings s = view(GradientMode::DynamicCd6);
+    vk::VolumeRenderer renderer(context(), reader, tf, s);
+    vk::GpuStats first, second, turned;
+    const Image a = renderer.render(s.camera, &first);
+    const Image b = renderer.render(s.camera, &second);
+    EXPECT_GT(first.bricksUploaded, 0);
+    EXPECT_EQ(second.bricksUploaded, 0);
+    EXPECT_EQ(second.bricksLoaded, 0);
+    EXPECT_EQ(second.passes, 1);
+    EXPECT_EQ(compareImages(a, b).maxAbs, 0.0);
+    // Another view of the same scene needs few new bricks.
+    renderer.render(orbitCamera({0, 0, 0}, 346, 60, 20, 1.0), &turned);
+    EXPECT_LT(turned.bricksUploaded, first.bricksUploaded / 2);
+}

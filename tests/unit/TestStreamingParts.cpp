@@ -1,0 +1,139 @@
+// The pieces of streaming that need no GPU: atlas slot replacement, the host brick cache, the
+// level-of-detail rule and the frustum test.
+#include "TestSupport.h"
+
+#include "converters/Convert.h"
+#include "core/Error.h"
+#include "render/Lod.h"
+#include "render/RenderSettings.h"
+#include "synth/Phantom.h"
+#include "vk/AtlasSlots.h"
+#include "volume/BrickCache.h"
+
+using namespace volcast;
+
+TEST(AtlasSlots, FillsFreeSlotsThenEvictsTheLeastRecentlyUsed) {
+    vk::AtlasSlots slots(3);
+    slots.beginBatch();
+    for (int64_t key : {10, 11, 12}) {
+        const auto a = slots.assign(key);
+        EXPECT_NE(a.slot, vk::AtlasSlots::NONE);
+        EXPECT_EQ(a.evicted, vk::AtlasSlots::NONE);
+    }
+    // Full, and every slot belongs to this batch: nothing can be given up.
+    EXPECT_EQ(slots.assign(13).slot, vk::AtlasSlots::NONE);
+    slots.beginBatch();
+    slots.touch(slots.find(10));  // 11 is now the oldest, then 12
+    const auto a = slots.assign(13);
+    EXPECT_EQ(a.evicted, 11);
+    EXPECT_EQ(slots.find(11), vk::AtlasSlots::NONE);
+    EXPECT_EQ(slots.find(13), a.slot);
+    const auto b = slots.assign(14);
+    EXPECT_EQ(b.evicted, 12);
+    // 10 is the only slot not filled in this batch.
+    const auto c = slots.assign(15);
+    EXPECT_EQ(c.evicted, 10);
+    EXPECT_EQ(slots.assign(16).slot, vk::AtlasSlots::NONE);
+    slots.release(slots.find(13));
+    EXPECT_EQ(slots.occupied(), 2);
+    EXPECT_EQ(slots.assign(16).evicted, vk::AtlasSlots::NONE);
+}
+
+TEST(AtlasSlots, TouchInsideABatchKeepsItsSlotsPinned) {
+    vk::AtlasSlots slots(2);
+    slots.beginBatch();
+    slots.assign(1);
+    slots.beginBatch();
+    slots.assign(2);
+    slots.touch(slots.find(1));  // 1 becomes newer than 2, but 2 is pinned in this batch
+    const auto a = slots.assign(3);
+    EXPECT_EQ(a.evicted, 1);
+    EXPECT_THROW(vk::AtlasSlots{0}, Error);
+}
+
+TEST(BrickCache, KeepsToItsBudgetAndEvictsTheOldest) {
+    test::TempDir dir;
+    auto src = synth::makeFunctionSource({32, 16, 16}, {1, 1, 1}, DType::Float32,
+                                         [](int64_t i, int64_t j, int64_t k) { return double(i + j + k); },
+                                         "ramp");
+    ConvertOptions o;
+    o.brickSize = 8;
+    o.background.reset();
+    convertToStore(*src, dir / "ramp.volcast", o);
+    store::StoreReader reader(dir / "ramp.volcast");
+    const int64_t brickBytes = 8 * 8 * 8 * 4;
+    store::BrickCache cache(reader, 3 * brickBytes);
+    using K = store::BrickCache::Kind;
+    auto b0 = cache.get(0, {0, 0, 0}, K::Density);
+    EXPECT_EQ(b0->density[1], 1.0f);  // voxel (1, 0, 0)
+    cache.get(0, {1, 0, 0}, K::Density);
+    cache.get(0, {2, 0, 0}, K::Density);
+    cache.get(0, {0, 0, 0}, K::Density);  // a hit: now the newest
+    EXPECT_EQ(cache.stats().hits, 1);
+    cache.get(0, {3, 0, 0}, K::Density);  // evicts {1, 0, 0}, the oldest
+    const auto st = cache.stats();
+    EXPECT_EQ(st.misses, 4);
+    EXPECT_EQ(st.evicted, 1);
+    EXPECT_EQ(st.bytes, 3 * brickBytes);
+    cache.get(0, {0, 0, 0}, K::Density);
+    EXPECT_EQ(cache.stats().hits, 2);
+    cache.get(0, {1, 0, 0}, K::Density);
+    EXPECT_EQ(cache.stats().misses, 5);
+    // A brick evicted while in use stays valid.
+    EXPECT_EQ(b0->density[2], 2.0f);
+}
+
+namespace {
+std::vector<LevelGeometry> pyramid(int64_t n, double spacing, int levels) {
+    std::vector<LevelGeometry> out;
+    for (int l = 0; l < levels; ++l) {
+        const double s = spacing * double(1 << l);
+        LevelGeometry g;
+        g.dims = {n >> l, n >> l, n >> l};
+        g.indexToWorld = {s, 0, 0, 0, 0, s, 0, 0, 0, 0, s, 0, 0, 0, 0, 1};
+        out.push_back(g);
+    }
+    return out;
+}
+}  // namespace
+
+TEST(Lod, CoarsestLevelWhoseVoxelsFitInAPixelAtTheNearestPoint) {
+    const auto levels = pyramid(256, 1.0, 5);  // voxels 1, 2, 4, 8, 16 mm
+    Camera c;
+    c.target = {128, 128, 128};
+    c.eye = {128, -1000, 128};  // nearest point of the box at depth 999.5 + 0.5 = 1000
+    c.fovYDeg = 30;
+    // Pixel at depth 1000 over 256 rows: 2 * 1000 * tan(15 deg) / 256 = 2.09 mm: level 1.
+    EXPECT_NEAR(pixelFootprint(c, 256, 256, 1000), 2.0935, 1e-3);
+    EXPECT_EQ(chooseLevel(c, 256, 256, levels, LOD_AUTO), 1);
+    EXPECT_EQ(chooseLevel(c, 64, 64, levels, LOD_AUTO), 3);   // 8.4 mm pixels
+    EXPECT_EQ(chooseLevel(c, 4096, 4096, levels, LOD_AUTO), 0);
+    EXPECT_EQ(chooseLevel(c, 64, 64, levels, 0), 0);  // forced
+    EXPECT_THROW(chooseLevel(c, 64, 64, levels, 5), Error);
+    // Inside the volume: full resolution.
+    c.eye = {128, 120, 128};
+    EXPECT_EQ(chooseLevel(c, 16, 16, levels, LOD_AUTO), 0);
+    // Orthographic: the footprint is the width over the pixels, wherever the volume is.
+    c.eye = {128, -1e6, 128};
+    c.orthographicWidth = 512;
+    EXPECT_EQ(chooseLevel(c, 128, 128, levels, LOD_AUTO), 2);  // 4 mm pixels
+}
+
+TEST(Lod, FrustumTestRejectsOnlyBoxesOutside) {
+    const Affine identity{1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1};
+    Camera c;
+    c.eye = {0, -100, 0};
+    c.target = {0, 0, 0};
+    c.up = {0, 0, 1};
+    c.fovYDeg = 30;  // half-width at depth 100: 26.8
+    EXPECT_TRUE(boxInFrustum(c, 64, 64, identity, {-1, -1, -1}, {1, 1, 1}));
+    EXPECT_TRUE(boxInFrustum(c, 64, 64, identity, {20, -1, -1}, {30, 1, 1}));   // straddles
+    EXPECT_FALSE(boxInFrustum(c, 64, 64, identity, {30, -1, -1}, {40, 1, 1}));  // right of it
+    EXPECT_FALSE(boxInFrustum(c, 64, 64, identity, {-1, -1, 30}, {1, 1, 40}));  // above
+    EXPECT_FALSE(boxInFrustum(c, 64, 64, identity, {-1, -200, -1}, {1, -150, 1}));  // behind
+    // A wide image sees farther to the sides.
+    EXPECT_TRUE(boxInFrustum(c, 128, 64, identity, {30, -1, -1}, {40, 1, 1}));
+    c.orthographicWidth = 20;
+    EXPECT_FALSE(boxInFrustum(c, 64, 64, identity, {11, -1, -1}, {12, 1, 1}));
+    EXPECT_TRUE(boxInFrustum(c, 64, 64, identity, {9, -1, -1}, {12, 1, 1}));
+}
