@@ -10,6 +10,7 @@
 #include "synth/Phantom.h"
 #include "vk/VkContext.h"
 #include "vk/VkRenderer.h"
+#include "render/Image.h"
 #include "volume/StoreReader.h"
 
 #include <algorithm>
@@ -94,11 +95,100 @@ ChildResult runProgram(std::string self, const std::vector<std::string>& args) {
     return r;
 }
 
+/// "512,1024" as numbers in 8..65536; Error(Usage) naming @p what otherwise.
+std::vector<int64_t> parseSizes(const std::string& list, const char* what) {
+    std::vector<int64_t> out;
+    for (size_t start = 0; start <= list.size();) {
+        size_t at = list.find(',', start);
+        if (at == std::string::npos) at = list.size();
+        const std::string item = list.substr(start, at - start);
+        char* end = nullptr;
+        const long long v = std::strtoll(item.c_str(), &end, 10);
+        if (item.empty() || *end != '\0' || v < 8 || v > 65536)
+            fail(ErrorCategory::Usage, what, ": '", item, "' is not a size in 8..65536");
+        out.push_back(v);
+        start = at + 1;
+    }
+    return out;
+}
+
 ChildResult runSelf(const std::vector<std::string>& args) {
     return runProgram(fs::read_symlink("/proc/self/exe").string(), args);
 }
 
 }  // namespace
+
+/// volcast bench stream: the scale demonstration of issue 5. Sparse nested shells of a fixed
+/// physical size (512 mm) at growing extents, converted once, rendered at 1024^2 in a child
+/// process under a 256 MiB atlas and a 1 GiB host cache; the largest also at full budget.
+int benchStream(const Args& a) {
+    const std::vector<int64_t> extents = parseSizes(a.getOr("extents", "256,512,1024,2048"), "--extents");
+    const fs::path dir = a.getOr("dir", fs::temp_directory_path().string());
+    const std::string size = a.getOr("width", "1024");
+    const std::string tf = (fs::path(VOLCAST_SOURCE_DIR) / "tools" / "tf" / "shells.json").string();
+    std::printf("%-6s %12s %9s %6s %9s %9s %12s %10s %10s %10s %10s\n", "extent", "dense", "convert s",
+                "level", "in view", "uploaded", "bytes read", "peak RSS", "frame ms", "gpu ms", "passes");
+    nlohmann::json results = nlohmann::json::array();
+    for (size_t i = 0; i < extents.size(); ++i) {
+        const int64_t n = extents[i];
+        const fs::path store = dir / str("volcast-stream-", n, ".volcast");
+        double convertSeconds = 0;
+        if (!fs::exists(store)) {
+            // Shells at 0.35, 0.6 and 0.85 of the half extent, 1.5% of the extent thick.
+            const double c = 0.5 * double(n - 1), h = 0.5 * double(n), t = 0.015 * double(n);
+            auto src = synth::makeFunctionSource(
+                {n, n, n}, {512.0 / double(n), 512.0 / double(n), 512.0 / double(n)}, DType::UInt16,
+                [=](int64_t x, int64_t y, int64_t z) {
+                    const double r = std::sqrt((x - c) * (x - c) + (y - c) * (y - c) + (z - c) * (z - c));
+                    for (double f : {0.35, 0.6, 0.85})
+                        if (std::fabs(r - f * h) < t) return 1000.0 + 20.0 * f;
+                    return 0.0;
+                },
+                str("shells-", n));
+            ConvertOptions o;
+            o.background = 0.0;
+            const double t0 = now();
+            convertToStore(*src, store, o);
+            convertSeconds = now() - t0;
+        }
+        auto renderOnce = [&](const std::string& name, std::vector<std::string> extra) {
+            const fs::path img = dir / str("volcast-stream-", n, "-", name, ".exr");
+            const fs::path stats = dir / str("volcast-stream-", n, "-", name, ".json");
+            std::vector<std::string> args{"render", store.string(), "-o", img.string(), "--width", size,
+                                          "--tf", tf, "--azimuth", "30", "--elevation", "20",
+                                          "--stats", stats.string(), "--force", "-q"};
+            args.insert(args.end(), extra.begin(), extra.end());
+            const ChildResult r = runSelf(args);
+            if (!WIFEXITED(r.status) || WEXITSTATUS(r.status) != 0)
+                fail(ErrorCategory::Internal, "bench stream: the render of ", store.string(), " failed");
+            std::ifstream in(stats);
+            return std::make_tuple(r, nlohmann::json::parse(in), img);
+        };
+        auto [r, st, img] = renderOnce("budget", {"--gpu-budget", "256MiB", "--host-budget", "1GiB"});
+        const double dense = double(n) * double(n) * double(n) * 2;
+        std::printf("%-6lld %12s %9.1f %6d %9lld %9lld %12s %10s %10.0f %10.0f %10d\n", (long long)n,
+                    formatBytes(int64_t(dense)).c_str(), convertSeconds, st["level"].get<int>(),
+                    (long long)st["bricks"]["inFrustum"].get<int64_t>(),
+                    (long long)st["bricks"]["uploaded"].get<int64_t>(),
+                    formatBytes(st["bytesRead"].get<int64_t>()).c_str(), formatBytes(r.peakRss).c_str(),
+                    st["ms"]["total"].get<double>(), st["ms"]["gpu"].get<double>(), st["passes"].get<int>());
+        std::fflush(stdout);
+        nlohmann::json row = {{"extent", n}, {"denseBytes", dense}, {"convertSeconds", convertSeconds},
+                              {"peakRssBytes", r.peakRss}, {"wallSeconds", r.seconds}, {"stats", st}};
+        if (i + 1 == extents.size()) {
+            // The same view with everything the device allows: the same image.
+            auto [rf, stf, imgf] = renderOnce("full", {});
+            const ImageDifference d = compareImages(readImage(img), readImage(imgf));
+            std::printf("full budget (%s atlas): max abs difference %.3g, frame %.0f ms, peak RSS %s\n",
+                        formatBytes(stf["atlas"]["bytes"].get<int64_t>()).c_str(), d.maxAbs,
+                        stf["ms"]["total"].get<double>(), formatBytes(rf.peakRss).c_str());
+            row["fullBudget"] = {{"maxAbsDifference", d.maxAbs}, {"stats", stf}, {"peakRssBytes", rf.peakRss}};
+        }
+        results.push_back(row);
+    }
+    if (a.has("json")) std::cout << results.dump(2) << "\n";
+    return 0;
+}
 
 /// volcast bench dicom DIR: our conversion (gradients, pyramid, Blosc) against dcm2niix, the
 /// peer a user would otherwise reach for, on the same folder in the same run.
@@ -339,16 +429,10 @@ int benchRender(const Args& a) {
 int runBench(const Args& a) {
     if (!a.positional.empty() && a.positional[0] == "dicom") return benchDicom(a);
     if (!a.positional.empty() && a.positional[0] == "render") return benchRender(a);
+    if (!a.positional.empty() && a.positional[0] == "stream") return benchStream(a);
     if (a.positional.empty() || a.positional[0] != "convert")
         fail(ErrorCategory::Usage, "volcast bench: expected 'convert' or 'dicom' (see 'volcast help bench')");
-    std::vector<int64_t> sizes;
-    std::string list = a.getOr("sizes", "512,1024");
-    for (size_t start = 0; start <= list.size();) {
-        size_t at = list.find(',', start);
-        if (at == std::string::npos) at = list.size();
-        sizes.push_back(std::stoll(list.substr(start, at - start)));
-        start = at + 1;
-    }
+    const std::vector<int64_t> sizes = parseSizes(a.getOr("sizes", "512,1024"), "--sizes");
     const fs::path dir = a.getOr("dir", fs::temp_directory_path().string());
     const std::string gradient = a.getOr("gradient", "cd6");
     const int repeats = std::max(1, int(std::stol(a.getOr("repeat", "3"))));

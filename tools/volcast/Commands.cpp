@@ -586,11 +586,14 @@ const std::vector<CommandSpec>& commands() {
          withCommon({{"output", 'o', "DIR", "output folder (default volcast-demo)"},
                      {"size", 0, "N", "phantom edge in voxels (default 128)"}}),
          {"volcast demo"}, runDemo},
-        {"bench", "Benchmarks (see README): bench convert, bench dicom, bench render.",
+        {"bench", "Benchmarks (see README): bench convert, dicom, render, stream.",
          "volcast bench convert [--sizes 512,1024] [--dir DIR] [--gradient cd6|cd27]\n"
          "       volcast bench dicom DICOM_DIR [--dir DIR]   (against dcm2niix)\n"
-         "       volcast bench render [--quick] [--device N]  (Vulkan against the reference)",
-         withCommon({{"sizes", 0, "N,N", "cube edges of the generated uint16 volumes"},
+         "       volcast bench render [--quick] [--device N]  (Vulkan against the reference)\n"
+         "       volcast bench stream [--extents 256,512,1024,2048] [--dir DIR]  (out of core)",
+         withCommon({{"sizes", 0, "N,N", "convert: cube edges of the generated uint16 volumes"},
+                     {"extents", 0, "N,N", "stream: cube edges of the generated sparse shells"},
+                     {"width", 0, "N", "stream: image size (default 1024)"},
                      {"dir", 0, "DIR", "scratch folder (default: the system temp folder)"},
                      {"gradient", 0, "cd6|cd27", "gradient estimator (default cd6)"},
                      {"quick", 0, "", "render: a small sweep (64^3, 128^2) that runs in seconds"},
