@@ -95,9 +95,18 @@ vec3 toWorldGradient(vec3 gi) {
                 dot(P.indexToWorldT2.xyz, gi));
 }
 
+// A length that neither overflows (|g| ~ 1e30: |g|^2 is Inf in float) nor underflows
+// (|g| ~ 1e-30: |g|^2 is 0): the vector is scaled by its largest component first.
+float safeLength(vec3 g) {
+    float m = max(max(abs(g.x), abs(g.y)), abs(g.z));
+    return m > 0.0 ? m * length(g / m) : 0.0;
+}
+
+// Domains come as (lo, 1 / (hi - lo)), the reciprocal formed on the host in double, so that
+// value ranges near 1e-30 or 1e30 map exactly as well as float allows.
 vec4 lut1D(float x, vec2 domain, int row) {
     float n = float(P.image.z);
-    float f = clamp((x - domain.x) / max(domain.y - domain.x, 1e-30), 0.0, 1.0);
+    float f = clamp((x - domain.x) * domain.y, 0.0, 1.0);
     return textureLod(lut, vec2((0.5 + f * (n - 1.0)) / n, (float(row) + 0.5) / 3.0), 0.0);
 }
 
@@ -117,8 +126,9 @@ float curvatureAt(vec3 p) {
         o[a] = d;
         vec3 gh = toWorldGradient(gradientIndex(p + o));
         vec3 gl = toWorldGradient(gradientIndex(p - o));
-        float nh = length(gh), nl = length(gl);
-        k[a] = (nh > 0.0 && nl > 0.0) ? dot(gh, gl) / (nh * nl) : 1.0;
+        float nh = safeLength(gh), nl = safeLength(gl);
+        // Normalised first: dot(gh, gl) itself overflows for large gradients.
+        k[a] = (nh > 0.0 && nl > 0.0) ? dot(gh / nh, gl / nl) : 1.0;
     }
     return length(k);
 }
@@ -131,8 +141,7 @@ vec4 classify(float v, float gmag, vec3 p) {
     if (TF_KIND == TF_THRESHOLDED) return v < P.tfParams.x ? g : d;
     if (TF_KIND == TF_WEIGHTED_2D) return weighted(d, g);
     if (TF_KIND == TF_TABLE_2D) {
-        vec2 f = vec2((v - P.table2D.x) / max(P.table2D.y - P.table2D.x, 1e-30),
-                      (gmag - P.table2D.z) / max(P.table2D.w - P.table2D.z, 1e-30));
+        vec2 f = vec2((v - P.table2D.x) * P.table2D.y, (gmag - P.table2D.z) * P.table2D.w);
         // Cell centres at lo + (i + 0.5) (hi - lo) / n: the normalised coordinate is f itself,
         // clamp-to-edge holding the outer centres.
         return textureLod(table2D, clamp(f, 0.0, 1.0), 0.0);
@@ -147,9 +156,12 @@ vec4 classify(float v, float gmag, vec3 p) {
 
 vec4 shade(vec4 c, vec3 gWorld, vec3 viewDir) {
     if (SHADING_MODEL == SHADING_NONE || c.a <= 0.0) return c;
-    float gl = length(gWorld);
-    float eps = P.misc.w;
-    float w = gl * gl / (gl * gl + eps * eps);  // fades to unshaded where the gradient vanishes
+    float gl = safeLength(gWorld);
+    if (gl <= 0.0) return c;
+    // Fades to unshaded where the gradient vanishes: w = gl^2 / (gl^2 + eps^2), in a form
+    // that stays finite for any gl and eps.
+    float r = P.misc.w / gl;
+    float w = 1.0 / (1.0 + r * r);
     if (w <= 0.0) return c;
     vec3 n = gWorld / gl;
     vec3 v = -viewDir;
@@ -244,7 +256,7 @@ void main() {
         float gmag = 0.0;
         if (NEEDS_GRADIENT) {
             gw = toWorldGradient(gradientIndex(p));
-            gmag = length(gw);
+            gmag = safeLength(gw);
             if (PRECOMPUTED) gmag = gResident ? sampleAtlas(gradientAtlas, p).w : 0.0;
         }
         vec4 c = classify(value, gmag, p);

@@ -14,6 +14,7 @@ add_executable(volcast_tests
     integration/TestConvert.cpp
     integration/TestVulkan.cpp
     integration/TestStreaming.cpp
+    integration/TestStability.cpp
     unit/TestStreamingParts.cpp)
 target_link_libraries(volcast_tests PRIVATE volcast::converters volcast::synth volcast::reference
     volcast::vk volcast::warnings

@@ -84,10 +84,12 @@ struct RenderParams {
     ivec4 slots;       // xyz: slots per atlas axis; w: slot edge (brick + 2 * apron)
     vec4 atlasScale;   // xyz: 1 / atlas texels per axis; w: apron (voxels)
     vec4 background;   // straight RGBA under the volume
-    vec4 tfDomain;     // x, y: data TF domain; z, w: gradient TF domain
+    vec4 tfDomain;     // x, y: data TF domain as (lo, 1 / (hi - lo)); z, w: gradient TF domain
     vec4 tfParams;     // x: threshold; y: w_d; z: w_g; w: w_k
-    vec4 table2D;      // x, y: value range; z, w: gradient range of the 2D table
-    vec4 curvature;    // x: d (voxels); y, z: curvature map domain; w: has map (0/1)
+    vec4 table2D;      // x, y: value range, z, w: gradient range of the 2D table, each as
+                       // (lo, 1 / (hi - lo))
+    vec4 curvature;    // x: d (voxels); y, z: curvature map domain (lo, 1 / (hi - lo)); w: has
+                       // map (0/1)
     vec4 shading;      // ambient, diffuse, specular, shininess
     vec4 misc;         // x: ERT threshold; y: background density; z: gradient d; w: shading eps
     ivec4 modes;       // x: TF kind; y: gradient mode; z: shading model; w: sphere directions

@@ -151,6 +151,13 @@ int64_t physicalRamBytes() {
     return pages > 0 && size > 0 ? int64_t(pages) * int64_t(size) : int64_t(8) << 30;
 }
 
+/// 1 / (hi - lo) for the shader's domain maps, in double, kept finite in float (0 for an
+/// empty domain: the TF is constant there).
+double reciprocalWidth(double lo, double hi) {
+    const double w = hi - lo;
+    return w > 0 ? std::min(1.0 / w, double(std::numeric_limits<float>::max())) : 0.0;
+}
+
 std::string mib(int64_t bytes) { return str(std::llround(double(bytes) / (1 << 20)), " MiB"); }
 
 uint32_t packSlot(const Index3& slots, int64_t slot) {
@@ -366,13 +373,19 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
         p->slots = {int32_t(slotGrid[0]), int32_t(slotGrid[1]), int32_t(slotGrid[2]), slotEdge};
         p->atlasScale = v4(1.0 / atlasExtent.width, 1.0 / atlasExtent.height, 1.0 / atlasExtent.depth, apron);
         p->background = v4(s.background[0], s.background[1], s.background[2], s.background[3]);
-        p->tfDomain = v4(baked.data.domainMin, baked.data.domainMax, baked.gradient.domainMin,
-                         baked.gradient.domainMax);
+        p->tfDomain = v4(baked.data.domainMin, reciprocalWidth(baked.data.domainMin, baked.data.domainMax),
+                         baked.gradient.domainMin,
+                         reciprocalWidth(baked.gradient.domainMin, baked.gradient.domainMax));
         p->tfParams = v4(tf.threshold, tf.wData, tf.wGradient, tf.wCurvature);
-        p->table2D = v4(baked.table.valueRange[0], baked.table.valueRange[1],
-                        baked.table.gradientRange[0], baked.table.gradientRange[1]);
+        p->table2D = v4(baked.table.valueRange[0],
+                        reciprocalWidth(baked.table.valueRange[0], baked.table.valueRange[1]),
+                        baked.table.gradientRange[0],
+                        reciprocalWidth(baked.table.gradientRange[0], baked.table.gradientRange[1]));
         p->curvature = v4(tf.curvature.distance, baked.curvatureMap ? baked.curvatureMap->domainMin : 0,
-                          baked.curvatureMap ? baked.curvatureMap->domainMax : 1, baked.curvatureMap ? 1 : 0);
+                          baked.curvatureMap ? reciprocalWidth(baked.curvatureMap->domainMin,
+                                                               baked.curvatureMap->domainMax)
+                                             : 1,
+                          baked.curvatureMap ? 1 : 0);
         p->shading = v4(tf.shading.ambient, tf.shading.diffuse, tf.shading.specular, tf.shading.shininess);
         int directions = 0;
         if (s.gradient == GradientMode::Spherical) {

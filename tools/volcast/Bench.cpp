@@ -349,8 +349,14 @@ int benchRender(const Args& a) {
     std::printf("%-18s %5s %-16s %-14s %10s %12s %10s %10s\n", "volume", "size", "estimator",
                 "tf", "median ms", "Msamples/s", "rmse", "max abs");
     nlohmann::json results = nlohmann::json::array();
+    const int brickSize = int(parseSizes(a.getOr("brick-size", "32"), "--brick-size")[0]);
+    const std::string only = a.getOr("only", "");
+    const std::string filter = a.getOr("filter", "shader");
+    if (filter != "shader" && filter != "hardware")
+        fail(ErrorCategory::Usage, "--filter: '", filter, "' (shader or hardware)");
     for (Volume& v : volumes) {
         ConvertOptions o;
+        o.brickSize = brickSize;
         o.storeGradient = true;
         o.background = v.source->info().backgroundHint;
         if (!o.background) o.background.reset();
@@ -370,9 +376,12 @@ int benchRender(const Args& a) {
                     const TransferFunction tf = parseTransferFunction(tfSpec.json, tfSpec.name);
                     if (!tf.usesShading() && !tf.usesGradientMagnitude() && g != GradientMode::DynamicCd6)
                         continue;  // the estimator does not matter: run it once
+                    if (!only.empty() && str(v.name, " ", tfSpec.name, " ", toString(g)).find(only) == std::string::npos)
+                        continue;
                     RenderSettings s;
                     s.width = s.height = size;
                     s.gradient = g;
+                    s.filter = filter == "hardware" ? TextureFilter::Hardware : TextureFilter::Shader;
                     s.camera = orbitCamera(centre, std::sqrt(diagonal), 30, 20, 1.0);
                     vk::VolumeRenderer renderer(context, reader, tf, s);
                     vk::GpuStats stats;
