@@ -11,6 +11,7 @@ set(CMAKE_CXX_FLAGS_RELWITHDEBINFO "-O3 -g -DNDEBUG" CACHE STRING "" FORCE)
 
 option(VOLCAST_WERROR "Treat warnings as errors" OFF)
 option(VOLCAST_BUILD_TESTS "Build the GoogleTest suites" ON)
+option(VOLCAST_FUZZ "Build the libFuzzer targets (clang; preset fuzz)" OFF)
 
 # --- dependencies (Debian 12 packages; tools/setup.sh installs them) -----------------------
 # TBB's config package must come before OpenVDB, or CMake reports a half-defined export set.
@@ -39,7 +40,8 @@ endforeach()
 add_library(volcast_warnings INTERFACE)
 # -Wno-restrict: GCC 12 at -O3 reports std::string concatenation as overlapping memcpy
 # (GCC bug 105651), a false positive all over the standard library.
-target_compile_options(volcast_warnings INTERFACE -Wall -Wextra -Wpedantic -Wno-restrict
+target_compile_options(volcast_warnings INTERFACE -Wall -Wextra -Wpedantic
+    $<$<CXX_COMPILER_ID:GNU>:-Wno-restrict>
     $<$<BOOL:${VOLCAST_WERROR}>:-Werror>)
 add_library(volcast::warnings ALIAS volcast_warnings)
 
@@ -145,4 +147,7 @@ target_compile_definitions(volcast PRIVATE VOLCAST_VERSION="${PROJECT_VERSION}"
 if(VOLCAST_BUILD_TESTS)
     enable_testing()
     add_subdirectory(tests)
+endif()
+if(VOLCAST_FUZZ)
+    add_subdirectory(tests/fuzz)
 endif()

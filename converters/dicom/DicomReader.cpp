@@ -367,10 +367,12 @@ ScanData scanInternal(const std::vector<std::string>& paths) {
     }
     // Bad files of a series none of whose images survived stay visible as broken.
     r.broken = sd.unknownSeriesBad;
-    for (const auto& [uid, bad] : sd.badBySeries)
+    for (const auto& entry : sd.badBySeries) {
+        const std::string& uid = entry.first;  // (clang 14 cannot capture structured bindings)
         if (std::none_of(sd.groups.begin(), sd.groups.end(),
                          [&](const VolumeGroup& g) { return g.seriesUid == uid; }))
-            r.broken.insert(r.broken.end(), bad.begin(), bad.end());
+            r.broken.insert(r.broken.end(), entry.second.begin(), entry.second.end());
+    }
 
     auto seriesNumber = [&](const VolumeGroup& g) {
         const std::string& s = sd.headers[g.headers[0]].seriesNumber;

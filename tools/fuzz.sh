@@ -1,0 +1,56 @@
+#!/usr/bin/env bash
+# Builds the libFuzzer targets (CMake preset "fuzz": clang 14, ASan + UBSan) and runs each
+# for a while on a seed corpus made at run time from the shared data's MetaImage and NRRD
+# headers and the repository's JSON examples (the shared files are read, never copied into
+# the repository). Crashing inputs land in build/fuzz/crashes/; each one found becomes a
+# regression test in tests/unit/.
+#   tools/fuzz.sh [SECONDS_PER_TARGET]   (default 60)
+set -euo pipefail
+seconds="${1:-60}"
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+data="${VOLCAST_DATA:-$root/../shared/data}"
+
+missing=()
+for p in clang-14 libclang-rt-14-dev; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if ((${#missing[@]})); then
+  sudo=""
+  [ "$(id -u)" -eq 0 ] || sudo="sudo"
+  $sudo apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+fi
+
+cd "$root"
+cmake --preset fuzz >/dev/null
+cmake --build --preset fuzz
+out="$root/build/fuzz"
+rm -rf "$out/corpus"
+mkdir -p "$out/corpus/raw" "$out/corpus/json" "$out/crashes"
+
+# Seeds: the first byte picks the format or reader (see tests/fuzz/*.cpp).
+i=0
+if [ -d "$data" ]; then
+  while IFS= read -r -d '' f; do
+    case "$f" in *.nrrd|*.nhdr) tag='\x01' ;; *) tag='\x00' ;; esac
+    { printf "$tag"; head -c 4096 "$f"; } > "$out/corpus/raw/seed$((i++))"
+  done < <(find "$data" \( -name '*.mhd' -o -name '*.mha' -o -name '*.nhdr' -o -name '*.nrrd' \) -print0)
+fi
+for f in tools/tf/*.json; do { printf '\x00'; cat "$f"; } > "$out/corpus/json/tf-$(basename "$f")"; done
+printf '\x01{"eye": [0, -500, 0], "target": [0, 0, 0], "up": [0, 0, 1], "fovYDeg": 30}' \
+  > "$out/corpus/json/camera.json"
+for m in $(find "$root" -path "$root/build" -prune -o -name manifest.json -print 2>/dev/null | head -3); do
+  { printf '\x02'; cat "$m"; } > "$out/corpus/json/manifest-$((i++)).json"
+done
+
+status=0
+for target in FuzzRawHeaders FuzzJson; do
+  corpus="$out/corpus/raw"
+  [ "$target" = FuzzJson ] && corpus="$out/corpus/json"
+  echo "fuzz: $target for ${seconds}s ($(ls "$corpus" | wc -l) seeds)"
+  "$out/tests/fuzz/$target" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 \
+    -print_final_stats=1 -artifact_prefix="$out/crashes/$target-" "$corpus" \
+    > "$out/$target.log" 2>&1 || status=1
+  grep -E "^stat::number_of_executed_units|^#[0-9]+.*DONE|ERROR|SUMMARY" "$out/$target.log" | head -5 || true
+done
+exit "$status"
