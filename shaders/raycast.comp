@@ -267,8 +267,10 @@ void main() {
         acc += vec4(w * c.rgb, w);
         if (acc.a >= P.misc.x) break;
     }
-    atomicAdd(counters.counts.x, taken);
-    if (next >= 0) atomicAdd(counters.counts.y, 1);
+    // A 64-bit sum from 32-bit atomics: a pass may classify more than 2^32 samples.
+    uint before = atomicAdd(counters.counts.x, uint(taken));
+    if (before + uint(taken) < before) atomicAdd(counters.counts.z, 1u);
+    if (next >= 0) atomicAdd(counters.counts.y, 1u);
     states[pixel].acc = acc;
     states[pixel].next = ivec4(next, 0, 0, 0);
     // Written every pass: a waiting ray shows its partial composite (progressive preview).

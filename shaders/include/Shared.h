@@ -10,6 +10,7 @@
 namespace volcast::gpu {
 struct vec4 { float x, y, z, w; };
 struct ivec4 { int32_t x, y, z, w; };
+struct uvec4 { uint32_t x, y, z, w; };
 #define VC_CONST constexpr uint32_t
 #else
 #define VC_CONST const uint
@@ -37,7 +38,7 @@ VC_CONST BINDING_STATE = 10;      // storage buffer: RayState per pixel (resumab
 // never resident; any other brick is streamed in when a ray asks for it.
 VC_CONST PAGE_SLOT_MASK = 0x3FFFFFFFu;
 VC_CONST PAGE_NO_SLOT = 0x3FFFFFFFu;
-VC_CONST PAGE_SLOT_BITS = 10;           // per axis: at most 1023 slots (atlases are <= 4096^3)
+VC_CONST PAGE_SLOT_BITS = 10;           // per axis: slots 0..1022 (1023 everywhere is NO_SLOT)
 VC_CONST PAGE_CONSTANT = 0x40000000u;  // every voxel it can be sampled at is the background
 VC_CONST PAGE_SKIP = 0x80000000u;      // the TF makes every sample in it transparent
 
@@ -69,7 +70,8 @@ struct RayState {
 };
 
 struct Counters {
-    ivec4 counts;   // x: samples classified; y: rays waiting for bricks; zw: 0
+    uvec4 counts;   // x: samples classified (low 32 bits), z: their carries into the high
+                    // 32 bits; y: rays waiting for bricks; w: 0
 };
 
 struct RenderParams {
@@ -79,7 +81,7 @@ struct RenderParams {
     vec4 up;           // xyz
     vec4 worldToIndex0, worldToIndex1, worldToIndex2;  // rows of the affine world -> index map
     vec4 indexToWorldT0, indexToWorldT1, indexToWorldT2;  // rows of inverse^T (gradients)
-    vec4 dims;         // xyz: level-0 dims; w: step (voxels)
+    vec4 dims;         // xyz: dims of the rendered level; w: step (its voxels)
     ivec4 bricks;      // xyz: bricks per axis; w: brick edge (voxels)
     ivec4 slots;       // xyz: slots per atlas axis; w: slot edge (brick + 2 * apron)
     vec4 atlasScale;   // xyz: 1 / atlas texels per axis; w: apron (voxels)

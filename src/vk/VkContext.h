@@ -88,6 +88,10 @@ GpuImage createImage(const Context& c, VkImageType type, VkFormat format, VkExte
 /// Records a full memory barrier (all writes before visible to all reads and writes after).
 void memoryBarrier(VkCommandBuffer cmd);
 
+/// Records a barrier that makes all device writes before it visible to host reads (after the
+/// submission's fence has signalled).
+void hostReadBarrier(VkCommandBuffer cmd);
+
 /// Records a layout transition of a whole colour image.
 void transition(VkCommandBuffer cmd, VkImage image, VkImageLayout from, VkImageLayout to);
 

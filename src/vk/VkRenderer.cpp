@@ -136,14 +136,18 @@ void planLevel(const store::StoreReader& reader, const TransferFunction& tf, int
 }
 
 /// Slots per atlas axis for @p count slots of @p edge texels (plus one padding texel per
-/// axis) within the device's 3D limit; @p count is reduced to what fits.
+/// axis) within the device's 3D limit and the page table's 10 bits per axis (coordinates
+/// 0..1022); @p count is reduced to what fits. The grid is as close to a cube as it can be.
 Index3 atlasSlots(int64_t& count, int edge, uint32_t maxDim) {
-    const int64_t perAxis = std::max<int64_t>(1, int64_t(maxDim - 1) / edge);
+    const int64_t perAxis = std::clamp<int64_t>(int64_t(maxDim - 1) / edge, 1,
+                                                (int64_t(1) << gpu::PAGE_SLOT_BITS) - 1);
     count = std::min(count, perAxis * perAxis * perAxis);
-    const int64_t sx = std::min<int64_t>(perAxis, std::max<int64_t>(1, int64_t(std::ceil(std::cbrt(double(count))))));
-    const int64_t sy = std::min<int64_t>(perAxis, std::max<int64_t>(1, (count + sx - 1) / sx));
-    const int64_t sz = std::max<int64_t>(1, (count + sx * sy - 1) / (sx * sy));
-    return {sx, sy, sz};
+    const int64_t sx = std::clamp<int64_t>(int64_t(std::ceil(std::cbrt(double(count)))), 1, perAxis);
+    const int64_t rest = (count + sx - 1) / sx;
+    const int64_t sy = std::clamp<int64_t>(int64_t(std::ceil(std::sqrt(double(rest)))), 1, perAxis);
+    int64_t sz = (count + sx * sy - 1) / (sx * sy);
+    if (sz > perAxis) sz = perAxis, count = sx * sy * sz;
+    return {sx, sy, std::max<int64_t>(sz, 1)};
 }
 
 int64_t physicalRamBytes() {
@@ -164,6 +168,7 @@ uint32_t packSlot(const Index3& slots, int64_t slot) {
     const uint32_t sx = uint32_t(slot % slots[0]);
     const uint32_t sy = uint32_t(slot / slots[0] % slots[1]);
     const uint32_t sz = uint32_t(slot / (slots[0] * slots[1]));
+    CHECK(sx < 1023 && sy < 1023 && sz < 1023);  // atlasSlots keeps coordinates below NO_SLOT's
     return sx | (sy << gpu::PAGE_SLOT_BITS) | (sz << (2 * gpu::PAGE_SLOT_BITS));
 }
 
@@ -710,15 +715,30 @@ std::vector<int64_t> VolumeRenderer::Impl::load(int level, const std::vector<int
         std::vector<int64_t> keys;
         for (size_t i = 0; i < n; ++i) keys.push_back(assigned[first + i].first);
         auto t0 = std::chrono::steady_clock::now();
-        decode(level, keys);
-        st.ioMs += 1e3 * seconds(t0);
-        t0 = std::chrono::steady_clock::now();
-        tbb::parallel_for(size_t(0), n, [&](size_t i) {
-            const Index3 b = brickOfPage(plan.layout, keys[i] - plan.offset);
-            gatherSlot(level, b, reinterpret_cast<float*>(base) + i * size_t(slotTexels),
-                       gradientAtlas ? reinterpret_cast<float*>(base + densityBytes) + 4 * i * size_t(slotTexels)
-                                     : nullptr);
-        });
+        try {
+            decode(level, keys);
+            st.ioMs += 1e3 * seconds(t0);
+            t0 = std::chrono::steady_clock::now();
+            tbb::parallel_for(size_t(0), n, [&](size_t i) {
+                const Index3 b = brickOfPage(plan.layout, keys[i] - plan.offset);
+                gatherSlot(level, b, reinterpret_cast<float*>(base) + i * size_t(slotTexels),
+                           gradientAtlas ? reinterpret_cast<float*>(base + densityBytes) + 4 * i * size_t(slotTexels)
+                                         : nullptr);
+            });
+        } catch (...) {
+            // A brick could not be read (the error names it). Leave the atlas consistent for
+            // a caller that goes on: slots not yet filled become free, and the device learns
+            // of the evictions (those bricks' slots were not overwritten, but are free now).
+            for (size_t i = first; i < assigned.size(); ++i) slots->release(assigned[i].second);
+            ctx.submitAndWait([&](VkCommandBuffer cmd) {
+                for (int64_t d : dirty) {
+                    const VkBufferCopy c{VkDeviceSize(d) * 4, VkDeviceSize(d) * 4, 4};
+                    vkCmdCopyBuffer(cmd, pageHost->buffer, pageTable->buffer, 1, &c);
+                }
+                memoryBarrier(cmd);
+            });
+            throw;
+        }
         std::vector<VkBufferImageCopy> dRegions, gRegions;
         for (size_t i = 0; i < n; ++i) {
             const auto [key, slot] = assigned[first + i];
@@ -800,8 +820,8 @@ Image VolumeRenderer::Impl::render(const Camera& camera, GpuStats& st) {
         if (leftover.size() > size_t(slots->capacity())) leftover.resize(size_t(slots->capacity()));
         const int64_t brickBytes = int64_t(m.brickSize) * m.brickSize * m.brickSize * 4 * (gradientAtlas ? 5 : 1);
         if (int64_t(leftover.size()) * 27 * brickBytes > cache->budget()) leftover.clear();
+        std::exception_ptr prefetchError;  // before the task group: it outlives the task
         tbb::task_group prefetch;
-        std::exception_ptr prefetchError;
         if (!leftover.empty())
             prefetch.run([&] {
                 try {
@@ -819,6 +839,7 @@ Image VolumeRenderer::Impl::render(const Camera& camera, GpuStats& st) {
                           (uint32_t(s.height) + gpu::WORKGROUP_SIZE_Y - 1) / gpu::WORKGROUP_SIZE_Y, 1);
             vkCmdWriteTimestamp(cmd, VK_PIPELINE_STAGE_BOTTOM_OF_PIPE_BIT, R.queries, 1);
             memoryBarrier(cmd);
+            hostReadBarrier(cmd);  // marks and counters are read on the host next
         });
         prefetch.wait();
         if (prefetchError) std::rethrow_exception(prefetchError);
@@ -827,7 +848,7 @@ Image VolumeRenderer::Impl::render(const Camera& camera, GpuStats& st) {
                                     VK_QUERY_RESULT_64_BIT | VK_QUERY_RESULT_WAIT_BIT),
               "timestamps");
         st.gpuMs += double(ts[1] - ts[0]) * ctx.properties().limits.timestampPeriod * 1e-6;
-        st.samples += cnt->counts.x;
+        st.samples += int64_t(cnt->counts.x) + (int64_t(cnt->counts.z) << 32);
         st.passes = pass + 1;
         // Least recently used: the bricks this pass sampled are the newest.
         std::vector<int64_t> requested;
@@ -850,6 +871,7 @@ Image VolumeRenderer::Impl::render(const Camera& camera, GpuStats& st) {
         r.imageExtent = {uint32_t(s.width), uint32_t(s.height), 1};
         vkCmdCopyImageToBuffer(cmd, output->image, VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL, readback->buffer, 1, &r);
         transition(cmd, output->image, VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL, VK_IMAGE_LAYOUT_GENERAL);
+        hostReadBarrier(cmd);
     });
     Image image;
     image.width = s.width;

@@ -391,3 +391,32 @@ TEST(Streaming, LaterFramesReuseResidentBricks) {
     renderer.render(orbitCamera({0, 0, 0}, 346, 60, 20, 1.0), &turned);
     EXPECT_LT(turned.bricksUploaded, first.bricksUploaded / 2);
 }
+
+TEST(Streaming, ARendererGoesOnCorrectlyAfterAFaultyChunk) {
+    test::TempDir dir;
+    const auto path = phantomStore(dir.path());
+    const TransferFunction tf = parseTransferFunction(
+        R"({"type": "data", "data": {"points": [{"x": -900, "rgba": [1, 1, 1, 0]},
+            {"x": 1000, "rgba": [1, 1, 1, 0.01]}]}, "shading": {"model": "none"}})", "faint");
+    const RenderSettings s = view(GradientMode::DynamicCd6, 48);
+    const auto chunk = path / "L0" / "c_2_2_2.vdb";
+    const auto saved = dir / "saved.vdb";
+    std::filesystem::copy_file(chunk, saved);
+    vk::GpuStats full;
+    Image expected;
+    {
+        store::StoreReader reader(path);
+        expected = vk::renderVulkan(context(), reader, tf, s, &full);
+    }
+    // A small atlas, so that the failing upload has evicted bricks to account for.
+    vk::StreamingOptions budget;
+    budget.gpuBudget = 6 * (full.atlasBytes / full.atlasSlots);
+    store::StoreReader reader(path);
+    vk::VolumeRenderer renderer(context(), reader, tf, s, budget);
+    std::filesystem::remove(chunk);
+    EXPECT_THROW(renderer.render(s.camera), Error);
+    std::filesystem::copy_file(saved, chunk);
+    // The renderer that saw the fault goes on with a consistent atlas: its next frame is exact.
+    EXPECT_EQ(compareImages(renderer.render(s.camera), expected).maxAbs, 0.0);
+    EXPECT_EQ(context().validationErrors(), 0) << context().lastValidationMessage();
+}
