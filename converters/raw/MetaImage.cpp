@@ -115,11 +115,6 @@ private:
     std::map<std::string, std::string> mFields;
 };
 
-std::string resolve(const std::string& header, const std::string& name) {
-    if (fs::path(name).is_absolute()) return name;
-    const fs::path dir = fs::path(header).parent_path();
-    return dir.empty() ? name : (dir / name).string();
-}
 
 // Per-file header bytes: HeaderSize > 0 is an absolute offset (MetaIO seeks there from the start
 // of each data file), -1 puts the data at the end of the file.
@@ -287,7 +282,7 @@ RawLayout parseMetaImage(const std::string& path) {
                 header.bad("ElementDataFile", dataFile,
                            str("the list names ", i, " files but DimSize needs ", files));
             }
-            addSegment(resolve(path, name), planesPerFile, 0);
+            addSegment(rawdetail::existingDataFile(path, name), planesPerFile, 0);
         }
     } else if (rawdetail::hasIntegerConversion(dataFile) && dataWords.size() >= 2) {
         // "name%03d.raw min max step"; a name with spaces keeps the last three words as numbers.
@@ -311,15 +306,15 @@ RawLayout parseMetaImage(const std::string& path) {
         }
         for (int64_t i = 0; i < files; ++i) {
             const std::string name = rawdetail::formatSliceName(pattern, first + i * step, path);
-            addSegment(resolve(path, name), 1, 0);
+            addSegment(rawdetail::existingDataFile(path, name), 1, 0);
         }
     } else if (rawdetail::hasIntegerConversion(dataFile)) {
         // A bare pattern: MetaIO numbers the files from 1.
         for (int64_t i = 0; i < depth; ++i)
-            addSegment(resolve(path, rawdetail::formatSliceName(dataFile, i + 1, path)), 1, 0);
+            addSegment(rawdetail::existingDataFile(path, rawdetail::formatSliceName(dataFile, i + 1, path)), 1, 0);
     } else {
         if (dataFile.empty()) header.bad("ElementDataFile", dataFile, "names no file");
-        addSegment(resolve(path, dataFile), depth, 0);
+        addSegment(rawdetail::resolveDataFile(path, dataFile), depth, 0);
     }
     return layout;
 }

@@ -41,11 +41,6 @@ std::vector<std::string> words(const std::string& s) {
     return out;
 }
 
-std::string resolve(const std::string& header, const std::string& name) {
-    if (fs::path(name).is_absolute()) return name;
-    const fs::path dir = fs::path(header).parent_path();
-    return dir.empty() ? name : (dir / name).string();
-}
 
 using Vec3 = std::array<double, 3>;
 
@@ -382,7 +377,7 @@ RawLayout parseNrrd(const std::string& path) {
                        str("the list names ", listedFiles.size(), " files but sizes need ",
                            depth));
         }
-        for (const std::string& name : listedFiles) addSegment(resolve(path, name), 1, 0);
+        for (const std::string& name : listedFiles) addSegment(rawdetail::existingDataFile(path, name), 1, 0);
     } else if (w.size() >= 4 && rawdetail::hasIntegerConversion(w[0])) {
         if (w.size() > 5)
             header.bad("data file", *dataFile, "expected <format> <min> <max> <step> [<subdim>]");
@@ -401,11 +396,11 @@ RawLayout parseNrrd(const std::string& path) {
         }
         for (int64_t i = 0; i < files; ++i) {
             const std::string name = rawdetail::formatSliceName(w[0], min + i * step, path);
-            addSegment(resolve(path, name), 1, 0);
+            addSegment(rawdetail::existingDataFile(path, name), 1, 0);
         }
     } else {
         if (dataFile->empty()) header.bad("data file", *dataFile, "names no file");
-        addSegment(resolve(path, *dataFile), depth, 0);
+        addSegment(rawdetail::resolveDataFile(path, *dataFile), depth, 0);
     }
     return layout;
 }

@@ -125,6 +125,20 @@ bool startsWithGzipMagic(const std::string& path) {
     return in.gcount() == 2 && magic[0] == 0x1f && magic[1] == 0x8b;
 }
 
+std::string resolveDataFile(const std::string& header, const std::string& name) {
+    if (fs::path(name).is_absolute()) return name;
+    const fs::path dir = fs::path(header).parent_path();
+    return dir.empty() ? name : (dir / name).string();
+}
+
+std::string existingDataFile(const std::string& header, const std::string& name) {
+    std::string file = resolveDataFile(header, name);
+    std::error_code ec;
+    if (!fs::exists(file, ec))
+        fail(ErrorCategory::Input, file, ": data file not found (named by ", header, ")");
+    return file;
+}
+
 }  // namespace rawdetail
 
 namespace {

@@ -532,6 +532,34 @@ TEST(MetaImage, ReadsAFilePattern) {
                          "bad.mhd", "5 files", "4");
 }
 
+// Found by tools/fuzz.sh (FuzzRawHeaders timed out): a header claiming a vast number of
+// slices named by a pattern built the whole file list before checking any file. Now the first
+// missing file stops it; with 2^40 slices the old code would never finish.
+TEST(MetaImage, AHugeSliceCountFailsAtTheFirstMissingFile) {
+    TempDir dir;
+    writeFile(dir / "slice1.raw", Bytes(1, 7));
+    writeText(dir / "huge.mhd",
+              "NDims = 3\nDimSize = 1 1 1099511627776\nElementType = MET_UCHAR\n"
+              "ElementDataFile = slice%d.raw 1 1099511627776 1\n");
+    EXPECT_VOLCAST_ERROR(openRawFamily((dir / "huge.mhd").string(), {}), ErrorCategory::Input,
+                         "slice2.raw", "data file not found", "huge.mhd");
+    writeText(dir / "bare.mhd",
+              "NDims = 3\nDimSize = 1 1 1099511627776\nElementType = MET_UCHAR\n"
+              "ElementDataFile = slice%d.raw\n");
+    EXPECT_VOLCAST_ERROR(openRawFamily((dir / "bare.mhd").string(), {}), ErrorCategory::Input,
+                         "slice2.raw", "data file not found");
+}
+
+TEST(Nrrd, AHugeSliceCountFailsAtTheFirstMissingFile) {
+    TempDir dir;
+    writeFile(dir / "slice1.raw", Bytes(1, 7));
+    writeText(dir / "huge.nhdr",
+              "NRRD0004\ntype: uchar\ndimension: 3\nsizes: 1 1 1099511627776\nencoding: raw\n"
+              "data file: slice%d.raw 1 1099511627776 1\n");
+    EXPECT_VOLCAST_ERROR(openRawFamily((dir / "huge.nhdr").string(), {}), ErrorCategory::Input,
+                         "slice2.raw", "data file not found");
+}
+
 TEST(MetaImage, HeaderSizeMinusOneMeansDataAtTheEnd) {
     TempDir dir;
     const auto values = ramp16(2 * 3 * 2);
