@@ -318,10 +318,13 @@ int benchRender(const Args& a) {
         std::unique_ptr<VolumeSource> source;
     };
     std::vector<Volume> volumes;
-    const int64_t n = quick ? 64 : 256;
-    volumes.push_back({str("marschner-lobb-", n), synth::makeMarschnerLobb(n)});
-    if (!quick) volumes.push_back({"shepp-logan-256", synth::makeSheppLogan(256)});
-    const std::vector<int> sizes = quick ? std::vector<int>{128} : std::vector<int>{512};
+    for (int64_t n : parseSizes(a.getOr("volume-sizes", quick ? "64" : "256"), "--volume-sizes")) {
+        volumes.push_back({str("marschner-lobb-", n), synth::makeMarschnerLobb(n)});
+        if (!quick) volumes.push_back({str("shepp-logan-", n), synth::makeSheppLogan(n)});
+    }
+    std::vector<int> sizes;
+    for (int64_t s : parseSizes(a.getOr("image-sizes", quick ? "128" : "512"), "--image-sizes"))
+        sizes.push_back(int(s));
     struct Tf {
         const char* name;
         std::string json;

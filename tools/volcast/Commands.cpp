@@ -602,6 +602,8 @@ const std::vector<CommandSpec>& commands() {
                      {"vtk", 0, "", "render: also time VTK's fixed-point and GPU mappers (python3-vtk9, xvfb)"},
                      {"device", 0, "N|NAME", "render: Vulkan device"},
                      {"brick-size", 0, "N", "render: brick size of the stores (default 32)"},
+                     {"image-sizes", 0, "N,N", "render: image edges (default 512; --quick 128)"},
+                     {"volume-sizes", 0, "N,N", "render: volume edges (default 256; --quick 64)"},
                      {"filter", 0, "shader|hardware", "render: GPU trilinear filtering (default shader)"},
                      {"only", 0, "TEXT", "render: only cases whose 'volume tf estimator' contains TEXT"},
                      {"json", 0, "", "print results as JSON"}}),
