@@ -24,6 +24,7 @@
 #include <deque>
 #include <limits>
 #include <set>
+#include <tuple>
 
 namespace volcast::vk {
 namespace {
@@ -188,8 +189,9 @@ int stencilApron(const TransferFunction& tf, const RenderSettings& s) {
 struct VolumeRenderer::Impl {
     Context& ctx;
     store::StoreReader& reader;
-    const TransferFunction tf;
+    TransferFunction tf;
     const RenderSettings s;
+    const StreamingOptions streaming;
     const store::StoreManifest& m;
     Resources R;
     bool gradientAtlas = false;
@@ -205,14 +207,20 @@ struct VolumeRenderer::Impl {
     GpuStats setup;  ///< budgets and what setting up cost
     Buffer *params = nullptr, *pageTable = nullptr, *pageHost = nullptr, *marks = nullptr,
            *rays = nullptr, *counters = nullptr, *staging = nullptr, *readback = nullptr;
-    GpuImage *atlas = nullptr, *gradAtlas = nullptr, *output = nullptr;
+    GpuImage *atlas = nullptr, *gradAtlas = nullptr, *output = nullptr, *lutImage = nullptr,
+             *tableImage = nullptr;
     VkDescriptorSet set = VK_NULL_HANDLE;
     uint32_t stamp = 0;  ///< pass stamp written into the marks
     int framesRendered = 0;
 
     Impl(Context& context, store::StoreReader& store, const TransferFunction& transfer,
-         const RenderSettings& settings, const StreamingOptions& streaming);
+         const RenderSettings& settings, const StreamingOptions& streamingOptions);
     uint32_t* pages() { return static_cast<uint32_t*>(pageHost->mapped); }
+    /// Bakes @p transfer into the LUT and 2D-table images and the parameters that depend on it.
+    void uploadTables(const TransferFunction& transfer, bool first);
+    /// Page flags of every level for @p transfer; resident bricks that stay visible keep their
+    /// slots, those that become transparent give them up.
+    void replan(const TransferFunction& transfer);
     void setLevel(int level);
     void setCamera(const Camera& c, int level);
     int64_t countFrustum(const Camera& c, int level) const;
@@ -227,9 +235,9 @@ struct VolumeRenderer::Impl {
 
 VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
                            const TransferFunction& transfer, const RenderSettings& settings,
-                           const StreamingOptions& streaming)
-    : ctx(context), reader(store), tf(transfer), s(settings), m(store.manifest()),
-      R(context.device()) {
+                           const StreamingOptions& streamingOptions)
+    : ctx(context), reader(store), tf(transfer), s(settings), streaming(streamingOptions),
+      m(store.manifest()), R(context.device()) {
     const auto start = std::chrono::steady_clock::now();
     const bool needGradient = tf.usesGradientMagnitude() || tf.usesShading() || tf.usesCurvature();
     const bool precomputed = s.gradient == GradientMode::PrecomputedCd6 ||
@@ -308,18 +316,11 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
     const size_t tableBytes = baked.table.rgba.size() * sizeof(float);
     staging = &R.buffer(ctx, std::max<VkDeviceSize>(VkDeviceSize(batchSlots * slotBytes), lutBytes + tableBytes),
                         VK_BUFFER_USAGE_TRANSFER_SRC_BIT, true);
-    auto* base = static_cast<uint8_t*>(staging->mapped);
-    {
-        float* lut = reinterpret_cast<float*>(base);
-        std::memcpy(lut, baked.data.rgba.data(), LUT_SIZE * 16);
-        std::memcpy(lut + LUT_SIZE * 4, baked.gradient.rgba.data(), LUT_SIZE * 16);
-        if (baked.curvatureMap) std::memcpy(lut + LUT_SIZE * 8, baked.curvatureMap->rgba.data(), LUT_SIZE * 16);
-        else std::memset(lut + LUT_SIZE * 8, 0, LUT_SIZE * 16);
-        std::memcpy(base + lutBytes, baked.table.rgba.data(), tableBytes);
-    }
     GpuImage& lut = R.image(ctx, VK_IMAGE_TYPE_2D, VK_FORMAT_R32G32B32A32_SFLOAT, {LUT_SIZE, 3, 1}, sampled);
     GpuImage& table = R.image(ctx, VK_IMAGE_TYPE_2D, VK_FORMAT_R32G32B32A32_SFLOAT,
                               {baked.table.sizeValue, baked.table.sizeGradient, 1}, sampled);
+    lutImage = &lut;
+    tableImage = &table;
     output = &R.image(ctx, VK_IMAGE_TYPE_2D, VK_FORMAT_R32G32B32A32_SFLOAT,
                       {uint32_t(s.width), uint32_t(s.height), 1},
                       VK_IMAGE_USAGE_STORAGE_BIT | VK_IMAGE_USAGE_TRANSFER_SRC_BIT);
@@ -351,20 +352,6 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
             transition(cmd, img->image, VK_IMAGE_LAYOUT_UNDEFINED, VK_IMAGE_LAYOUT_GENERAL);
             vkCmdClearColorImage(cmd, img->image, VK_IMAGE_LAYOUT_GENERAL, &zero, 1, &all);
         }
-        for (GpuImage* img : {&lut, &table})
-            transition(cmd, img->image, VK_IMAGE_LAYOUT_UNDEFINED, VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL);
-        VkBufferImageCopy l{};
-        l.imageSubresource = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 0, 1};
-        l.imageExtent = {LUT_SIZE, 3, 1};
-        vkCmdCopyBufferToImage(cmd, staging->buffer, lut.image, VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, 1, &l);
-        VkBufferImageCopy t{};
-        t.bufferOffset = lutBytes;
-        t.imageSubresource = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 0, 1};
-        t.imageExtent = {baked.table.sizeValue, baked.table.sizeGradient, 1};
-        vkCmdCopyBufferToImage(cmd, staging->buffer, table.image, VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, 1, &t);
-        for (GpuImage* img : {&lut, &table})
-            transition(cmd, img->image, VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL,
-                       VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL);
         transition(cmd, output->image, VK_IMAGE_LAYOUT_UNDEFINED, VK_IMAGE_LAYOUT_GENERAL);
         const VkBufferCopy pc{0, 0, VkDeviceSize(totalPages) * 4};
         vkCmdCopyBuffer(cmd, pageHost->buffer, pageTable->buffer, 1, &pc);
@@ -378,20 +365,6 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
         p->slots = {int32_t(slotGrid[0]), int32_t(slotGrid[1]), int32_t(slotGrid[2]), slotEdge};
         p->atlasScale = v4(1.0 / atlasExtent.width, 1.0 / atlasExtent.height, 1.0 / atlasExtent.depth, apron);
         p->background = v4(s.background[0], s.background[1], s.background[2], s.background[3]);
-        p->tfDomain = v4(baked.data.domainMin, reciprocalWidth(baked.data.domainMin, baked.data.domainMax),
-                         baked.gradient.domainMin,
-                         reciprocalWidth(baked.gradient.domainMin, baked.gradient.domainMax));
-        p->tfParams = v4(tf.threshold, tf.wData, tf.wGradient, tf.wCurvature);
-        p->table2D = v4(baked.table.valueRange[0],
-                        reciprocalWidth(baked.table.valueRange[0], baked.table.valueRange[1]),
-                        baked.table.gradientRange[0],
-                        reciprocalWidth(baked.table.gradientRange[0], baked.table.gradientRange[1]));
-        p->curvature = v4(tf.curvature.distance, baked.curvatureMap ? baked.curvatureMap->domainMin : 0,
-                          baked.curvatureMap ? reciprocalWidth(baked.curvatureMap->domainMin,
-                                                               baked.curvatureMap->domainMax)
-                                             : 1,
-                          baked.curvatureMap ? 1 : 0);
-        p->shading = v4(tf.shading.ambient, tf.shading.diffuse, tf.shading.specular, tf.shading.shininess);
         int directions = 0;
         if (s.gradient == GradientMode::Spherical) {
             if (s.sphereSamples > int(gpu::MAX_SPHERE_SAMPLES))
@@ -409,6 +382,7 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
         p->modes = {int32_t(tf.kind), int32_t(s.gradient), int32_t(tf.shading.model), directions};
         p->image = {s.width, s.height, int32_t(LUT_SIZE), 0};
     }
+    uploadTables(tf, /*first=*/true);
 
     // --- pipeline ----------------------------------------------------------------------------
     VkSamplerCreateInfo si{VK_STRUCTURE_TYPE_SAMPLER_CREATE_INFO};
@@ -512,6 +486,81 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
     setup.hostBudget = hostBudget;
     setup.uploadBytes = int64_t(lutBytes + tableBytes) + totalPages * 4;
     setup.totalMs = 1e3 * seconds(start);
+}
+
+void VolumeRenderer::Impl::uploadTables(const TransferFunction& transfer, bool first) {
+    const BakedTransferFunction baked = transfer.bake(LUT_SIZE);
+    const size_t lutBytes = size_t(LUT_SIZE) * 3 * 4 * sizeof(float);
+    const size_t tableBytes = baked.table.rgba.size() * sizeof(float);
+    CHECK(lutBytes + tableBytes <= staging->size);
+    CHECK(baked.table.sizeValue == tableImage->extent.width &&
+          baked.table.sizeGradient == tableImage->extent.height);
+    auto* base = static_cast<uint8_t*>(staging->mapped);
+    float* lut = reinterpret_cast<float*>(base);
+    std::memcpy(lut, baked.data.rgba.data(), LUT_SIZE * 16);
+    std::memcpy(lut + LUT_SIZE * 4, baked.gradient.rgba.data(), LUT_SIZE * 16);
+    if (baked.curvatureMap) std::memcpy(lut + LUT_SIZE * 8, baked.curvatureMap->rgba.data(), LUT_SIZE * 16);
+    else std::memset(lut + LUT_SIZE * 8, 0, LUT_SIZE * 16);
+    std::memcpy(base + lutBytes, baked.table.rgba.data(), tableBytes);
+    ctx.submitAndWait([&](VkCommandBuffer cmd) {
+        const VkImageLayout from = first ? VK_IMAGE_LAYOUT_UNDEFINED : VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL;
+        for (GpuImage* img : {lutImage, tableImage})
+            transition(cmd, img->image, from, VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL);
+        VkBufferImageCopy l{};
+        l.imageSubresource = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 0, 1};
+        l.imageExtent = {LUT_SIZE, 3, 1};
+        vkCmdCopyBufferToImage(cmd, staging->buffer, lutImage->image, VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, 1, &l);
+        VkBufferImageCopy t{};
+        t.bufferOffset = lutBytes;
+        t.imageSubresource = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 0, 1};
+        t.imageExtent = {baked.table.sizeValue, baked.table.sizeGradient, 1};
+        vkCmdCopyBufferToImage(cmd, staging->buffer, tableImage->image, VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, 1, &t);
+        for (GpuImage* img : {lutImage, tableImage})
+            transition(cmd, img->image, VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL,
+                       VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL);
+    });
+    auto* p = static_cast<gpu::RenderParams*>(params->mapped);
+    p->tfDomain = v4(baked.data.domainMin, reciprocalWidth(baked.data.domainMin, baked.data.domainMax),
+                     baked.gradient.domainMin,
+                     reciprocalWidth(baked.gradient.domainMin, baked.gradient.domainMax));
+    p->tfParams = v4(transfer.threshold, transfer.wData, transfer.wGradient, transfer.wCurvature);
+    p->table2D = v4(baked.table.valueRange[0],
+                    reciprocalWidth(baked.table.valueRange[0], baked.table.valueRange[1]),
+                    baked.table.gradientRange[0],
+                    reciprocalWidth(baked.table.gradientRange[0], baked.table.gradientRange[1]));
+    p->curvature = v4(transfer.curvature.distance, baked.curvatureMap ? baked.curvatureMap->domainMin : 0,
+                      baked.curvatureMap ? reciprocalWidth(baked.curvatureMap->domainMin,
+                                                           baked.curvatureMap->domainMax)
+                                         : 1,
+                      baked.curvatureMap ? 1 : 0);
+    p->shading = v4(transfer.shading.ambient, transfer.shading.diffuse, transfer.shading.specular,
+                    transfer.shading.shininess);
+}
+
+void VolumeRenderer::Impl::replan(const TransferFunction& transfer) {
+    std::vector<uint32_t> fresh(static_cast<size_t>(totalPages));
+    for (size_t l = 0; l < plans.size(); ++l) {
+        LevelPlan& p = plans[l];
+        p.constant = p.transparent = p.visible = 0;
+        planLevel(reader, transfer, int(l), gradientAtlas, p, fresh.data() + p.offset);
+    }
+    uint32_t* pg = pages();
+    for (int64_t i = 0; i < totalPages; ++i) {
+        const uint32_t slot = pg[i] & gpu::PAGE_SLOT_MASK;
+        const bool resident = slot != gpu::PAGE_NO_SLOT;
+        const uint32_t flags = fresh[size_t(i)] & ~gpu::PAGE_SLOT_MASK;
+        if (resident && !(flags & (gpu::PAGE_SKIP | gpu::PAGE_CONSTANT))) {
+            pg[i] = flags | slot;  // the atlas holds voxels, not colours: still valid
+        } else {
+            if (resident) slots->release(slots->find(i));
+            pg[i] = flags | gpu::PAGE_NO_SLOT;
+        }
+    }
+    ctx.submitAndWait([&](VkCommandBuffer cmd) {
+        const VkBufferCopy pc{0, 0, VkDeviceSize(totalPages) * 4};
+        vkCmdCopyBuffer(cmd, pageHost->buffer, pageTable->buffer, 1, &pc);
+        memoryBarrier(cmd);
+    });
 }
 
 void VolumeRenderer::Impl::setLevel(int level) {
@@ -897,6 +946,32 @@ VolumeRenderer::VolumeRenderer(Context& context, store::StoreReader& store,
     : mImpl(std::make_unique<Impl>(context, store, tf, settings, streaming)) {}
 
 VolumeRenderer::~VolumeRenderer() = default;
+
+namespace {
+/// Whether a renderer built for @p a serves @p b by new tables and page flags alone: the same
+/// compiled shader (kind, shading, gradient use), apron and 2D-table size.
+bool sameStructure(const TransferFunction& a, const TransferFunction& b, const RenderSettings& s) {
+    const auto needs = [](const TransferFunction& t) {
+        return std::make_tuple(t.kind, t.shading.model, t.usesGradientMagnitude(), t.usesShading(),
+                               t.usesCurvature());
+    };
+    if (needs(a) != needs(b) || stencilApron(a, s) != stencilApron(b, s)) return false;
+    const BakedTransferFunction ba = a.bake(16), bb = b.bake(16);
+    return ba.table.sizeValue == bb.table.sizeValue && ba.table.sizeGradient == bb.table.sizeGradient;
+}
+}  // namespace
+
+void VolumeRenderer::setTransferFunction(const TransferFunction& tf) {
+    Impl& I = *mImpl;
+    if (!sameStructure(I.tf, tf, I.s)) {
+        // Another shader or apron: start over (bricks are read again as rays ask for them).
+        mImpl = std::make_unique<Impl>(I.ctx, I.reader, tf, I.s, I.streaming);
+        return;
+    }
+    I.uploadTables(tf, /*first=*/false);
+    I.replan(tf);
+    I.tf = tf;
+}
 
 Image VolumeRenderer::render(const Camera& camera, GpuStats* stats) {
     GpuStats st = mImpl->setup;

@@ -71,6 +71,13 @@ public:
 
     Image render(const Camera& camera, GpuStats* stats = nullptr);
 
+    /// Changes the transfer function between frames (an interactive editor's path). Resident
+    /// bricks stay: the atlas holds voxels, not colours. Tables and page flags are redone;
+    /// bricks that become transparent free their slots and newly visible ones stream in when
+    /// rays ask. A TF that needs another compiled shader (kind, shading, gradient use) or a
+    /// wider apron rebuilds the renderer.
+    void setTransferFunction(const TransferFunction& tf);
+
 private:
     struct Impl;
     std::unique_ptr<Impl> mImpl;

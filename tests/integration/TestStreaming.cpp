@@ -420,3 +420,35 @@ TEST(Streaming, ARendererGoesOnCorrectlyAfterAFaultyChunk) {
     EXPECT_EQ(compareImages(renderer.render(s.camera), expected).maxAbs, 0.0);
     EXPECT_EQ(context().validationErrors(), 0) << context().lastValidationMessage();
 }
+
+TEST(Streaming, ChangingTheTfKeepsResidentBricksAndMatchesAFreshRenderer) {
+    test::TempDir dir;
+    store::StoreReader reader(phantomStore(dir.path()));
+    const RenderSettings s = view(GradientMode::DynamicCd6, 48);
+    const TransferFunction soft = parseTransferFunction(SCENES[0].tf, "data");
+    // Same kind, another ramp: only bone (bricks near the skull) stays visible.
+    const TransferFunction bone = parseTransferFunction(
+        R"({"type": "data", "data": {"points": [{"x": 300, "rgba": [1, 1, 1, 0]},
+            {"x": 1000, "rgba": [1, 1, 0.9, 0.9]}]}, "shading": {"model": "none"}})", "bone");
+    const TransferFunction thresholded = parseTransferFunction(
+        R"({"type": "thresholded", "threshold": 300,
+            "data": {"points": [{"x": 300, "rgba": [1, 1, 1, 0]}, {"x": 1000, "rgba": [1, 1, 1, 0.8]}]},
+            "gradient": {"points": [{"x": 0, "rgba": [0.9, 0.6, 0.5, 0]}, {"x": 400, "rgba": [0.9, 0.6, 0.5, 0.3]}]}})",
+        "thresholded");
+    vk::VolumeRenderer renderer(context(), reader, soft, s);
+    vk::GpuStats first, changed, fresh;
+    renderer.render(s.camera, &first);
+    renderer.setTransferFunction(bone);
+    const Image img = renderer.render(s.camera, &changed);
+    const Image expected = vk::renderVulkan(context(), reader, bone, s, &fresh);
+    EXPECT_EQ(compareImages(img, expected).maxAbs, 0.0);
+    EXPECT_EQ(changed.bricksVisible, fresh.bricksVisible);
+    EXPECT_LT(changed.bricksVisible, first.bricksVisible);
+    // Bricks the soft TF loaded stay resident: far fewer uploads than a cold start.
+    EXPECT_LT(changed.bricksUploaded, fresh.bricksUploaded / 2);
+    // Another kind compiles another shader: the renderer starts over, and is still exact.
+    renderer.setTransferFunction(thresholded);
+    EXPECT_EQ(compareImages(renderer.render(s.camera), vk::renderVulkan(context(), reader, thresholded, s)).maxAbs,
+              0.0);
+    EXPECT_EQ(context().validationErrors(), 0) << context().lastValidationMessage();
+}
