@@ -230,7 +230,19 @@ struct VolumeRenderer::Impl {
     /// Decodes what @p pagesWanted's slots need into the host cache.
     void decode(int level, const std::vector<int64_t>& pagesWanted);
     void gatherSlot(int level, const Index3& brick, float* density, float* gradient);
-    Image render(const Camera& camera, GpuStats& st);
+    /// Passes of a frame for @p camera: a new frame when @p restart or the camera changed,
+    /// else the current one goes on; at most @p maxPasses (0: until no ray waits).
+    Image render(const Camera& camera, GpuStats& st, bool restart, int maxPasses, bool& done);
+
+    /// The frame in progress (progressive display resumes it).
+    struct Frame {
+        bool active = false, done = false;
+        Camera camera;
+        int level = 0, pass = 0;
+        std::set<int64_t> requested;
+        std::vector<int64_t> leftover;
+    };
+    Frame frame;
 };
 
 VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
@@ -834,14 +846,25 @@ std::vector<int64_t> VolumeRenderer::Impl::load(int level, const std::vector<int
     return leftover;
 }
 
-Image VolumeRenderer::Impl::render(const Camera& camera, GpuStats& st) {
+Image VolumeRenderer::Impl::render(const Camera& camera, GpuStats& st, bool restart,
+                                   int maxPasses, bool& done) {
     const auto start = std::chrono::steady_clock::now();
     const int64_t read0 = processBytesRead();
     const store::BrickCacheStats cache0 = cache->stats();
-    const int level = chooseLevel(camera, s.width, s.height, geometry, s.lod);
+    const auto sameCamera = [](const Camera& a, const Camera& b) {
+        return a.eye == b.eye && a.target == b.target && a.up == b.up && a.fovYDeg == b.fovYDeg &&
+               a.orthographicWidth == b.orthographicWidth;
+    };
+    if (restart || !frame.active || !sameCamera(frame.camera, camera)) {
+        frame = Frame{};
+        frame.active = true;
+        frame.camera = camera;
+        frame.level = chooseLevel(camera, s.width, s.height, geometry, s.lod);
+        setLevel(frame.level);
+        setCamera(camera, frame.level);
+    }
+    const int level = frame.level;
     const LevelPlan& plan = plans[size_t(level)];
-    setLevel(level);
-    setCamera(camera, level);
     st.level = level;
     st.bricks = plan.layout.brickCount();
     st.bricksConstant = plan.constant;
@@ -853,9 +876,10 @@ Image VolumeRenderer::Impl::render(const Camera& camera, GpuStats& st) {
     auto* cnt = static_cast<gpu::Counters*>(counters->mapped);
     const uint32_t* mk = static_cast<const uint32_t*>(marks->mapped);
     const int64_t n = plan.layout.brickCount();
-    std::set<int64_t> requestedAll;
-    std::vector<int64_t> leftover;
-    for (int pass = 0;; ++pass) {
+    std::set<int64_t>& requestedAll = frame.requested;
+    std::vector<int64_t>& leftover = frame.leftover;
+    for (int step = 0; !frame.done && (maxPasses <= 0 || step < maxPasses); ++step) {
+        const int pass = frame.pass++;
         if (++stamp == 0) {  // the stamp wrapped: old marks could match again
             std::memset(marks->mapped, 0, size_t(totalPages) * 8);
             stamp = 1;
@@ -898,7 +922,7 @@ Image VolumeRenderer::Impl::render(const Camera& camera, GpuStats& st) {
               "timestamps");
         st.gpuMs += double(ts[1] - ts[0]) * ctx.properties().limits.timestampPeriod * 1e-6;
         st.samples += int64_t(cnt->counts.x) + (int64_t(cnt->counts.z) << 32);
-        st.passes = pass + 1;
+        ++st.passes;
         // Least recently used: the bricks this pass sampled are the newest.
         std::vector<int64_t> requested;
         for (int64_t i = 0; i < n; ++i) {
@@ -907,7 +931,10 @@ Image VolumeRenderer::Impl::render(const Camera& camera, GpuStats& st) {
                 if (const int64_t slot = slots->find(key); slot != AtlasSlots::NONE) slots->touch(slot);
             if (mk[key] == stamp) requested.push_back(key);
         }
-        if (cnt->counts.y == 0) break;
+        if (cnt->counts.y == 0) {
+            frame.done = true;
+            break;
+        }
         if (requested.empty())
             fail(ErrorCategory::Internal, cnt->counts.y, " rays wait for bricks but none was requested");
         requestedAll.insert(requested.begin(), requested.end());
@@ -937,6 +964,7 @@ Image VolumeRenderer::Impl::render(const Camera& camera, GpuStats& st) {
     const int64_t read1 = processBytesRead();
     st.bytesRead = read0 >= 0 && read1 >= 0 ? read1 - read0 : -1;
     st.totalMs = 1e3 * seconds(start);
+    done = frame.done;
     return image;
 }
 
@@ -971,6 +999,7 @@ void VolumeRenderer::setTransferFunction(const TransferFunction& tf) {
     I.uploadTables(tf, /*first=*/false);
     I.replan(tf);
     I.tf = tf;
+    I.frame = Impl::Frame{};  // the next step starts a new frame
 }
 
 Image VolumeRenderer::render(const Camera& camera, GpuStats* stats) {
@@ -978,7 +1007,18 @@ Image VolumeRenderer::render(const Camera& camera, GpuStats* stats) {
     // Setting up is paid once: the first frame reports it, later ones only their own work.
     if (mImpl->framesRendered++ > 0) st.totalMs = 0, st.uploadBytes = 0;
     const double setupMs = st.totalMs;
-    Image image = mImpl->render(camera, st);
+    bool done = false;
+    Image image = mImpl->render(camera, st, /*restart=*/true, /*maxPasses=*/0, done);
+    st.totalMs += setupMs;
+    if (stats) *stats = st;
+    return image;
+}
+
+Image VolumeRenderer::renderStep(const Camera& camera, int maxPasses, bool& done, GpuStats* stats) {
+    GpuStats st = mImpl->setup;
+    if (mImpl->framesRendered++ > 0) st.totalMs = 0, st.uploadBytes = 0;
+    const double setupMs = st.totalMs;
+    Image image = mImpl->render(camera, st, /*restart=*/false, std::max(maxPasses, 1), done);
     st.totalMs += setupMs;
     if (stats) *stats = st;
     return image;

@@ -69,7 +69,15 @@ public:
     VolumeRenderer(const VolumeRenderer&) = delete;
     VolumeRenderer& operator=(const VolumeRenderer&) = delete;
 
+    /// One whole frame: passes until no ray waits (the exact image).
     Image render(const Camera& camera, GpuStats* stats = nullptr);
+
+    /// Progressive display: at most @p maxPasses passes (at least one) of the frame for
+    /// @p camera, resuming the current frame when the camera is unchanged and starting a new
+    /// one otherwise. The image shows rays that still wait for bricks as their composite so
+    /// far over the background; @p done turns true when no ray waits, and the image is then
+    /// the one render() gives. @p stats covers this call only.
+    Image renderStep(const Camera& camera, int maxPasses, bool& done, GpuStats* stats = nullptr);
 
     /// Changes the transfer function between frames (an interactive editor's path). Resident
     /// bricks stay: the atlas holds voxels, not colours. Tables and page flags are redone;

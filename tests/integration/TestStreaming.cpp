@@ -452,3 +452,33 @@ TEST(Streaming, ChangingTheTfKeepsResidentBricksAndMatchesAFreshRenderer) {
               0.0);
     EXPECT_EQ(context().validationErrors(), 0) << context().lastValidationMessage();
 }
+
+TEST(Streaming, ProgressiveStepsConvergeToTheExactFrame) {
+    test::TempDir dir;
+    store::StoreReader reader(phantomStore(dir.path()));
+    const TransferFunction tf = parseTransferFunction(SCENES[2].tf, "curvature");
+    const RenderSettings s = view(SCENES[2].gradient, 48);
+    vk::GpuStats whole;
+    const Image expected = vk::renderVulkan(context(), reader, tf, s, &whole);
+    vk::VolumeRenderer renderer(context(), reader, tf, s);
+    bool done = false;
+    int steps = 0;
+    Image img, first;
+    while (!done) {
+        img = renderer.renderStep(s.camera, 1, done);
+        if (steps++ == 0) first = img;
+        EXPECT_NO_THROW(checkFinite(img, "progressive step"));
+        ASSERT_LE(steps, whole.passes);
+    }
+    EXPECT_EQ(steps, whole.passes);  // one pass per step: the same passes as one whole frame
+    EXPECT_EQ(compareImages(img, expected).maxAbs, 0.0);
+    EXPECT_GT(compareImages(first, expected).maxAbs, 0.0);  // the first step was a preview
+    // Converged: another step with the same camera does nothing and keeps the image.
+    vk::GpuStats idle;
+    EXPECT_EQ(compareImages(renderer.renderStep(s.camera, 1, done, &idle), expected).maxAbs, 0.0);
+    EXPECT_TRUE(done);
+    EXPECT_EQ(idle.passes, 0);
+    // A new camera starts a new frame.
+    renderer.renderStep(orbitCamera({0, 0, 0}, 346, 80, 20, 1.0), 1, done);
+    EXPECT_FALSE(done);
+}
