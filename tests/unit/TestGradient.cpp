@@ -8,6 +8,7 @@
 #include <cmath>
 #include <functional>
 #include <numbers>
+#include <random>
 #include <vector>
 
 using namespace volcast;
@@ -96,16 +97,26 @@ struct ErrorStats {
 /// Angular and relative magnitude error of @p e on the Marschner-Lobb signal (f_M = 6,
 /// alpha = 0.25) at the grid points within 0.05 of the 0.5 isosurface (where a renderer
 /// shades), away from the faces.
-ErrorStats marschnerLobbError(int64_t n, GradientEstimator e) {
+/// With @p noiseSigma > 0, Gaussian noise of that standard deviation (the signal's range is
+/// [0, 1]) is added to every voxel, from a fixed seed; the points are chosen on the clean
+/// signal, so both regimes are measured at the same places.
+ErrorStats marschnerLobbError(int64_t n, GradientEstimator e, double noiseSigma = 0) {
     const double h = 2.0 / double(n - 1);
-    const Grid g = sample({n, n, n}, {h, h, h}, [](double x, double y, double z) {
+    const Grid clean = sample({n, n, n}, {h, h, h}, [](double x, double y, double z) {
         return synth::marschnerLobb(x - 1, y - 1, z - 1);
     });
+    Grid noisy = clean;
+    if (noiseSigma > 0) {
+        std::mt19937 rng(12345);
+        std::normal_distribution<double> noise(0.0, noiseSigma);
+        for (float& v : noisy.v) v = float(double(v) + noise(rng));
+    }
+    const Grid& g = noisy;
     std::vector<double> angles, mags;
     for (int64_t k = 1; k < n - 1; ++k)
         for (int64_t j = 1; j < n - 1; ++j)
             for (int64_t i = 1; i < n - 1; ++i) {
-                if (std::fabs(g.at(i, j, k) - 0.5) > 0.05) continue;
+                if (std::fabs(clean.at(i, j, k) - 0.5) > 0.05) continue;
                 const auto a = synth::marschnerLobbGradient(-1 + h * i, -1 + h * j, -1 + h * k);
                 const auto d = g.gradient(e, i, j, k);
                 const double na = std::sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]);
@@ -161,5 +172,32 @@ TEST(Gradient, MarschnerLobbAccuracyWithinMeasuredBounds) {
         EXPECT_LE(s.p95AngleDeg, c.p95Deg);
         EXPECT_LE(s.meanRelMagnitude, c.meanRel);
         EXPECT_LE(s.p95RelMagnitude, c.p95Rel);
+    }
+}
+
+TEST(Gradient, MarschnerLobbAccuracyUnderNoise) {
+    // The second regime of issue 7: real CT and MR are noisy. 64^3, Gaussian noise of 1% and
+    // 3% of the signal's range. Bounds: measured 2026-12-12 (in comments) plus ~5%. The
+    // smoother 3x3x3 Sobel estimator overtakes cd6 as soon as there is noise (the issue's
+    // orientation figures: cd6 12.0 / Sobel 9.6 deg at 1%, 27.4 / 15.0 deg at 3%).
+    struct Case {
+        GradientEstimator e;
+        double sigma, meanDeg, p95Deg;
+    };
+    const Case cases[] = {
+        {GradientEstimator::Cd6, 0.01, 12.7, 32.1},    // 12.07 30.56
+        {GradientEstimator::Cd27, 0.01, 10.25, 23.25}, // 9.73 22.12
+        {GradientEstimator::Cd6, 0.03, 28.7, 78.5},    // 27.31 74.69
+        {GradientEstimator::Cd27, 0.03, 15.65, 40.0},  // 14.88 38.10
+    };
+    for (double sigma : {0.01, 0.03})
+        EXPECT_LT(marschnerLobbError(64, GradientEstimator::Cd27, sigma).meanAngleDeg,
+                  marschnerLobbError(64, GradientEstimator::Cd6, sigma).meanAngleDeg);
+    for (const Case& c : cases) {
+        const ErrorStats s = marschnerLobbError(64, c.e, c.sigma);
+        std::printf("ML 64^3 %s, noise %.0f%%: angle mean %.3f p95 %.3f deg, |g| rel mean %.4f\n",
+                    toString(c.e), 100 * c.sigma, s.meanAngleDeg, s.p95AngleDeg, s.meanRelMagnitude);
+        EXPECT_LE(s.meanAngleDeg, c.meanDeg);
+        EXPECT_LE(s.p95AngleDeg, c.p95Deg);
     }
 }
