@@ -60,7 +60,7 @@ volcast_module(core
     PUBLIC Threads::Threads)
 
 volcast_module(classify
-    SOURCES src/classify/Gradient.cpp src/classify/TransferFunction.cpp
+    SOURCES src/classify/Gradient.cpp src/classify/TransferFunction.cpp src/classify/CurveEditor.cpp
     PUBLIC volcast::core nlohmann_json::nlohmann_json)
 
 # Camera, render settings, geometry and images: shared by the Vulkan path and the reference.

@@ -15,7 +15,8 @@ add_executable(volcast_tests
     integration/TestVulkan.cpp
     integration/TestStreaming.cpp
     integration/TestStability.cpp
-    unit/TestStreamingParts.cpp)
+    unit/TestStreamingParts.cpp
+    unit/TestCurveEditor.cpp)
 target_link_libraries(volcast_tests PRIVATE volcast::converters volcast::synth volcast::reference
     volcast::vk volcast::warnings
     GTest::gtest GTest::gmock GTest::gtest_main ZLIB::ZLIB TBB::tbb gdcmMSFF)
