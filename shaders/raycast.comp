@@ -67,7 +67,8 @@ vec4 sampleAtlas(sampler3D s, vec3 q) {
 // A brick that is not resident while being sampled is constant: every voxel its stencils
 // reach is the background, and so its gradients vanish.
 float density(vec3 p) {
-    return gResident ? sampleAtlas(atlas, p).r : P.misc.y;
+    // Narrow atlas formats hold (v - lo) / (hi - lo): map back (exact for r32f: 0 + 1 * t).
+    return gResident ? P.sampling.z + P.sampling.w * sampleAtlas(atlas, p).r : P.misc.y;
 }
 
 // Index-space gradient at p by the chosen estimator.

@@ -99,7 +99,7 @@ struct RenderParams {
     ivec4 stream;      // x: first page of this level; y: pass stamp; z: 1 on a frame's first
                        // pass; w: pages of all levels (the last-use marks follow the requests)
     vec4 sampling;     // x: sphere radius r; y: opacity-correction exponent (the step in
-                       // level-0 voxels); zw: 0
+                       // level-0 voxels); z, w: density = z + w * atlas texel (0, 1 for r32f)
     vec4 sphereInverse0, sphereInverse1, sphereInverse2;  // rows of the LS normalisation
     vec4 sphereDirections[MAX_SPHERE_SAMPLES / 2];
 };

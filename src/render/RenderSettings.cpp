@@ -24,6 +24,23 @@ GradientMode parseGradientMode(const std::string& name) {
          "' (precomputed-cd6, precomputed-cd27, dynamic-cd6, spherical)");
 }
 
+const char* toString(AtlasFormat f) {
+    switch (f) {
+    case AtlasFormat::Float32: return "r32f";
+    case AtlasFormat::Float16: return "r16f";
+    case AtlasFormat::Unorm16: return "r16";
+    case AtlasFormat::Unorm8: return "r8";
+    }
+    return "?";
+}
+
+AtlasFormat parseAtlasFormat(const std::string& name) {
+    for (AtlasFormat f : {AtlasFormat::Float32, AtlasFormat::Float16, AtlasFormat::Unorm16,
+                          AtlasFormat::Unorm8})
+        if (name == toString(f)) return f;
+    fail(ErrorCategory::Usage, "--atlas-format: unknown format '", name, "' (r32f, r16f, r16, r8)");
+}
+
 double shadingEpsilon(double gradientMagnitudeMax, double valueMagnitude, double minSpacingMm) {
     const double floor = 1e-3 * valueMagnitude / std::max(minSpacingMm, 1e-30);
     return 1e-4 * std::max({gradientMagnitudeMax, floor, 1e-30});

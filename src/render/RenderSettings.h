@@ -42,6 +42,15 @@ enum class TextureFilter {
     Hardware,  ///< the texture unit's linear filter: faster on GPUs, weights may be quantised
 };
 
+/// How the GPU atlas stores density (the reference always reads the store's float32 values).
+/// Below 32 bits, values are stored as (v - lo) / (hi - lo) over the store's value range and
+/// mapped back in the shader: 16-bit unorm quantises to (hi - lo) / 65535, 8-bit to / 255,
+/// half floats to about 1/2048 relative. Smaller texels mean less memory and bandwidth.
+enum class AtlasFormat { Float32, Float16, Unorm16, Unorm8 };
+const char* toString(AtlasFormat f);
+/// "r32f", "r16f", "r16", "r8"; Error(Usage) otherwise.
+AtlasFormat parseAtlasFormat(const std::string& name);
+
 struct RenderSettings {
     int width = 256, height = 256;
     Camera camera;
@@ -55,6 +64,7 @@ struct RenderSettings {
     TextureFilter filter = TextureFilter::Shader;
     bool jitter = false;             ///< per-pixel sample offset (see jitterOffset)
     int lod = 0;                     ///< pyramid level, or LOD_AUTO (render/Lod.h's rule)
+    AtlasFormat atlasFormat = AtlasFormat::Float32;  ///< GPU only
 };
 
 constexpr int LOD_AUTO = -1;

@@ -229,7 +229,9 @@ struct VolumeRenderer::Impl {
     std::vector<int64_t> load(int level, const std::vector<int64_t>& requested, GpuStats& st);
     /// Decodes what @p pagesWanted's slots need into the host cache.
     void decode(int level, const std::vector<int64_t>& pagesWanted);
-    void gatherSlot(int level, const Index3& brick, float* density, float* gradient);
+    void gatherSlot(int level, const Index3& brick, uint8_t* density, float* gradient);
+    int densityTexelBytes = 4;
+    double encodeLo = 0, encodeScale = 1;  ///< narrow formats store (v - lo) / scale
     /// Passes of a frame for @p camera: a new frame when @p restart or the camera changed,
     /// else the current one goes on; at most @p maxPasses (0: until no ray waits).
     Image render(const Camera& camera, GpuStats& st, bool restart, int maxPasses, bool& done);
@@ -268,7 +270,14 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
              " (use smaller distances or a store with larger bricks)");
     slotEdge = m.brickSize + 2 * apron;
     slotTexels = int64_t(slotEdge) * slotEdge * slotEdge;
-    slotBytes = slotTexels * int64_t(sizeof(float)) * (gradientAtlas ? 5 : 1);
+    densityTexelBytes = s.atlasFormat == AtlasFormat::Float32 ? 4 : s.atlasFormat == AtlasFormat::Unorm8 ? 1 : 2;
+    if (s.atlasFormat != AtlasFormat::Float32) {
+        // Over the store's value range (the background lies within it).
+        encodeLo = std::min(m.valueRange[0], m.background.value_or(m.valueRange[0]));
+        const double hi = std::max(m.valueRange[1], m.background.value_or(m.valueRange[1]));
+        encodeScale = hi > encodeLo ? hi - encodeLo : 1.0;
+    }
+    slotBytes = slotTexels * (densityTexelBytes + (gradientAtlas ? 16 : 0));
 
     // --- pages of every level ------------------------------------------------------------------
     for (size_t l = 0; l < m.levels.size(); ++l) {
@@ -305,7 +314,7 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
              gradientAtlas ? ", density and gradient" : "", ")");
     // No more slots than bricks that can ever be needed, nor than one image can hold.
     int64_t capacity = std::min<int64_t>(gpuBudget / slotBytes, std::max<int64_t>(visible, 1));
-    capacity = std::min<int64_t>(capacity, IMAGE_LIMIT / (slotTexels * int64_t(sizeof(float)) * (gradientAtlas ? 4 : 1)));
+    capacity = std::min<int64_t>(capacity, IMAGE_LIMIT / (slotTexels * (gradientAtlas ? 16 : densityTexelBytes)));
     slotGrid = atlasSlots(capacity, slotEdge, ctx.properties().limits.maxImageDimension3D);
     slots = std::make_unique<AtlasSlots>(capacity);
     cache = std::make_unique<store::BrickCache>(reader, hostBudget);
@@ -320,7 +329,11 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
     const VkExtent3D atlasExtent{uint32_t(slotGrid[0] * slotEdge + 1), uint32_t(slotGrid[1] * slotEdge + 1),
                                  uint32_t(slotGrid[2] * slotEdge + 1)};
     const VkImageUsageFlags sampled = VK_IMAGE_USAGE_SAMPLED_BIT | VK_IMAGE_USAGE_TRANSFER_DST_BIT;
-    atlas = &R.image(ctx, VK_IMAGE_TYPE_3D, VK_FORMAT_R32_SFLOAT, atlasExtent, sampled);
+    const VkFormat densityFormat = s.atlasFormat == AtlasFormat::Float32   ? VK_FORMAT_R32_SFLOAT
+                                   : s.atlasFormat == AtlasFormat::Float16 ? VK_FORMAT_R16_SFLOAT
+                                   : s.atlasFormat == AtlasFormat::Unorm16 ? VK_FORMAT_R16_UNORM
+                                                                           : VK_FORMAT_R8_UNORM;
+    atlas = &R.image(ctx, VK_IMAGE_TYPE_3D, densityFormat, atlasExtent, sampled);
     gradAtlas = &R.image(ctx, VK_IMAGE_TYPE_3D, VK_FORMAT_R32G32B32A32_SFLOAT,
                          gradientAtlas ? atlasExtent : VkExtent3D{1, 1, 1}, sampled);
     const BakedTransferFunction baked = tf.bake(LUT_SIZE);
@@ -593,7 +606,7 @@ void VolumeRenderer::Impl::setLevel(int level) {
                  shadingEpsilon(info.gradientMagnitudeRange[1],
                                 std::max(std::fabs(m.valueRange[0]), std::fabs(m.valueRange[1])),
                                 std::min({info.spacingMm[0], info.spacingMm[1], info.spacingMm[2]})));
-    p->sampling = v4(s.sphereRadius, opacityExponent(s.stepVoxels, level), 0, 0);
+    p->sampling = v4(s.sphereRadius, opacityExponent(s.stepVoxels, level), encodeLo, encodeScale);
     p->stream.x = int32_t(plans[size_t(level)].offset);
     p->stream.w = int32_t(totalPages);
 }
@@ -694,7 +707,7 @@ void VolumeRenderer::Impl::decode(int level, const std::vector<int64_t>& pagesWa
     });
 }
 
-void VolumeRenderer::Impl::gatherSlot(int level, const Index3& brick, float* density,
+void VolumeRenderer::Impl::gatherSlot(int level, const Index3& brick, uint8_t* density,
                                       float* gradient) {
     const LevelLayout& L = plans[size_t(level)].layout;
     const std::array<double, 3>& spacing = m.levels[size_t(level)].spacingMm;
@@ -736,7 +749,28 @@ void VolumeRenderer::Impl::gatherSlot(int level, const Index3& brick, float* den
                 const size_t local = size_t(loc[0][size_t(x)] + extent[0][size_t(rx)] *
                                                                     (ly + extent[1][size_t(ry)] * lz));
                 const size_t t = size_t(x) + size_t(E) * (size_t(y) + size_t(E) * size_t(z));
-                density[t] = dens[r]->density[local];
+                const float v = dens[r]->density[local];
+                switch (s.atlasFormat) {
+                case AtlasFormat::Float32:
+                    std::memcpy(density + 4 * t, &v, 4);
+                    break;
+                case AtlasFormat::Float16: {
+                    const _Float16 h = static_cast<_Float16>((double(v) - encodeLo) / encodeScale);
+                    std::memcpy(density + 2 * t, &h, 2);
+                    break;
+                }
+                case AtlasFormat::Unorm16: {
+                    const double u = std::clamp((double(v) - encodeLo) / encodeScale, 0.0, 1.0);
+                    const uint16_t q = uint16_t(std::lround(u * 65535.0));
+                    std::memcpy(density + 2 * t, &q, 2);
+                    break;
+                }
+                case AtlasFormat::Unorm8: {
+                    const double u = std::clamp((double(v) - encodeLo) / encodeScale, 0.0, 1.0);
+                    density[t] = uint8_t(std::lround(u * 255.0));
+                    break;
+                }
+                }
                 if (gradient) {
                     // Stored per mm along each index axis: back to index units of this level.
                     const store::BrickData& g = *grad[r];
@@ -770,7 +804,7 @@ std::vector<int64_t> VolumeRenderer::Impl::load(int level, const std::vector<int
     }
     const LevelPlan& plan = plans[size_t(level)];
     auto* base = static_cast<uint8_t*>(staging->mapped);
-    const size_t densityBytes = size_t(batchSlots * slotTexels) * sizeof(float);
+    const size_t densityBytes = size_t(batchSlots * slotTexels) * size_t(densityTexelBytes);
     for (size_t first = 0; first < assigned.size(); first += size_t(batchSlots)) {
         const size_t n = std::min(assigned.size() - first, size_t(batchSlots));
         std::vector<int64_t> keys;
@@ -782,7 +816,7 @@ std::vector<int64_t> VolumeRenderer::Impl::load(int level, const std::vector<int
             t0 = std::chrono::steady_clock::now();
             tbb::parallel_for(size_t(0), n, [&](size_t i) {
                 const Index3 b = brickOfPage(plan.layout, keys[i] - plan.offset);
-                gatherSlot(level, b, reinterpret_cast<float*>(base) + i * size_t(slotTexels),
+                gatherSlot(level, b, base + i * size_t(slotTexels) * size_t(densityTexelBytes),
                            gradientAtlas ? reinterpret_cast<float*>(base + densityBytes) + 4 * i * size_t(slotTexels)
                                          : nullptr);
             });
@@ -806,7 +840,7 @@ std::vector<int64_t> VolumeRenderer::Impl::load(int level, const std::vector<int
             pg[key] = (pg[key] & ~gpu::PAGE_SLOT_MASK) | packSlot(slotGrid, slot);
             dirty.push_back(key);
             VkBufferImageCopy r{};
-            r.bufferOffset = i * size_t(slotTexels) * sizeof(float);
+            r.bufferOffset = i * size_t(slotTexels) * size_t(densityTexelBytes);
             r.imageSubresource = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 0, 1};
             r.imageOffset = {int32_t(slot % slotGrid[0] * slotEdge),
                              int32_t(slot / slotGrid[0] % slotGrid[1] * slotEdge),

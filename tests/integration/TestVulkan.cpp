@@ -308,3 +308,34 @@ TEST(Vulkan, RealChestCtBoneCoverage) {
     EXPECT_NEAR(coverage, /*measured=*/0.0805, /*tolerance=*/0.005);
     EXPECT_EQ(context().validationErrors(), 0) << context().lastValidationMessage();
 }
+
+TEST(Vulkan, NarrowAtlasFormatsStayWithinTheirQuantisation) {
+    // Density stored as (v - lo) / (hi - lo) in 16 or 8 bits, or as half floats: the image
+    // error against the float reference follows the quantisation step (r16: 2000 HU in 0.03 HU
+    // steps; r16f: about 1/2048 relative, 1 HU near the top; r8: 7.8 HU steps). Bounds: the
+    // measured values (in comments) times about 1.5; r32f keeps TestVulkan's GPU bounds.
+    test::TempDir dir;
+    store::StoreReader reader(sheppLoganStore(dir.path(), 16, false));
+    const TransferFunction tf = parseTransferFunction(SKIN_BONE, "skin-bone");
+    RenderSettings s = settings(reader.manifest(), GradientMode::DynamicCd6);
+    const Image ref = renderReference(reader, tf, s);
+    struct Case {
+        AtlasFormat format;
+        double rmse, maxAbs;
+    };
+    for (const Case& c : {Case{AtlasFormat::Float32, 1e-4, 1e-2},     // 3.6e-7 1.6e-5
+                          Case{AtlasFormat::Unorm16, 2e-6, 7e-5},     // 1.2e-6 4.6e-5
+                          Case{AtlasFormat::Float16, 2.5e-4, 0.017},  // 1.6e-4 0.011
+                          Case{AtlasFormat::Unorm8, 5.5e-4, 0.022}}) {  // 3.6e-4 0.0145
+        s.atlasFormat = c.format;
+        vk::GpuStats st;
+        const Image img = vk::renderVulkan(context(), reader, tf, s, &st);
+        const ImageDifference d = compareImages(img, ref);
+        std::printf("atlas %-5s rmse %.3g max %.3g, atlas %lld bytes\n", toString(c.format), d.rmse,
+                    d.maxAbs, (long long)st.atlasBytes);
+        EXPECT_NO_THROW(checkFinite(img, toString(c.format)));
+        EXPECT_LT(d.rmse, c.rmse) << toString(c.format);
+        EXPECT_LT(d.maxAbs, c.maxAbs) << toString(c.format);
+    }
+    EXPECT_EQ(context().validationErrors(), 0) << context().lastValidationMessage();
+}

@@ -328,6 +328,7 @@ RenderSettings renderSettings(const Args& a, const store::StoreManifest& m) {
     s.ertThreshold = parseNumber(a.getOr("ert", "0.99"), "--ert");
     if (!(s.ertThreshold > 0 && s.ertThreshold <= 1))
         fail(ErrorCategory::Usage, "--ert must be in (0, 1]");
+    s.atlasFormat = parseAtlasFormat(a.getOr("atlas-format", "r32f"));
     const std::string lod = a.getOr("lod", "auto");
     s.lod = lod == "auto" ? LOD_AUTO : int(parseInteger(lod, "--lod"));
     if (s.lod != LOD_AUTO && (s.lod < 0 || size_t(s.lod) >= m.levels.size()))
@@ -398,7 +399,7 @@ int renderToFile(const std::string& storePath, const Args& a, const TransferFunc
         j["bytesUploaded"] = stats.uploadBytes;
         j["passes"] = stats.passes;
         j["coarserFallback"] = false;  // every frame is exact at its level (no preview mode here)
-        j["atlas"] = {{"slots", stats.atlasSlots}, {"bytes", stats.atlasBytes},
+        j["atlas"] = {{"format", toString(s.atlasFormat)}, {"slots", stats.atlasSlots}, {"bytes", stats.atlasBytes},
                       {"gpuBudget", stats.gpuBudget}, {"hostBudget", stats.hostBudget}};
         j["ms"] = {{"io", stats.ioMs}, {"upload", stats.uploadMs}, {"gpu", stats.gpuMs},
                    {"total", stats.totalMs}};
@@ -566,6 +567,7 @@ const std::vector<CommandSpec>& commands() {
              {"device", 0, "N|NAME", "Vulkan device (default: the first discrete GPU, else the first)"},
              {"validation", 0, "", "enable Vulkan validation layers (also VOLCAST_VALIDATION=1)"},
              {"lod", 0, "auto|N", "pyramid level: auto (default: voxels no larger than a pixel) or N"},
+             {"atlas-format", 0, "r32f|r16f|r16|r8", "GPU density texels (default r32f; narrower: less memory, quantised)"},
              {"lod-error", 0, "", "with --stats: also render level 0 and report the difference"},
              {"gpu-budget", 0, "BYTES", "atlas memory, e.g. 256MiB (default: half the device, <= 2 GiB)"},
              {"host-budget", 0, "BYTES", "decoded-brick cache in RAM, e.g. 1GiB (default: RAM/4, <= 4 GiB)"},
@@ -605,6 +607,7 @@ const std::vector<CommandSpec>& commands() {
                      {"image-sizes", 0, "N,N", "render: image edges (default 512; --quick 128)"},
                      {"volume-sizes", 0, "N,N", "render: volume edges (default 256; --quick 64)"},
                      {"filter", 0, "shader|hardware", "render: GPU trilinear filtering (default shader)"},
+                     {"atlas-format", 0, "r32f|r16f|r16|r8", "render: GPU density texels (default r32f)"},
                      {"only", 0, "TEXT", "render: only cases whose 'volume tf estimator' contains TEXT"},
                      {"json", 0, "", "print results as JSON"}}),
          {"volcast bench convert --sizes 512,1024",
