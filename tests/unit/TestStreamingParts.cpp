@@ -9,6 +9,9 @@
 #include "synth/Phantom.h"
 #include "vk/AtlasSlots.h"
 #include "volume/BrickCache.h"
+#include "volume/Histogram2D.h"
+
+#include <cmath>
 
 using namespace volcast;
 
@@ -136,4 +139,52 @@ TEST(Lod, FrustumTestRejectsOnlyBoxesOutside) {
     c.orthographicWidth = 20;
     EXPECT_FALSE(boxInFrustum(c, 64, 64, identity, {11, -1, -1}, {12, 1, 1}));
     EXPECT_TRUE(boxInFrustum(c, 64, 64, identity, {9, -1, -1}, {12, 1, 1}));
+}
+
+TEST(Histogram2D, CountsEveryVoxelAtItsValueAndGradientMagnitude) {
+    test::TempDir dir;
+    // A ramp: the value grows 2 per mm along x, so |grad| is 2 everywhere (one-sided at the
+    // faces too) and each x-plane's 64 voxels share one value.
+    auto src = synth::makeFunctionSource({16, 8, 8}, {1, 1, 1}, DType::Float32,
+                                         [](int64_t i, int64_t, int64_t) { return 2.0 * double(i); },
+                                         "ramp");
+    ConvertOptions o;
+    o.brickSize = 8;
+    o.background.reset();
+    convertToStore(*src, dir / "ramp.volcast", o);
+    store::StoreReader reader(dir / "ramp.volcast");
+    const store::Histogram2D h = store::histogram2D(reader, 0, 16, 4);
+    EXPECT_EQ(h.valueRange[0], 0);
+    EXPECT_EQ(h.valueRange[1], 30);
+    EXPECT_NEAR(h.gradientRange[1], 2.0, 1e-6);
+    int64_t total = 0, topRow = 0;
+    for (int g = 0; g < 4; ++g)
+        for (int v = 0; v < 16; ++v) {
+            total += h.at(v, g);
+            if (g == 3) topRow += h.at(v, g);
+        }
+    EXPECT_EQ(total, 16 * 8 * 8);
+    EXPECT_EQ(topRow, total);  // every voxel in the top gradient bin
+    EXPECT_EQ(h.at(0, 3), 64);   // x = 0: value 0
+    EXPECT_EQ(h.at(15, 3), 64);  // x = 15: value 30, the last bin
+
+    // A sparse store: empty bricks count at (background, 0) without being read.
+    auto ball = synth::makeFunctionSource({32, 32, 32}, {1, 1, 1}, DType::Int16,
+                                          [](int64_t i, int64_t j, int64_t k) {
+                                              return std::hypot(i - 8.0, j - 8.0, k - 8.0) < 4 ? 1000.0 : -1000.0;
+                                          },
+                                          "ball");
+    ConvertOptions b;
+    b.brickSize = 8;
+    b.background = -1000.0;
+    convertToStore(*ball, dir / "ball.volcast", b);
+    store::StoreReader sparse(dir / "ball.volcast");
+    const store::Histogram2D s = store::histogram2D(sparse, 0, 8, 8);
+    int64_t all = 0;
+    for (int64_t c : s.counts) all += c;
+    EXPECT_EQ(all, 32 * 32 * 32);
+    EXPECT_GT(s.at(0, 0), 32 * 32 * 32 - 27 * 512);  // air, flat: most of the volume
+    EXPECT_GT(s.at(7, 0), 0);                         // the ball's inside
+    EXPECT_THROW(store::histogram2D(sparse, 9, 8, 8), Error);
+    EXPECT_THROW(store::histogram2D(sparse, 0, 0, 8), Error);
 }
