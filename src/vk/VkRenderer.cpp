@@ -241,6 +241,7 @@ struct VolumeRenderer::Impl {
         bool active = false, done = false;
         Camera camera;
         int level = 0, pass = 0;
+        int64_t inFrustum = 0;
         std::set<int64_t> requested;
         std::vector<int64_t> leftover;
     };
@@ -896,6 +897,7 @@ Image VolumeRenderer::Impl::render(const Camera& camera, GpuStats& st, bool rest
         frame.level = chooseLevel(camera, s.width, s.height, geometry, s.lod);
         setLevel(frame.level);
         setCamera(camera, frame.level);
+        frame.inFrustum = countFrustum(camera, frame.level);  // once per frame, not per step
     }
     const int level = frame.level;
     const LevelPlan& plan = plans[size_t(level)];
@@ -904,7 +906,7 @@ Image VolumeRenderer::Impl::render(const Camera& camera, GpuStats& st, bool rest
     st.bricksConstant = plan.constant;
     st.bricksTransparent = plan.transparent;
     st.bricksVisible = plan.visible;
-    st.bricksInFrustum = countFrustum(camera, level);
+    st.bricksInFrustum = frame.inFrustum;
 
     auto* p = static_cast<gpu::RenderParams*>(params->mapped);
     auto* cnt = static_cast<gpu::Counters*>(counters->mapped);

@@ -3,6 +3,7 @@
 // reference and requires a finite image within the GPU-vs-reference bounds of TestVulkan
 // (rmse < 1e-4, max < 1e-2 on linear RGBA) unless the case says why it differs.
 #include "TestSupport.h"
+#include "VulkanSupport.h"
 
 #include "converters/Convert.h"
 #include "core/Error.h"
@@ -20,10 +21,7 @@ using namespace volcast;
 
 namespace {
 
-vk::Context& context() {
-    static vk::Context c(vk::DeviceChoice{}, /*validation=*/true);
-    return c;
-}
+vk::Context& context() { return test::vulkanContext(); }
 
 std::string num(double v) {
     char b[64];

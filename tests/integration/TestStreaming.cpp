@@ -1,6 +1,7 @@
 // Out-of-core streaming (issue 5) on lavapipe: images independent of the atlas budget, only
 // the bricks a view needs loaded, level of detail, faults named. Small sizes: CI runs these.
 #include "TestSupport.h"
+#include "VulkanSupport.h"
 
 #include "converters/Convert.h"
 #include "core/Error.h"
@@ -18,10 +19,7 @@ using namespace volcast;
 
 namespace {
 
-vk::Context& context() {
-    static vk::Context c(vk::DeviceChoice{}, /*validation=*/true);
-    return c;
-}
+vk::Context& context() { return test::vulkanContext(); }
 
 std::filesystem::path phantomStore(const std::filesystem::path& dir, int brickSize = 8) {
     auto src = synth::makeSheppLogan(64);
@@ -72,6 +70,10 @@ const Scene SCENES[] = {
 };
 
 int64_t slotBytes(const vk::GpuStats& s) { return s.atlasBytes / s.atlasSlots; }
+
+// Faint everywhere, so that rays cross the whole phantom (and need its inner chunks).
+const char* FAINT = R"({"type": "data", "data": {"points": [{"x": -900, "rgba": [1, 1, 1, 0]},
+    {"x": 1000, "rgba": [1, 1, 1, 0.01]}]}, "shading": {"model": "none"}})";
 
 }  // namespace
 
@@ -343,10 +345,7 @@ TEST(Streaming, BytesReadFollowTheWorkingSetNotTheStoreSize) {
 TEST(Streaming, MissingOrCorruptChunkNamesTheBrick) {
     test::TempDir dir;
     const auto path = phantomStore(dir.path());
-    // Faint everywhere, so that rays cross the whole phantom.
-    const TransferFunction tf = parseTransferFunction(
-        R"({"type": "data", "data": {"points": [{"x": -900, "rgba": [1, 1, 1, 0]},
-            {"x": 1000, "rgba": [1, 1, 1, 0.01]}]}, "shading": {"model": "none"}})", "faint");
+    const TransferFunction tf = parseTransferFunction(FAINT, "faint");
     // A chunk inside the skull: every ray through the centre needs it.
     const auto chunk = path / "L0" / "c_2_2_2.vdb";
     ASSERT_TRUE(std::filesystem::exists(chunk));
@@ -395,9 +394,7 @@ TEST(Streaming, LaterFramesReuseResidentBricks) {
 TEST(Streaming, ARendererGoesOnCorrectlyAfterAFaultyChunk) {
     test::TempDir dir;
     const auto path = phantomStore(dir.path());
-    const TransferFunction tf = parseTransferFunction(
-        R"({"type": "data", "data": {"points": [{"x": -900, "rgba": [1, 1, 1, 0]},
-            {"x": 1000, "rgba": [1, 1, 1, 0.01]}]}, "shading": {"model": "none"}})", "faint");
+    const TransferFunction tf = parseTransferFunction(FAINT, "faint");
     const RenderSettings s = view(GradientMode::DynamicCd6, 48);
     const auto chunk = path / "L0" / "c_2_2_2.vdb";
     const auto saved = dir / "saved.vdb";

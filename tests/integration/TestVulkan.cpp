@@ -1,5 +1,6 @@
 // The Vulkan ray caster against the CPU reference (lavapipe in CI), and its residency rules.
 #include "TestSupport.h"
+#include "VulkanSupport.h"
 
 #include "converters/Convert.h"
 #include "converters/raw/RawReader.h"
@@ -9,8 +10,6 @@
 #include "render/Geometry.h"
 #include "vk/VkRenderer.h"
 
-#include <dlfcn.h>
-
 #include <cmath>
 #include <numbers>
 
@@ -18,23 +17,7 @@ using namespace volcast;
 
 namespace {
 
-#if defined(__SANITIZE_ADDRESS__)
-// The Vulkan loader dlcloses lavapipe when an instance is destroyed; LeakSanitizer then cannot
-// see the pointers held in the unmapped driver's data and reports what they own (128 bytes) as
-// leaked. Keeping the driver mapped (RTLD_NODELETE) removes that false report; with it, the
-// Vulkan tests leak nothing.
-const bool keepLavapipeMapped = [] {
-    dlopen("libvulkan_lvp.so", RTLD_NOW | RTLD_NODELETE);
-    return true;
-}();
-#endif
-
-/// One Vulkan context for the suite, with validation on when the layer is installed; every
-/// test checks that no validation error was reported.
-vk::Context& context() {
-    static vk::Context c(vk::DeviceChoice{}, /*validation=*/true);
-    return c;
-}
+vk::Context& context() { return test::vulkanContext(); }
 
 std::filesystem::path sheppLoganStore(const std::filesystem::path& dir, int brickSize,
                                       bool storeGradient) {

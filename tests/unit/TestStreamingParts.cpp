@@ -54,16 +54,23 @@ TEST(AtlasSlots, TouchInsideABatchKeepsItsSlotsPinned) {
     EXPECT_THROW(vk::AtlasSlots{0}, Error);
 }
 
-TEST(BrickCache, KeepsToItsBudgetAndEvictsTheOldest) {
-    test::TempDir dir;
-    auto src = synth::makeFunctionSource({32, 16, 16}, {1, 1, 1}, DType::Float32,
-                                         [](int64_t i, int64_t j, int64_t k) { return double(i + j + k); },
-                                         "ramp");
+namespace {
+/// A dense float32 store (no background) of @p f in 8^3 bricks at @p path.
+std::filesystem::path denseStore(const std::filesystem::path& path, std::array<int64_t, 3> dims,
+                                 synth::VoxelFunction f) {
+    auto src = synth::makeFunctionSource(dims, {1, 1, 1}, DType::Float32, std::move(f), "ramp");
     ConvertOptions o;
     o.brickSize = 8;
     o.background.reset();
-    convertToStore(*src, dir / "ramp.volcast", o);
-    store::StoreReader reader(dir / "ramp.volcast");
+    convertToStore(*src, path, o);
+    return path;
+}
+}  // namespace
+
+TEST(BrickCache, KeepsToItsBudgetAndEvictsTheOldest) {
+    test::TempDir dir;
+    store::StoreReader reader(denseStore(dir / "ramp.volcast", {32, 16, 16},
+                                         [](int64_t i, int64_t j, int64_t k) { return double(i + j + k); }));
     const int64_t brickBytes = 8 * 8 * 8 * 4;
     store::BrickCache cache(reader, 3 * brickBytes);
     using K = store::BrickCache::Kind;
@@ -145,14 +152,8 @@ TEST(Histogram2D, CountsEveryVoxelAtItsValueAndGradientMagnitude) {
     test::TempDir dir;
     // A ramp: the value grows 2 per mm along x, so |grad| is 2 everywhere (one-sided at the
     // faces too) and each x-plane's 64 voxels share one value.
-    auto src = synth::makeFunctionSource({16, 8, 8}, {1, 1, 1}, DType::Float32,
-                                         [](int64_t i, int64_t, int64_t) { return 2.0 * double(i); },
-                                         "ramp");
-    ConvertOptions o;
-    o.brickSize = 8;
-    o.background.reset();
-    convertToStore(*src, dir / "ramp.volcast", o);
-    store::StoreReader reader(dir / "ramp.volcast");
+    store::StoreReader reader(denseStore(dir / "ramp.volcast", {16, 8, 8},
+                                         [](int64_t i, int64_t, int64_t) { return 2.0 * double(i); }));
     const store::Histogram2D h = store::histogram2D(reader, 0, 16, 4);
     EXPECT_EQ(h.valueRange[0], 0);
     EXPECT_EQ(h.valueRange[1], 30);
