@@ -136,10 +136,16 @@ volcast_module(synth
     SOURCES src/synth/Phantom.cpp
     PUBLIC volcast::converters)
 
+# Analyses behind the benchmarks: the estimator accuracy study of issue 7.
+volcast_module(study
+    SOURCES src/study/EstimatorAccuracy.cpp
+    PUBLIC volcast::classify volcast::render
+    PRIVATE volcast::synth)
+
 # --- the one binary: volcast <command> -------------------------------------------------------
 add_executable(volcast tools/volcast/main.cpp tools/volcast/Cli.cpp tools/volcast/Commands.cpp
     tools/volcast/Bench.cpp)
-target_link_libraries(volcast PRIVATE volcast::converters volcast::synth volcast::reference
+target_link_libraries(volcast PRIVATE volcast::converters volcast::synth volcast::study volcast::reference
     volcast::vk volcast::warnings TBB::tbb)
 target_compile_definitions(volcast PRIVATE VOLCAST_VERSION="${PROJECT_VERSION}"
     VOLCAST_SOURCE_DIR="${PROJECT_SOURCE_DIR}"

@@ -18,6 +18,7 @@
 #include <functional>
 #include <limits>
 #include <mutex>
+#include <optional>
 #include <thread>
 
 namespace volcast {
@@ -109,19 +110,14 @@ public:
     bool needsRangePass() const { return !mExactTable; }
 
     /// First pass for 32/64-bit data: the range, so that the histogram can bin in one pass.
-    void rangePass(VolumeSource& source) {
-        const auto& d = mInfo.dims;
-        std::vector<float> p(size_t(d[0] * d[1]));
-        for (int64_t z = 0; z < d[2]; ++z) {
-            throwIfInterrupted();
-            source.readPlanes(1, p.data());
-            for (float v : p) {
-                if (!std::isfinite(v)) continue;  // reported (or replaced) in the main pass
-                mRange.min = std::min(mRange.min, double(v));
-                mRange.max = std::max(mRange.max, double(v));
-            }
+    void observeRange(const std::vector<float>& p) {
+        for (float v : p) {
+            if (!std::isfinite(v)) continue;  // reported (or replaced) in the main pass
+            mRange.min = std::min(mRange.min, double(v));
+            mRange.max = std::max(mRange.max, double(v));
         }
-        source.rewind();
+    }
+    void finishRange() {
         if (!(mRange.min <= mRange.max)) mRange.min = mRange.max = mReplacement;
         mBins.assign(HISTOGRAM_BINS, 0);
     }
@@ -218,6 +214,8 @@ ConvertSummary convertToStore(VolumeSource& source, const std::filesystem::path&
     m.channels = {store::Channel::Density, store::Channel::GradientMagnitude};
     if (options.storeGradient) m.channels.push_back(store::Channel::Gradient);
     m.gradientEstimator = toString(options.estimator);
+    if (options.estimator == GradientEstimator::Adaptive)
+        m.gradientBoundary = "cd27 within three voxels of a face, one-sided differences at the faces";
     if (options.compression != "blosc" && options.compression != "zip" &&
         options.compression != "none")
         fail(ErrorCategory::Usage, "--compression: '", options.compression,
@@ -246,7 +244,26 @@ ConvertSummary convertToStore(VolumeSource& source, const std::filesystem::path&
 
     const float replacement = float(options.background.value_or(0.0));
     InputScanner scanner(info, options.nanPolicy, replacement);
-    if (scanner.needsRangePass()) scanner.rangePass(source);
+    // A first pass when the histogram needs the range of 32/64-bit data, or the adaptive
+    // estimator the noise level (it must be known before the first gradient is written).
+    std::optional<NoiseEstimator> noise;
+    if (options.estimator == GradientEstimator::Adaptive) noise.emplace(info.dims);
+    if (scanner.needsRangePass() || noise) {
+        std::vector<float> p(size_t(info.dims[0] * info.dims[1]));
+        for (int64_t z = 0; z < info.dims[2]; ++z) {
+            throwIfInterrupted();
+            source.readPlanes(1, p.data());
+            if (scanner.needsRangePass()) scanner.observeRange(p);
+            if (noise) noise->push(p.data());
+        }
+        source.rewind();
+        if (scanner.needsRangePass()) scanner.finishRange();
+        if (noise) {
+            m.gradientNoiseSigma = noise->sigma();
+            logInfo(str(info.source, ": noise level for the adaptive gradient: sigma = ",
+                        m.gradientNoiseSigma, " (", noise->samples(), " stencils)"));
+        }
+    }
 
     int64_t totalVoxels = 0;
     for (const auto& l : m.levels) totalVoxels += l.layout.voxelCount();

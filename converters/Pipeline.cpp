@@ -17,7 +17,9 @@ LevelBuilder::LevelBuilder(const store::StoreManifest& manifest, int level,
                            LevelBuilder* next, Progress* progress)
     : mManifest(manifest), mLevel(manifest.levels.at(size_t(level))), mWriter(writer),
       mEstimator(estimator), mNext(next), mProgress(progress),
-      mSlabPlanes(manifest.chunkBricks[2] * manifest.brickSize) {}
+      mSlabPlanes(manifest.chunkBricks[2] * manifest.brickSize), mHalo(gradientReach(estimator)),
+      // White noise averaged over the 2x2x2 boxes of each level: sigma / sqrt(8) per level.
+      mNoiseSigma(manifest.gradientNoiseSigma * std::pow(8.0, -0.5 * level)) {}
 
 const std::vector<float>& LevelBuilder::plane(int64_t z) const {
     z = std::clamp<int64_t>(z, 0, mLevel.layout.dims[2] - 1);
@@ -54,8 +56,8 @@ void LevelBuilder::push(std::vector<float>&& in) {
     mPlanes.push_back(std::move(in));
     ++mReceived;
     const int64_t slabEnd = std::min(mSlabStart + mSlabPlanes, mLevel.layout.dims[2]);
-    // A slab is ready once the plane after it (its upper halo) has arrived.
-    if (mReceived >= std::min(slabEnd + 1, mLevel.layout.dims[2])) processSlab();
+    // A slab is ready once the planes after it (its upper halo) have arrived.
+    if (mReceived >= std::min(slabEnd + mHalo, mLevel.layout.dims[2])) processSlab();
 }
 
 void LevelBuilder::finish() {
@@ -84,11 +86,10 @@ void LevelBuilder::processSlab() {
     std::array<double, 3> invSpacing;
     for (int a = 0; a < 3; ++a) invSpacing[a] = 1.0 / mLevel.spacingMm[a];
 
-    // Plane pointers for z in [slabStart - 1, slabEnd], clamped at the volume's faces.
-    std::vector<const float*> planes(size_t(slabEnd - mSlabStart + 2));
-    for (int64_t z = mSlabStart - 1; z <= slabEnd; ++z)
-        planes[size_t(z - mSlabStart + 1)] = plane(z).data();
-    const int64_t zBase = mSlabStart - 1;
+    // Plane pointers for z in [slabStart - halo, slabEnd + halo), clamped at the volume's faces.
+    const int64_t zBase = mSlabStart - mHalo;
+    std::vector<const float*> planes(size_t(slabEnd - mSlabStart + 2 * mHalo));
+    for (int64_t z = zBase; z < slabEnd + mHalo; ++z) planes[size_t(z - zBase)] = plane(z).data();
     const int64_t nx = dims[0];
     auto fetch = [&](int64_t i, int64_t j, int64_t k) {
         return planes[size_t(k - zBase)][size_t(j * nx + i)];
@@ -124,7 +125,8 @@ void LevelBuilder::processSlab() {
                 }
             };
             auto generic = [&](size_t v, int64_t x, int64_t y, int64_t z) {
-                const auto g = estimateGradient(mEstimator, fetch, x, y, z, dims, invSpacing);
+                const auto g =
+                    estimateGradient(mEstimator, fetch, x, y, z, dims, invSpacing, mNoiseSigma);
                 store(v, g, gradientMagnitude(g));
             };
             const float sx = float(invSpacing[0] / 2), sy = float(invSpacing[1] / 2),
@@ -189,9 +191,9 @@ void LevelBuilder::processSlab() {
         }
     });
 
-    // Keep the last plane of this slab: it is the lower halo of the next one.
+    // Keep the last planes of this slab: they are the lower halo of the next one.
     mSlabStart = slabEnd;
-    while (mFirstPlane < mSlabStart - 1 && !mPlanes.empty()) {
+    while (mFirstPlane < mSlabStart - mHalo && !mPlanes.empty()) {
         mPlanes.pop_front();
         ++mFirstPlane;
     }

@@ -2,8 +2,8 @@
 /// @file Pipeline.h
 /// The bricking pipeline: z-planes in, chunk files out, one level feeding the next.
 ///
-/// Each level keeps only the planes of one chunk slab plus a one-plane halo on either side
-/// (what the 3x3x3 gradient stencils need), so memory is set by the slab (chunkBricks[2] *
+/// Each level keeps only the planes of one chunk slab plus a halo on either side as deep as
+/// the gradient stencil reaches (one plane, three for the adaptive estimator), so memory is set by the slab (chunkBricks[2] *
 /// brickSize planes of the level), never by the number of planes. As planes arrive they are
 /// also box-filtered 2x2x2 into the next level's planes, which that level bricks the same way.
 
@@ -37,6 +37,8 @@ private:
     LevelBuilder* mNext;
     Progress* mProgress;
     int64_t mSlabPlanes;             ///< planes per chunk slab
+    int64_t mHalo;                   ///< planes the gradient stencil reaches beyond the slab
+    double mNoiseSigma;              ///< this level's noise level (adaptive estimator)
     std::deque<std::vector<float>> mPlanes;
     int64_t mFirstPlane = 0;         ///< z of mPlanes.front()
     int64_t mReceived = 0;

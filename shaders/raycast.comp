@@ -32,7 +32,8 @@ const bool USES_GMAG = TF_KIND == TF_GRADIENT || TF_KIND == TF_THRESHOLDED ||
                        TF_KIND == TF_WEIGHTED_2D || TF_KIND == TF_TABLE_2D ||
                        TF_KIND == TF_CURVATURE;
 const bool PRECOMPUTED = GRADIENT_MODE == GRADIENT_PRECOMPUTED_CD6 ||
-                         GRADIENT_MODE == GRADIENT_PRECOMPUTED_CD27;
+                         GRADIENT_MODE == GRADIENT_PRECOMPUTED_CD27 ||
+                         GRADIENT_MODE == GRADIENT_PRECOMPUTED_ADAPTIVE;
 
 // The brick being sampled: every sample reads only the slot of the brick that holds it, whose
 // apron (atlasScale.w voxels) covers the sample's whole stencil (trilinear, gradient and

@@ -17,7 +17,7 @@ add_executable(volcast_tests
     integration/TestStability.cpp
     unit/TestStreamingParts.cpp
     unit/TestCurveEditor.cpp)
-target_link_libraries(volcast_tests PRIVATE volcast::converters volcast::synth volcast::reference
+target_link_libraries(volcast_tests PRIVATE volcast::converters volcast::synth volcast::study volcast::reference
     volcast::vk volcast::warnings
     GTest::gtest GTest::gmock GTest::gtest_main ZLIB::ZLIB TBB::tbb gdcmMSFF)
 target_include_directories(volcast_tests PRIVATE ${GDCM_INCLUDE_DIRS})

@@ -71,7 +71,8 @@ public:
         Vec3d gi{};
         switch (mS.gradient) {
         case GradientMode::PrecomputedCd6:
-        case GradientMode::PrecomputedCd27: {
+        case GradientMode::PrecomputedCd27:
+        case GradientMode::PrecomputedAdaptive: {
             // The stored gradient is per mm along each index axis: back to index units.
             const auto g = mV.trilinear<3>(mV.gradient, p);
             for (int a = 0; a < 3; ++a) gi[size_t(a)] = g[size_t(a)] * mV.spacing[size_t(a)];
@@ -88,40 +89,17 @@ public:
             break;
         }
         case GradientMode::Spherical: {
-            Vec3d sum{};
-            for (const Vec3d& dir : mSphere.directions) {
-                Vec3d hi, lo;
-                for (int a = 0; a < 3; ++a) {
-                    hi[size_t(a)] = p[size_t(a)] + mS.sphereRadius * dir[size_t(a)];
-                    lo[size_t(a)] = p[size_t(a)] - mS.sphereRadius * dir[size_t(a)];
-                }
-                const double diff = mV.value(hi) - mV.value(lo);
-                for (int a = 0; a < 3; ++a) sum[size_t(a)] += diff * dir[size_t(a)];
-            }
-            for (int r = 0; r < 3; ++r)
-                gi[size_t(r)] = mSphere.inverse[size_t(r * 3)] * sum[0] +
-                                mSphere.inverse[size_t(r * 3 + 1)] * sum[1] +
-                                mSphere.inverse[size_t(r * 3 + 2)] * sum[2];
+            gi = sphericalGradient(mSphere, mS.sphereRadius, p,
+                                   [&](const Vec3d& q) { return mV.value(q); });
             break;
         }
         }
         return transformCovector(mV.worldToIndex, gi);
     }
 
-    /// Eq. 7: magnitude of the dot products of normalised gradients at +-d along each axis;
-    /// a vanishing gradient counts as flat (dot product 1).
+    /// Eq. 7 (a vanishing gradient counts as flat).
     double curvature(const Vec3d& p) const {
-        const double d = mTf.curvature.distance;
-        Vec3d k{};
-        for (int a = 0; a < 3; ++a) {
-            Vec3d hi = p, lo = p;
-            hi[size_t(a)] += d;
-            lo[size_t(a)] -= d;
-            const Vec3d gh = gradient(hi), gl = gradient(lo);
-            const double nh = norm(gh), nl = norm(gl);
-            k[size_t(a)] = (nh > 0 && nl > 0) ? dot(gh, gl) / (nh * nl) : 1.0;
-        }
-        return norm(k);
+        return curvatureEq7([&](const Vec3d& q) { return gradient(q); }, p, mTf.curvature.distance);
     }
 
     /// Straight RGBA of the sample at index position @p p seen along world direction @p dir.
@@ -132,8 +110,7 @@ public:
         double gmag = 0;
         if (needGradient) {
             g = gradient(p);
-            gmag = (mS.gradient == GradientMode::PrecomputedCd6 ||
-                    mS.gradient == GradientMode::PrecomputedCd27)
+            gmag = precomputedEstimator(mS.gradient)
                        ? mV.trilinear<1>(mV.gradientMagnitude, p)[0]
                        : norm(g);
         }
@@ -225,12 +202,10 @@ Image renderReference(store::StoreReader& store, const TransferFunction& tf,
     v.indexToWorld = info.indexToWorld;
     v.worldToIndex = inverseAffine(v.indexToWorld);
     v.density = store.readLevel(level, Channel::Density);
-    const bool precomputed = settings.gradient == GradientMode::PrecomputedCd6 ||
-                             settings.gradient == GradientMode::PrecomputedCd27;
+    const bool precomputed = precomputedEstimator(settings.gradient) != nullptr;
     const bool needGradient = tf.usesGradientMagnitude() || tf.usesShading() || tf.usesCurvature();
     if (precomputed && needGradient) {
-        const std::string want =
-            settings.gradient == GradientMode::PrecomputedCd6 ? "cd6" : "cd27";
+        const std::string want = precomputedEstimator(settings.gradient);
         if (m.gradientEstimator != want)
             fail(ErrorCategory::Usage, store.folder().string(), ": --gradient ",
                  toString(settings.gradient), " needs a store converted with --gradient ", want,

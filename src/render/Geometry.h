@@ -5,6 +5,7 @@
 #include "render/Camera.h"
 
 #include <array>
+#include <cmath>
 #include <vector>
 
 namespace volcast {
@@ -34,5 +35,44 @@ struct SphericalStencil {
     bool rankDeficient = false;
 };
 SphericalStencil makeSphericalStencil(int n, double radius);
+
+/// Eq. 7: the magnitude of the vector of dot products of the normalised gradients at
+/// p +- d along each index axis; @p gradient(q) is the gradient at index position q. A
+/// vanishing gradient counts as flat (dot product 1), as in the shader.
+template <typename Gradient>
+double curvatureEq7(const Gradient& gradient, const Vec3d& p, double d) {
+    auto dot = [](const Vec3d& a, const Vec3d& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; };
+    Vec3d k{};
+    for (size_t a = 0; a < 3; ++a) {
+        Vec3d hi = p, lo = p;
+        hi[a] += d;
+        lo[a] -= d;
+        const Vec3d gh = gradient(hi), gl = gradient(lo);
+        const double nh = std::sqrt(dot(gh, gh)), nl = std::sqrt(dot(gl, gl));
+        k[a] = nh > 0 && nl > 0 ? dot(gh, gl) / (nh * nl) : 1.0;
+    }
+    return std::sqrt(dot(k, k));
+}
+
+/// Eq. 3 with the least-squares normalisation at index position @p p: @p value(q) is the
+/// reconstruction at index position q. Returns the gradient per index unit.
+template <typename Value>
+Vec3d sphericalGradient(const SphericalStencil& s, double radius, const Vec3d& p,
+                        const Value& value) {
+    Vec3d sum{};
+    for (const Vec3d& dir : s.directions) {
+        Vec3d hi, lo;
+        for (size_t a = 0; a < 3; ++a) {
+            hi[a] = p[a] + radius * dir[a];
+            lo[a] = p[a] - radius * dir[a];
+        }
+        const double diff = value(hi) - value(lo);
+        for (size_t a = 0; a < 3; ++a) sum[a] += diff * dir[a];
+    }
+    Vec3d g;
+    for (size_t r = 0; r < 3; ++r)
+        g[r] = s.inverse[r * 3] * sum[0] + s.inverse[r * 3 + 1] * sum[1] + s.inverse[r * 3 + 2] * sum[2];
+    return g;
+}
 
 }  // namespace volcast

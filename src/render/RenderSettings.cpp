@@ -10,6 +10,7 @@ const char* toString(GradientMode m) {
     switch (m) {
     case GradientMode::PrecomputedCd6: return "precomputed-cd6";
     case GradientMode::PrecomputedCd27: return "precomputed-cd27";
+    case GradientMode::PrecomputedAdaptive: return "precomputed-adaptive";
     case GradientMode::DynamicCd6: return "dynamic-cd6";
     case GradientMode::Spherical: return "spherical";
     }
@@ -18,10 +19,20 @@ const char* toString(GradientMode m) {
 
 GradientMode parseGradientMode(const std::string& name) {
     for (GradientMode m : {GradientMode::PrecomputedCd6, GradientMode::PrecomputedCd27,
-                           GradientMode::DynamicCd6, GradientMode::Spherical})
+                           GradientMode::PrecomputedAdaptive, GradientMode::DynamicCd6,
+                           GradientMode::Spherical})
         if (name == toString(m)) return m;
     fail(ErrorCategory::Usage, "--gradient: unknown estimator '", name,
-         "' (precomputed-cd6, precomputed-cd27, dynamic-cd6, spherical)");
+         "' (precomputed-cd6, precomputed-cd27, precomputed-adaptive, dynamic-cd6, spherical)");
+}
+
+const char* precomputedEstimator(GradientMode m) {
+    switch (m) {
+    case GradientMode::PrecomputedCd6: return "cd6";
+    case GradientMode::PrecomputedCd27: return "cd27";
+    case GradientMode::PrecomputedAdaptive: return "adaptive";
+    default: return nullptr;
+    }
 }
 
 const char* toString(AtlasFormat f) {

@@ -30,11 +30,16 @@ enum class GradientMode {
     PrecomputedCd27,  ///< the store's gradient channel (converted with --gradient cd27)
     DynamicCd6,       ///< eq. 2 on the trilinear reconstruction at distance d
     Spherical,        ///< eq. 3: n samples at radius r, least-squares normalised
+    PrecomputedAdaptive,  ///< the store's gradient channel (converted with --gradient adaptive)
 };
 
 const char* toString(GradientMode m);
-/// "precomputed-cd6", "precomputed-cd27", "dynamic-cd6", "spherical"; Error(Usage) otherwise.
+/// "precomputed-cd6", "precomputed-cd27", "precomputed-adaptive", "dynamic-cd6", "spherical";
+/// Error(Usage) otherwise.
 GradientMode parseGradientMode(const std::string& name);
+/// The converter's estimator a precomputed mode reads ("cd6", "cd27", "adaptive"), or null
+/// for the on-the-fly modes.
+const char* precomputedEstimator(GradientMode m);
 
 /// How the GPU reconstructs between voxels (the reference always interpolates in double).
 enum class TextureFilter {

@@ -29,6 +29,13 @@
 namespace volcast::vk {
 namespace {
 
+// The shader's gradient-mode specialization constant is the enum's value.
+static_assert(uint32_t(GradientMode::PrecomputedCd6) == gpu::GRADIENT_PRECOMPUTED_CD6);
+static_assert(uint32_t(GradientMode::PrecomputedCd27) == gpu::GRADIENT_PRECOMPUTED_CD27);
+static_assert(uint32_t(GradientMode::DynamicCd6) == gpu::GRADIENT_DYNAMIC_CD6);
+static_assert(uint32_t(GradientMode::Spherical) == gpu::GRADIENT_SPHERICAL);
+static_assert(uint32_t(GradientMode::PrecomputedAdaptive) == gpu::GRADIENT_PRECOMPUTED_ADAPTIVE);
+
 using store::Index3;
 using store::LevelLayout;
 constexpr uint32_t LUT_SIZE = 4096;
@@ -255,11 +262,10 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
       m(store.manifest()), R(context.device()) {
     const auto start = std::chrono::steady_clock::now();
     const bool needGradient = tf.usesGradientMagnitude() || tf.usesShading() || tf.usesCurvature();
-    const bool precomputed = s.gradient == GradientMode::PrecomputedCd6 ||
-                             s.gradient == GradientMode::PrecomputedCd27;
+    const bool precomputed = precomputedEstimator(s.gradient) != nullptr;
     gradientAtlas = precomputed && needGradient;
     if (gradientAtlas) {
-        const std::string want = s.gradient == GradientMode::PrecomputedCd6 ? "cd6" : "cd27";
+        const std::string want = precomputedEstimator(s.gradient);
         if (m.gradientEstimator != want || !m.hasChannel(store::Channel::Gradient))
             fail(ErrorCategory::Usage, reader.folder().string(), ": --gradient ", toString(s.gradient),
                  " needs a store converted with --gradient ", want, " --store-gradient");

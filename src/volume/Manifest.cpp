@@ -60,6 +60,7 @@ static json toJson(const StoreManifest& m, bool withChunks) {
         {"chunkBricks", m.chunkBricks},
         {"channels", channels},
         {"gradientEstimator", m.gradientEstimator},
+        {"gradientNoiseSigma", m.gradientNoiseSigma},
         {"gradientBoundary", m.gradientBoundary},
         {"downsampling", m.downsampling},
         {"compression", m.compression},
@@ -149,6 +150,12 @@ StoreManifest readManifest(const std::filesystem::path& path) {
         }
     }
     field(j, "gradientEstimator", m.gradientEstimator, file);
+    if (j.contains("gradientNoiseSigma")) {  // absent in stores written before it existed
+        field(j, "gradientNoiseSigma", m.gradientNoiseSigma, file);
+        if (!(m.gradientNoiseSigma >= 0) || !std::isfinite(m.gradientNoiseSigma))
+            fail(ErrorCategory::Format, file, ": gradientNoiseSigma ", m.gradientNoiseSigma,
+                 " is not a non-negative number");
+    }
     field(j, "gradientBoundary", m.gradientBoundary, file);
     field(j, "downsampling", m.downsampling, file);
     field(j, "compression", m.compression, file);

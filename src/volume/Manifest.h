@@ -31,7 +31,10 @@ struct StoreManifest {
     int brickSize = 32;
     Index3 chunkBricks{4, 4, 1};
     std::vector<Channel> channels;           ///< density, gradient_magnitude[, gradient]
-    std::string gradientEstimator;           ///< "cd6" | "cd27"
+    std::string gradientEstimator;           ///< "cd6" | "cd27" | "adaptive"
+    /// The level-0 noise standard deviation the adaptive estimator used (0 otherwise); level l
+    /// used sigma / sqrt(8)^l, white noise averaged by the 2x2x2 pyramid filter.
+    double gradientNoiseSigma = 0;
     std::string gradientBoundary = "one-sided differences at the faces";
     std::string downsampling = "2x2x2 box, edge replicated";
     std::string compression = "blosc";      ///< chunk files: "blosc" | "zip" | "none"

@@ -169,14 +169,19 @@ TEST(Vulkan, EveryTransferFunctionKindMatchesTheReference) {
     o.storeGradient = true;
     o.estimator = GradientEstimator::Cd27;
     convertToStore(*src, dir / "cd27.volcast", o);
-    store::StoreReader cd27(dir / "cd27.volcast");
+    o.estimator = GradientEstimator::Adaptive;
+    convertToStore(*synth::makeSheppLogan(48), dir / "adaptive.volcast", o);
+    store::StoreReader cd27(dir / "cd27.volcast"), adaptive(dir / "adaptive.volcast");
     store::StoreReader cd6(sheppLoganStore(dir.path(), 16, true));
     int kind = 0;
     for (const char* json : TF_BY_KIND) {
         TransferFunction tf = parseTransferFunction(json, "kind " + std::to_string(kind));
         for (GradientMode g : {GradientMode::PrecomputedCd6, GradientMode::PrecomputedCd27,
-                               GradientMode::DynamicCd6, GradientMode::Spherical}) {
-            store::StoreReader& reader = g == GradientMode::PrecomputedCd27 ? cd27 : cd6;
+                               GradientMode::PrecomputedAdaptive, GradientMode::DynamicCd6,
+                               GradientMode::Spherical}) {
+            store::StoreReader& reader = g == GradientMode::PrecomputedCd27       ? cd27
+                                         : g == GradientMode::PrecomputedAdaptive ? adaptive
+                                                                                  : cd6;
             RenderSettings s = settings(reader.manifest(), g);
             s.width = s.height = 48;
             const Image gpu = vk::renderVulkan(context(), reader, tf, s);

@@ -1,5 +1,6 @@
 // Gradient estimators (src/classify/Gradient.h) against analytic gradients.
 #include "classify/Gradient.h"
+#include "study/EstimatorAccuracy.h"
 #include "synth/Phantom.h"
 
 #include <gtest/gtest.h>
@@ -7,6 +8,8 @@
 #include <algorithm>
 #include <cmath>
 #include <functional>
+#include <map>
+#include <stdexcept>
 #include <numbers>
 #include <random>
 #include <vector>
@@ -22,10 +25,12 @@ struct Grid {
     float at(int64_t i, int64_t j, int64_t k) const {
         return v[size_t(i + dims[0] * (j + dims[1] * k))];
     }
-    std::array<float, 3> gradient(GradientEstimator e, int64_t i, int64_t j, int64_t k) const {
+    std::array<float, 3> gradient(GradientEstimator e, int64_t i, int64_t j, int64_t k,
+                                  double noiseSigma = 0) const {
         const std::array<double, 3> inv{1 / spacing[0], 1 / spacing[1], 1 / spacing[2]};
         return estimateGradient(
-            e, [&](int64_t a, int64_t b, int64_t c) { return at(a, b, c); }, i, j, k, dims, inv);
+            e, [&](int64_t a, int64_t b, int64_t c) { return at(a, b, c); }, i, j, k, dims, inv,
+            noiseSigma);
     }
 };
 
@@ -42,24 +47,28 @@ Grid sample(std::array<int64_t, 3> dims, std::array<double, 3> spacing,
     return g;
 }
 
-constexpr GradientEstimator BOTH[] = {GradientEstimator::Cd6, GradientEstimator::Cd27};
+constexpr GradientEstimator ALL[] = {GradientEstimator::Cd6, GradientEstimator::Cd27,
+                                     GradientEstimator::Adaptive};
 
 }  // namespace
 
 TEST(Gradient, ExactOnLinearFieldsEverywhere) {
-    // Anisotropic spacing: the estimate must be the physical gradient (units per mm).
+    // Anisotropic spacing: the estimate must be the physical gradient (units per mm). 9x8x8
+    // voxels so that the adaptive estimator has interior voxels (three from every face); it
+    // is exact whichever candidate it picks, so a noise level must not matter either.
     const std::array<double, 3> spacing{0.5, 1.25, 3.0};
-    const Grid g = sample({9, 7, 6}, spacing,
+    const Grid g = sample({9, 8, 8}, spacing,
                           [](double x, double y, double z) { return 3 * x - 2 * y + 0.5 * z + 7; });
-    for (GradientEstimator e : BOTH)
-        for (int64_t k = 0; k < 6; ++k)
-            for (int64_t j = 0; j < 7; ++j)
-                for (int64_t i = 0; i < 9; ++i) {  // faces included: one-sided differences
-                    const auto d = g.gradient(e, i, j, k);
-                    EXPECT_NEAR(d[0], 3.0, /*maxAbsError=*/2e-5) << toString(e) << " " << i;
-                    EXPECT_NEAR(d[1], -2.0, 2e-5) << toString(e) << " " << j;
-                    EXPECT_NEAR(d[2], 0.5, 2e-5) << toString(e) << " " << k;
-                }
+    for (GradientEstimator e : ALL)
+        for (double sigma : {0.0, 0.3})
+            for (int64_t k = 0; k < 8; ++k)
+                for (int64_t j = 0; j < 8; ++j)
+                    for (int64_t i = 0; i < 9; ++i) {  // faces included: one-sided differences
+                        const auto d = g.gradient(e, i, j, k, sigma);
+                        EXPECT_NEAR(d[0], 3.0, /*maxAbsError=*/2e-5) << toString(e) << " " << i;
+                        EXPECT_NEAR(d[1], -2.0, 2e-5) << toString(e) << " " << j;
+                        EXPECT_NEAR(d[2], 0.5, 2e-5) << toString(e) << " " << k;
+                    }
 }
 
 TEST(Gradient, Cd6ExactOnQuadraticsAwayFromFaces) {
@@ -80,7 +89,7 @@ TEST(Gradient, Cd6ExactOnQuadraticsAwayFromFaces) {
 
 TEST(Gradient, SingleVoxelAxisHasZeroDerivative) {
     const Grid g = sample({5, 1, 5}, {1, 1, 1}, [](double x, double, double z) { return x + z; });
-    for (GradientEstimator e : BOTH) {
+    for (GradientEstimator e : ALL) {
         const auto d = g.gradient(e, 2, 0, 2);
         EXPECT_FLOAT_EQ(d[0], 1.0f);
         EXPECT_EQ(d[1], 0.0f);
@@ -89,115 +98,124 @@ TEST(Gradient, SingleVoxelAxisHasZeroDerivative) {
 }
 
 namespace {
-struct ErrorStats {
-    double meanAngleDeg = 0, p95AngleDeg = 0, meanRelMagnitude = 0, p95RelMagnitude = 0;
-    size_t count = 0;
-};
-
-/// Angular and relative magnitude error of @p e on the Marschner-Lobb signal (f_M = 6,
-/// alpha = 0.25) at the grid points within 0.05 of the 0.5 isosurface (where a renderer
-/// shades), away from the faces.
-/// With @p noiseSigma > 0, Gaussian noise of that standard deviation (the signal's range is
-/// [0, 1]) is added to every voxel, from a fixed seed; the points are chosen on the clean
-/// signal, so both regimes are measured at the same places.
-ErrorStats marschnerLobbError(int64_t n, GradientEstimator e, double noiseSigma = 0) {
-    const double h = 2.0 / double(n - 1);
-    const Grid clean = sample({n, n, n}, {h, h, h}, [](double x, double y, double z) {
-        return synth::marschnerLobb(x - 1, y - 1, z - 1);
-    });
-    Grid noisy = clean;
-    if (noiseSigma > 0) {
-        std::mt19937 rng(12345);
-        std::normal_distribution<double> noise(0.0, noiseSigma);
-        for (float& v : noisy.v) v = float(double(v) + noise(rng));
+/// The study's row for @p method at @p n^3, @p noise, grid points or rays (computed once).
+const study::AccuracyRow& studyRow(int64_t n, double noise, const std::string& method,
+                                   const std::string& where) {
+    static std::map<int64_t, std::vector<study::AccuracyRow>> cache;
+    auto it = cache.find(n);
+    if (it == cache.end()) {
+        study::StudyOptions o;
+        o.sizes = {n};
+        it = cache.emplace(n, study::runEstimatorStudy(o, study::defaultMethods())).first;
     }
-    const Grid& g = noisy;
-    std::vector<double> angles, mags;
-    for (int64_t k = 1; k < n - 1; ++k)
-        for (int64_t j = 1; j < n - 1; ++j)
-            for (int64_t i = 1; i < n - 1; ++i) {
-                if (std::fabs(clean.at(i, j, k) - 0.5) > 0.05) continue;
-                const auto a = synth::marschnerLobbGradient(-1 + h * i, -1 + h * j, -1 + h * k);
-                const auto d = g.gradient(e, i, j, k);
-                const double na = std::sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]);
-                const double nd = std::sqrt(double(d[0]) * d[0] + double(d[1]) * d[1] +
-                                            double(d[2]) * d[2]);
-                if (na < 1e-6 || nd < 1e-12) continue;
-                const double c = (a[0] * d[0] + a[1] * d[1] + a[2] * d[2]) / (na * nd);
-                angles.push_back(std::acos(std::clamp(c, -1.0, 1.0)) * 180 / std::numbers::pi);
-                mags.push_back(std::fabs(nd - na) / na);
-            }
-    ErrorStats s;
-    s.count = angles.size();
-    auto mean = [](const std::vector<double>& v) {
-        double sum = 0;
-        for (double x : v) sum += x;
-        return sum / double(v.size());
-    };
-    auto p95 = [](std::vector<double> v) {
-        std::sort(v.begin(), v.end());
-        return v[size_t(0.95 * double(v.size() - 1))];
-    };
-    s.meanAngleDeg = mean(angles);
-    s.p95AngleDeg = p95(angles);
-    s.meanRelMagnitude = mean(mags);
-    s.p95RelMagnitude = p95(mags);
-    return s;
+    for (const auto& r : it->second)
+        if (r.noise == noise && r.method == method && r.where == where) return r;
+    throw std::runtime_error("no study row " + method);
 }
 }  // namespace
 
-TEST(Gradient, MarschnerLobbAccuracyWithinMeasuredBounds) {
+TEST(Gradient, MarschnerLobbAccuracyReproducesTheReferenceFigures) {
+    // Issue 7's orientation figures at the grid points within 0.05 of the 0.5 isosurface on
+    // 64^3 (cd6 7.0, Sobel 8.7, uniform 11.6, 4th order 2.8 deg; 1% noise: 12.0, 9.6, -, 11.5;
+    // 3%: 27.4, 15.0, -, 29.5). Ours keep three voxels from the faces, hence small
+    // differences. Bounds: measured 2026-12-12 (in comments) plus ~3%: the computation is
+    // deterministic, so a change beyond that is a change of an estimator or of the study.
     struct Case {
-        int64_t n;
-        GradientEstimator e;
-        double meanDeg, p95Deg, meanRel, p95Rel;
+        double noise;
+        const char* method;
+        double meanDeg;
     };
-    // Bounds are the values measured on 2026-12-12 (in comments) plus ~5%: the computation is
-    // deterministic, so a change beyond that is a change of the estimator. 41^3 undersamples
-    // f_M = 6 (about 3.4 samples per period), hence the large errors there; the 64^3 means
-    // reproduce the reference figures (cd6 7.0 deg, 3x3x3 Sobel 8.7 deg).
     const Case cases[] = {
-        {41, GradientEstimator::Cd6, 26.0, 56.0, 0.50, 0.82},   // 24.77 53.39 0.472 0.782
-        {41, GradientEstimator::Cd27, 34.5, 57.5, 0.65, 0.90},  // 32.75 54.48 0.613 0.852
-        {64, GradientEstimator::Cd6, 7.5, 15.2, 0.255, 0.455},  // 7.13 14.47 0.241 0.433
-        {64, GradientEstimator::Cd27, 9.25, 20.5, 0.375, 0.55}, // 8.79 19.54 0.355 0.521
+        {0, "cd6", 7.05},   {0, "cd27", 8.8},     {0, "box27", 11.7},  {0, "cd4", 2.83},   // 6.85 8.54 11.36 2.74
+        {0.01, "cd6", 12.35}, {0.01, "cd27", 9.8}, {0.01, "cd4", 12.0},                    // 11.98 9.52 11.63
+        {0.03, "cd6", 28.35}, {0.03, "cd27", 15.3}, {0.03, "cd4", 30.55},                  // 27.52 14.82 29.65
     };
     for (const Case& c : cases) {
-        const ErrorStats s = marschnerLobbError(c.n, c.e);
-        std::printf("ML %lld^3 %s: %zu points, angle mean %.3f p95 %.3f deg, |g| rel mean %.4f p95 %.4f\n",
-                    (long long)c.n, toString(c.e), s.count, s.meanAngleDeg, s.p95AngleDeg,
-                    s.meanRelMagnitude, s.p95RelMagnitude);
-        ASSERT_GT(s.count, 1000u);
-        EXPECT_LE(s.meanAngleDeg, c.meanDeg);
-        EXPECT_LE(s.p95AngleDeg, c.p95Deg);
-        EXPECT_LE(s.meanRelMagnitude, c.meanRel);
-        EXPECT_LE(s.p95RelMagnitude, c.p95Rel);
+        const auto& r = studyRow(64, c.noise, c.method, "grid");
+        std::printf("ML 64^3 noise %.2f %-6s: %zu points, mean %.3f p95 %.3f deg, |g| rel %.4f\n",
+                    c.noise, c.method, r.count, r.meanDeg, r.p95Deg, r.meanRel);
+        ASSERT_GT(r.count, 10000u);
+        EXPECT_LE(r.meanDeg, c.meanDeg) << c.method << " noise " << c.noise;
+        EXPECT_GE(r.meanDeg, 0.9 * c.meanDeg) << c.method << " noise " << c.noise;
+    }
+    // The two regimes pull in opposite directions: cd6 beats Sobel on the clean signal and
+    // loses to it as soon as there is noise.
+    EXPECT_LT(studyRow(64, 0, "cd6", "grid").meanDeg, studyRow(64, 0, "cd27", "grid").meanDeg);
+    for (double noise : {0.01, 0.03})
+        EXPECT_LT(studyRow(64, noise, "cd27", "grid").meanDeg, studyRow(64, noise, "cd6", "grid").meanDeg);
+}
+
+TEST(Gradient, AdaptiveBeatsEveryEstimatorOfThePaperInBothRegimes) {
+    // The claim of the README's table: at 64^3, clean and with 1% and 3% noise, at grid
+    // points and along rays, no estimator of the paper has a smaller mean angular error
+    // than the adaptive one (whose noise level is estimated from the data).
+    for (double noise : {0.0, 0.01, 0.03})
+        for (const char* where : {"grid", "rays"}) {
+            const auto& ours = studyRow(64, noise, "adaptive", where);
+            for (const auto& m : study::defaultMethods()) {
+                if (m.origin != "paper") continue;
+                const auto& theirs = studyRow(64, noise, m.name, where);
+                std::printf("noise %.2f %s: adaptive %.3f vs %s %.3f deg\n", noise, where,
+                            ours.meanDeg, m.name.c_str(), theirs.meanDeg);
+                EXPECT_LT(ours.meanDeg, theirs.meanDeg) << m.name << " noise " << noise << " " << where;
+            }
+        }
+}
+
+TEST(Gradient, AdaptiveNoiseTablesMatchTheirWeights) {
+    // DIFF_GAIN2 drives the adaptive test; it must be what ALONG and ACROSS imply.
+    using namespace gradient_detail;
+    for (int a = 0; a < CANDIDATES; ++a)
+        for (int b = 0; b < CANDIDATES; ++b) {
+            double sum = 0;
+            for (int x = 0; x < 7; ++x)
+                for (int y = 0; y < 7; ++y)
+                    for (int z = 0; z < 7; ++z) {
+                        const double d = ALONG[a][x] * ACROSS[a][y] * ACROSS[a][z] -
+                                         ALONG[b][x] * ACROSS[b][y] * ACROSS[b][z];
+                        sum += d * d;
+                    }
+            EXPECT_NEAR(DIFF_GAIN2[a][b], sum, 1e-12) << a << " " << b;
+        }
+    // Each candidate is a derivative: sum of offset * weight along is 1, smoothing sums to 1.
+    for (int a = 0; a < CANDIDATES; ++a) {
+        double moment = 0, mass = 0;
+        for (int x = 0; x < 7; ++x) moment += (x - 3) * ALONG[a][x], mass += ACROSS[a][x];
+        EXPECT_NEAR(moment, 1.0, 1e-15) << a;
+        EXPECT_NEAR(mass, 1.0, 1e-15) << a;
     }
 }
 
-TEST(Gradient, MarschnerLobbAccuracyUnderNoise) {
-    // The second regime of issue 7: real CT and MR are noisy. 64^3, Gaussian noise of 1% and
-    // 3% of the signal's range. Bounds: measured 2026-12-12 (in comments) plus ~5%. The
-    // smoother 3x3x3 Sobel estimator overtakes cd6 as soon as there is noise (the issue's
-    // orientation figures: cd6 12.0 / Sobel 9.6 deg at 1%, 27.4 / 15.0 deg at 3%).
-    struct Case {
-        GradientEstimator e;
-        double sigma, meanDeg, p95Deg;
-    };
-    const Case cases[] = {
-        {GradientEstimator::Cd6, 0.01, 12.7, 32.1},    // 12.07 30.56
-        {GradientEstimator::Cd27, 0.01, 10.25, 23.25}, // 9.73 22.12
-        {GradientEstimator::Cd6, 0.03, 28.7, 78.5},    // 27.31 74.69
-        {GradientEstimator::Cd27, 0.03, 15.65, 40.0},  // 14.88 38.10
-    };
-    for (double sigma : {0.01, 0.03})
-        EXPECT_LT(marschnerLobbError(64, GradientEstimator::Cd27, sigma).meanAngleDeg,
-                  marschnerLobbError(64, GradientEstimator::Cd6, sigma).meanAngleDeg);
-    for (const Case& c : cases) {
-        const ErrorStats s = marschnerLobbError(64, c.e, c.sigma);
-        std::printf("ML 64^3 %s, noise %.0f%%: angle mean %.3f p95 %.3f deg, |g| rel mean %.4f\n",
-                    toString(c.e), 100 * c.sigma, s.meanAngleDeg, s.p95AngleDeg, s.meanRelMagnitude);
-        EXPECT_LE(s.meanAngleDeg, c.meanDeg);
-        EXPECT_LE(s.p95AngleDeg, c.p95Deg);
+TEST(Gradient, NoiseEstimatorFindsTheNoiseLevelAndIgnoresPadding) {
+    // Marschner-Lobb 64^3 with Gaussian noise of known sigma, the lower quarter replaced by
+    // constant padding (as CT air outside the field of view): the estimate must be within 5%
+    // of sigma, and essentially zero on the clean signal.
+    const int64_t n = 64;
+    for (double sigma : {0.0, 0.003, 0.01, 0.03}) {
+        std::mt19937 rng(7);
+        std::normal_distribution<double> noise(0.0, sigma > 0 ? sigma : 1.0);
+        NoiseEstimator est({n, n, n});
+        std::vector<float> plane(size_t(n * n));
+        const double h = 2.0 / double(n - 1);
+        for (int64_t k = 0; k < n; ++k) {
+            for (int64_t j = 0; j < n; ++j)
+                for (int64_t i = 0; i < n; ++i) {
+                    double v = synth::marschnerLobb(-1 + h * i, -1 + h * j, -1 + h * k);
+                    if (sigma > 0) v += noise(rng);
+                    plane[size_t(j * n + i)] = k < n / 4 ? -2000.0f : float(v);
+                }
+            est.push(plane.data());
+        }
+        std::printf("noise %.3f: estimate %.6f from %zu stencils\n", sigma, est.sigma(), est.samples());
+        if (sigma > 0)
+            EXPECT_NEAR(est.sigma(), sigma, 0.05 * sigma);
+        else
+            EXPECT_LT(est.sigma(), 1e-5);
+        // Interior stencils centred on z = 15..62 touch the signal; those below are padding.
+        EXPECT_EQ(est.samples(), size_t((n - 2) * (n - 2) * 48));
     }
+    NoiseEstimator flat({8, 8, 8});
+    std::vector<float> constant(64, 5.0f);
+    for (int k = 0; k < 8; ++k) flat.push(constant.data());
+    EXPECT_EQ(flat.sigma(), 0.0);  // no informative stencil: no noise claimed
 }

@@ -340,3 +340,57 @@ TEST(BrickStore, RawRoundTripIsExactForEveryDType) {
         EXPECT_THAT(e.message(), testing::HasSubstr("float32"));
     }
 }
+
+TEST(Convert, AdaptiveGradientIsItsEstimatorOnTheWholeGridWhateverTheLayout) {
+    // The adaptive stencil reaches three planes beyond a slab: with 8-plane slabs (brick 8,
+    // one brick per chunk) every slab boundary is crossed. The stored gradients must equal the
+    // estimator run on the whole grid with the noise level the converter found and recorded,
+    // and must not depend on the layout; level 1 uses sigma / sqrt(8).
+    auto noisyField = [] {
+        return synth::makeFunctionSource(
+            {37, 29, 27}, {0.7, 1.1, 1.9}, DType::Float32,
+            [](int64_t i, int64_t j, int64_t k) {
+                // Deterministic pseudo-random noise of standard deviation ~2.
+                uint64_t h = uint64_t(i * 73856093) ^ uint64_t(j * 19349663) ^ uint64_t(k * 83492791);
+                h = (h ^ (h >> 13)) * 0x5bd1e995u;
+                const double u = double(h % 100003) / 100003.0 - 0.5;
+                return 100 + 40 * std::sin(0.3 * i) * std::cos(0.2 * j) + 3.0 * k + 6.93 * u;
+            },
+            "noisy-field");
+    };
+    test::TempDir dir;
+    ConvertOptions a = smallBricks(8, {1, 1, 1}), b = smallBricks(16, {2, 2, 2});
+    a.estimator = b.estimator = GradientEstimator::Adaptive;
+    a.background.reset(), b.background.reset();
+    convertToStore(*noisyField(), dir / "a.volcast", a);
+    convertToStore(*noisyField(), dir / "b.volcast", b);
+    StoreReader ra(dir / "a.volcast"), rb(dir / "b.volcast");
+    const auto& m = ra.manifest();
+    EXPECT_EQ(m.gradientEstimator, "adaptive");
+    EXPECT_GT(m.gradientNoiseSigma, 1.0);  // uniform noise of width 6.93: sigma 2.0
+    EXPECT_LT(m.gradientNoiseSigma, 3.0);
+    EXPECT_EQ(m.gradientNoiseSigma, rb.manifest().gradientNoiseSigma);
+    for (int l = 0; l < 2; ++l) {
+        EXPECT_EQ(ra.readLevel(l, Channel::Gradient), rb.readLevel(l, Channel::Gradient)) << l;
+        const auto d = ra.readLevel(l, Channel::Density);
+        const auto g = ra.readLevel(l, Channel::Gradient);
+        const auto& info = m.levels[size_t(l)];
+        const std::array<int64_t, 3> dims = info.layout.dims;
+        const std::array<double, 3> inv{1 / info.spacingMm[0], 1 / info.spacingMm[1],
+                                        1 / info.spacingMm[2]};
+        const double sigma = m.gradientNoiseSigma / std::pow(std::sqrt(8.0), l);
+        auto fetch = [&](int64_t i, int64_t j, int64_t k) {
+            return d[size_t(i + dims[0] * (j + dims[1] * k))];
+        };
+        size_t mismatches = 0;
+        for (int64_t k = 0; k < dims[2]; ++k)
+            for (int64_t j = 0; j < dims[1]; ++j)
+                for (int64_t i = 0; i < dims[0]; ++i) {
+                    const auto e = estimateGradient(GradientEstimator::Adaptive, fetch, i, j, k,
+                                                    dims, inv, sigma);
+                    const size_t v = 3 * size_t(i + dims[0] * (j + dims[1] * k));
+                    for (int c = 0; c < 3; ++c) mismatches += g[v + size_t(c)] != e[size_t(c)];
+                }
+        EXPECT_EQ(mismatches, 0u) << "level " << l;
+    }
+}

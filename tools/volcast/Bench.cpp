@@ -7,6 +7,7 @@
 #include "converters/Convert.h"
 #include "reference/ReferenceRenderer.h"
 #include "render/Geometry.h"
+#include "study/EstimatorAccuracy.h"
 #include "synth/Phantom.h"
 #include "vk/VkContext.h"
 #include "vk/VkRenderer.h"
@@ -95,21 +96,40 @@ ChildResult runProgram(std::string self, const std::vector<std::string>& args) {
     return r;
 }
 
-/// "512,1024" as numbers in 8..65536; Error(Usage) naming @p what otherwise.
-std::vector<int64_t> parseSizes(const std::string& list, const char* what) {
-    std::vector<int64_t> out;
+/// Splits "a,b,c" and converts each item with @p parse(item) (which returns nullopt when the
+/// item is invalid); Error(Usage) naming @p what and the item otherwise.
+template <typename T, typename Parse>
+std::vector<T> parseList(const std::string& list, const char* what, const char* expected,
+                         const Parse& parse) {
+    std::vector<T> out;
     for (size_t start = 0; start <= list.size();) {
         size_t at = list.find(',', start);
         if (at == std::string::npos) at = list.size();
         const std::string item = list.substr(start, at - start);
-        char* end = nullptr;
-        const long long v = std::strtoll(item.c_str(), &end, 10);
-        if (item.empty() || *end != '\0' || v < 8 || v > 65536)
-            fail(ErrorCategory::Usage, what, ": '", item, "' is not a size in 8..65536");
-        out.push_back(v);
+        const std::optional<T> v = parse(item);
+        if (item.empty() || !v) fail(ErrorCategory::Usage, what, ": '", item, "' is not ", expected);
+        out.push_back(*v);
         start = at + 1;
     }
     return out;
+}
+
+/// "512,1024" as numbers in 8..65536; Error(Usage) naming @p what otherwise.
+std::vector<int64_t> parseSizes(const std::string& list, const char* what) {
+    return parseList<int64_t>(list, what, "a size in 8..65536", [](const std::string& item) {
+        char* end = nullptr;
+        const long long v = std::strtoll(item.c_str(), &end, 10);
+        return *end == '\0' && v >= 8 && v <= 65536 ? std::optional<int64_t>(v) : std::nullopt;
+    });
+}
+
+/// "0,0.01" as finite numbers; Error(Usage) naming @p what otherwise.
+std::vector<double> parseNumbers(const std::string& list, const char* what) {
+    return parseList<double>(list, what, "a number", [](const std::string& item) {
+        char* end = nullptr;
+        const double v = std::strtod(item.c_str(), &end);
+        return *end == '\0' && std::isfinite(v) ? std::optional<double>(v) : std::nullopt;
+    });
 }
 
 ChildResult runSelf(const std::vector<std::string>& args) {
@@ -439,7 +459,37 @@ int benchRender(const Args& a) {
     return 0;
 }
 
+/// volcast bench estimators: the estimator accuracy study (study/EstimatorAccuracy.h).
+int benchEstimators(const Args& a) {
+    study::StudyOptions o;
+    if (a.has("sizes")) o.sizes = parseSizes(a.getOr("sizes", ""), "--sizes");
+    if (a.has("noise")) o.noise = parseNumbers(a.getOr("noise", ""), "--noise");
+    for (double n : o.noise)
+        if (n < 0 || n > 1) fail(ErrorCategory::Usage, "--noise: ", n, " is not in [0, 1]");
+    const auto rows = study::runEstimatorStudy(o, study::defaultMethods());
+    std::printf("%-5s %-6s %-20s %-5s %7s %7s %7s %7s %7s %7s %8s %7s %8s\n", "size", "noise",
+                "estimator", "where", "points", "mean", "p95", "max", "|g|rel", "k err", "k p95",
+                "fetch", "ns/est");
+    nlohmann::json out = nlohmann::json::array();
+    for (const auto& r : rows) {
+        std::printf("%-5lld %-6.3g %-20s %-5s %7zu %7.2f %7.2f %7.1f %7.3f %7.4f %8.4f %7d %8.1f\n",
+                    (long long)r.size, r.noise, r.method.c_str(), r.where.c_str(), r.count,
+                    r.meanDeg, r.p95Deg, r.maxDeg, r.meanRel, r.curvatureMeanAbs,
+                    r.curvatureP95Abs, r.fetchesPerSample, r.nsPerEstimate);
+        out.push_back({{"size", r.size}, {"noise", r.noise}, {"estimatedNoise", r.estimatedNoise},
+                       {"method", r.method}, {"origin", r.origin}, {"where", r.where},
+                       {"points", r.count}, {"meanDeg", r.meanDeg}, {"p95Deg", r.p95Deg},
+                       {"maxDeg", r.maxDeg}, {"meanRelMagnitude", r.meanRel},
+                       {"p95RelMagnitude", r.p95Rel}, {"curvatureMeanAbs", r.curvatureMeanAbs},
+                       {"curvatureP95Abs", r.curvatureP95Abs}, {"fetchesPerSample", r.fetchesPerSample},
+                       {"nsPerEstimate", r.nsPerEstimate}});
+    }
+    if (a.has("json")) std::cout << out.dump(2) << "\n";
+    return 0;
+}
+
 int runBench(const Args& a) {
+    if (!a.positional.empty() && a.positional[0] == "estimators") return benchEstimators(a);
     if (!a.positional.empty() && a.positional[0] == "dicom") return benchDicom(a);
     if (!a.positional.empty() && a.positional[0] == "render") return benchRender(a);
     if (!a.positional.empty() && a.positional[0] == "stream") return benchStream(a);

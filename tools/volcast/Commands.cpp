@@ -226,7 +226,9 @@ int runInfo(const Args& a) {
               << "bricks:       " << m.brickSize << "^3 voxels, chunks of "
               << triple(m.chunkBricks) << " bricks\n"
               << "channels:     " << channels << "\n"
-              << "gradient:     " << m.gradientEstimator << " (" << m.gradientBoundary << ")\n"
+              << "gradient:     " << m.gradientEstimator
+              << (m.gradientEstimator == "adaptive" ? str(", noise sigma ", m.gradientNoiseSigma) : "")
+              << " (" << m.gradientBoundary << ")\n"
               << "background:   "
               << (m.background ? str(*m.background, " (inactive)") : std::string("none (dense)"))
               << "\n"
@@ -515,7 +517,7 @@ const std::vector<CommandSpec>& commands() {
              {"series", 0, "UID|N", "DICOM: the volume to convert when several are found"},
              {"skip-bad-slices", 0, "", "DICOM: leave out corrupt slices (reported)"},
              {"fill-missing-slices", 0, "", "DICOM: fill missing slices with the background"},
-             {"gradient", 0, "cd6|cd27", "gradient estimator (default cd6)"},
+             {"gradient", 0, "cd6|cd27|adaptive", "gradient estimator (default cd6; adaptive: noise-adaptive, one extra read pass)"},
              {"store-gradient", 0, "", "also store gradient vectors (Vec3f channel)"},
              {"brick-size", 0, "N", "brick edge in voxels, multiple of 8 (default 32)"},
              {"chunk-bricks", 0, "X,Y,Z", "bricks per chunk file (default 4,4,1)"},
@@ -555,7 +557,7 @@ const std::vector<CommandSpec>& commands() {
              {"zoom", 0, "F", "orbit camera: > 1 moves closer (default 1)"},
              {"tf", 0, "FILE.json", "transfer function (default: a thresholded CT bone/skin TF)"},
              {"step", 0, "VOXELS", "sample spacing along rays (default 0.5)"},
-             {"gradient", 0, "MODE", "precomputed-cd6|precomputed-cd27|dynamic-cd6 (default)|spherical"},
+             {"gradient", 0, "MODE", "precomputed-cd6|precomputed-cd27|precomputed-adaptive|dynamic-cd6 (default)|spherical"},
              {"gradient-distance", 0, "D", "dynamic-cd6: d of eq. 2 in voxels (default 1)"},
              {"sphere-samples", 0, "N", "spherical: n of eq. 3 (default 16)"},
              {"sphere-radius", 0, "R", "spherical: r of eq. 3 in voxels (default 1)"},
@@ -588,16 +590,18 @@ const std::vector<CommandSpec>& commands() {
          withCommon({{"output", 'o', "DIR", "output folder (default volcast-demo)"},
                      {"size", 0, "N", "phantom edge in voxels (default 128)"}}),
          {"volcast demo"}, runDemo},
-        {"bench", "Benchmarks (see README): bench convert, dicom, render, stream.",
+        {"bench", "Benchmarks (see README): bench convert, dicom, render, stream, estimators.",
          "volcast bench convert [--sizes 512,1024] [--dir DIR] [--gradient cd6|cd27]\n"
          "       volcast bench dicom DICOM_DIR [--dir DIR]   (against dcm2niix)\n"
          "       volcast bench render [--quick] [--device N]  (Vulkan against the reference)\n"
-         "       volcast bench stream [--extents 256,512,1024,2048] [--dir DIR]  (out of core)",
-         withCommon({{"sizes", 0, "N,N", "convert: cube edges of the generated uint16 volumes"},
+         "       volcast bench stream [--extents 256,512,1024,2048] [--dir DIR]  (out of core)\n"
+         "       volcast bench estimators [--sizes 41,64,128] [--noise 0,0.01,0.03]  (gradient accuracy)",
+         withCommon({{"sizes", 0, "N,N", "convert: cube edges of the generated uint16 volumes; estimators: Marschner-Lobb sizes (default 41,64,128)"},
+                     {"noise", 0, "S,S", "estimators: noise sigmas as fractions of the range (default 0,0.01,0.03)"},
                      {"extents", 0, "N,N", "stream: cube edges of the generated sparse shells"},
                      {"width", 0, "N", "stream: image size (default 1024)"},
                      {"dir", 0, "DIR", "scratch folder (default: the system temp folder)"},
-                     {"gradient", 0, "cd6|cd27", "gradient estimator (default cd6)"},
+                     {"gradient", 0, "cd6|cd27|adaptive", "convert: gradient estimator (default cd6)"},
                      {"quick", 0, "", "render: a small sweep (64^3, 128^2) that runs in seconds"},
                      {"repeat", 0, "N", "convert: runs per size, the median is reported (default 3)"},
                      {"keep", 0, "", "render: keep the scratch folder (stores, peer images)"},
