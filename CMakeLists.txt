@@ -136,11 +136,12 @@ volcast_module(synth
     SOURCES src/synth/Phantom.cpp
     PUBLIC volcast::converters)
 
-# Analyses behind the benchmarks: the estimator accuracy study of issue 7.
+# Analyses behind the benchmarks (issue 7): the estimator accuracy study, the run-time
+# against error sweep.
 volcast_module(study
-    SOURCES src/study/EstimatorAccuracy.cpp
+    SOURCES src/study/EstimatorAccuracy.cpp src/study/Sweep.cpp
     PUBLIC volcast::classify volcast::render
-    PRIVATE volcast::synth)
+    PRIVATE volcast::synth volcast::converters volcast::reference volcast::vk nlohmann_json::nlohmann_json)
 
 # --- the one binary: volcast <command> -------------------------------------------------------
 add_executable(volcast tools/volcast/main.cpp tools/volcast/Cli.cpp tools/volcast/Commands.cpp

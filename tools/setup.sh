@@ -16,6 +16,7 @@ packages=(
   libopenimageio-dev openimageio-tools
   libgtest-dev libgmock-dev
   libgdcm-dev libgdcm-tools
+  gnuplot-nox
 )
 
 missing=()

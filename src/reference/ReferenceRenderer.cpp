@@ -60,14 +60,16 @@ struct Volume {
 
 class Renderer {
 public:
-    Renderer(const Volume& v, const TransferFunction& tf, const RenderSettings& s, int level)
-        : mV(v), mTf(tf), mS(s), mExponent(opacityExponent(s.stepVoxels, level)) {
+    Renderer(const Volume& v, const TransferFunction& tf, const RenderSettings& s, int level,
+             const WorldGradient& exact)
+        : mV(v), mTf(tf), mS(s), mExponent(opacityExponent(s, level)), mExact(exact) {
         if (s.gradient == GradientMode::Spherical)
             mSphere = makeSphericalStencil(s.sphereSamples, s.sphereRadius);
     }
 
     /// World-space gradient at index position p.
     Vec3d gradient(const Vec3d& p) const {
+        if (mExact) return mExact(transformPoint(mV.indexToWorld, p));
         Vec3d gi{};
         switch (mS.gradient) {
         case GradientMode::PrecomputedCd6:
@@ -110,7 +112,7 @@ public:
         double gmag = 0;
         if (needGradient) {
             g = gradient(p);
-            gmag = precomputedEstimator(mS.gradient)
+            gmag = precomputedEstimator(mS.gradient) && !mExact
                        ? mV.trilinear<1>(mV.gradientMagnitude, p)[0]
                        : norm(g);
         }
@@ -183,12 +185,14 @@ private:
     const RenderSettings& mS;
     SphericalStencil mSphere;
     double mExponent;  ///< opacity correction (RenderSettings.h)
+    const WorldGradient& mExact;  ///< ground-truth gradients, or empty
 };
 
 }  // namespace
 
 Image renderReference(store::StoreReader& store, const TransferFunction& tf,
-                      const RenderSettings& settings, ReferenceStats* stats) {
+                      const RenderSettings& settings, ReferenceStats* stats,
+                      const WorldGradient& exactGradient) {
     const auto start = std::chrono::steady_clock::now();
     const store::StoreManifest& m = store.manifest();
     std::vector<LevelGeometry> levels;
@@ -202,7 +206,7 @@ Image renderReference(store::StoreReader& store, const TransferFunction& tf,
     v.indexToWorld = info.indexToWorld;
     v.worldToIndex = inverseAffine(v.indexToWorld);
     v.density = store.readLevel(level, Channel::Density);
-    const bool precomputed = precomputedEstimator(settings.gradient) != nullptr;
+    const bool precomputed = precomputedEstimator(settings.gradient) != nullptr && !exactGradient;
     const bool needGradient = tf.usesGradientMagnitude() || tf.usesShading() || tf.usesCurvature();
     if (precomputed && needGradient) {
         const std::string want = precomputedEstimator(settings.gradient);
@@ -222,7 +226,7 @@ Image renderReference(store::StoreReader& store, const TransferFunction& tf,
         std::max(std::fabs(m.valueRange[0]), std::fabs(m.valueRange[1])),
         std::min({info.spacingMm[0], info.spacingMm[1], info.spacingMm[2]}));
 
-    Renderer r(v, tf, settings, level);
+    Renderer r(v, tf, settings, level, exactGradient);
     Image image;
     image.width = settings.width;
     image.height = settings.height;

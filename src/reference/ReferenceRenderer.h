@@ -12,6 +12,9 @@
 #include "render/RenderSettings.h"
 #include "volume/StoreReader.h"
 
+#include <array>
+#include <functional>
+
 namespace volcast {
 
 struct ReferenceStats {
@@ -20,9 +23,16 @@ struct ReferenceStats {
     double seconds = 0;
 };
 
-/// Renders the level that settings.lod picks (render/Lod.h). Throws Error(Usage) when the settings need a channel the store
-/// lacks (precomputed gradients without --store-gradient, or of another estimator).
+/// A known gradient field (units per mm) at a world position (mm).
+using WorldGradient = std::function<std::array<double, 3>(const std::array<double, 3>& worldMm)>;
+
+/// Renders the level that settings.lod picks (render/Lod.h). Throws Error(Usage) when the
+/// settings need a channel the store lacks (precomputed gradients without --store-gradient, or
+/// of another estimator). With @p exactGradient, gradients (shading, magnitude, curvature) come
+/// from it instead of any estimator: the ground truth of an analytic test volume, so that a
+/// benchmark measures every estimator against the truth and not against one of them.
 Image renderReference(store::StoreReader& store, const TransferFunction& tf,
-                      const RenderSettings& settings, ReferenceStats* stats = nullptr);
+                      const RenderSettings& settings, ReferenceStats* stats = nullptr,
+                      const WorldGradient& exactGradient = {});
 
 }  // namespace volcast

@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 namespace volcast {
 
@@ -110,6 +111,59 @@ ImageDifference compareImages(const Image& a, const Image& b) {
             }
     d.rmse = std::sqrt(sum / std::max<double>(1.0, double(a.rgba.size())));
     return d;
+}
+
+double psnr(const ImageDifference& d) {
+    return d.rmse > 0 ? 20 * std::log10(1.0 / d.rmse) : std::numeric_limits<double>::infinity();
+}
+
+double structuralSimilarity(const Image& a, const Image& b) {
+    compareImages(a, b);  // the size check
+    const int w = a.width, h = a.height, R = 5;
+    double kernel[2 * R + 1], ksum = 0;
+    for (int i = -R; i <= R; ++i) ksum += kernel[i + R] = std::exp(-0.5 * i * i / (1.5 * 1.5));
+    for (double& k : kernel) k /= ksum;
+    constexpr double C1 = 0.01 * 0.01, C2 = 0.03 * 0.03;
+    // Separable Gaussian moments per channel: mean a, mean b, a^2, b^2, ab.
+    const size_t n = size_t(w) * size_t(h);
+    std::vector<double> in(5 * n), tmp(5 * n), out(5 * n);
+    double total = 0;
+    for (int c = 0; c < 4; ++c) {
+        for (size_t p = 0; p < n; ++p) {
+            const double x = std::clamp(double(a.rgba[4 * p + size_t(c)]), 0.0, 1.0);
+            const double y = std::clamp(double(b.rgba[4 * p + size_t(c)]), 0.0, 1.0);
+            in[5 * p] = x, in[5 * p + 1] = y, in[5 * p + 2] = x * x, in[5 * p + 3] = y * y,
+                   in[5 * p + 4] = x * y;
+        }
+        auto blur = [&](const std::vector<double>& src, std::vector<double>& dst, bool horizontal) {
+            for (int y = 0; y < h; ++y)
+                for (int x = 0; x < w; ++x) {
+                    double acc[5] = {}, wsum = 0;
+                    for (int t = -R; t <= R; ++t) {
+                        const int xx = horizontal ? x + t : x, yy = horizontal ? y : y + t;
+                        if (xx < 0 || yy < 0 || xx >= w || yy >= h) continue;
+                        const double k = kernel[t + R];
+                        const size_t q = 5 * (size_t(yy) * size_t(w) + size_t(xx));
+                        for (int m = 0; m < 5; ++m) acc[m] += k * src[q + size_t(m)];
+                        wsum += k;
+                    }
+                    const size_t o = 5 * (size_t(y) * size_t(w) + size_t(x));
+                    for (int m = 0; m < 5; ++m) dst[o + size_t(m)] = acc[m] / wsum;
+                }
+        };
+        blur(in, tmp, true);
+        blur(tmp, out, false);
+        double sum = 0;
+        for (size_t p = 0; p < n; ++p) {
+            const double* m = &out[5 * p];
+            const double va = std::max(0.0, m[2] - m[0] * m[0]), vb = std::max(0.0, m[3] - m[1] * m[1]);
+            const double cov = m[4] - m[0] * m[1];
+            sum += ((2 * m[0] * m[1] + C1) * (2 * cov + C2)) /
+                   ((m[0] * m[0] + m[1] * m[1] + C1) * (va + vb + C2));
+        }
+        total += sum / double(std::max<size_t>(n, 1));
+    }
+    return total / 4;
 }
 
 }  // namespace volcast

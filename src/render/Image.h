@@ -37,4 +37,12 @@ struct ImageDifference {
 };
 ImageDifference compareImages(const Image& a, const Image& b);
 
+/// PSNR in dB for a peak of 1 (linear float images): 20 log10(1 / rmse), +inf when equal.
+double psnr(const ImageDifference& d);
+
+/// Mean structural similarity (Wang, Bovik, Sheikh & Simoncelli 2004: 11x11 Gaussian window of
+/// sigma 1.5, C1 = (0.01 L)^2, C2 = (0.03 L)^2 with L = 1) over the four channels of linear
+/// float images clamped to [0, 1]; windows are cut at the image border. 1 for equal images.
+double structuralSimilarity(const Image& a, const Image& b);
+
 }  // namespace volcast

@@ -70,6 +70,9 @@ struct RenderSettings {
     bool jitter = false;             ///< per-pixel sample offset (see jitterOffset)
     int lod = 0;                     ///< pyramid level, or LOD_AUTO (render/Lod.h's rule)
     AtlasFormat atlasFormat = AtlasFormat::Float32;  ///< GPU only
+    /// Off: TF opacities are taken per sample, whatever the step (what a renderer without
+    /// opacity correction does; for benchmarks that measure what the correction buys).
+    bool opacityCorrection = true;
 };
 
 constexpr int LOD_AUTO = -1;
@@ -77,6 +80,11 @@ constexpr int LOD_AUTO = -1;
 /// The opacity-correction exponent of a step of @p stepVoxels voxels of level @p level (each
 /// level halves the resolution, see StoreSchema.h).
 inline double opacityExponent(double stepVoxels, int level) { return std::ldexp(stepVoxels, level); }
+
+/// The exponent a frame of @p s at @p level uses: 1 with opacity correction off.
+inline double opacityExponent(const RenderSettings& s, int level) {
+    return s.opacityCorrection ? opacityExponent(s.stepVoxels, level) : 1.0;
+}
 
 /// The deterministic jitter of pixel (px, py), in [0, 1): a PCG hash of the pixel index.
 inline double jitterOffset(int px, int py) {

@@ -126,6 +126,55 @@ std::unique_ptr<VolumeSource> makeSheppLogan(int64_t n) {
     });
 }
 
+std::unique_ptr<VolumeSource> makeSpheres(int64_t n) {
+    if (n < 2) fail(ErrorCategory::Usage, "spheres phantom: size must be at least 2");
+    const double h = 2.0 / double(n - 1);
+    VolumeInfo info;
+    info.dims = {n, n, n};
+    info.spacingMm = {h, h, h};
+    info.dtype = DType::Float32;
+    info.source = str("spheres-", n);
+    info.backgroundHint = 0.0;
+    return makeFunctionSource(std::move(info), [h](int64_t i, int64_t j, int64_t k) {
+        return spheres(-1 + h * double(i), -1 + h * double(j), -1 + h * double(k), h);
+    });
+}
+
+namespace {
+struct Ball {
+    double x, y, z, r, v;
+};
+constexpr Ball BALLS[] = {{-0.35, -0.3, 0.0, 0.35, 0.25}, {0.35, 0.3, 0.1, 0.25, 0.5},
+                          {0.1, -0.05, -0.45, 0.2, 0.75}, {-0.2, 0.45, 0.35, 0.15, 1.0}};
+/// The ball whose profile is the maximum at (x, y, z), its value and its distance.
+const Ball* strongestBall(double x, double y, double z, double h, double& value, double& d) {
+    const Ball* best = nullptr;
+    value = 0;
+    for (const Ball& b : BALLS) {
+        const double db = std::sqrt((x - b.x) * (x - b.x) + (y - b.y) * (y - b.y) + (z - b.z) * (z - b.z));
+        // 0.5 erfc((d - r) / h): the edge spans about two voxels.
+        const double v = b.v * 0.5 * std::erfc((db - b.r) / h);
+        if (v > value) value = v, d = db, best = &b;
+    }
+    return value < 1e-6 ? nullptr : best;  // an exact zero background beyond the edges
+}
+}  // namespace
+
+double spheres(double x, double y, double z, double h) {
+    double v = 0, d = 0;
+    return strongestBall(x, y, z, h, v, d) ? v : 0.0;
+}
+
+std::array<double, 3> spheresGradient(double x, double y, double z, double h) {
+    double v = 0, d = 0;
+    const Ball* b = strongestBall(x, y, z, h, v, d);
+    if (!b || d <= 0) return {0, 0, 0};
+    // d/dd of 0.5 erfc((d - r) / h) = -exp(-((d - r) / h)^2) / (sqrt(pi) h).
+    const double t = (d - b->r) / h;
+    const double dv = -b->v * std::exp(-t * t) / (std::sqrt(std::numbers::pi) * h);
+    return {dv * (x - b->x) / d, dv * (y - b->y) / d, dv * (z - b->z) / d};
+}
+
 double marschnerLobb(double x, double y, double z, double fM, double alpha) {
     const double r = std::sqrt(x * x + y * y);
     const double rho = std::cos(2 * std::numbers::pi * fM * std::cos(std::numbers::pi * r / 2));

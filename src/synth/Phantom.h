@@ -30,6 +30,16 @@ std::unique_ptr<VolumeSource> makeSheppLogan(int64_t n);
 /// The phantom's HU value at normalised coordinates in [-1, 1]^3 (x right, y up, z head-foot).
 double sheppLoganHu(double x, double y, double z);
 
+/// Four spheres of values 0.25, 0.5, 0.75 and 1 (radii 0.35, 0.25, 0.2, 0.15 of the half
+/// extent, two of them overlapping) on [-1, 1]^3 in float32 over a zero background, with
+/// edges smoothed over about a voxel (erf), so that the signal is nearly band-limited and
+/// rendering errors are the renderer's, not aliasing of a hard step.
+std::unique_ptr<VolumeSource> makeSpheres(int64_t n);
+/// The spheres' value at normalised coordinates in [-1, 1]^3 for edges of width @p h (the
+/// voxel spacing 2 / (n - 1)), and its analytic gradient (per unit of those coordinates).
+double spheres(double x, double y, double z, double h);
+std::array<double, 3> spheresGradient(double x, double y, double z, double h);
+
 /// Marschner & Lobb (1994) test signal on [-1, 1]^3, values in [0, 1].
 double marschnerLobb(double x, double y, double z, double fM = 6.0, double alpha = 0.25);
 /// Its analytic gradient (per unit of the [-1, 1] coordinates).

@@ -613,7 +613,7 @@ void VolumeRenderer::Impl::setLevel(int level) {
                  shadingEpsilon(info.gradientMagnitudeRange[1],
                                 std::max(std::fabs(m.valueRange[0]), std::fabs(m.valueRange[1])),
                                 std::min({info.spacingMm[0], info.spacingMm[1], info.spacingMm[2]})));
-    p->sampling = v4(s.sphereRadius, opacityExponent(s.stepVoxels, level), encodeLo, encodeScale);
+    p->sampling = v4(s.sphereRadius, opacityExponent(s, level), encodeLo, encodeScale);
     p->stream.x = int32_t(plans[size_t(level)].offset);
     p->stream.w = int32_t(totalPages);
 }

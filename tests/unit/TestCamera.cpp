@@ -1,5 +1,6 @@
-// Camera model and its JSON form.
+// Camera model and its JSON form; image metrics.
 #include "render/Camera.h"
+#include "render/Image.h"
 
 #include "core/Error.h"
 
@@ -81,4 +82,37 @@ TEST(Camera, OrbitFramesTheVolume) {
     EXPECT_NEAR(c.eye[0], 10, 1e-9);
     EXPECT_NEAR(c.eye[1], 20 - 100 / std::sin(15 * M_PI / 180), 1e-9);
     EXPECT_EQ(c.up, (Vec3d{0, 0, 1}));
+}
+
+TEST(ImageMetrics, SsimAndPsnrFollowTheirDefinitions) {
+    auto constant = [](int w, int h, float v) {
+        Image im{w, h, std::vector<float>(size_t(4 * w * h), v)};
+        return im;
+    };
+    // Constant images: variances and covariance vanish, so SSIM = (2xy + C1) / (x^2 + y^2 + C1).
+    const double x = 0.3, y = 0.5, c1 = 1e-4;
+    EXPECT_NEAR(structuralSimilarity(constant(20, 17, float(x)), constant(20, 17, float(y))),
+                (2 * x * y + c1) / (x * x + y * y + c1), 1e-7);
+    // Equal images: 1; added noise lowers it monotonically; it is symmetric.
+    Image a = constant(40, 30, 0);
+    for (size_t i = 0; i < a.rgba.size(); ++i) a.rgba[i] = float(0.5 + 0.4 * std::sin(0.37 * double(i)));
+    EXPECT_NEAR(structuralSimilarity(a, a), 1.0, 1e-12);
+    double last = 1.0;
+    for (double sigma : {0.01, 0.05, 0.2}) {
+        Image b = a;
+        uint32_t state = 1;
+        for (float& v : b.rgba) {
+            state = state * 1664525u + 1013904223u;
+            v += float(sigma * (double(state >> 8) / double(1 << 24) - 0.5) * 3.4641);  // sd sigma
+        }
+        const double s = structuralSimilarity(a, b);
+        EXPECT_LT(s, last) << sigma;
+        EXPECT_NEAR(s, structuralSimilarity(b, a), 1e-12);
+        last = s;
+        // PSNR of a known RMSE.
+        const ImageDifference d = compareImages(a, b);
+        EXPECT_NEAR(psnr(d), -20 * std::log10(d.rmse), 1e-12);
+    }
+    EXPECT_TRUE(std::isinf(psnr(compareImages(a, a))));
+    EXPECT_THROW(structuralSimilarity(a, constant(4, 4, 0)), Error);
 }

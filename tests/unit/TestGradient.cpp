@@ -219,3 +219,30 @@ TEST(Gradient, NoiseEstimatorFindsTheNoiseLevelAndIgnoresPadding) {
     for (int k = 0; k < 8; ++k) flat.push(constant.data());
     EXPECT_EQ(flat.sigma(), 0.0);  // no informative stencil: no noise claimed
 }
+
+TEST(Gradient, AnalyticGradientsOfTheTestVolumesMatchFiniteDifferences) {
+    // The sweep's references shade with these: they must be the derivatives of the signals.
+    std::mt19937 rng(3);
+    std::uniform_real_distribution<double> u(-0.9, 0.9);
+    const double h = 2.0 / 63, e = 1e-6;
+    for (int t = 0; t < 2000; ++t) {
+        const double x = u(rng), y = u(rng), z = u(rng);
+        const auto ml = synth::marschnerLobbGradient(x, y, z);
+        const auto sp = synth::spheresGradient(x, y, z, h);
+        const double fd[2][3] = {
+            {(synth::marschnerLobb(x + e, y, z) - synth::marschnerLobb(x - e, y, z)) / (2 * e),
+             (synth::marschnerLobb(x, y + e, z) - synth::marschnerLobb(x, y - e, z)) / (2 * e),
+             (synth::marschnerLobb(x, y, z + e) - synth::marschnerLobb(x, y, z - e)) / (2 * e)},
+            {(synth::spheres(x + e, y, z, h) - synth::spheres(x - e, y, z, h)) / (2 * e),
+             (synth::spheres(x, y + e, z, h) - synth::spheres(x, y - e, z, h)) / (2 * e),
+             (synth::spheres(x, y, z + e, h) - synth::spheres(x, y, z - e, h)) / (2 * e)}};
+        for (int a = 0; a < 3; ++a) {
+            EXPECT_NEAR(ml[size_t(a)], fd[0][a], 1e-5 * (1 + std::fabs(fd[0][a])));
+            // The spheres' max switches balls on a measure-zero set: skip where it does.
+            if (std::fabs(sp[size_t(a)] - fd[1][a]) > 1e-3 * (1 + std::fabs(fd[1][a]))) {
+                const double v = synth::spheres(x, y, z, h);
+                EXPECT_TRUE(v < 1e-5) << x << " " << y << " " << z;  // the background cutoff
+            }
+        }
+    }
+}

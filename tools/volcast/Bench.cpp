@@ -8,6 +8,7 @@
 #include "reference/ReferenceRenderer.h"
 #include "render/Geometry.h"
 #include "study/EstimatorAccuracy.h"
+#include "study/Sweep.h"
 #include "synth/Phantom.h"
 #include "vk/VkContext.h"
 #include "vk/VkRenderer.h"
@@ -25,6 +26,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <iterator>
 #include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -467,12 +469,15 @@ int benchEstimators(const Args& a) {
     for (double n : o.noise)
         if (n < 0 || n > 1) fail(ErrorCategory::Usage, "--noise: ", n, " is not in [0, 1]");
     const auto rows = study::runEstimatorStudy(o, study::defaultMethods());
-    std::printf("%-5s %-6s %-20s %-5s %7s %7s %7s %7s %7s %7s %8s %7s %8s\n", "size", "noise",
+    const bool json = a.has("json");  // JSON only, for scripts
+    if (!json)
+        std::printf("%-5s %-6s %-20s %-5s %7s %7s %7s %7s %7s %7s %8s %7s %8s\n", "size", "noise",
                 "estimator", "where", "points", "mean", "p95", "max", "|g|rel", "k err", "k p95",
                 "fetch", "ns/est");
     nlohmann::json out = nlohmann::json::array();
     for (const auto& r : rows) {
-        std::printf("%-5lld %-6.3g %-20s %-5s %7zu %7.2f %7.2f %7.1f %7.3f %7.4f %8.4f %7d %8.1f\n",
+        if (!json)
+            std::printf("%-5lld %-6.3g %-20s %-5s %7zu %7.2f %7.2f %7.1f %7.3f %7.4f %8.4f %7d %8.1f\n",
                     (long long)r.size, r.noise, r.method.c_str(), r.where.c_str(), r.count,
                     r.meanDeg, r.p95Deg, r.maxDeg, r.meanRel, r.curvatureMeanAbs,
                     r.curvatureP95Abs, r.fetchesPerSample, r.nsPerEstimate);
@@ -488,8 +493,66 @@ int benchEstimators(const Args& a) {
     return 0;
 }
 
+/// The command line of this process, for the outputs that must say what produced them.
+std::string commandLine() {
+    std::ifstream in("/proc/self/cmdline", std::ios::binary);
+    std::string all((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>()), out;
+    for (size_t start = 0; start < all.size();) {
+        const size_t end = all.find('\0', start);
+        std::string arg = all.substr(start, end - start);
+        if (start == 0) arg = "volcast";
+        out += (out.empty() ? "" : " ") + arg;
+        start = end == std::string::npos ? all.size() : end + 1;
+    }
+    return out;
+}
+
+/// volcast bench sweep: run time against error for each setting (study/Sweep.h).
+int benchSweep(const Args& a) {
+    study::SweepOptions o;
+    o.quick = a.has("quick");
+    o.out = a.getOr("output", "volcast-sweep");
+    o.force = a.has("force");
+    o.scratch = fs::path(a.getOr("dir", fs::temp_directory_path().string())) / str("volcast-sweep-", getpid());
+    if (a.positional.size() == 2) o.store = a.positional[1];
+    else if (a.positional.size() > 2) fail(ErrorCategory::Usage, "volcast bench sweep: expected at most one store");
+    if (a.has("tf")) {
+        std::ifstream in(a.get("tf"));
+        if (!in) fail(ErrorCategory::Io, a.get("tf"), ": cannot read the transfer function");
+        o.tfJson.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+    }
+    if (a.has("image-sizes")) o.imageSize = int(parseSizes(a.get("image-sizes"), "--image-sizes")[0]);
+    if (a.has("volume-sizes")) o.volumeSize = parseSizes(a.get("volume-sizes"), "--volume-sizes")[0];
+    if (a.has("repeat")) {
+        const double n = parseNumbers(a.get("repeat"), "--repeat")[0];
+        if (n < 1 || n > 1000 || n != std::floor(n))
+            fail(ErrorCategory::Usage, "--repeat: ", a.get("repeat"), " is not a count in 1..1000");
+        o.repeats = int(n);
+    }
+    o.device = a.getOr("device", "");
+    o.command = commandLine();
+    struct Cleanup {
+        fs::path dir;
+        ~Cleanup() {
+            std::error_code ec;
+            fs::remove_all(dir, ec);
+        }
+    } cleanup{o.scratch};
+    const study::SweepResult r = study::runSweep(o);
+    std::printf("device: %s\n%-20s %-20s %-24s %9s %9s %9s %10s %8s %8s %7s %s\n", r.device.c_str(), "dataset",
+                "factor", "value", "median ms", "min ms", "max ms", "rmse", "psnr dB", "max abs", "ssim", "pareto");
+    for (const auto& p : r.points)
+        std::printf("%-20s %-20s %-24s %9.1f %9.1f %9.1f %10.3g %8.1f %8.3g %7.4f %s\n", p.dataset.c_str(),
+                    p.factor.c_str(), p.value.c_str(), p.medianMs, p.minMs, p.maxMs, p.rmse, p.psnr, p.maxAbs,
+                    p.ssim, p.pareto ? "*" : "");
+    std::printf("wrote %zu files to %s%s\n", r.written.size(), o.out.c_str(),
+                r.plotted ? "" : " (no plots: gnuplot missing)");
+    return 0;
+}
+
 int runBench(const Args& a) {
     if (!a.positional.empty() && a.positional[0] == "estimators") return benchEstimators(a);
+    if (!a.positional.empty() && a.positional[0] == "sweep") return benchSweep(a);
     if (!a.positional.empty() && a.positional[0] == "dicom") return benchDicom(a);
     if (!a.positional.empty() && a.positional[0] == "render") return benchRender(a);
     if (!a.positional.empty() && a.positional[0] == "stream") return benchStream(a);

@@ -323,6 +323,7 @@ RenderSettings renderSettings(const Args& a, const store::StoreManifest& m) {
     s.sphereSamples = int(parseInteger(a.getOr("sphere-samples", "16"), "--sphere-samples"));
     s.sphereRadius = parseNumber(a.getOr("sphere-radius", "1"), "--sphere-radius");
     s.jitter = a.has("jitter");
+    s.opacityCorrection = !a.has("no-opacity-correction");
     const std::string filter = a.getOr("filter", "shader");
     if (filter == "shader") s.filter = TextureFilter::Shader;
     else if (filter == "hardware") s.filter = TextureFilter::Hardware;
@@ -437,7 +438,7 @@ int runCompare(const Args& a) {
         fail(ErrorCategory::Usage, "volcast compare: expected two images (see 'volcast help compare')");
     const Image x = readImage(a.positional[0]), y = readImage(a.positional[1]);
     const ImageDifference d = compareImages(x, y);
-    const double psnr = d.rmse > 0 ? 20 * std::log10(1.0 / d.rmse) : INFINITY;
+    const double db = psnr(d), ssim = structuralSimilarity(x, y);
     if (a.has("diff")) {
         Image diff = x;
         for (size_t i = 0; i < diff.rgba.size(); i += 4) {
@@ -450,11 +451,12 @@ int runCompare(const Args& a) {
     }
     if (a.has("json")) {
         nlohmann::json j = {{"rmse", d.rmse}, {"maxAbs", d.maxAbs}, {"worst", {d.worstX, d.worstY}},
-                            {"psnr", std::isfinite(psnr) ? nlohmann::json(psnr) : nlohmann::json("inf")}};
+                            {"psnr", std::isfinite(db) ? nlohmann::json(db) : nlohmann::json("inf")},
+                            {"ssim", ssim}};
         std::cout << j.dump(2) << "\n";
     } else {
         std::cout << "rmse " << d.rmse << "  max abs " << d.maxAbs << " at (" << d.worstX << ", "
-                  << d.worstY << ")  psnr " << psnr << " dB\n";
+                  << d.worstY << ")  psnr " << db << " dB  ssim " << ssim << "\n";
     }
     const double tolerance = parseNumber(a.getOr("max-abs", "inf"), "--max-abs");
     return d.maxAbs <= tolerance ? 0 : 1;
@@ -564,6 +566,7 @@ const std::vector<CommandSpec>& commands() {
              {"ert", 0, "A", "early ray termination opacity (default 0.99)"},
              {"filter", 0, "shader|hardware", "GPU trilinear: exact in-shader (default) or texture unit"},
              {"jitter", 0, "", "deterministic per-pixel sample offset (no wood-grain rings)"},
+             {"no-opacity-correction", 0, "", "take TF opacities per sample, whatever the step (for comparison)"},
              {"background", 0, "R,G,B,A", "background colour (default 0,0,0,0)"},
              {"backend", 0, "NAME", "vulkan (default) or reference (the double-precision CPU oracle)"},
              {"device", 0, "N|NAME", "Vulkan device (default: the first discrete GPU, else the first)"},
@@ -578,7 +581,7 @@ const std::vector<CommandSpec>& commands() {
          {"volcast render head.volcast -o head.png --tf tools/tf/ct-bone.json",
           "volcast render head.volcast -o head.exr --azimuth 90 --gradient spherical"},
          runRender},
-        {"compare", "Compare two images in linear float (RMSE, max abs error, PSNR).",
+        {"compare", "Compare two images in linear float (RMSE, max abs error, PSNR, SSIM).",
          "volcast compare A.exr B.exr [--diff DIFF.png] [--max-abs E] [--json]",
          withCommon({{"diff", 0, "FILE", "write |A - B| (max over channels) scaled by --diff-scale"},
                      {"diff-scale", 0, "F", "diff image gain (default 10)"},
@@ -590,26 +593,30 @@ const std::vector<CommandSpec>& commands() {
          withCommon({{"output", 'o', "DIR", "output folder (default volcast-demo)"},
                      {"size", 0, "N", "phantom edge in voxels (default 128)"}}),
          {"volcast demo"}, runDemo},
-        {"bench", "Benchmarks (see README): bench convert, dicom, render, stream, estimators.",
+        {"bench", "Benchmarks (see README): bench convert, dicom, render, stream, estimators, sweep.",
          "volcast bench convert [--sizes 512,1024] [--dir DIR] [--gradient cd6|cd27]\n"
          "       volcast bench dicom DICOM_DIR [--dir DIR]   (against dcm2niix)\n"
          "       volcast bench render [--quick] [--device N]  (Vulkan against the reference)\n"
          "       volcast bench stream [--extents 256,512,1024,2048] [--dir DIR]  (out of core)\n"
-         "       volcast bench estimators [--sizes 41,64,128] [--noise 0,0.01,0.03]  (gradient accuracy)",
+         "       volcast bench estimators [--sizes 41,64,128] [--noise 0,0.01,0.03]  (gradient accuracy)\n"
+         "       volcast bench sweep [STORE] [--quick] [-o DIR] [--tf TF]  (run time against error, Pareto plots)",
          withCommon({{"sizes", 0, "N,N", "convert: cube edges of the generated uint16 volumes; estimators: Marschner-Lobb sizes (default 41,64,128)"},
                      {"noise", 0, "S,S", "estimators: noise sigmas as fractions of the range (default 0,0.01,0.03)"},
                      {"extents", 0, "N,N", "stream: cube edges of the generated sparse shells"},
                      {"width", 0, "N", "stream: image size (default 1024)"},
                      {"dir", 0, "DIR", "scratch folder (default: the system temp folder)"},
                      {"gradient", 0, "cd6|cd27|adaptive", "convert: gradient estimator (default cd6)"},
-                     {"quick", 0, "", "render: a small sweep (64^3, 128^2) that runs in seconds"},
-                     {"repeat", 0, "N", "convert: runs per size, the median is reported (default 3)"},
+                     {"quick", 0, "", "render, sweep: a small sweep (64^3, 128^2) that runs in about a minute"},
+                     {"output", 'o', "DIR", "sweep: output folder (default volcast-sweep)"},
+                     {"force", 0, "", "sweep: replace an existing output folder"},
+                     {"tf", 0, "TF.json", "sweep: transfer function for STORE (default: a shaded ramp over its range)"},
+                     {"repeat", 0, "N", "convert: runs per size (default 3); sweep: timed frames per setting (default 7, --quick 3)"},
                      {"keep", 0, "", "render: keep the scratch folder (stores, peer images)"},
                      {"vtk", 0, "", "render: also time VTK's fixed-point and GPU mappers (python3-vtk9, xvfb)"},
                      {"device", 0, "N|NAME", "render: Vulkan device"},
                      {"brick-size", 0, "N", "render: brick size of the stores (default 32)"},
-                     {"image-sizes", 0, "N,N", "render: image edges (default 512; --quick 128)"},
-                     {"volume-sizes", 0, "N,N", "render: volume edges (default 256; --quick 64)"},
+                     {"image-sizes", 0, "N,N", "render: image edges (default 512; --quick 128); sweep: the first (default 256; --quick 128)"},
+                     {"volume-sizes", 0, "N,N", "render: volume edges (default 256; --quick 64); sweep: the first (default 128; --quick 64)"},
                      {"filter", 0, "shader|hardware", "render: GPU trilinear filtering (default shader)"},
                      {"atlas-format", 0, "r32f|r16f|r16|r8", "render: GPU density texels (default r32f)"},
                      {"only", 0, "TEXT", "render: only cases whose 'volume tf estimator' contains TEXT"},

@@ -1,0 +1,104 @@
+// The run-time against error sweep (study/Sweep.h): its Pareto front and a small real sweep
+// on lavapipe whose measurements must order the settings the way their errors are known to go.
+#include "TestSupport.h"
+#include "VulkanSupport.h"
+
+#include "core/Error.h"
+#include "study/Sweep.h"
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include <cmath>
+#include <fstream>
+#include <map>
+
+using namespace volcast;
+using study::SweepPoint;
+namespace fs = std::filesystem;
+
+TEST(Sweep, ParetoFrontIsTheUndominatedSetOfEachDataset) {
+    auto point = [](const char* dataset, double ms, double rmse) {
+        SweepPoint p;
+        p.dataset = dataset;
+        p.medianMs = ms;
+        p.rmse = rmse;
+        return p;
+    };
+    std::vector<SweepPoint> points = {
+        point("a", 10, 0.5), point("a", 20, 0.1), point("a", 15, 0.6),  // dominated by (10, 0.5)
+        point("a", 20, 0.1),                                             // a tie: both stay
+        point("a", 30, 0.1),                                             // dominated (slower, same)
+        point("a", 40, 0.01), point("b", 100, 0.9),                      // alone in its dataset
+    };
+    study::markParetoFront(points);
+    const bool expected[] = {true, true, false, true, false, true, true};
+    for (size_t i = 0; i < points.size(); ++i) EXPECT_EQ(points[i].pareto, expected[i]) << i;
+}
+
+TEST(Sweep, QuickSweepMeasuresEveryFactorAgainstTheReference) {
+    test::TempDir dir;
+    study::SweepOptions o;
+    o.quick = true;
+    o.volumeSize = 48;  // two pyramid levels with 32^3 bricks: the LOD variant runs
+    o.imageSize = 48;
+    o.repeats = 1;
+    o.out = dir / "out";
+    o.scratch = dir / "scratch";
+    o.command = "TestBench";
+    const study::SweepResult r = study::runSweep(o, &test::vulkanContext());
+    EXPECT_EQ(test::vulkanContext().validationErrors(), 0) << test::vulkanContext().lastValidationMessage();
+
+    std::map<std::string, const SweepPoint*> byLabel;
+    for (const auto& p : r.points) {
+        EXPECT_EQ(p.dataset, "marschner-lobb-48");
+        EXPECT_TRUE(std::isfinite(p.rmse) && std::isfinite(p.maxAbs) && std::isfinite(p.ssim));
+        EXPECT_GT(p.medianMs, 0);
+        EXPECT_GT(p.samples, 0);
+        EXPECT_GT(p.rmse, 0);  // nothing matches a 1/8-step reference with the true gradient
+        EXPECT_LE(p.ssim, 1.0);
+        byLabel[p.factor + " " + p.value] = &p;
+    }
+    for (const char* factor : {"baseline ", "step 0.25", "step 2", "gradient precomputed-cd6",
+                               "gradient precomputed-cd27", "gradient precomputed-adaptive",
+                               "gradient dynamic-cd6 d=0.5", "gradient spherical n=8 r=1", "atlas r8",
+                               "atlas r16", "atlas r16f", "filter hardware", "opacity correction off",
+                               "opacity correction off, step 0.125", "lod 1", "brick 16", "ert 0.9"})
+        ASSERT_TRUE(byLabel.count(factor)) << factor;
+    auto rmse = [&](const char* label) { return byLabel.at(label)->rmse; };
+    // What each factor is known to do: larger steps, a coarser level, dropping opacity
+    // correction and earlier termination move away from the reference; precomputed
+    // gradients of the study's better estimators move towards it.
+    EXPECT_LT(rmse("step 0.25"), rmse("step 2"));
+    EXPECT_LT(rmse("baseline "), rmse("lod 1"));
+    EXPECT_LT(rmse("baseline "), rmse("opacity correction off, step 0.125"));
+    EXPECT_LT(rmse("ert 1"), rmse("ert 0.9"));
+    EXPECT_LT(rmse("gradient precomputed-adaptive"), rmse("gradient precomputed-cd6"));
+    // Layout does not change the image; 16-bit atlases barely do.
+    EXPECT_NEAR(rmse("brick 16"), rmse("baseline "), 1e-6);
+    EXPECT_NEAR(rmse("atlas r16"), rmse("baseline "), 1e-4);
+    size_t onFront = 0;
+    for (const auto& p : r.points) onFront += p.pareto;
+    EXPECT_GE(onFront, 1u);
+
+    // The outputs: the table (one row per point), the reference, the worst image, the plot.
+    for (const char* f : {"sweep.csv", "sweep.json", "command.txt", "reference-marschner-lobb-48.png",
+                          "reference-marschner-lobb-48.exr", "worst-marschner-lobb-48.png",
+                          "pareto-marschner-lobb-48.gp"})
+        EXPECT_TRUE(fs::exists(o.out / f)) << f;
+    if (r.plotted) {
+        EXPECT_TRUE(fs::exists(o.out / "pareto-marschner-lobb-48.png"));
+    }
+    std::ifstream csv(o.out / "sweep.csv");
+    size_t lines = 0;
+    for (std::string line; std::getline(csv, line);) ++lines;
+    EXPECT_EQ(lines, r.points.size() + 1);
+    std::ifstream json(o.out / "sweep.json");
+    const auto doc = nlohmann::json::parse(json);
+    EXPECT_EQ(doc.at("command"), "TestBench");
+    EXPECT_EQ(doc.at("points").size(), r.points.size());
+
+    // An existing output folder is not replaced without force, and is left as it was.
+    EXPECT_THROW(study::runSweep(o, &test::vulkanContext()), Error);
+    EXPECT_TRUE(fs::exists(o.out / "sweep.csv"));
+}
