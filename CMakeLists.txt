@@ -26,6 +26,11 @@ find_package(Vulkan REQUIRED COMPONENTS glslangValidator)
 # GDCM_LIBRARIES is empty on Debian: link the imported targets (gdcmMSFF brings the rest).
 find_package(GDCM REQUIRED)
 find_package(OpenImageIO CONFIG REQUIRED)
+# The viewer's window and overlay (Debian libglfw3-dev, libimgui-dev with its GLFW and Vulkan
+# backends in libimgui.a).
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(GLFW3 REQUIRED IMPORTED_TARGET glfw3)
+pkg_check_modules(IMGUI REQUIRED IMPORTED_TARGET imgui)
 # Debian's OpenImageIO target lists /usr/include/opencv4, which does not exist and breaks
 # generation: keep only the include folders that exist.
 foreach(prop INTERFACE_INCLUDE_DIRECTORIES INTERFACE_SYSTEM_INCLUDE_DIRECTORIES)
@@ -143,10 +148,18 @@ volcast_module(study
     PUBLIC volcast::classify volcast::render
     PRIVATE volcast::synth volcast::converters volcast::reference volcast::vk nlohmann_json::nlohmann_json)
 
+# The interactive viewer: a window around the same VolumeRenderer.
+volcast_module(view
+    SOURCES src/view/Viewer.cpp
+    PUBLIC volcast::vk volcast::classify volcast::render
+    PRIVATE volcast::volume PkgConfig::GLFW3 PkgConfig::IMGUI nlohmann_json::nlohmann_json)
+# Vulkan's idiom `VkXCreateInfo info{VK_STRUCTURE_TYPE_...}` value-initialises the rest.
+target_compile_options(volcast_view PRIVATE -Wno-missing-field-initializers)
+
 # --- the one binary: volcast <command> -------------------------------------------------------
 add_executable(volcast tools/volcast/main.cpp tools/volcast/Cli.cpp tools/volcast/Commands.cpp
     tools/volcast/Bench.cpp)
-target_link_libraries(volcast PRIVATE volcast::converters volcast::synth volcast::study volcast::reference
+target_link_libraries(volcast PRIVATE volcast::converters volcast::synth volcast::study volcast::view volcast::reference
     volcast::vk volcast::warnings TBB::tbb)
 target_compile_definitions(volcast PRIVATE VOLCAST_VERSION="${PROJECT_VERSION}"
     VOLCAST_SOURCE_DIR="${PROJECT_SOURCE_DIR}"

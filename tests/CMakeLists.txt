@@ -16,6 +16,7 @@ add_executable(volcast_tests
     integration/TestStreaming.cpp
     integration/TestStability.cpp
     integration/TestBench.cpp
+    integration/TestViewer.cpp
     unit/TestStreamingParts.cpp
     unit/TestCurveEditor.cpp)
 target_link_libraries(volcast_tests PRIVATE volcast::converters volcast::synth volcast::study volcast::reference

@@ -3,9 +3,11 @@
 
 #include <gtest/gtest.h>
 
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <string>
+#include <sys/wait.h>
 #include <unistd.h>
 
 namespace volcast::test {
@@ -49,5 +51,27 @@ public:
 private:
     std::filesystem::path mPath;
 };
+
+struct CommandResult {
+    int exitCode = -1;
+    std::string output;  // stdout and stderr
+};
+
+/// Runs @p command in a shell, capturing stdout and stderr.
+inline CommandResult shellCommand(const std::string& command) {
+    CommandResult r;
+    FILE* p = popen((command + " 2>&1").c_str(), "r");
+    char buf[4096];
+    size_t n;
+    while ((n = fread(buf, 1, sizeof buf, p)) > 0) r.output.append(buf, n);
+    const int status = pclose(p);
+    r.exitCode = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+    return r;
+}
+
+/// Runs the volcast binary with @p args.
+inline CommandResult volcastCommand(const std::string& args) {
+    return shellCommand(std::string(VOLCAST_BINARY) + " " + args);
+}
 
 }  // namespace volcast::test

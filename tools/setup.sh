@@ -17,6 +17,7 @@ packages=(
   libgtest-dev libgmock-dev
   libgdcm-dev libgdcm-tools
   gnuplot-nox
+  libglfw3-dev libimgui-dev xvfb xauth
 )
 
 missing=()

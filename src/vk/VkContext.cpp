@@ -49,7 +49,8 @@ const char* typeName(VkPhysicalDeviceType t) {
     }
 }
 
-VkInstance makeInstance(bool validation, bool& validationOn) {
+VkInstance makeInstance(bool validation, bool& validationOn,
+                        const std::vector<const char*>& extraExtensions = {}) {
     VkApplicationInfo app{VK_STRUCTURE_TYPE_APPLICATION_INFO};
     app.pApplicationName = "volcast";
     app.apiVersion = VK_API_VERSION_1_2;
@@ -60,12 +61,14 @@ VkInstance makeInstance(bool validation, bool& validationOn) {
     validationOn = validation && hasLayer(layer);
     if (validation && !validationOn)
         logWarning("Vulkan validation requested but VK_LAYER_KHRONOS_validation is not installed");
+    std::vector<const char*> extensions = extraExtensions;
     if (validationOn) {
         info.enabledLayerCount = 1;
         info.ppEnabledLayerNames = &layer;
-        info.enabledExtensionCount = 1;
-        info.ppEnabledExtensionNames = &extension;
+        extensions.push_back(extension);
     }
+    info.enabledExtensionCount = uint32_t(extensions.size());
+    info.ppEnabledExtensionNames = extensions.empty() ? nullptr : extensions.data();
     VkInstance instance = VK_NULL_HANDLE;
     const VkResult r = vkCreateInstance(&info, nullptr, &instance);
     if (r == VK_ERROR_INCOMPATIBLE_DRIVER || r == VK_ERROR_INITIALIZATION_FAILED)
@@ -101,10 +104,12 @@ std::vector<std::string> Context::listDevices() {
     return out;
 }
 
-Context::Context(const DeviceChoice& choice, bool validation) {
+Context::Context(const DeviceChoice& choice, bool validation, const Presentation* presentation) {
     bool validationOn = false;
-    mInstance = makeInstance(validation, validationOn);
+    mInstance = makeInstance(validation, validationOn,
+                             presentation ? presentation->instanceExtensions : std::vector<const char*>{});
     try {
+        if (presentation) mSurface = presentation->createSurface(mInstance);
         if (validationOn) {
             auto create = reinterpret_cast<PFN_vkCreateDebugUtilsMessengerEXT>(
                 vkGetInstanceProcAddr(mInstance, "vkCreateDebugUtilsMessengerEXT"));
@@ -147,9 +152,20 @@ Context::Context(const DeviceChoice& choice, bool validation) {
         std::vector<VkQueueFamilyProperties> families(nq);
         vkGetPhysicalDeviceQueueFamilyProperties(mPhysical, &nq, families.data());
         bool found = false;
-        for (uint32_t i = 0; i < nq && !found; ++i)
-            if (families[i].queueFlags & VK_QUEUE_COMPUTE_BIT) mQueueFamily = i, found = true;
-        if (!found) fail(ErrorCategory::Vulkan, mProperties.deviceName, ": no compute queue");
+        for (uint32_t i = 0; i < nq && !found; ++i) {
+            if (!(families[i].queueFlags & VK_QUEUE_COMPUTE_BIT)) continue;
+            if (mSurface) {
+                // A window draws its overlay with graphics and presents from the same queue.
+                VkBool32 present = VK_FALSE;
+                vkGetPhysicalDeviceSurfaceSupportKHR(mPhysical, i, mSurface, &present);
+                if (!present || !(families[i].queueFlags & VK_QUEUE_GRAPHICS_BIT)) continue;
+            }
+            mQueueFamily = i, found = true;
+        }
+        if (!found)
+            fail(ErrorCategory::Vulkan, mProperties.deviceName,
+                 mSurface ? ": no queue that computes, draws and presents to the window"
+                          : ": no compute queue");
         const float priority = 1.0f;
         VkDeviceQueueCreateInfo q{VK_STRUCTURE_TYPE_DEVICE_QUEUE_CREATE_INFO};
         q.queueFamilyIndex = mQueueFamily;
@@ -158,6 +174,11 @@ Context::Context(const DeviceChoice& choice, bool validation) {
         VkDeviceCreateInfo d{VK_STRUCTURE_TYPE_DEVICE_CREATE_INFO};
         d.queueCreateInfoCount = 1;
         d.pQueueCreateInfos = &q;
+        const char* swapchain = VK_KHR_SWAPCHAIN_EXTENSION_NAME;
+        if (mSurface) {
+            d.enabledExtensionCount = 1;
+            d.ppEnabledExtensionNames = &swapchain;
+        }
         check(vkCreateDevice(mPhysical, &d, nullptr, &mDevice), "vkCreateDevice");
         vkGetDeviceQueue(mDevice, mQueueFamily, 0, &mQueue);
         VkCommandPoolCreateInfo pool{VK_STRUCTURE_TYPE_COMMAND_POOL_CREATE_INFO};
@@ -180,6 +201,10 @@ void Context::destroy() {
         if (mPool) vkDestroyCommandPool(mDevice, mPool, nullptr);
         vkDestroyDevice(mDevice, nullptr);
         mDevice = VK_NULL_HANDLE;
+    }
+    if (mSurface) {
+        vkDestroySurfaceKHR(mInstance, mSurface, nullptr);
+        mSurface = VK_NULL_HANDLE;
     }
     if (mMessenger) {
         auto destroy = reinterpret_cast<PFN_vkDestroyDebugUtilsMessengerEXT>(

@@ -1,8 +1,8 @@
 #pragma once
 /// @file VkContext.h
-/// Headless Vulkan 1.2 compute: instance, device choice, one compute queue, and the small
-/// helpers the renderer needs (buffers, images, one-shot command buffers). The only module,
-/// with VkRenderer, that includes Vulkan.
+/// Vulkan 1.2 compute, headless or for a window: instance, device choice, one queue, and the
+/// small helpers the renderer needs (buffers, images, one-shot command buffers). Vulkan is
+/// included only here, in VkRenderer and in the viewer (src/view/).
 
 #include <vulkan/vulkan.h>
 
@@ -19,15 +19,26 @@ struct DeviceChoice {
     std::string spec;  ///< "" (first discrete GPU, else the first device), an index, or a name part
 };
 
+/// What a window needs from the context (the viewer): the instance extensions its surface
+/// needs, and the function that makes the surface once the instance exists. The device then
+/// gets VK_KHR_swapchain and a queue family that computes, draws and presents.
+struct Presentation {
+    std::vector<const char*> instanceExtensions;
+    std::function<VkSurfaceKHR(VkInstance)> createSurface;
+};
+
 class Context {
 public:
     /// @p validation: enable VK_LAYER_KHRONOS_validation when installed (errors are counted).
-    Context(const DeviceChoice& choice, bool validation);
+    /// @p presentation: null for headless compute (render, tests), else a window's needs.
+    Context(const DeviceChoice& choice, bool validation, const Presentation* presentation = nullptr);
     ~Context();
     Context(const Context&) = delete;
     Context& operator=(const Context&) = delete;
 
     VkDevice device() const { return mDevice; }
+    VkInstance instance() const { return mInstance; }
+    VkSurfaceKHR surface() const { return mSurface; }  ///< null when headless
     VkPhysicalDevice physicalDevice() const { return mPhysical; }
     VkQueue queue() const { return mQueue; }
     uint32_t queueFamily() const { return mQueueFamily; }
@@ -53,6 +64,7 @@ private:
     void destroy();
 
     VkInstance mInstance = VK_NULL_HANDLE;
+    VkSurfaceKHR mSurface = VK_NULL_HANDLE;
     VkDebugUtilsMessengerEXT mMessenger = VK_NULL_HANDLE;
     VkPhysicalDevice mPhysical = VK_NULL_HANDLE;
     VkPhysicalDeviceProperties mProperties{};

@@ -20,22 +20,8 @@ namespace fs = std::filesystem;
 
 namespace {
 
-struct CommandResult {
-    int exitCode = -1;
-    std::string output;  // stdout and stderr
-};
-
-CommandResult volcastCommand(const std::string& args) {
-    CommandResult r;
-    const std::string cmd = std::string(VOLCAST_BINARY) + " " + args + " 2>&1";
-    FILE* p = popen(cmd.c_str(), "r");
-    char buf[4096];
-    size_t n;
-    while ((n = fread(buf, 1, sizeof buf, p)) > 0) r.output.append(buf, n);
-    const int status = pclose(p);
-    r.exitCode = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-    return r;
-}
+using test::CommandResult;
+using test::volcastCommand;
 
 std::string q(const fs::path& p) { return "'" + p.string() + "'"; }
 

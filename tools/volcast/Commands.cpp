@@ -12,6 +12,7 @@
 #include "render/Geometry.h"
 #include "render/Lod.h"
 #include "vk/VkContext.h"
+#include "view/Viewer.h"
 #include "vk/VkRenderer.h"
 #include "volume/StoreReader.h"
 
@@ -432,6 +433,32 @@ int runRender(const Args& a) {
     return renderToFile(a.positional[0], a, tf);
 }
 
+int runView(const Args& a) {
+    applyVerbosity(a);
+    if (a.positional.size() != 1)
+        fail(ErrorCategory::Usage, "volcast view: expected STORE (see 'volcast help view')");
+    view::ViewerOptions o;
+    o.store = a.positional[0];
+    o.tf = a.has("tf") ? loadTransferFunction(a.get("tf")) : parseTransferFunction(DEMO_TF, "built-in CT TF");
+    {
+        store::StoreReader reader(o.store);
+        o.settings = renderSettings(a, reader.manifest());
+    }
+    if (a.has("gpu-budget")) o.streaming.gpuBudget = parseBytes(a.get("gpu-budget"), "--gpu-budget");
+    if (a.has("host-budget")) o.streaming.hostBudget = parseBytes(a.get("host-budget"), "--host-budget");
+    o.device = a.getOr("device", "");
+    const char* env = std::getenv("VOLCAST_VALIDATION");
+    o.validation = a.has("validation") || (env ? std::string(env) == "1" : VOLCAST_VALIDATION_DEFAULT != 0);
+    if (a.has("script")) o.script = a.get("script");
+    o.screenshotDir = a.getOr("screenshot-dir", ".");
+    o.passesPerFrame = int(parseInteger(a.getOr("passes", "2"), "--passes"));
+    if (o.passesPerFrame < 1 || o.passesPerFrame > 1000)
+        fail(ErrorCategory::Usage, "--passes must be in 1..1000");
+    const int errors = view::runViewer(o);
+    if (errors > 0) fail(ErrorCategory::Vulkan, errors, " Vulkan validation errors in the viewer");
+    return 0;
+}
+
 int runCompare(const Args& a) {
     applyVerbosity(a);
     if (a.positional.size() != 2)
@@ -496,6 +523,38 @@ std::vector<OptionSpec> withCommon(std::vector<OptionSpec> o) {
     return o;
 }
 
+/// The scene options `render` and `view` share (renderSettings reads them): the same
+/// options give the same image in both.
+std::vector<OptionSpec> withScene(std::vector<OptionSpec> o) {
+    static const std::vector<OptionSpec> SCENE = {
+        {"width", 0, "N", "image width (default 512)"},
+        {"height", 0, "N", "image height (default: the width)"},
+        {"camera", 0, "FILE.json", "camera (eye, target, up, fovYDeg | orthographicWidth)"},
+        {"azimuth", 0, "DEG", "orbit camera: turn about the up axis (default 0: anterior)"},
+        {"elevation", 0, "DEG", "orbit camera: raise the eye (default 0)"},
+        {"zoom", 0, "F", "orbit camera: > 1 moves closer (default 1)"},
+        {"tf", 0, "FILE.json", "transfer function (default: a thresholded CT bone/skin TF)"},
+        {"step", 0, "VOXELS", "sample spacing along rays (default 0.5)"},
+        {"gradient", 0, "MODE", "precomputed-cd6|precomputed-cd27|precomputed-adaptive|dynamic-cd6 (default)|spherical"},
+        {"gradient-distance", 0, "D", "dynamic-cd6: d of eq. 2 in voxels (default 1)"},
+        {"sphere-samples", 0, "N", "spherical: n of eq. 3 (default 16)"},
+        {"sphere-radius", 0, "R", "spherical: r of eq. 3 in voxels (default 1)"},
+        {"ert", 0, "A", "early ray termination opacity (default 0.99)"},
+        {"filter", 0, "shader|hardware", "GPU trilinear: exact in-shader (default) or texture unit"},
+        {"jitter", 0, "", "deterministic per-pixel sample offset (no wood-grain rings)"},
+        {"no-opacity-correction", 0, "", "take TF opacities per sample, whatever the step (for comparison)"},
+        {"background", 0, "R,G,B,A", "background colour (default 0,0,0,0)"},
+        {"device", 0, "N|NAME", "Vulkan device (default: the first discrete GPU, else the first)"},
+        {"validation", 0, "", "enable Vulkan validation layers (also VOLCAST_VALIDATION=1)"},
+        {"lod", 0, "auto|N", "pyramid level: auto (default: voxels no larger than a pixel) or N"},
+        {"atlas-format", 0, "r32f|r16f|r16|r8", "GPU density texels (default r32f; narrower: less memory, quantised)"},
+        {"gpu-budget", 0, "BYTES", "atlas memory, e.g. 256MiB (default: half the device, <= 2 GiB)"},
+        {"host-budget", 0, "BYTES", "decoded-brick cache in RAM, e.g. 1GiB (default: RAM/4, <= 4 GiB)"},
+    };
+    o.insert(o.end(), SCENE.begin(), SCENE.end());
+    return withCommon(o);
+}
+
 }  // namespace
 
 const std::vector<CommandSpec>& commands() {
@@ -548,39 +607,26 @@ const std::vector<CommandSpec>& commands() {
          {"volcast export scan.volcast -o scan.vdb && vdb_print -l scan.vdb"}, runExport},
         {"render", "Render a store to an image (PNG or EXR).",
          "volcast render STORE -o IMAGE.png|IMAGE.exr [options]",
-         withCommon({
+         withScene({
              {"output", 'o', "IMAGE", "the image to write (.png: 8-bit sRGB + alpha, .exr: float)"},
              {"force", 0, "", "replace an existing IMAGE"},
-             {"width", 0, "N", "image width (default 512)"},
-             {"height", 0, "N", "image height (default: the width)"},
-             {"camera", 0, "FILE.json", "camera (eye, target, up, fovYDeg | orthographicWidth)"},
-             {"azimuth", 0, "DEG", "orbit camera: turn about the up axis (default 0: anterior)"},
-             {"elevation", 0, "DEG", "orbit camera: raise the eye (default 0)"},
-             {"zoom", 0, "F", "orbit camera: > 1 moves closer (default 1)"},
-             {"tf", 0, "FILE.json", "transfer function (default: a thresholded CT bone/skin TF)"},
-             {"step", 0, "VOXELS", "sample spacing along rays (default 0.5)"},
-             {"gradient", 0, "MODE", "precomputed-cd6|precomputed-cd27|precomputed-adaptive|dynamic-cd6 (default)|spherical"},
-             {"gradient-distance", 0, "D", "dynamic-cd6: d of eq. 2 in voxels (default 1)"},
-             {"sphere-samples", 0, "N", "spherical: n of eq. 3 (default 16)"},
-             {"sphere-radius", 0, "R", "spherical: r of eq. 3 in voxels (default 1)"},
-             {"ert", 0, "A", "early ray termination opacity (default 0.99)"},
-             {"filter", 0, "shader|hardware", "GPU trilinear: exact in-shader (default) or texture unit"},
-             {"jitter", 0, "", "deterministic per-pixel sample offset (no wood-grain rings)"},
-             {"no-opacity-correction", 0, "", "take TF opacities per sample, whatever the step (for comparison)"},
-             {"background", 0, "R,G,B,A", "background colour (default 0,0,0,0)"},
              {"backend", 0, "NAME", "vulkan (default) or reference (the double-precision CPU oracle)"},
-             {"device", 0, "N|NAME", "Vulkan device (default: the first discrete GPU, else the first)"},
-             {"validation", 0, "", "enable Vulkan validation layers (also VOLCAST_VALIDATION=1)"},
-             {"lod", 0, "auto|N", "pyramid level: auto (default: voxels no larger than a pixel) or N"},
-             {"atlas-format", 0, "r32f|r16f|r16|r8", "GPU density texels (default r32f; narrower: less memory, quantised)"},
              {"lod-error", 0, "", "with --stats: also render level 0 and report the difference"},
-             {"gpu-budget", 0, "BYTES", "atlas memory, e.g. 256MiB (default: half the device, <= 2 GiB)"},
-             {"host-budget", 0, "BYTES", "decoded-brick cache in RAM, e.g. 1GiB (default: RAM/4, <= 4 GiB)"},
              {"stats", 0, "FILE.json", "write bricks, bytes, passes and timings"},
          }),
          {"volcast render head.volcast -o head.png --tf tools/tf/ct-bone.json",
           "volcast render head.volcast -o head.exr --azimuth 90 --gradient spherical"},
          runRender},
+        {"view", "Interactive viewer: orbit, stream progressively, edit the transfer function.",
+         "volcast view STORE [render's scene options] [--script FILE.json]",
+         withScene({
+             {"script", 0, "FILE.json", "timed actions (camera, tf, waitConverged, screenshot, quit; see README)"},
+             {"passes", 0, "N", "renderer passes per displayed frame (default 2)"},
+             {"screenshot-dir", 0, "DIR", "where the s key writes screenshots (default .)"},
+         }),
+         {"volcast view head.volcast --tf tools/tf/ct-bone.json",
+          "xvfb-run -a volcast view head.volcast --script tests/view-script.json"},
+         runView},
         {"compare", "Compare two images in linear float (RMSE, max abs error, PSNR, SSIM).",
          "volcast compare A.exr B.exr [--diff DIFF.png] [--max-abs E] [--json]",
          withCommon({{"diff", 0, "FILE", "write |A - B| (max over channels) scaled by --diff-scale"},

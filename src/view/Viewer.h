@@ -1,0 +1,57 @@
+#pragma once
+/// @file Viewer.h
+/// `volcast view`: the interactive viewer (issue 6). A GLFW window with a Vulkan swapchain
+/// shows the same ray caster as `volcast render` (vk::VolumeRenderer, no second renderer),
+/// progressively: each displayed frame runs a few passes (renderStep), so a moving camera
+/// shows what is resident while the requested bricks stream in, and a still camera converges
+/// to the exact image `volcast render` gives. A Dear ImGui overlay shows the status (level,
+/// bricks resident and requested, atlas fill, frame time) and edits the transfer function.
+///
+/// Display path: the renderer's image (linear, premultiplied, over the background) is encoded
+/// to 8-bit sRGB on the host and copied into the swapchain image, under the overlay. On
+/// lavapipe that is the cheap part; on a discrete GPU it is a round trip through host memory
+/// (a device-side blit is the next step, noted in the README).
+///
+/// Mouse and keys (ParaView / 3D Slicer conventions): left drag orbits about the focal point,
+/// shift + left or middle drag pans, right drag or the wheel zooms; r resets; x, y, z (shift:
+/// the opposite side) look along an axis; s writes a screenshot; q or Esc quits.
+///
+/// Scripted runs (tests, demos): --script FILE.json is a list of actions done in order at
+/// frame boundaries:
+///   {"actions": [{"camera": {...camera JSON...}}, {"tf": "tf.json"}, {"resize": [w, h]},
+///                {"orbit": [dAzimuthDeg, dElevationDeg]}, {"frames": n}, {"iconify": true},
+///                {"restore": true},
+///                {"waitConverged": true}, {"screenshot": "out.png"}, {"saveTf": "f.json"},
+///                {"saveCamera": "c.json"}, {"quit": true}]}
+///                {"windowShot": "w.png"}
+/// A screenshot is the renderer's image (no overlay), written like `volcast render` writes it;
+/// a window shot is what the window shows (overlay included), read back from the swapchain.
+
+#include "classify/TransferFunction.h"
+#include "render/RenderSettings.h"
+#include "vk/VkRenderer.h"
+
+#include <filesystem>
+#include <optional>
+#include <string>
+
+namespace volcast::view {
+
+struct ViewerOptions {
+    std::filesystem::path store;
+    TransferFunction tf;
+    RenderSettings settings;  ///< the initial camera and window size (width, height)
+    vk::StreamingOptions streaming;
+    std::string device;
+    bool validation = false;
+    std::optional<std::filesystem::path> script;
+    std::filesystem::path screenshotDir = ".";
+    int passesPerFrame = 2;  ///< renderStep passes per displayed frame
+};
+
+/// Runs the viewer until the window closes or the script quits. Throws Error on a failure
+/// (no display, no presentable device, a bad script action naming the action).
+/// Returns the number of Vulkan validation errors seen (0 when all is well).
+int runViewer(const ViewerOptions& options);
+
+}  // namespace volcast::view

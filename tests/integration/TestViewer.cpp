@@ -1,0 +1,143 @@
+// The interactive viewer (src/view/Viewer.h) under Xvfb with lavapipe: scripted sessions whose
+// screenshots must equal `volcast render` of the same camera and transfer function, and
+// resizing, minimising and closing while bricks still stream, without validation errors (the
+// viewer exits non-zero on any) and, in the ASan preset, without leaks.
+#include "TestSupport.h"
+
+#include "converters/Convert.h"
+#include "render/Image.h"
+#include "synth/Phantom.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+
+using namespace volcast;
+namespace fs = std::filesystem;
+using test::volcastCommand;
+
+namespace {
+
+std::string q(const fs::path& p) { return "'" + p.string() + "'"; }
+
+/// Runs `volcast view ARGS` on a virtual display.
+test::CommandResult view(const std::string& args) {
+    return test::shellCommand("xvfb-run -a -s '-screen 0 1024x768x24' " + std::string(VOLCAST_BINARY) +
+                              " view --validation " + args);
+}
+
+class Viewer : public ::testing::Test {
+protected:
+    void SetUp() override {
+        if (std::system("command -v xvfb-run >/dev/null 2>&1") != 0)
+            FAIL() << "xvfb-run is missing: tools/setup.sh installs xvfb and xauth";
+        ConvertOptions o;
+        o.brickSize = 16;  // many bricks: streaming under a small budget takes many passes
+        o.background = -1000.0;
+        convertToStore(*synth::makeSheppLogan(64), dir / "head.volcast", o);
+        tf = fs::path(VOLCAST_SOURCE_DIR) / "tools" / "tf" / "ct-bone.json";
+    }
+    void script(const std::string& json) { std::ofstream(dir / "script.json") << json; }
+
+    test::TempDir dir;
+    fs::path tf;
+};
+
+}  // namespace
+
+TEST_F(Viewer, ScreenshotAfterConvergenceEqualsRender) {
+    // Orbit, converge, screenshot; then a new transfer function (the editor's path: resident
+    // bricks kept) and a resize, converge, screenshot again. Each must be `volcast render`'s
+    // image for the camera and TF the viewer saved.
+    const fs::path tf2 = fs::path(VOLCAST_SOURCE_DIR) / "tools" / "tf" / "ct-skin-bone-thresholded.json";
+    script(R"({"actions": [{"orbit": [30, 15]}, {"saveCamera": ")" + (dir / "cam1.json").string() +
+           R"("}, {"waitConverged": true}, {"screenshot": ")" + (dir / "view1.png").string() +
+           R"("}, {"tf": ")" + tf2.string() + R"("}, {"orbit": [-50, 10]}, {"resize": [150, 110]},
+           {"frames": 3}, {"saveCamera": ")" + (dir / "cam2.json").string() +
+           R"("}, {"saveTf": ")" + (dir / "tf2.json").string() + R"("}, {"waitConverged": true},
+           {"screenshot": ")" + (dir / "view2.png").string() + R"("}, {"quit": true}]})");
+    const auto r = view(q(dir / "head.volcast") + " --width 120 --height 90 --tf " + q(tf) +
+                        " --script " + q(dir / "script.json"));
+    ASSERT_EQ(r.exitCode, 0) << r.output;
+    ASSERT_EQ(volcastCommand("render " + q(dir / "head.volcast") + " -o " + q(dir / "render1.png") +
+                             " --width 120 --height 90 --tf " + q(tf) + " --camera " + q(dir / "cam1.json"))
+                  .exitCode,
+              0);
+    ASSERT_EQ(volcastCommand("render " + q(dir / "head.volcast") + " -o " + q(dir / "render2.png") +
+                             " --width 150 --height 110 --tf " + q(dir / "tf2.json") + " --camera " +
+                             q(dir / "cam2.json"))
+                  .exitCode,
+              0);
+    for (const char* n : {"1", "2"}) {
+        const Image a = readImage(dir / (std::string("view") + n + ".png"));
+        const Image b = readImage(dir / (std::string("render") + n + ".png"));
+        ASSERT_EQ(a.width, b.width) << n;
+        const ImageDifference d = compareImages(a, b);
+        EXPECT_EQ(d.maxAbs, 0.0) << "screenshot " << n << " differs from volcast render at (" << d.worstX
+                                 << ", " << d.worstY << ")";
+    }
+    EXPECT_EQ(readImage(dir / "view2.png").width, 150);
+}
+
+TEST_F(Viewer, ResizeMinimiseAndCloseWhileStreaming) {
+    // A 1-slot-scale atlas keeps the renderer streaming for many passes; the window is resized,
+    // minimised, restored and closed before the frame converges. Clean exit means no Vulkan
+    // validation error; under ASan, no leak.
+    script(R"({"actions": [{"frames": 2}, {"resize": [90, 70]}, {"frames": 2}, {"iconify": true},
+               {"frames": 2}, {"restore": true}, {"frames": 2}, {"resize": [130, 60]}, {"frames": 1},
+               {"quit": true}]})");
+    const auto r = view(q(dir / "head.volcast") + " --width 100 --height 80 --tf " + q(tf) +
+                        " --passes 1 --gpu-budget 512KiB --script " + q(dir / "script.json"));
+    EXPECT_EQ(r.exitCode, 0) << r.output;
+    EXPECT_EQ(r.output.find("validation error"), std::string::npos) << r.output;
+}
+
+TEST_F(Viewer, BadScriptIsAClearError) {
+    script(R"({"actions": [{"frames": 1}, {"fly": true}]})");
+    const auto r = view(q(dir / "head.volcast") + " --width 64 --script " + q(dir / "script.json"));
+    EXPECT_NE(r.exitCode, 0);
+    EXPECT_NE(r.output.find("script.json"), std::string::npos) << r.output;
+    EXPECT_NE(r.output.find("\"fly\""), std::string::npos) << r.output;
+    script(R"({"steps": []})");
+    const auto r2 = view(q(dir / "head.volcast") + " --width 64 --script " + q(dir / "script.json"));
+    EXPECT_NE(r2.exitCode, 0);
+    EXPECT_NE(r2.output.find("expected {\"actions\""), std::string::npos) << r2.output;
+}
+
+TEST_F(Viewer, WindowShowsTheRenderedImageUnderTheOverlay) {
+    // What is on screen, read back from the swapchain: with the panel hidden, the renderer's
+    // image over black (clamped to [0, 1]: Phong highlights may exceed the opacity) to within
+    // 8-bit sRGB rounding; with it shown, the panel is drawn over the top left and the rest of
+    // the window is unchanged. The screenshot is EXR: exact premultiplied values.
+    script(R"({"actions": [{"waitConverged": true}, {"screenshot": ")" + (dir / "shot.exr").string() +
+           R"("}, {"panel": false}, {"frames": 1}, {"windowShot": ")" + (dir / "bare.png").string() +
+           R"("}, {"panel": true}, {"frames": 1}, {"windowShot": ")" + (dir / "panel.png").string() +
+           R"("}, {"frames": 1}, {"quit": true}]})");
+    const auto r = view(q(dir / "head.volcast") + " --width 400 --height 300 --tf " + q(tf) +
+                        " --script " + q(dir / "script.json"));
+    ASSERT_EQ(r.exitCode, 0) << r.output;
+    const Image shot = readImage(dir / "shot.exr"), bare = readImage(dir / "bare.png"),
+                panel = readImage(dir / "panel.png");
+    ASSERT_EQ(bare.width, 400);
+    ASSERT_EQ(bare.height, 300);
+    double maxRgb = 0;
+    size_t covered = 0;
+    for (int y = 0; y < 300; ++y)
+        for (int x = 0; x < 400; ++x) {
+            double panelDiff = 0;
+            for (int c = 0; c < 3; ++c) {
+                // Premultiplied over black is the colour itself.
+                const double expected = std::clamp(double(shot.pixel(x, y)[c]), 0.0, 1.0);
+                maxRgb = std::max(maxRgb, std::fabs(double(bare.pixel(x, y)[c]) - expected));
+                panelDiff = std::max(panelDiff, std::fabs(double(panel.pixel(x, y)[c]) - double(bare.pixel(x, y)[c])));
+            }
+            if (panelDiff > 0.02) {
+                ++covered;
+                EXPECT_LT(y, 260) << "overlay pixel below the panel at " << x << ", " << y;
+            }
+        }
+    EXPECT_LT(maxRgb, 0.01);     // one 8-bit sRGB step near white is 0.009 in linear
+    EXPECT_GT(covered, 10000u);  // the panel is drawn
+}
