@@ -4,6 +4,8 @@
 #include "core/Error.h"
 #include "core/Log.h"
 #include "core/OutputPath.h"
+#include "view/Presets.h"
+#include "volume/Histogram2D.h"
 #include "render/Image.h"
 #include "vk/VkContext.h"
 #include "volume/StoreReader.h"
@@ -236,6 +238,86 @@ void encode(const Image& image, VkFormat format, uint8_t* out) {
     }
 }
 
+/// Log counts scaled to [0, 1] (histograms span orders of magnitude).
+std::vector<float> logScaled(const std::vector<int64_t>& counts) {
+    double peak = 1;
+    for (int64_t c : counts) peak = std::max(peak, std::log1p(double(c)));
+    std::vector<float> out;
+    for (int64_t c : counts) out.push_back(float(std::log1p(double(c)) / peak));
+    return out;
+}
+
+/// One 1D function of the transfer function: its editor (classify/CurveEditor.h, the tested
+/// model) and the widget drawing it over a histogram of its variable.
+struct CurvePanel {
+    CurveEditor editor;
+    std::vector<float> histogram;  ///< log-scaled counts over [histMin, histMax]
+    double histMin = 0, histMax = 1;
+    size_t selected = CurveEditor::NONE, dragging = CurveEditor::NONE;
+
+    /// Left click adds or picks a point and drags it, right click removes one; a colour
+    /// picker edits the selected point. Returns true when the function changed.
+    bool draw(const char* id, float width, float height) {
+        bool changed = false;
+        ImGui::PushID(id);
+        const ImVec2 size(width, height);
+        const ImVec2 origin = ImGui::GetCursorScreenPos();
+        ImGui::InvisibleButton("curve", size, ImGuiButtonFlags_MouseButtonLeft | ImGuiButtonFlags_MouseButtonRight);
+        ImDrawList* draw = ImGui::GetWindowDrawList();
+        draw->AddRectFilled(origin, ImVec2(origin.x + size.x, origin.y + size.y), IM_COL32(20, 20, 20, 200));
+        auto toScreen = [&](double x, double a) {
+            return ImVec2(origin.x + float((x - editor.lo()) / (editor.hi() - editor.lo())) * size.x,
+                          origin.y + float(1 - a) * size.y);
+        };
+        const double binWidth = (histMax - histMin) / double(std::max<size_t>(histogram.size(), 1));
+        for (size_t i = 0; i < histogram.size(); ++i) {
+            const ImVec2 top = toScreen(histMin + binWidth * double(i), histogram[i]);
+            const ImVec2 bottom = toScreen(histMin + binWidth * double(i + 1), 0);
+            draw->AddRectFilled(top, ImVec2(std::max(bottom.x, top.x + 1), bottom.y), IM_COL32(90, 90, 90, 255));
+        }
+        const auto& pts = editor.points();
+        for (size_t i = 0; i + 1 < pts.size(); ++i)
+            draw->AddLine(toScreen(pts[i].x, pts[i].rgba.a), toScreen(pts[i + 1].x, pts[i + 1].rgba.a),
+                          IM_COL32(255, 255, 255, 255), 2);
+        for (size_t i = 0; i < pts.size(); ++i) {
+            const auto& c = pts[i].rgba;
+            const float r = i == selected ? 7.0f : 5.0f;
+            draw->AddCircleFilled(toScreen(pts[i].x, c.a), r, IM_COL32(int(c.r * 255), int(c.g * 255), int(c.b * 255), 255));
+            draw->AddCircle(toScreen(pts[i].x, c.a), r, IM_COL32(255, 255, 255, 255));
+        }
+        const ImVec2 m = ImGui::GetIO().MousePos;
+        const double mx = editor.lo() + (m.x - origin.x) / size.x * (editor.hi() - editor.lo());
+        const double ma = std::clamp(1.0 - (m.y - origin.y) / size.y, 0.0, 1.0);
+        if (ImGui::IsItemClicked(ImGuiMouseButton_Left)) {
+            dragging = editor.pick(mx, ma, 0.03);
+            if (dragging == CurveEditor::NONE) dragging = editor.insert(mx), changed = true;
+            selected = dragging;
+        }
+        if (ImGui::IsItemClicked(ImGuiMouseButton_Right)) {
+            const size_t hit = editor.pick(mx, ma, 0.03);
+            if (hit != CurveEditor::NONE && editor.remove(hit))
+                selected = dragging = CurveEditor::NONE, changed = true;
+        }
+        if (dragging != CurveEditor::NONE && ImGui::IsMouseDown(ImGuiMouseButton_Left)) {
+            dragging = editor.drag(dragging, mx, ma);
+            changed = true;
+        } else {
+            dragging = CurveEditor::NONE;
+        }
+        if (selected != CurveEditor::NONE && selected < pts.size()) {
+            const auto& c = pts[selected].rgba;
+            float rgb[3] = {float(c.r), float(c.g), float(c.b)};
+            ImGui::Text("point %zu: x %.4g  opacity %.3f", selected, pts[selected].x, c.a);
+            if (ImGui::ColorEdit3("colour", rgb)) {
+                editor.setColour(selected, rgb[0], rgb[1], rgb[2]);
+                changed = true;
+            }
+        }
+        ImGui::PopID();
+        return changed;
+    }
+};
+
 /// The inverse of encode: window bytes back to linear RGBA (exact for 8-bit sRGB codes).
 void decode(const uint8_t* in, VkFormat format, Image& image) {
     const bool bgr = format == VK_FORMAT_B8G8R8A8_UNORM;
@@ -367,17 +449,36 @@ int runViewer(const ViewerOptions& o) {
         };
         rebuild(int(swap.extent.width), int(swap.extent.height));
 
-        // The transfer-function panel edits the data function (every kind has one).
-        CurveEditor editor(tf.data, std::min(manifest.valueRange[0], tf.data.domainMin()),
-                           std::max(manifest.valueRange[1], tf.data.domainMax()) +
-                               (manifest.valueRange[1] > manifest.valueRange[0] ? 0.0 : 1.0));
-        size_t selected = CurveEditor::NONE, dragging = CurveEditor::NONE;
-        std::vector<float> histogram;
-        {
-            double peak = 1;
-            for (int64_t c : manifest.histogram.counts) peak = std::max(peak, std::log1p(double(c)));
-            for (int64_t c : manifest.histogram.counts) histogram.push_back(float(std::log1p(double(c)) / peak));
-        }
+        // The transfer-function panel: both 1D functions over their histograms (density from
+        // the manifest; gradient magnitude and the 2D histogram from the finest level of at
+        // most 4 M voxels, read once), the kind's parameters, shading and the estimator.
+        int histLevel = int(manifest.levels.size()) - 1;
+        while (histLevel > 0 && manifest.levels[size_t(histLevel - 1)].layout.voxelCount() <= (int64_t(1) << 22))
+            --histLevel;
+        const store::Histogram2D joint = store::histogram2D(reader, histLevel, 128, 64);
+        std::vector<int64_t> gradientCounts(size_t(joint.binsGradient), 0);
+        for (int g = 0; g < joint.binsGradient; ++g)
+            for (int v = 0; v < joint.binsValue; ++v) gradientCounts[size_t(g)] += joint.at(v, g);
+        const std::vector<float> jointScaled = logScaled(joint.counts);
+        const double valueLo = manifest.valueRange[0],
+                     valueHi = manifest.valueRange[1] > valueLo ? manifest.valueRange[1] : valueLo + 1;
+        const double gradientHi = joint.gradientRange[1] > 0 ? joint.gradientRange[1] : 1;
+        auto curvePanel = [](const TransferFunction1D& f, double lo, double hi, std::vector<float> histogram,
+                             double histMin, double histMax) {
+            return CurvePanel{CurveEditor(f, std::min(lo, f.domainMin()), std::max(hi, f.domainMax())),
+                              std::move(histogram), histMin, histMax};
+        };
+        CurvePanel dataPanel = curvePanel(tf.data, valueLo, valueHi, logScaled(manifest.histogram.counts),
+                                          manifest.histogram.min, manifest.histogram.max);
+        CurvePanel gradientPanel = curvePanel(tf.gradient, 0, gradientHi, logScaled(gradientCounts),
+                                              joint.gradientRange[0], joint.gradientRange[1]);
+        // A new TF from a file, a preset or the script: fresh editors over the same histograms.
+        auto resetEditors = [&] {
+            dataPanel = curvePanel(tf.data, valueLo, valueHi, dataPanel.histogram, dataPanel.histMin, dataPanel.histMax);
+            gradientPanel = curvePanel(tf.gradient, 0, gradientHi, gradientPanel.histogram,
+                                       gradientPanel.histMin, gradientPanel.histMax);
+        };
+        bool settingsChanged = false;
         char tfPath[512] = "view-tf.json", cameraPath[512] = "view-camera.json";
 
         // The script.
@@ -394,6 +495,8 @@ int runViewer(const ViewerOptions& o) {
         int resizeW = 0, resizeH = 0, screenshots = 0;
         std::string windowShot;  // pending: read the next presented frame back
         bool showPanel = true;
+        int forcedPreview = -1;  // -1: one coarser level while the user moves the camera
+        auto lastMove = std::chrono::steady_clock::now() - std::chrono::seconds(1);
         vk::GpuStats stats;
         double frameMs = 0;
         Image image;
@@ -424,7 +527,7 @@ int runViewer(const ViewerOptions& o) {
                         camera = orbit.camera();
                     } else if (a.contains("tf")) {
                         tf = loadTransferFunction(a["tf"].get<std::string>());
-                        editor = CurveEditor(tf.data, editor.lo(), editor.hi());
+                        resetEditors();
                         tfChanged = true;
                     } else if (a.contains("resize")) {
                         glfwSetWindowSize(window, a["resize"].at(0).get<int>(), a["resize"].at(1).get<int>());
@@ -438,6 +541,8 @@ int runViewer(const ViewerOptions& o) {
                         waitConverged = true;
                     } else if (a.contains("screenshot")) {
                         screenshot(a["screenshot"].get<std::string>());
+                    } else if (a.contains("preview")) {
+                        forcedPreview = a["preview"].get<int>();
                     } else if (a.contains("panel")) {
                         showPanel = a["panel"].get<bool>();
                     } else if (a.contains("windowShot")) {
@@ -514,12 +619,21 @@ int runViewer(const ViewerOptions& o) {
                 if (pressed(GLFW_KEY_S))
                     screenshot(o.screenshotDir / str("volcast-view-", screenshots++, ".png"));
             }
-            if (moved) camera = orbit.camera();
+            if (moved) camera = orbit.camera(), lastMove = std::chrono::steady_clock::now();
+            // While the camera moves, one level coarser: 8x fewer bricks to stream per frame; the
+            // exact level again once it has been still for 150 ms.
+            const bool interacting = std::chrono::steady_clock::now() - lastMove < std::chrono::milliseconds(150);
+            if (settingsChanged) {  // the estimator is compiled into the renderer: a new one
+                rebuild(int(swap.extent.width), int(swap.extent.height));
+                settingsChanged = false;
+                tfChanged = false;
+            }
             if (tfChanged) {
                 renderer->setTransferFunction(tf);
                 tfChanged = false;
             }
 
+            renderer->setPreviewLevels(forcedPreview >= 0 ? forcedPreview : interacting ? 1 : 0);
             // Render a few passes of the frame for this camera (progressive).
             const auto t0 = std::chrono::steady_clock::now();
             image = renderer->renderStep(camera, o.passesPerFrame, done, &stats);
@@ -533,69 +647,103 @@ int runViewer(const ViewerOptions& o) {
             ImGui::SetNextWindowPos(ImVec2(8, 8), ImGuiCond_FirstUseEver);
             ImGui::SetNextWindowBgAlpha(0.6f);
             if (showPanel) {
+            // Auto-sized, but never taller than the window (it scrolls instead).
+            ImGui::SetNextWindowSizeConstraints(ImVec2(0, 0), ImVec2(float(w) - 16, float(h) - 16));
             ImGui::Begin("volcast (h hides)", nullptr, ImGuiWindowFlags_AlwaysAutoResize);
             ImGui::Text("level %d  bricks resident %lld  requested %lld  atlas %lld/%lld slots",
                         stats.level, (long long)stats.bricksResident, (long long)stats.bricksRequested,
                         (long long)stats.bricksResident, (long long)stats.atlasSlots);
             ImGui::Text("frame %.0f ms  passes %d  %s", frameMs, stats.passes,
                         done ? "converged" : "streaming...");
-            if (ImGui::CollapsingHeader("Transfer function (data)", ImGuiTreeNodeFlags_DefaultOpen)) {
+            if (ImGui::CollapsingHeader("Transfer function", ImGuiTreeNodeFlags_DefaultOpen)) {
                 // At most half the window wide, so that the volume stays in view.
-                const ImVec2 size(std::clamp(0.5f * float(w), 160.0f, 420.0f), std::clamp(0.3f * float(h), 60.0f, 140.0f));
-                const ImVec2 origin = ImGui::GetCursorScreenPos();
-                ImGui::InvisibleButton("curve", size, ImGuiButtonFlags_MouseButtonLeft | ImGuiButtonFlags_MouseButtonRight);
-                ImDrawList* draw = ImGui::GetWindowDrawList();
-                draw->AddRectFilled(origin, ImVec2(origin.x + size.x, origin.y + size.y), IM_COL32(20, 20, 20, 200));
-                auto toScreen = [&](double x, double a) {
-                    return ImVec2(origin.x + float((x - editor.lo()) / (editor.hi() - editor.lo())) * size.x,
-                                  origin.y + float(1 - a) * size.y);
-                };
-                const auto& hist = manifest.histogram;
-                const double binWidth = (hist.max - hist.min) / double(std::max<size_t>(histogram.size(), 1));
-                for (size_t i = 0; i < histogram.size(); ++i) {
-                    const ImVec2 top = toScreen(hist.min + binWidth * double(i), histogram[i]);
-                    const ImVec2 bottom = toScreen(hist.min + binWidth * double(i + 1), 0);
-                    draw->AddRectFilled(top, ImVec2(std::max(bottom.x, top.x + 1), bottom.y), IM_COL32(90, 90, 90, 255));
+                const float cw = std::clamp(0.5f * float(w), 160.0f, 420.0f);
+                const float ch = std::clamp(0.25f * float(h), 50.0f, 120.0f);
+                ImGui::SetNextItemWidth(cw * 0.6f);
+                if (ImGui::BeginCombo("preset", "choose...")) {
+                    for (const Preset& p : PRESETS)
+                        if (ImGui::Selectable(p.name)) {
+                            tf = parseTransferFunction(p.json, p.name);
+                            resetEditors();
+                            tfChanged = true;
+                        }
+                    ImGui::EndCombo();
                 }
-                const auto& pts = editor.points();
-                for (size_t i = 0; i + 1 < pts.size(); ++i)
-                    draw->AddLine(toScreen(pts[i].x, pts[i].rgba.a), toScreen(pts[i + 1].x, pts[i + 1].rgba.a),
-                                  IM_COL32(255, 255, 255, 255), 2);
-                for (size_t i = 0; i < pts.size(); ++i) {
-                    const auto& c = pts[i].rgba;
-                    draw->AddCircleFilled(toScreen(pts[i].x, c.a), i == selected ? 7 : 5,
-                                          IM_COL32(int(c.r * 255), int(c.g * 255), int(c.b * 255), 255));
-                    draw->AddCircle(toScreen(pts[i].x, c.a), i == selected ? 7 : 5, IM_COL32(255, 255, 255, 255));
+                ImGui::Text("type: %s", toString(tf.kind));
+                const bool usesData = tf.kind != TfKind::Gradient1D && tf.kind != TfKind::Table2D;
+                const bool usesGradient = tf.kind == TfKind::Gradient1D || tf.kind == TfKind::Thresholded ||
+                                          tf.kind == TfKind::Weighted2D || tf.kind == TfKind::CurvatureWeighted2D;
+                if (usesData) {
+                    ImGui::TextDisabled("data T_d (density; left: add/drag, right: remove)");
+                    if (dataPanel.draw("data", cw, ch)) tf.data = dataPanel.editor.function(), tfChanged = true;
                 }
-                const ImVec2 m = ImGui::GetIO().MousePos;
-                const double mxv = editor.lo() + (m.x - origin.x) / size.x * (editor.hi() - editor.lo());
-                const double mav = std::clamp(1.0 - (m.y - origin.y) / size.y, 0.0, 1.0);
-                if (ImGui::IsItemClicked(ImGuiMouseButton_Left)) {
-                    dragging = editor.pick(mxv, mav, 0.03);
-                    if (dragging == CurveEditor::NONE) dragging = editor.insert(mxv);
-                    selected = dragging;
+                if (usesGradient) {
+                    ImGui::TextDisabled("gradient T_g (|gradient| per mm)");
+                    if (gradientPanel.draw("gradient", cw, ch)) tf.gradient = gradientPanel.editor.function(), tfChanged = true;
                 }
-                if (ImGui::IsItemClicked(ImGuiMouseButton_Right)) {
-                    const size_t hit = editor.pick(mxv, mav, 0.03);
-                    if (hit != CurveEditor::NONE && editor.remove(hit)) selected = dragging = CurveEditor::NONE, tfChanged = true;
+                if (tf.kind == TfKind::Thresholded) {
+                    float t = float(tf.threshold);
+                    if (ImGui::SliderFloat("threshold", &t, float(valueLo), float(valueHi)))
+                        tf.threshold = t, tfChanged = true;
                 }
-                if (dragging != CurveEditor::NONE && ImGui::IsMouseDown(ImGuiMouseButton_Left)) {
-                    dragging = editor.drag(dragging, mxv, mav);
-                    tfChanged = true;
-                } else {
-                    dragging = CurveEditor::NONE;
+                if (tf.kind == TfKind::Weighted2D || tf.kind == TfKind::CurvatureWeighted2D) {
+                    float wd = float(tf.wData), wg = float(tf.wGradient), wk = float(tf.wCurvature);
+                    if (ImGui::SliderFloat("w_d", &wd, 0, 10)) tf.wData = wd, tfChanged = true;
+                    if (ImGui::SliderFloat("w_g", &wg, 0, 10)) tf.wGradient = wg, tfChanged = true;
+                    if (tf.kind == TfKind::CurvatureWeighted2D && ImGui::SliderFloat("w_k", &wk, 0, 10))
+                        tf.wCurvature = wk, tfChanged = true;
                 }
-                if (selected != CurveEditor::NONE && selected < pts.size()) {
-                    const auto& c = pts[selected].rgba;
-                    float rgb[3] = {float(c.r), float(c.g), float(c.b)};
-                    ImGui::Text("point %zu: x %.4g  opacity %.3f", selected, pts[selected].x, c.a);
-                    if (ImGui::ColorEdit3("colour", rgb)) {
-                        editor.setColour(selected, rgb[0], rgb[1], rgb[2]);
-                        tfChanged = true;
-                    }
+                if (tf.kind == TfKind::Weighted2D || tf.kind == TfKind::Table2D ||
+                    tf.kind == TfKind::CurvatureWeighted2D) {
+                    // The joint histogram (Kniss et al.): density across, |gradient| up.
+                    ImGui::TextDisabled("density x |gradient| histogram (level %d)", histLevel);
+                    const ImVec2 o2 = ImGui::GetCursorScreenPos();
+                    ImGui::Dummy(ImVec2(cw, ch));
+                    ImDrawList* draw = ImGui::GetWindowDrawList();
+                    const float bw = cw / float(joint.binsValue), bh = ch / float(joint.binsGradient);
+                    for (int g = 0; g < joint.binsGradient; ++g)
+                        for (int v = 0; v < joint.binsValue; ++v) {
+                            const int c = int(255 * jointScaled[size_t(g) * size_t(joint.binsValue) + size_t(v)]);
+                            if (c == 0) continue;
+                            const ImVec2 lo(o2.x + bw * float(v), o2.y + ch - bh * float(g + 1));
+                            draw->AddRectFilled(lo, ImVec2(lo.x + bw, lo.y + bh), IM_COL32(c, c, c, 255));
+                        }
                 }
-                ImGui::TextDisabled("left: add/drag a point, right: remove; histogram: log counts");
-                if (tfChanged) tf.data = editor.function();
+                int model = int(tf.shading.model);
+                const char* models[] = {"none", "phong", "blinn-phong"};
+                if (ImGui::Combo("shading", &model, models, 3))
+                    tf.shading.model = ShadingParams::Model(model), tfChanged = true;
+                if (tf.shading.model != ShadingParams::Model::None) {
+                    float k[4] = {float(tf.shading.ambient), float(tf.shading.diffuse), float(tf.shading.specular),
+                                  float(tf.shading.shininess)};
+                    if (ImGui::SliderFloat3("ambient/diffuse/specular", k, 0, 1)) tfChanged = true;
+                    if (ImGui::SliderFloat("shininess", &k[3], 1, 200)) tfChanged = true;
+                    tf.shading.ambient = k[0], tf.shading.diffuse = k[1], tf.shading.specular = k[2];
+                    tf.shading.shininess = k[3];
+                }
+            }
+            if (ImGui::CollapsingHeader("Gradient estimator")) {
+                std::vector<GradientMode> modes{GradientMode::DynamicCd6, GradientMode::Spherical};
+                if (manifest.hasChannel(store::Channel::Gradient))
+                    modes.insert(modes.begin(), parseGradientMode(std::string("precomputed-") + manifest.gradientEstimator));
+                int current = 0;
+                for (size_t i = 0; i < modes.size(); ++i)
+                    if (modes[i] == settings.gradient) current = int(i);
+                if (ImGui::BeginCombo("estimator", toString(modes[size_t(current)]))) {
+                    for (size_t i = 0; i < modes.size(); ++i)
+                        if (ImGui::Selectable(toString(modes[i]), int(i) == current))
+                            settings.gradient = modes[i], settingsChanged = true;
+                    ImGui::EndCombo();
+                }
+                float d = float(settings.gradientDistance), r = float(settings.sphereRadius);
+                int n = settings.sphereSamples;
+                if (settings.gradient == GradientMode::DynamicCd6 &&
+                    ImGui::SliderFloat("d (voxels)", &d, 0.25f, 4.0f))
+                    settings.gradientDistance = d, settingsChanged = true;
+                if (settings.gradient == GradientMode::Spherical) {
+                    if (ImGui::SliderInt("n", &n, 2, 64)) settings.sphereSamples = std::max(2, n & ~1), settingsChanged = true;
+                    if (ImGui::SliderFloat("r (voxels)", &r, 0.25f, 4.0f)) settings.sphereRadius = r, settingsChanged = true;
+                }
             }
             if (ImGui::CollapsingHeader("Files")) {
                 // A path with save and load buttons; a failed load is reported, the view kept.
@@ -617,7 +765,7 @@ int runViewer(const ViewerOptions& o) {
                 };
                 fileRow("TF", tfPath, sizeof tfPath, [&] { writeText(tfPath, toJson(tf)); }, [&] {
                     tf = loadTransferFunction(tfPath);
-                    editor = CurveEditor(tf.data, editor.lo(), editor.hi());
+                    resetEditors();
                     tfChanged = true;
                 });
                 fileRow("camera", cameraPath, sizeof cameraPath, [&] { writeText(cameraPath, toJson(camera)); }, [&] {
@@ -725,7 +873,7 @@ int runViewer(const ViewerOptions& o) {
                 windowShot.clear();
             }
             // A finished still frame needs no more work: wait for input instead of spinning.
-            if (done && !moved && actions.size() == nextAction && !tfChanged) glfwWaitEventsTimeout(0.05);
+            if (done && !interacting && actions.size() == nextAction && !tfChanged) glfwWaitEventsTimeout(0.05);
         }
         vkDeviceWaitIdle(device);
         renderer.reset();

@@ -3,8 +3,9 @@
 /// `volcast view`: the interactive viewer (issue 6). A GLFW window with a Vulkan swapchain
 /// shows the same ray caster as `volcast render` (vk::VolumeRenderer, no second renderer),
 /// progressively: each displayed frame runs a few passes (renderStep), so a moving camera
-/// shows what is resident while the requested bricks stream in, and a still camera converges
-/// to the exact image `volcast render` gives. A Dear ImGui overlay shows the status (level,
+/// shows what is resident while the requested bricks stream in (one pyramid level coarser
+/// while it moves: 8x fewer bricks), and a still camera converges to the exact image
+/// `volcast render` gives. A Dear ImGui overlay shows the status (level,
 /// bricks resident and requested, atlas fill, frame time) and edits the transfer function.
 ///
 /// Display path: the renderer's image (linear, premultiplied, over the background) is encoded
@@ -23,7 +24,7 @@
 ///                {"restore": true},
 ///                {"waitConverged": true}, {"screenshot": "out.png"}, {"saveTf": "f.json"},
 ///                {"saveCamera": "c.json"}, {"quit": true}]}
-///                {"windowShot": "w.png"}
+///                {"windowShot": "w.png"}, {"panel": false}, {"preview": levels (-1: auto)}
 /// A screenshot is the renderer's image (no overlay), written like `volcast render` writes it;
 /// a window shot is what the window shows (overlay included), read back from the swapchain.
 

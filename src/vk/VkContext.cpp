@@ -5,6 +5,10 @@
 
 #include <cstring>
 
+#if defined(__SANITIZE_ADDRESS__)
+#include <dlfcn.h>
+#endif
+
 namespace volcast::vk {
 
 void check(VkResult r, const char* what) {
@@ -105,6 +109,17 @@ std::vector<std::string> Context::listDevices() {
 }
 
 Context::Context(const DeviceChoice& choice, bool validation, const Presentation* presentation) {
+#if defined(__SANITIZE_ADDRESS__)
+    // The Vulkan loader dlcloses lavapipe when an instance is destroyed; LeakSanitizer then
+    // cannot see the pointers held in the unmapped driver's data and reports what they own
+    // (240 bytes) as leaked. Keeping the driver mapped (RTLD_NODELETE) removes that false
+    // report, in the tests and in the viewer alike.
+    static const bool keepLavapipeMapped = [] {
+        dlopen("libvulkan_lvp.so", RTLD_NOW | RTLD_NODELETE);
+        return true;
+    }();
+    (void)keepLavapipeMapped;
+#endif
     bool validationOn = false;
     mInstance = makeInstance(validation, validationOn,
                              presentation ? presentation->instanceExtensions : std::vector<const char*>{});

@@ -253,6 +253,7 @@ struct VolumeRenderer::Impl {
         std::vector<int64_t> leftover;
     };
     Frame frame;
+    int previewLevels = 0;  ///< levels coarser than chooseLevel's (interaction preview)
 };
 
 VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
@@ -900,7 +901,8 @@ Image VolumeRenderer::Impl::render(const Camera& camera, GpuStats& st, bool rest
         frame = Frame{};
         frame.active = true;
         frame.camera = camera;
-        frame.level = chooseLevel(camera, s.width, s.height, geometry, s.lod);
+        frame.level = std::min(chooseLevel(camera, s.width, s.height, geometry, s.lod) + previewLevels,
+                               int(m.levels.size()) - 1);
         setLevel(frame.level);
         setCamera(camera, frame.level);
         frame.inFrustum = countFrustum(camera, frame.level);  // once per frame, not per step
@@ -1030,6 +1032,13 @@ bool sameStructure(const TransferFunction& a, const TransferFunction& b, const R
     return ba.table.sizeValue == bb.table.sizeValue && ba.table.sizeGradient == bb.table.sizeGradient;
 }
 }  // namespace
+
+void VolumeRenderer::setPreviewLevels(int levels) {
+    levels = std::max(levels, 0);
+    if (levels == mImpl->previewLevels) return;
+    mImpl->previewLevels = levels;
+    mImpl->frame.active = false;  // the same camera at another level is another frame
+}
 
 void VolumeRenderer::setTransferFunction(const TransferFunction& tf) {
     Impl& I = *mImpl;

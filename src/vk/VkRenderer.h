@@ -86,6 +86,11 @@ public:
     /// wider apron rebuilds the renderer.
     void setTransferFunction(const TransferFunction& tf);
 
+    /// Interaction preview: frames render @p levels pyramid levels coarser than the level rule
+    /// picks (clamped to the coarsest), so a moving camera streams 8x fewer bricks per level;
+    /// 0 (the default) is the exact image. A change starts a new frame.
+    void setPreviewLevels(int levels);
+
 private:
     struct Impl;
     std::unique_ptr<Impl> mImpl;

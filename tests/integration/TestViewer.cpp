@@ -109,23 +109,23 @@ TEST_F(Viewer, BadScriptIsAClearError) {
 TEST_F(Viewer, WindowShowsTheRenderedImageUnderTheOverlay) {
     // What is on screen, read back from the swapchain: with the panel hidden, the renderer's
     // image over black (clamped to [0, 1]: Phong highlights may exceed the opacity) to within
-    // 8-bit sRGB rounding; with it shown, the panel is drawn over the top left and the rest of
-    // the window is unchanged. The screenshot is EXR: exact premultiplied values.
+    // 8-bit sRGB rounding; with it shown, the panel is drawn on the left and the rest of the
+    // window is unchanged. The screenshot is EXR: exact premultiplied values.
     script(R"({"actions": [{"waitConverged": true}, {"screenshot": ")" + (dir / "shot.exr").string() +
            R"("}, {"panel": false}, {"frames": 1}, {"windowShot": ")" + (dir / "bare.png").string() +
            R"("}, {"panel": true}, {"frames": 1}, {"windowShot": ")" + (dir / "panel.png").string() +
            R"("}, {"frames": 1}, {"quit": true}]})");
-    const auto r = view(q(dir / "head.volcast") + " --width 400 --height 300 --tf " + q(tf) +
+    const auto r = view(q(dir / "head.volcast") + " --width 640 --height 300 --tf " + q(tf) +
                         " --script " + q(dir / "script.json"));
     ASSERT_EQ(r.exitCode, 0) << r.output;
     const Image shot = readImage(dir / "shot.exr"), bare = readImage(dir / "bare.png"),
                 panel = readImage(dir / "panel.png");
-    ASSERT_EQ(bare.width, 400);
+    ASSERT_EQ(bare.width, 640);
     ASSERT_EQ(bare.height, 300);
     double maxRgb = 0;
     size_t covered = 0;
     for (int y = 0; y < 300; ++y)
-        for (int x = 0; x < 400; ++x) {
+        for (int x = 0; x < 640; ++x) {
             double panelDiff = 0;
             for (int c = 0; c < 3; ++c) {
                 // Premultiplied over black is the colour itself.
@@ -135,9 +135,32 @@ TEST_F(Viewer, WindowShowsTheRenderedImageUnderTheOverlay) {
             }
             if (panelDiff > 0.02) {
                 ++covered;
-                EXPECT_LT(y, 260) << "overlay pixel below the panel at " << x << ", " << y;
+                EXPECT_LT(x, 520) << "overlay pixel right of the panel at " << x << ", " << y;
             }
         }
     EXPECT_LT(maxRgb, 0.01);     // one 8-bit sRGB step near white is 0.009 in linear
     EXPECT_GT(covered, 10000u);  // the panel is drawn
+}
+
+TEST_F(Viewer, MovingPreviewIsOneLevelCoarserAndStillFramesAreExact) {
+    // The interaction preview renders the next coarser level (what `volcast render --lod` of it
+    // gives); back to still, the exact level-0 image. Presets and the panel's TF stay out.
+    script(R"({"actions": [{"preview": 1}, {"waitConverged": true}, {"screenshot": ")" +
+           (dir / "preview.png").string() + R"("}, {"preview": 0}, {"frames": 1}, {"waitConverged": true},
+           {"screenshot": ")" + (dir / "still.png").string() + R"("}, {"saveCamera": ")" +
+           (dir / "cam.json").string() + R"("}, {"quit": true}]})");
+    const auto r = view(q(dir / "head.volcast") + " --width 96 --height 96 --tf " + q(tf) + " --script " +
+                        q(dir / "script.json"));
+    ASSERT_EQ(r.exitCode, 0) << r.output;
+    for (const char* lod : {"0", "1"}) {
+        const fs::path out = dir / (std::string("render-lod") + lod + ".png");
+        ASSERT_EQ(volcastCommand("render " + q(dir / "head.volcast") + " -o " + q(out) + " --width 96 --tf " +
+                                 q(tf) + " --camera " + q(dir / "cam.json") + " --lod " + lod)
+                      .exitCode,
+                  0);
+    }
+    const Image still = readImage(dir / "still.png"), preview = readImage(dir / "preview.png");
+    EXPECT_EQ(compareImages(still, readImage(dir / "render-lod0.png")).maxAbs, 0.0);
+    EXPECT_EQ(compareImages(preview, readImage(dir / "render-lod1.png")).maxAbs, 0.0);
+    EXPECT_GT(compareImages(preview, still).rmse, 1e-3);  // the preview is visibly coarser
 }
