@@ -72,6 +72,12 @@ struct DicomFileHeader {
     bool framePositionsKnown = false;
     std::vector<FrameInfo> frameInfo;  ///< frames entries
 
+    /// Siemens mosaic (ImageType MOSAIC): the stored mosaicRows x mosaicColumns image holds
+    /// frames tiles of rows x columns, mosaicGrid per row, left to right, top to bottom; each
+    /// tile is a frame with its own position. 0 for ordinary images.
+    int64_t mosaicGrid = 0;
+    int64_t mosaicRows = 0, mosaicColumns = 0;
+
     bool encapsulated = false;
     bool bigEndian = false;
     bool deflated = false;

@@ -7,6 +7,7 @@
 #include "core/Log.h"
 
 #include <gdcmBoxRegion.h>
+#include <gdcmCSAHeader.h>
 #include <gdcmDataSet.h>
 #include <gdcmFile.h>
 #include <gdcmImage.h>
@@ -570,6 +571,73 @@ void readImageHeader(DicomFileHeader& h, const gdcm::DataSet& ds, int& samplesPe
         h.units = h.rescaleType;
 }
 
+/// A Siemens mosaic becomes a multi-frame image: its tiles are the slices. The stored
+/// ImagePositionPatient is the corner of the whole mosaic as if it were one slice, so the
+/// first tile's corner is shifted by half the size difference along the rows and columns
+/// (as dcm2niix and SPM do); slices follow the normal row x column, flipped when the CSA
+/// header's SliceNormalVector points the other way, at SpacingBetweenSlices (else
+/// SliceThickness): a single file has no second position to measure it from.
+void unpackMosaic(DicomFileHeader& h, const gdcm::DataSet& ds) {
+    bool mosaic = false;
+    for (const auto& v : splitValues(text(ds, 0x0008, 0x0008))) mosaic = mosaic || v == "MOSAIC";
+    if (!mosaic) return;
+    std::optional<int64_t> tiles;
+    if (text(ds, 0x0019, 0x0010) == "SIEMENS MR HEADER")
+        tiles = binary16(ds, 0x0019, 0x100A, false);  // NumberOfImagesInMosaic
+    std::optional<Vec3> csaNormal;
+    gdcm::CSAHeader csa;
+    const gdcm::PrivateTag& csaTag = csa.GetCSAImageHeaderInfoTag();
+    if (ds.FindDataElement(csaTag) && csa.LoadFromDataElement(ds.GetDataElement(csaTag))) {
+        auto values = [&](const char* name) {
+            std::vector<double> out;
+            if (!csa.FindCSAElementByName(name)) return out;
+            const gdcm::ByteValue* bv = csa.GetCSAElementByName(name).GetByteValue();
+            if (!bv) return out;
+            for (const auto& item : splitValues(std::string(bv->GetPointer(), bv->GetLength()))) {
+                double d = 0;
+                if (parseDouble(item, d)) out.push_back(d);
+            }
+            return out;
+        };
+        if (!tiles)
+            if (const auto n = values("NumberOfImagesInMosaic"); !n.empty()) tiles = int64_t(n[0]);
+        if (const auto v = values("SliceNormalVector"); v.size() == 3) csaNormal = Vec3{v[0], v[1], v[2]};
+    }
+    if (!tiles || *tiles < 1)
+        problem(FileKind::Bad, "Siemens mosaic without NumberOfImagesInMosaic (0019,100A or the CSA header)");
+    if (h.frames != 1) problem(FileKind::Bad, str("a mosaic with NumberOfFrames ", h.frames));
+    const auto grid = int64_t(std::ceil(std::sqrt(double(*tiles))));
+    if (h.rows % grid != 0 || h.columns % grid != 0)
+        problem(FileKind::Bad, str("mosaic of ", h.columns, " x ", h.rows, " does not divide into ", grid,
+                                   " x ", grid, " tiles for ", *tiles, " images"));
+    const FrameInfo top = h.frameInfo.at(0);
+    if (!top.positionMm || !top.orientation || !top.pixelSpacingMm)
+        problem(FileKind::Bad, "mosaic without ImagePositionPatient, ImageOrientationPatient or PixelSpacing");
+    const double spacing = h.spacingBetweenSlicesMm.value_or(h.sliceThicknessMm.value_or(0.0));
+    if (!(spacing > 0)) problem(FileKind::Bad, "mosaic without SpacingBetweenSlices or SliceThickness");
+    h.mosaicGrid = grid;
+    h.mosaicRows = h.rows, h.mosaicColumns = h.columns;
+    h.rows /= grid, h.columns /= grid;
+    h.frames = *tiles;
+    const auto& o = *top.orientation;
+    const Vec3 r{o[0], o[1], o[2]}, c{o[3], o[4], o[5]};
+    Vec3 n{r[1] * c[2] - r[2] * c[1], r[2] * c[0] - r[0] * c[2], r[0] * c[1] - r[1] * c[0]};
+    if (csaNormal && n[0] * (*csaNormal)[0] + n[1] * (*csaNormal)[1] + n[2] * (*csaNormal)[2] < 0)
+        n = {-n[0], -n[1], -n[2]};
+    // PixelSpacing is row spacing (between rows, along c) \ column spacing (along r).
+    const double alongR = (*top.pixelSpacingMm)[1] * double(h.mosaicColumns - h.columns) / 2;
+    const double alongC = (*top.pixelSpacingMm)[0] * double(h.mosaicRows - h.rows) / 2;
+    const Vec3& p = *top.positionMm;
+    const Vec3 corner{p[0] + alongR * r[0] + alongC * c[0], p[1] + alongR * r[1] + alongC * c[1],
+                      p[2] + alongR * r[2] + alongC * c[2]};
+    h.frameInfo.assign(size_t(h.frames), top);
+    for (int64_t k = 0; k < h.frames; ++k) {
+        const double d = spacing * double(k);
+        h.frameInfo[size_t(k)].positionMm = Vec3{corner[0] + d * n[0], corner[1] + d * n[1], corner[2] + d * n[2]};
+    }
+    h.framePositionsKnown = true;
+}
+
 }  // namespace
 
 // --- public (private-module) functions ---------------------------------------------------------
@@ -732,6 +800,7 @@ DicomFileHeader readDicomHeader(const std::string& path) {
                                            h.columns, " x ", h.rows, " x ", h.frames, " voxels of ",
                                            h.bitsAllocated, " bits (", expected, " bytes)"));
         }
+        unpackMosaic(h, ds);
         if (h.seriesUid.empty()) h.seriesUid = "(no SeriesInstanceUID)";
         h.kind = FileKind::Image;
     } catch (const HeaderProblem& p) {
@@ -840,10 +909,14 @@ void decodeWhole(const DicomFileHeader& h, std::vector<char>& bytes) {
     if (!ok) fail(ErrorCategory::Input, h.path, ": GDCM cannot read the image", scope.suffix());
     const gdcm::Image& img = reader.GetImage();
     const int64_t frames = img.GetNumberOfDimensions() > 2 ? img.GetDimension(2) : 1;
-    if (img.GetDimension(0) != h.columns || img.GetDimension(1) != h.rows || frames != h.frames)
+    // A mosaic is stored as one image of all its tiles.
+    const int64_t columns = h.mosaicGrid ? h.mosaicColumns : h.columns;
+    const int64_t rows = h.mosaicGrid ? h.mosaicRows : h.rows;
+    const int64_t storedFrames = h.mosaicGrid ? 1 : h.frames;
+    if (img.GetDimension(0) != columns || img.GetDimension(1) != rows || frames != storedFrames)
         fail(ErrorCategory::Input, h.path, ": GDCM reads ", img.GetDimension(0), " x ",
-             img.GetDimension(1), " x ", frames, " voxels, the header says ", h.columns, " x ",
-             h.rows, " x ", h.frames);
+             img.GetDimension(1), " x ", frames, " voxels, the header says ", columns, " x ", rows,
+             " x ", storedFrames);
     const gdcm::PixelFormat& pf = img.GetPixelFormat();
     if (pf.GetSamplesPerPixel() != 1)
         fail(ErrorCategory::Input, h.path, ": decoded image has ", pf.GetSamplesPerPixel(),
@@ -852,7 +925,7 @@ void decodeWhole(const DicomFileHeader& h, std::vector<char>& bytes) {
         fail(ErrorCategory::Input, h.path, ": decoded BitsAllocated ", pf.GetBitsAllocated(),
              " differs from the header's ", h.bitsAllocated);
     const uint64_t expected =
-        uint64_t(h.rows) * uint64_t(h.columns) * uint64_t(h.frames) * uint64_t(h.bitsAllocated / 8);
+        uint64_t(rows) * uint64_t(columns) * uint64_t(storedFrames) * uint64_t(h.bitsAllocated / 8);
     if (img.GetBufferLength() != expected)
         fail(ErrorCategory::Input, h.path, ": decoded pixel data is ", img.GetBufferLength(),
              " bytes, expected ", expected);
@@ -905,6 +978,7 @@ void decodeWhole(const DicomFileHeader& h, std::vector<char>& bytes) {
 bool decodeRegions(const DicomFileHeader& h, const std::vector<int64_t>& frames,
                    const std::vector<float*>& out, const OutputMapping& mapping, int64_t& clamped) {
     if (h.bigEndian || h.deflated) return false;  // the region reader does not swap or inflate
+    if (h.mosaicGrid) return false;                // tiles are regions of one stored frame
     GdcmScope scope(h.path);
     try {
         gdcm::ImageRegionReader reader;
@@ -939,11 +1013,25 @@ int64_t decodeFrames(const DicomFileHeader& h, const std::vector<int64_t>& frame
     clamped = 0;
     std::vector<char> bytes;
     decodeWhole(h, bytes);
-    const size_t frameBytes = size_t(h.rows * h.columns) * size_t(h.bitsAllocated / 8);
+    const size_t voxelBytes = size_t(h.bitsAllocated / 8);
+    const size_t frameBytes = size_t(h.rows * h.columns) * voxelBytes;
+    std::vector<char> tile(h.mosaicGrid ? frameBytes : 0);
     for (size_t i = 0; i < frames.size(); ++i) {
         const auto f = size_t(frames[i]);
-        clamped +=
-            convertFrameBytes(bytes.data() + f * frameBytes, out[i], h, h.frameInfo[f], mapping);
+        const char* src = bytes.data() + f * frameBytes;
+        if (h.mosaicGrid) {
+            // Tile f: row f / grid, column f % grid of the stored mosaic.
+            const size_t tileRow = f / size_t(h.mosaicGrid), tileColumn = f % size_t(h.mosaicGrid);
+            const size_t rowBytes = size_t(h.columns) * voxelBytes;
+            for (int64_t y = 0; y < h.rows; ++y) {
+                const size_t storedRow = tileRow * size_t(h.rows) + size_t(y);
+                std::memcpy(tile.data() + size_t(y) * rowBytes,
+                            bytes.data() + (storedRow * size_t(h.mosaicColumns) + tileColumn * size_t(h.columns)) * voxelBytes,
+                            rowBytes);
+            }
+            src = tile.data();
+        }
+        clamped += convertFrameBytes(src, out[i], h, h.frameInfo[f], mapping);
     }
     return clamped;
 }

@@ -797,8 +797,10 @@ std::vector<int64_t> VolumeRenderer::Impl::load(int level, const std::vector<int
     std::vector<std::pair<int64_t, int64_t>> assigned;  // page, slot
     std::vector<int64_t> leftover, dirty;
     uint32_t* pg = pages();
+    const size_t cap = streaming.maxUploadsPerPass > 0 ? size_t(streaming.maxUploadsPerPass) : requested.size();
     for (int64_t key : requested) {
-        const AtlasSlots::Assignment a = leftover.empty() ? slots->assign(key) : AtlasSlots::Assignment{};
+        const AtlasSlots::Assignment a = leftover.empty() && assigned.size() < cap ? slots->assign(key)
+                                                                                    : AtlasSlots::Assignment{};
         if (a.slot == AtlasSlots::NONE) {
             leftover.push_back(key);
             continue;

@@ -34,6 +34,10 @@ class Context;
 struct StreamingOptions {
     int64_t gpuBudget = 0;   ///< atlas bytes (density and, when used, gradient atlas)
     int64_t hostBudget = 0;  ///< decoded bricks kept in RAM
+    /// Bricks uploaded per pass at most (0: as many as the atlas takes). The viewer caps it so
+    /// that no displayed frame waits for a large batch; the rest are decoded into the host
+    /// cache during the next pass and uploaded after it. The image does not change.
+    int64_t maxUploadsPerPass = 0;
 };
 
 /// One frame's account (the first frame includes setting up).

@@ -143,6 +143,25 @@ TEST(Streaming, ASingleSlotStillGivesTheExactImage) {
     EXPECT_EQ(context().validationErrors(), 0) << context().lastValidationMessage();
 }
 
+TEST(Streaming, CappedUploadsPerPassGiveTheSameImage) {
+    // The viewer's cap: at most 3 bricks per pass, the rest decoded during the next pass.
+    test::TempDir dir;
+    store::StoreReader reader(phantomStore(dir.path(), 16));
+    const Scene& scene = SCENES[1];
+    const TransferFunction tf = parseTransferFunction(scene.tf, scene.name);
+    const RenderSettings s = view(scene.gradient, 32);
+    vk::GpuStats all, capped;
+    const Image full = vk::renderVulkan(context(), reader, tf, s, &all);
+    vk::StreamingOptions o;
+    o.maxUploadsPerPass = 3;
+    const Image img = vk::renderVulkan(context(), reader, tf, s, &capped, o);
+    EXPECT_EQ(compareImages(img, full).maxAbs, 0.0);
+    EXPECT_EQ(capped.bricksUploaded, all.bricksUploaded);  // nothing loaded twice
+    EXPECT_GE(capped.passes, int((all.bricksUploaded + 2) / 3));
+    EXPECT_GT(capped.passes, all.passes);
+    EXPECT_EQ(context().validationErrors(), 0) << context().lastValidationMessage();
+}
+
 TEST(Streaming, BudgetSmallerThanOneSlotIsAClearError) {
     test::TempDir dir;
     store::StoreReader reader(phantomStore(dir.path()));

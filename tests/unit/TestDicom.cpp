@@ -9,6 +9,7 @@
 
 #include <gdcmDataSet.h>
 #include <gdcmFile.h>
+#include <gdcmImageReader.h>
 #include <gdcmItem.h>
 #include <gdcmReader.h>
 #include <gdcmSequenceOfItems.h>
@@ -689,7 +690,7 @@ std::string data(const std::string& rel) {
 TEST_F(Dicom, AllTransferSyntaxesDecodeToIdenticalVoxels) {
     VOLCAST_REQUIRE_DATA("dicom_ts_variants_dcmqa");
     const auto reference = readAll({data("dicom_ts_variants_dcmqa/1.dcm")});
-    ASSERT_EQ(reference.size(), size_t(384 * 384));
+    ASSERT_EQ(reference.size(), size_t(64 * 64 * 35));  // a mosaic of 35 tiles (see below)
     EXPECT_EQ(*std::max_element(reference.begin(), reference.end()), 2362.0f);
     for (int n = 2; n <= 9; ++n) {
         const std::string f = data("dicom_ts_variants_dcmqa/" + std::to_string(n) + ".dcm");
@@ -786,6 +787,10 @@ TEST_F(Dicom, EveryBrokenFileGivesAClearError) {
         {"SC_rgb_small_odd.dcm", "colour image"},
         {"ExplVR_BigEnd.dcm", "colour image"},
         {"liver_1frame.dcm", "SEG"},
+        // nibabel's CSA test files: Siemens mosaics whose 48 images cannot tile 256 x 256
+        // (7 x 7 tiles of 36.6 pixels): an inconsistent mosaic, not a 2D image.
+        {"0.dcm", "does not divide into 7 x 7 tiles"},
+        {"1.dcm", "does not divide into 7 x 7 tiles"},
     };
     int64_t files = 0;
     for (const char* folder : {"dicom_edgecases_pydicom", "dicom_edgecases_nibabel"}) {
@@ -908,6 +913,42 @@ TEST_F(Dicom, ObliqueMrVoxelLandsOnItsSlicePosition) {
         for (int c = 0; c < 3; ++c) EXPECT_NEAR(p[size_t(c)], expect[size_t(c)], 1e-3) << k;
     }
     EXPECT_NE(info.direction[2], 0.0);  // oblique: the slice axis is not z
+}
+
+TEST_F(Dicom, SiemensMosaicBecomesSlicesWithDcm2niixGeometry) {
+    VOLCAST_REQUIRE_DATA("dicom_ts_variants_dcmqa");
+    // A Siemens Trio EPI mosaic: 35 tiles of 64 x 64 in a 384 x 384 image (6 x 6, the last
+    // tile empty), slices 3.6 mm apart (SpacingBetweenSlices) along the CSA SliceNormalVector.
+    const std::string file = data("dicom_ts_variants_dcmqa/1.dcm");
+    auto src = openDicom({file});
+    const VolumeInfo& info = src->info();
+    EXPECT_EQ(info.dims, (std::array<int64_t, 3>{64, 64, 35}));
+    EXPECT_NEAR(info.spacingMm[0], 3.25, 1e-9);
+    EXPECT_NEAR(info.spacingMm[2], 3.6, 1e-6);
+    // dcm2niix 1.0.20220720 on this file: sform (RAS) origin (104, -58.684311, -84.798035) for
+    // its voxel (0, 0, 0), which is our (0, 63, 0) (it flips the rows); in LPS:
+    const Vec3 p = world(info, 0, 63, 0);
+    const Vec3 expect{-104.0, 58.684311, -84.798035};
+    for (int c = 0; c < 3; ++c) EXPECT_NEAR(p[size_t(c)], expect[size_t(c)], 1e-3) << c;
+    // ... and its slice axis (0, -0.388798, 3.578943) RAS per voxel.
+    const Vec3 p1 = world(info, 0, 63, 1);
+    EXPECT_NEAR(p1[1] - p[1], 0.388798, 1e-5);
+    EXPECT_NEAR(p1[2] - p[2], 3.578943, 1e-5);
+    // Tile k holds the stored mosaic's block (k % 6, k / 6), voxel for voxel.
+    gdcm::ImageReader reader;
+    reader.SetFileName(file.c_str());
+    ASSERT_TRUE(reader.Read());
+    std::vector<uint16_t> mosaic(384 * 384);
+    ASSERT_EQ(reader.GetImage().GetBufferLength(), mosaic.size() * 2);
+    ASSERT_TRUE(reader.GetImage().GetBuffer(reinterpret_cast<char*>(mosaic.data())));
+    const auto volume = readAll(*src);
+    for (int64_t k = 0; k < 35; k += 17)
+        for (int64_t y = 0; y < 64; y += 7)
+            for (int64_t x = 0; x < 64; x += 5) {
+                const size_t stored = size_t((k / 6 * 64 + y) * 384 + (k % 6) * 64 + x);
+                ASSERT_EQ(volume[size_t((k * 64 + y) * 64 + x)], float(mosaic[stored] & 0x0FFF))
+                    << k << " " << x << " " << y;
+            }
 }
 
 }  // namespace

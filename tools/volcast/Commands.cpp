@@ -446,6 +446,9 @@ int runView(const Args& a) {
     }
     if (a.has("gpu-budget")) o.streaming.gpuBudget = parseBytes(a.get("gpu-budget"), "--gpu-budget");
     if (a.has("host-budget")) o.streaming.hostBudget = parseBytes(a.get("host-budget"), "--host-budget");
+    o.streaming.maxUploadsPerPass = parseInteger(a.getOr("uploads-per-pass", "64"), "--uploads-per-pass");
+    if (o.streaming.maxUploadsPerPass < 1)
+        fail(ErrorCategory::Usage, "--uploads-per-pass must be at least 1");
     o.device = a.getOr("device", "");
     const char* env = std::getenv("VOLCAST_VALIDATION");
     o.validation = a.has("validation") || (env ? std::string(env) == "1" : VOLCAST_VALIDATION_DEFAULT != 0);
@@ -622,6 +625,7 @@ const std::vector<CommandSpec>& commands() {
          withScene({
              {"script", 0, "FILE.json", "timed actions (camera, tf, waitConverged, screenshot, quit; see README)"},
              {"passes", 0, "N", "renderer passes per displayed frame (default 2)"},
+             {"uploads-per-pass", 0, "N", "bricks uploaded per pass at most, so frames stay short (default 64)"},
              {"screenshot-dir", 0, "DIR", "where the s key writes screenshots (default .)"},
          }),
          {"volcast view head.volcast --tf tools/tf/ct-bone.json",
