@@ -599,8 +599,9 @@ void unpackMosaic(DicomFileHeader& h, const gdcm::DataSet& ds) {
             }
             return out;
         };
-        if (!tiles)
-            if (const auto n = values("NumberOfImagesInMosaic"); !n.empty()) tiles = int64_t(n[0]);
+        if (!tiles)  // a US in the CSA header: anything outside 1..65535 is not a count
+            if (const auto n = values("NumberOfImagesInMosaic"); !n.empty() && n[0] >= 1 && n[0] <= 65535)
+                tiles = int64_t(n[0]);
         if (const auto v = values("SliceNormalVector"); v.size() == 3) csaNormal = Vec3{v[0], v[1], v[2]};
     }
     if (!tiles || *tiles < 1)

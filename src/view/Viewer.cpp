@@ -472,8 +472,12 @@ int runViewer(const ViewerOptions& o) {
                                           manifest.histogram.min, manifest.histogram.max);
         CurvePanel gradientPanel = curvePanel(tf.gradient, 0, gradientHi, logScaled(gradientCounts),
                                               joint.gradientRange[0], joint.gradientRange[1]);
+        // Eq. 7's curvature lies in [0, sqrt(3)] (sqrt(3) on flat surfaces): its map's axis.
+        const TransferFunction1D identityMap({{0.0, {1, 1, 1, 0}}, {std::sqrt(3.0), {1, 1, 1, 1}}});
+        CurvePanel curvaturePanel = curvePanel(tf.curvature.map.value_or(identityMap), 0, std::sqrt(3.0), {}, 0, 1);
         // A new TF from a file, a preset or the script: fresh editors over the same histograms.
         auto resetEditors = [&] {
+            curvaturePanel = curvePanel(tf.curvature.map.value_or(identityMap), 0, std::sqrt(3.0), {}, 0, 1);
             dataPanel = curvePanel(tf.data, valueLo, valueHi, dataPanel.histogram, dataPanel.histMin, dataPanel.histMax);
             gradientPanel = curvePanel(tf.gradient, 0, gradientHi, gradientPanel.histogram,
                                        gradientPanel.histMin, gradientPanel.histMax);
@@ -680,6 +684,19 @@ int runViewer(const ViewerOptions& o) {
                 if (usesGradient) {
                     ImGui::TextDisabled("gradient T_g (|gradient| per mm)");
                     if (gradientPanel.draw("gradient", cw, ch)) tf.gradient = gradientPanel.editor.function(), tfChanged = true;
+                }
+                if (tf.kind == TfKind::CurvatureWeighted2D) {
+                    // Without a map eq. 8 uses k itself; ticking the box starts from that ramp.
+                    bool useMap = tf.curvature.map.has_value();
+                    if (ImGui::Checkbox("curvature map k' = map(k) (opacity)", &useMap)) {
+                        tf.curvature.map = useMap ? std::optional(curvaturePanel.editor.function()) : std::nullopt;
+                        tfChanged = true;
+                    }
+                    if (useMap && curvaturePanel.draw("curvature", cw, ch * 0.7f))
+                        tf.curvature.map = curvaturePanel.editor.function(), tfChanged = true;
+                    float dk = float(tf.curvature.distance);
+                    if (ImGui::SliderFloat("curvature d (voxels)", &dk, 0.25f, 4.0f))
+                        tf.curvature.distance = dk, tfChanged = true;
                 }
                 if (tf.kind == TfKind::Thresholded) {
                     float t = float(tf.threshold);
