@@ -9,6 +9,9 @@ layout(local_size_x = WORKGROUP_SIZE_X, local_size_y = WORKGROUP_SIZE_Y) in;
 
 layout(std140, binding = BINDING_PARAMS) uniform Params { RenderParams P; };
 layout(std430, binding = BINDING_PAGE_TABLE) readonly buffer PageTable { uint pages[]; };
+// Empty-space skipping inside a resident brick: bit c of its slot's mask is clear when every
+// sample in cell c (CELL^3 voxels, at most 4^3 cells per brick) is transparent under the TF.
+layout(std430, binding = BINDING_CELL_MASKS) readonly buffer CellMasks { uvec2 cellMasks[]; };
 layout(binding = BINDING_ATLAS) uniform sampler3D atlas;
 layout(binding = BINDING_LUT) uniform sampler2D lut;
 layout(binding = BINDING_TABLE2D) uniform sampler2D table2D;
@@ -27,6 +30,8 @@ layout(constant_id = 3) const bool NEEDS_GRADIENT = false;
 layout(constant_id = 4) const bool FILTER_IN_SHADER = true;
 // A constant, so that the divisions by it below compile to multiplications and shifts.
 layout(constant_id = 5) const int BRICK_SIZE = 32;
+const int CELL = BRICK_SIZE / 4 > 8 ? BRICK_SIZE / 4 : 8;  // the host's cellSize()
+const int CELLS = BRICK_SIZE / CELL;
 
 const bool USES_GMAG = TF_KIND == TF_GRADIENT || TF_KIND == TF_THRESHOLDED ||
                        TF_KIND == TF_WEIGHTED_2D || TF_KIND == TF_TABLE_2D ||
@@ -217,10 +222,12 @@ void main() {
     int next = -1;  // where to resume; -1: finished
     int current = -1;  // page index of the brick being sampled
     uint page = 0u;
+    uvec2 cells = uvec2(0xFFFFFFFFu);  // the current brick's visible cells
     const uint m = (1u << PAGE_SLOT_BITS) - 1u;
     for (int k = k0; k < count; ++k) {
         vec3 p = first + float(k) * sd;
-        ivec3 b = min(ivec3(clamp(p, vec3(0.0), P.dims.xyz - 1.0)) / BRICK_SIZE, P.bricks.xyz - 1);
+        ivec3 q = ivec3(clamp(p, vec3(0.0), P.dims.xyz - 1.0));
+        ivec3 b = min(q / BRICK_SIZE, P.bricks.xyz - 1);
         int index = (b.z * P.bricks.y + b.y) * P.bricks.x + b.x;
         if (index != current) {
             current = index;
@@ -237,6 +244,9 @@ void main() {
                 ivec3 slot = ivec3(slotBits & m, (slotBits >> PAGE_SLOT_BITS) & m,
                                    (slotBits >> (2u * PAGE_SLOT_BITS)) & m);
                 gOffset = slot * P.slots.w - b * BRICK_SIZE + int(P.atlasScale.w);
+                cells = cellMasks[(slot.z * P.slots.y + slot.y) * P.slots.x + slot.x];
+            } else {
+                cells = uvec2(0xFFFFFFFFu);
             }
         }
         if ((page & PAGE_SKIP) != 0u) {
@@ -251,6 +261,21 @@ void main() {
             }
             k = max(k, int(min(ceil(exitK), float(count))) - 2);  // the loop's ++k adds one
             continue;
+        }
+        if (CELLS > 1 && (cells.x & cells.y) != 0xFFFFFFFFu) {
+            ivec3 c = min((q - b * BRICK_SIZE) / CELL, ivec3(CELLS - 1));
+            int bit = (c.z * CELLS + c.y) * CELLS + c.x;
+            if (((bit < 32 ? cells.x : cells.y) & (1u << uint(bit & 31))) == 0u) {
+                // A transparent cell: on to the last sample before the ray leaves it.
+                vec3 lo = vec3(b * BRICK_SIZE + c * CELL), hi = lo + float(CELL);
+                float exitK = 1e30;
+                for (int a = 0; a < 3; ++a) {
+                    if (sd[a] > 0.0) exitK = min(exitK, (hi[a] - first[a]) / sd[a]);
+                    else if (sd[a] < 0.0) exitK = min(exitK, (lo[a] - first[a]) / sd[a]);
+                }
+                k = max(k, int(min(ceil(exitK), float(count))) - 2);
+                continue;
+            }
         }
         ++taken;
         float value = density(p);

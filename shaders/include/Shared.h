@@ -30,6 +30,7 @@ VC_CONST BINDING_GRADIENT_ATLAS = 7;  // sampler3D rgba32f: precomputed gradient
 VC_CONST BINDING_RAYS = 8;        // storage buffer: vec4 per pixel (first sample, sample count)
 VC_CONST BINDING_MARKS = 9;       // storage buffer: uint per page: requests, then last uses
 VC_CONST BINDING_STATE = 10;      // storage buffer: RayState per pixel (resumable rays)
+VC_CONST BINDING_CELL_MASKS = 11; // storage buffer: uvec2 per atlas slot: its visible cells
 
 // Page-table entries: bits 0-29 the atlas slot as x | y << 10 | z << 20 (slot coordinates, so
 // the shader needs no division; PAGE_NO_SLOT: not resident), plus flags. Every sample reads

@@ -73,6 +73,9 @@ struct RenderSettings {
     /// Off: TF opacities are taken per sample, whatever the step (what a renderer without
     /// opacity correction does; for benchmarks that measure what the correction buys).
     bool opacityCorrection = true;
+    /// GPU only: skip cells of 8^3 or more voxels inside resident bricks that are transparent
+    /// under the TF (the image is the same; off for tests and benchmarks of what it saves).
+    bool cellSkipping = true;
 };
 
 constexpr int LOD_AUTO = -1;

@@ -213,7 +213,17 @@ struct VolumeRenderer::Impl {
     std::unique_ptr<store::BrickCache> cache;
     GpuStats setup;  ///< budgets and what setting up cost
     Buffer *params = nullptr, *pageTable = nullptr, *pageHost = nullptr, *marks = nullptr,
-           *rays = nullptr, *counters = nullptr, *staging = nullptr, *readback = nullptr;
+           *rays = nullptr, *counters = nullptr, *staging = nullptr, *readback = nullptr,
+           *cellMasks = nullptr;
+    /// Cells of a brick for empty-space skipping inside it: cellSize()^3 voxels each, at most
+    /// 4^3 per brick (the shader's CELL and CELLS).
+    int cellSize() const { return std::max(8, m.brickSize / 4); }
+    int cellsPerAxis() const { return m.brickSize / cellSize(); }
+    /// Per slot and cell, the value range of the voxels its samples interpolate (the cell and
+    /// one voxel beyond on each upper face); NaN until the slot is filled.
+    std::vector<float> cellRanges;
+    /// The visible-cell mask of @p slot under the current TF, from cellRanges.
+    void updateCellMask(int64_t slot);
     GpuImage *atlas = nullptr, *gradAtlas = nullptr, *output = nullptr, *lutImage = nullptr,
              *tableImage = nullptr;
     VkDescriptorSet set = VK_NULL_HANDLE;
@@ -236,7 +246,8 @@ struct VolumeRenderer::Impl {
     std::vector<int64_t> load(int level, const std::vector<int64_t>& requested, GpuStats& st);
     /// Decodes what @p pagesWanted's slots need into the host cache.
     void decode(int level, const std::vector<int64_t>& pagesWanted);
-    void gatherSlot(int level, const Index3& brick, uint8_t* density, float* gradient);
+    /// Fills one slot's texels; @p ranges (2 floats per cell) gets its cells' value ranges.
+    void gatherSlot(int level, const Index3& brick, uint8_t* density, float* gradient, float* ranges);
     int densityTexelBytes = 4;
     double encodeLo = 0, encodeScale = 1;  ///< narrow formats store (v - lo) / scale
     /// Passes of a frame for @p camera: a new frame when @p restart or the camera changed,
@@ -325,6 +336,8 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
     capacity = std::min<int64_t>(capacity, IMAGE_LIMIT / (slotTexels * (gradientAtlas ? 16 : densityTexelBytes)));
     slotGrid = atlasSlots(capacity, slotEdge, ctx.properties().limits.maxImageDimension3D);
     slots = std::make_unique<AtlasSlots>(capacity);
+    cellRanges.assign(size_t(capacity) * size_t(2 * cellsPerAxis() * cellsPerAxis() * cellsPerAxis()),
+                      std::numeric_limits<float>::quiet_NaN());
     cache = std::make_unique<store::BrickCache>(reader, hostBudget);
     batchSlots = std::clamp<int64_t>(STAGING_BYTES / slotBytes, 1, capacity);
     logVerbose(str("atlas: ", capacity, " slots of ", slotEdge, "^3 (", mib(capacity * slotBytes),
@@ -376,6 +389,8 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
     rays = &R.buffer(ctx, pixels * 16, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
     counters = &R.buffer(ctx, sizeof(gpu::Counters), VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
     readback = &R.buffer(ctx, pixels * 16, VK_BUFFER_USAGE_TRANSFER_DST_BIT, true);
+    cellMasks = &R.buffer(ctx, VkDeviceSize(slots->capacity()) * 8, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
+    std::memset(cellMasks->mapped, 0xFF, size_t(slots->capacity()) * 8);
 
     // Allocated once and pre-touched (first writes to fresh memory are slow on lavapipe).
     ctx.submitAndWait([&](VkCommandBuffer cmd) {
@@ -423,14 +438,14 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
     si.mipmapMode = VK_SAMPLER_MIPMAP_MODE_NEAREST;
     si.addressModeU = si.addressModeV = si.addressModeW = VK_SAMPLER_ADDRESS_MODE_CLAMP_TO_EDGE;
     check(vkCreateSampler(ctx.device(), &si, nullptr, &R.sampler), "vkCreateSampler");
-    constexpr uint32_t BINDINGS = 11;
+    constexpr uint32_t BINDINGS = 12;
     const VkDescriptorType types[BINDINGS] = {
         VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER,         VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,
         VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER,
         VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE,
         VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,         VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER,
         VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,         VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,
-        VK_DESCRIPTOR_TYPE_STORAGE_BUFFER};
+        VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,         VK_DESCRIPTOR_TYPE_STORAGE_BUFFER};
     std::vector<VkDescriptorSetLayoutBinding> bindings;
     for (uint32_t b = 0; b < BINDINGS; ++b)
         bindings.push_back({b, types[b], 1, VK_SHADER_STAGE_COMPUTE_BIT, nullptr});
@@ -465,7 +480,7 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
           "compute pipeline");
 
     VkDescriptorPoolSize sizes[4] = {{VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER, 1},
-                                     {VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, 5},
+                                     {VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, 6},
                                      {VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, 4},
                                      {VK_DESCRIPTOR_TYPE_STORAGE_IMAGE, 1}};
     VkDescriptorPoolCreateInfo dpi{VK_STRUCTURE_TYPE_DESCRIPTOR_POOL_CREATE_INFO};
@@ -489,6 +504,7 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
     VkDescriptorBufferInfo bRays{rays->buffer, 0, VK_WHOLE_SIZE};
     VkDescriptorBufferInfo bMarks{marks->buffer, 0, VK_WHOLE_SIZE};
     VkDescriptorBufferInfo bStates{states.buffer, 0, VK_WHOLE_SIZE};
+    VkDescriptorBufferInfo bCells{cellMasks->buffer, 0, VK_WHOLE_SIZE};
     std::vector<VkWriteDescriptorSet> writes(BINDINGS, VkWriteDescriptorSet{VK_STRUCTURE_TYPE_WRITE_DESCRIPTOR_SET});
     for (uint32_t b = 0; b < BINDINGS; ++b) {
         writes[b].dstSet = set;
@@ -507,6 +523,7 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
     writes[8].pBufferInfo = &bRays;
     writes[9].pBufferInfo = &bMarks;
     writes[10].pBufferInfo = &bStates;
+    writes[11].pBufferInfo = &bCells;
     vkUpdateDescriptorSets(ctx.device(), BINDINGS, writes.data(), 0, nullptr);
     VkQueryPoolCreateInfo qpi{VK_STRUCTURE_TYPE_QUERY_POOL_CREATE_INFO};
     qpi.queryType = VK_QUERY_TYPE_TIMESTAMP;
@@ -716,7 +733,7 @@ void VolumeRenderer::Impl::decode(int level, const std::vector<int64_t>& pagesWa
 }
 
 void VolumeRenderer::Impl::gatherSlot(int level, const Index3& brick, uint8_t* density,
-                                      float* gradient) {
+                                      float* gradient, float* ranges) {
     const LevelLayout& L = plans[size_t(level)].layout;
     const std::array<double, 3>& spacing = m.levels[size_t(level)].spacingMm;
     const int B = m.brickSize, E = slotEdge;
@@ -747,6 +764,8 @@ void VolumeRenderer::Impl::gatherSlot(int level, const Index3& brick, uint8_t* d
         dens[size_t(r)] = cache->get(level, nb, store::BrickCache::Kind::Density);
         if (gradient) grad[size_t(r)] = cache->get(level, nb, store::BrickCache::Kind::Gradient);
     }
+    const int W = B + 1;  // brick-local voxels 0..B: the brick and the next voxel on each axis
+    std::vector<float> window(size_t(W) * size_t(W) * size_t(W));
     for (int z = 0; z < E; ++z)
         for (int y = 0; y < E; ++y) {
             const int rz = rel[2][size_t(z)], ry = rel[1][size_t(y)];
@@ -758,6 +777,9 @@ void VolumeRenderer::Impl::gatherSlot(int level, const Index3& brick, uint8_t* d
                                                                     (ly + extent[1][size_t(ry)] * lz));
                 const size_t t = size_t(x) + size_t(E) * (size_t(y) + size_t(E) * size_t(z));
                 const float v = dens[r]->density[local];
+                const int wx = x - apron, wy = y - apron, wz = z - apron;
+                if (wx >= 0 && wy >= 0 && wz >= 0 && wx < W && wy < W && wz < W)
+                    window[size_t(wx) + size_t(W) * (size_t(wy) + size_t(W) * size_t(wz))] = v;
                 switch (s.atlasFormat) {
                 case AtlasFormat::Float32:
                     std::memcpy(density + 4 * t, &v, 4);
@@ -789,6 +811,33 @@ void VolumeRenderer::Impl::gatherSlot(int level, const Index3& brick, uint8_t* d
                 }
             }
         }
+    // A sample in cell c interpolates voxels c * C .. (c + 1) * C along each axis.
+    const int C = cellSize(), N = cellsPerAxis();
+    for (int cz = 0; cz < N; ++cz)
+        for (int cy = 0; cy < N; ++cy)
+            for (int cx = 0; cx < N; ++cx) {
+                float lo = std::numeric_limits<float>::infinity(), hi = -lo;
+                for (int z = cz * C; z <= (cz + 1) * C; ++z)
+                    for (int y = cy * C; y <= (cy + 1) * C; ++y) {
+                        const float* row = window.data() + size_t(W) * (size_t(y) + size_t(W) * size_t(z));
+                        for (int x = cx * C; x <= (cx + 1) * C; ++x) lo = std::min(lo, row[x]), hi = std::max(hi, row[x]);
+                    }
+                const size_t c = size_t((cz * N + cy) * N + cx);
+                ranges[2 * c] = lo, ranges[2 * c + 1] = hi;
+            }
+}
+
+void VolumeRenderer::Impl::updateCellMask(int64_t slot) {
+    const int n = cellsPerAxis() * cellsPerAxis() * cellsPerAxis();
+    const float* r = cellRanges.data() + size_t(slot) * size_t(2 * n);
+    uint32_t mask[2] = {0xFFFFFFFFu, 0xFFFFFFFFu};
+    if (s.cellSkipping && !std::isnan(r[0]))
+        for (int c = 0; c < n; ++c)
+            // The gradient magnitude of a cell is not known here: only a TF transparent for
+            // every magnitude hides it (as bricks are decided with gradients on the fly).
+            if (tf.transparentOver(r[2 * c], r[2 * c + 1], 0, std::numeric_limits<double>::max(), LUT_SIZE))
+                mask[c / 32] &= ~(1u << (c % 32));
+    std::memcpy(static_cast<uint32_t*>(cellMasks->mapped) + 2 * slot, mask, sizeof mask);
 }
 
 std::vector<int64_t> VolumeRenderer::Impl::load(int level, const std::vector<int64_t>& requested,
@@ -824,11 +873,15 @@ std::vector<int64_t> VolumeRenderer::Impl::load(int level, const std::vector<int
             decode(level, keys);
             st.ioMs += 1e3 * seconds(t0);
             t0 = std::chrono::steady_clock::now();
+            const size_t cellFloats = size_t(2 * cellsPerAxis() * cellsPerAxis() * cellsPerAxis());
             tbb::parallel_for(size_t(0), n, [&](size_t i) {
                 const Index3 b = brickOfPage(plan.layout, keys[i] - plan.offset);
+                const int64_t slot = assigned[first + i].second;
                 gatherSlot(level, b, base + i * size_t(slotTexels) * size_t(densityTexelBytes),
                            gradientAtlas ? reinterpret_cast<float*>(base + densityBytes) + 4 * i * size_t(slotTexels)
-                                         : nullptr);
+                                         : nullptr,
+                           cellRanges.data() + size_t(slot) * cellFloats);
+                updateCellMask(slot);  // the GPU reads it only after this batch's upload
             });
         } catch (...) {
             // A brick could not be read (the error names it). Leave the atlas consistent for
@@ -1052,6 +1105,8 @@ void VolumeRenderer::setTransferFunction(const TransferFunction& tf) {
     I.uploadTables(tf, /*first=*/false);
     I.replan(tf);
     I.tf = tf;
+    // Cells hidden or shown by the new TF: resident bricks' masks from their stored ranges.
+    for (int64_t slot = 0; slot < I.slots->capacity(); ++slot) I.updateCellMask(slot);
     I.frame = Impl::Frame{};  // the next step starts a new frame
 }
 

@@ -162,6 +162,40 @@ TEST(Streaming, CappedUploadsPerPassGiveTheSameImage) {
     EXPECT_EQ(context().validationErrors(), 0) << context().lastValidationMessage();
 }
 
+TEST(Streaming, TransparentCellsInsideBricksAreSkippedWithoutChangingTheImage) {
+    // The phantom under a bone TF: within resident bricks most 8^3 cells hold only air or soft
+    // tissue. Skipping them takes fewer samples and gives the same image; a TF change updates
+    // the cells of resident bricks (a fresh renderer agrees).
+    test::TempDir dir;
+    store::StoreReader reader(phantomStore(dir.path(), 32));
+    for (const Scene& scene : SCENES) {
+        const TransferFunction tf = parseTransferFunction(scene.tf, scene.name);
+        RenderSettings s = view(scene.gradient, 64);
+        vk::GpuStats on, off;
+        const Image skipped = vk::renderVulkan(context(), reader, tf, s, &on);
+        s.cellSkipping = false;
+        const Image full = vk::renderVulkan(context(), reader, tf, s, &off);
+        std::printf("%s: %lld samples with cell skipping, %lld without\n", scene.name,
+                    (long long)on.samples, (long long)off.samples);
+        EXPECT_EQ(compareImages(skipped, full).maxAbs, 0.0) << scene.name;
+        EXPECT_LE(on.samples, off.samples) << scene.name;
+    }
+    // Bone only: the soft tissue inside the skull's bricks is skipped too.
+    const TransferFunction bone = parseTransferFunction(
+        R"({"type": "data", "data": {"points": [{"x": 300, "rgba": [1, 1, 1, 0]}, {"x": 1000, "rgba": [1, 1, 0.9, 0.9]}]}})",
+        "bone");
+    RenderSettings s = view(GradientMode::DynamicCd6, 64);
+    vk::GpuStats on, off;
+    const Image skipped = vk::renderVulkan(context(), reader, bone, s, &on);
+    s.cellSkipping = false;
+    const Image full = vk::renderVulkan(context(), reader, bone, s, &off);
+    std::printf("bone: %lld samples with cell skipping, %lld without\n", (long long)on.samples,
+                (long long)off.samples);
+    EXPECT_EQ(compareImages(skipped, full).maxAbs, 0.0);
+    EXPECT_LT(double(on.samples), 0.8 * double(off.samples));
+    EXPECT_EQ(context().validationErrors(), 0) << context().lastValidationMessage();
+}
+
 TEST(Streaming, BudgetSmallerThanOneSlotIsAClearError) {
     test::TempDir dir;
     store::StoreReader reader(phantomStore(dir.path()));

@@ -408,6 +408,7 @@ int benchRender(const Args& a) {
                     s.gradient = g;
                     s.filter = filter == "hardware" ? TextureFilter::Hardware : TextureFilter::Shader;
                     s.atlasFormat = parseAtlasFormat(a.getOr("atlas-format", "r32f"));
+                    s.cellSkipping = !a.has("no-cell-skipping");
                     s.camera = orbitCamera(centre, std::sqrt(diagonal), 30, 20, 1.0);
                     vk::VolumeRenderer renderer(context, reader, tf, s);
                     vk::GpuStats stats;

@@ -670,6 +670,7 @@ const std::vector<CommandSpec>& commands() {
                      {"filter", 0, "shader|hardware", "render: GPU trilinear filtering (default shader)"},
                      {"atlas-format", 0, "r32f|r16f|r16|r8", "render: GPU density texels (default r32f)"},
                      {"only", 0, "TEXT", "render: only cases whose 'volume tf estimator' contains TEXT"},
+                     {"no-cell-skipping", 0, "", "render: no empty-space skipping inside bricks (to measure it)"},
                      {"json", 0, "", "print results as JSON"}}),
          {"volcast bench convert --sizes 512,1024",
           "volcast bench dicom ../shared/data/ct_atcm_phantom_ge"}, runBench},
