@@ -219,9 +219,11 @@ struct VolumeRenderer::Impl {
     /// 4^3 per brick (the shader's CELL and CELLS).
     int cellSize() const { return std::max(8, m.brickSize / 4); }
     int cellsPerAxis() const { return m.brickSize / cellSize(); }
-    /// Per slot and cell, the value range of the voxels its samples interpolate (the cell and
-    /// one voxel beyond on each upper face); NaN until the slot is filled.
+    /// Per slot and cell, the value and (precomputed) gradient-magnitude ranges of the voxels
+    /// its samples interpolate (the cell and one voxel beyond on each upper face): 4 floats;
+    /// NaN until the slot is filled.
     std::vector<float> cellRanges;
+    size_t cellFloats() const { return size_t(4 * cellsPerAxis() * cellsPerAxis() * cellsPerAxis()); }
     /// The visible-cell mask of @p slot under the current TF, from cellRanges.
     void updateCellMask(int64_t slot);
     GpuImage *atlas = nullptr, *gradAtlas = nullptr, *output = nullptr, *lutImage = nullptr,
@@ -246,7 +248,8 @@ struct VolumeRenderer::Impl {
     std::vector<int64_t> load(int level, const std::vector<int64_t>& requested, GpuStats& st);
     /// Decodes what @p pagesWanted's slots need into the host cache.
     void decode(int level, const std::vector<int64_t>& pagesWanted);
-    /// Fills one slot's texels; @p ranges (2 floats per cell) gets its cells' value ranges.
+    /// Fills one slot's texels; @p ranges (4 floats per cell) gets its cells' value and
+    /// gradient-magnitude ranges (the latter only with a gradient atlas).
     void gatherSlot(int level, const Index3& brick, uint8_t* density, float* gradient, float* ranges);
     int densityTexelBytes = 4;
     double encodeLo = 0, encodeScale = 1;  ///< narrow formats store (v - lo) / scale
@@ -336,8 +339,7 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
     capacity = std::min<int64_t>(capacity, IMAGE_LIMIT / (slotTexels * (gradientAtlas ? 16 : densityTexelBytes)));
     slotGrid = atlasSlots(capacity, slotEdge, ctx.properties().limits.maxImageDimension3D);
     slots = std::make_unique<AtlasSlots>(capacity);
-    cellRanges.assign(size_t(capacity) * size_t(2 * cellsPerAxis() * cellsPerAxis() * cellsPerAxis()),
-                      std::numeric_limits<float>::quiet_NaN());
+    cellRanges.assign(size_t(capacity) * cellFloats(), std::numeric_limits<float>::quiet_NaN());
     cache = std::make_unique<store::BrickCache>(reader, hostBudget);
     batchSlots = std::clamp<int64_t>(STAGING_BYTES / slotBytes, 1, capacity);
     logVerbose(str("atlas: ", capacity, " slots of ", slotEdge, "^3 (", mib(capacity * slotBytes),
@@ -765,7 +767,7 @@ void VolumeRenderer::Impl::gatherSlot(int level, const Index3& brick, uint8_t* d
         if (gradient) grad[size_t(r)] = cache->get(level, nb, store::BrickCache::Kind::Gradient);
     }
     const int W = B + 1;  // brick-local voxels 0..B: the brick and the next voxel on each axis
-    std::vector<float> window(size_t(W) * size_t(W) * size_t(W));
+    std::vector<float> window(size_t(W) * size_t(W) * size_t(W)), gwindow(gradient ? window.size() : 0);
     for (int z = 0; z < E; ++z)
         for (int y = 0; y < E; ++y) {
             const int rz = rel[2][size_t(z)], ry = rel[1][size_t(y)];
@@ -778,8 +780,9 @@ void VolumeRenderer::Impl::gatherSlot(int level, const Index3& brick, uint8_t* d
                 const size_t t = size_t(x) + size_t(E) * (size_t(y) + size_t(E) * size_t(z));
                 const float v = dens[r]->density[local];
                 const int wx = x - apron, wy = y - apron, wz = z - apron;
-                if (wx >= 0 && wy >= 0 && wz >= 0 && wx < W && wy < W && wz < W)
-                    window[size_t(wx) + size_t(W) * (size_t(wy) + size_t(W) * size_t(wz))] = v;
+                const bool inWindow = wx >= 0 && wy >= 0 && wz >= 0 && wx < W && wy < W && wz < W;
+                const size_t wi = inWindow ? size_t(wx) + size_t(W) * (size_t(wy) + size_t(W) * size_t(wz)) : 0;
+                if (inWindow) window[wi] = v;
                 switch (s.atlasFormat) {
                 case AtlasFormat::Float32:
                     std::memcpy(density + 4 * t, &v, 4);
@@ -808,6 +811,7 @@ void VolumeRenderer::Impl::gatherSlot(int level, const Index3& brick, uint8_t* d
                         gradient[4 * t + size_t(a)] =
                             float(double(g.gradient[3 * local + size_t(a)]) * spacing[size_t(a)]);
                     gradient[4 * t + 3] = g.gradientMagnitude[local];
+                    if (inWindow) gwindow[wi] = g.gradientMagnitude[local];
                 }
             }
         }
@@ -816,26 +820,31 @@ void VolumeRenderer::Impl::gatherSlot(int level, const Index3& brick, uint8_t* d
     for (int cz = 0; cz < N; ++cz)
         for (int cy = 0; cy < N; ++cy)
             for (int cx = 0; cx < N; ++cx) {
-                float lo = std::numeric_limits<float>::infinity(), hi = -lo;
+                float lo = std::numeric_limits<float>::infinity(), hi = -lo, glo = lo, ghi = hi;
                 for (int z = cz * C; z <= (cz + 1) * C; ++z)
                     for (int y = cy * C; y <= (cy + 1) * C; ++y) {
-                        const float* row = window.data() + size_t(W) * (size_t(y) + size_t(W) * size_t(z));
-                        for (int x = cx * C; x <= (cx + 1) * C; ++x) lo = std::min(lo, row[x]), hi = std::max(hi, row[x]);
+                        const size_t row = size_t(W) * (size_t(y) + size_t(W) * size_t(z));
+                        for (int x = cx * C; x <= (cx + 1) * C; ++x) {
+                            lo = std::min(lo, window[row + size_t(x)]), hi = std::max(hi, window[row + size_t(x)]);
+                            if (gradient) glo = std::min(glo, gwindow[row + size_t(x)]), ghi = std::max(ghi, gwindow[row + size_t(x)]);
+                        }
                     }
+                if (!gradient) glo = 0, ghi = std::numeric_limits<float>::max();
                 const size_t c = size_t((cz * N + cy) * N + cx);
-                ranges[2 * c] = lo, ranges[2 * c + 1] = hi;
+                ranges[4 * c] = lo, ranges[4 * c + 1] = hi, ranges[4 * c + 2] = glo, ranges[4 * c + 3] = ghi;
             }
 }
 
 void VolumeRenderer::Impl::updateCellMask(int64_t slot) {
     const int n = cellsPerAxis() * cellsPerAxis() * cellsPerAxis();
-    const float* r = cellRanges.data() + size_t(slot) * size_t(2 * n);
+    const float* r = cellRanges.data() + size_t(slot) * cellFloats();
     uint32_t mask[2] = {0xFFFFFFFFu, 0xFFFFFFFFu};
     if (s.cellSkipping && !std::isnan(r[0]))
         for (int c = 0; c < n; ++c)
-            // The gradient magnitude of a cell is not known here: only a TF transparent for
-            // every magnitude hides it (as bricks are decided with gradients on the fly).
-            if (tf.transparentOver(r[2 * c], r[2 * c + 1], 0, std::numeric_limits<double>::max(), LUT_SIZE))
+            // With a gradient atlas the shader reads the stored magnitudes, whose range the
+            // cell knows; gradients on the fly differ from them, and then only a TF
+            // transparent for every magnitude hides the cell (as bricks are decided).
+            if (tf.transparentOver(r[4 * c], r[4 * c + 1], r[4 * c + 2], r[4 * c + 3], LUT_SIZE))
                 mask[c / 32] &= ~(1u << (c % 32));
     std::memcpy(static_cast<uint32_t*>(cellMasks->mapped) + 2 * slot, mask, sizeof mask);
 }
@@ -873,14 +882,13 @@ std::vector<int64_t> VolumeRenderer::Impl::load(int level, const std::vector<int
             decode(level, keys);
             st.ioMs += 1e3 * seconds(t0);
             t0 = std::chrono::steady_clock::now();
-            const size_t cellFloats = size_t(2 * cellsPerAxis() * cellsPerAxis() * cellsPerAxis());
             tbb::parallel_for(size_t(0), n, [&](size_t i) {
                 const Index3 b = brickOfPage(plan.layout, keys[i] - plan.offset);
                 const int64_t slot = assigned[first + i].second;
                 gatherSlot(level, b, base + i * size_t(slotTexels) * size_t(densityTexelBytes),
                            gradientAtlas ? reinterpret_cast<float*>(base + densityBytes) + 4 * i * size_t(slotTexels)
                                          : nullptr,
-                           cellRanges.data() + size_t(slot) * cellFloats);
+                           cellRanges.data() + size_t(slot) * cellFloats());
                 updateCellMask(slot);  // the GPU reads it only after this batch's upload
             });
         } catch (...) {

@@ -163,9 +163,8 @@ TEST(Streaming, CappedUploadsPerPassGiveTheSameImage) {
 }
 
 TEST(Streaming, TransparentCellsInsideBricksAreSkippedWithoutChangingTheImage) {
-    // The phantom under a bone TF: within resident bricks most 8^3 cells hold only air or soft
-    // tissue. Skipping them takes fewer samples and gives the same image; a TF change updates
-    // the cells of resident bricks (a fresh renderer agrees).
+    // The phantom: within resident bricks many 8^3 cells hold only air (or, under a bone TF,
+    // soft tissue). Skipping them takes fewer samples and gives the same image.
     test::TempDir dir;
     store::StoreReader reader(phantomStore(dir.path(), 32));
     for (const Scene& scene : SCENES) {
@@ -178,7 +177,13 @@ TEST(Streaming, TransparentCellsInsideBricksAreSkippedWithoutChangingTheImage) {
         std::printf("%s: %lld samples with cell skipping, %lld without\n", scene.name,
                     (long long)on.samples, (long long)off.samples);
         EXPECT_EQ(compareImages(skipped, full).maxAbs, 0.0) << scene.name;
-        EXPECT_LE(on.samples, off.samples) << scene.name;
+        // Air cells go under the data TF; with precomputed gradients cells know their
+        // gradient-magnitude range, so the 2D TF skips them too. The curvature scene
+        // estimates gradients on the fly: only bricks, not cells, can prove transparency.
+        if (scene.gradient == GradientMode::DynamicCd6 && std::string(scene.name) != "data")
+            EXPECT_LE(on.samples, off.samples) << scene.name;
+        else
+            EXPECT_LT(double(on.samples), 0.8 * double(off.samples)) << scene.name;
     }
     // Bone only: the soft tissue inside the skull's bricks is skipped too.
     const TransferFunction bone = parseTransferFunction(
