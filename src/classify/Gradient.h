@@ -93,26 +93,31 @@ inline std::array<float, 3> adaptiveGradient(const Fetch& fetch, int64_t i, int6
         for (int b = 0; b < W; ++b)
             for (int a = 0; a < W; ++a) v[c][b][a] = double(fetch(i + a - R, j + b - R, k + c - R));
     double g[CANDIDATES][3];  // g[candidate][axis], per voxel
+    // Separable sums: smooth across two axes, differentiate along the third. Candidates that
+    // share a smoothing (consecutive rows of ACROSS) share its sums.
+    double tx[W][W], ty[W][W], txy[W];  // tx[c][a]: smoothed across y; ty[c][b]: across x
     for (int n = 0; n < CANDIDATES; ++n) {
         const double* A = ALONG[n];
         const double* C = ACROSS[n];
-        // Separable sums: smooth across two axes, differentiate along the third.
-        double tx[W][W] = {}, ty[W][W] = {};  // tx[c][a]: smoothed across y; ty[c][b]: across x
-        for (int c = 0; c < W; ++c)
-            for (int b = 0; b < W; ++b)
-                for (int a = 0; a < W; ++a) {
-                    tx[c][a] += C[b] * v[c][b][a];
-                    ty[c][b] += C[a] * v[c][b][a];
-                }
+        if (n == 0 || !std::equal(C, C + W, ACROSS[n - 1])) {
+            for (int c = 0; c < W; ++c) {
+                for (int q = 0; q < W; ++q) tx[c][q] = ty[c][q] = 0;
+                for (int b = 0; b < W; ++b)
+                    for (int a = 0; a < W; ++a) {
+                        tx[c][a] += C[b] * v[c][b][a];
+                        ty[c][b] += C[a] * v[c][b][a];
+                    }
+                txy[c] = 0;  // smoothed across x and y, for g_z
+                for (int q = 0; q < W; ++q) txy[c] += C[q] * ty[c][q];
+            }
+        }
         double gx = 0, gy = 0, gz = 0;
         for (int c = 0; c < W; ++c) {
-            double txy = 0;  // smoothed across x and y, for g_z
             for (int q = 0; q < W; ++q) {
                 gx += C[c] * A[q] * tx[c][q];
                 gy += C[c] * A[q] * ty[c][q];
-                txy += C[q] * ty[c][q];
             }
-            gz += A[c] * txy;
+            gz += A[c] * txy[c];
         }
         g[n][0] = gx, g[n][1] = gy, g[n][2] = gz;
     }

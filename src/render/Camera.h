@@ -29,6 +29,7 @@ struct Camera {
     double orthographicWidth = 0;  ///< > 0: orthographic with this image width (mm)
 
     bool orthographic() const { return orthographicWidth > 0; }
+    bool operator==(const Camera&) const = default;
 };
 
 /// A ray in world space (direction unit length).

@@ -20,7 +20,6 @@ void checkFinite(const Image& image, const std::string& what) {
                          " is ", image.pixel(x, y)[c], " (a renderer bug; nothing was written)");
 }
 
-namespace {
 float linearToSrgb(float v) {
     v = std::clamp(v, 0.0f, 1.0f);
     return v <= 0.0031308f ? 12.92f * v : 1.055f * std::pow(v, 1 / 2.4f) - 0.055f;
@@ -28,6 +27,8 @@ float linearToSrgb(float v) {
 float srgbToLinear(float v) {
     return v <= 0.04045f ? v / 12.92f : std::pow((v + 0.055f) / 1.055f, 2.4f);
 }
+
+namespace {
 std::string lowerExtension(const std::filesystem::path& p) {
     std::string e = p.extension().string();
     for (auto& c : e) c = char(std::tolower(static_cast<unsigned char>(c)));

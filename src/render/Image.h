@@ -30,6 +30,10 @@ void writeImage(const Image& image, const std::filesystem::path& path, bool forc
 /// sRGB unless @p pngIsLinear (as VTK writes its windows); a PNG without alpha is opaque.
 Image readImage(const std::filesystem::path& path, bool pngIsLinear = false);
 
+/// The sRGB transfer function and its inverse on [0, 1] (linearToSrgb clamps its input).
+float linearToSrgb(float linear);
+float srgbToLinear(float srgb);
+
 /// Differences of linear float images of equal size, over all four channels.
 struct ImageDifference {
     double rmse = 0, maxAbs = 0;

@@ -87,8 +87,8 @@ std::vector<Variant> variants(bool quick, const Dataset& d, int levels) {
                  }});
     for (int level = 1; level <= 2 && level < levels; ++level)
         v.push_back({"lod", str(level), "", [level](RenderSettings& s) { s.lod = level; }});
-    for (const char* key : {"brick16", "brick64"})
-        if (d.stores.count(key)) v.push_back({"brick", key + 5, key, [](RenderSettings&) {}});
+    for (const auto& [key, edge] : {std::pair{"brick16", "16"}, std::pair{"brick64", "64"}})
+        if (d.stores.count(key)) v.push_back({"brick", edge, key, [](RenderSettings&) {}});
     for (double ert : {0.9, 0.95, 1.0})
         v.push_back({"ert", str(ert), "", [ert](RenderSettings& s) { s.ertThreshold = ert; }});
     return v;

@@ -18,12 +18,14 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <fstream>
 #include <functional>
 #include <memory>
 #include <numbers>
+#include <optional>
 
 namespace fs = std::filesystem;
 
@@ -32,12 +34,20 @@ namespace {
 
 void checkImGui(VkResult r) { vk::check(r, "ImGui Vulkan backend"); }
 
-/// Linear [0, 1] to an 8-bit sRGB code.
-uint8_t toSrgb8(float linear) {
-    const double c = std::clamp(double(linear), 0.0, 1.0);
-    const double s = c <= 0.0031308 ? 12.92 * c : 1.055 * std::pow(c, 1 / 2.4) - 0.055;
-    return uint8_t(std::lround(s * 255));
-}
+/// Linear values to 8-bit sRGB codes without a pow per channel (the display path runs every
+/// frame): the code of v is the number of code midpoints, mapped back to linear, below it.
+class SrgbEncoder {
+public:
+    SrgbEncoder() {
+        for (int i = 0; i < 255; ++i) mEdges[size_t(i)] = srgbToLinear((float(i) + 0.5f) / 255.0f);
+    }
+    uint8_t operator()(float linear) const {
+        return uint8_t(std::upper_bound(mEdges.begin(), mEdges.end(), linear) - mEdges.begin());
+    }
+
+private:
+    std::array<float, 255> mEdges{};
+};
 
 std::string readText(const fs::path& path) {
     std::ifstream in(path);
@@ -227,6 +237,7 @@ struct Orbit {
 
 /// The renderer's image as sRGB bytes in the swapchain's channel order, over black.
 void encode(const Image& image, VkFormat format, uint8_t* out) {
+    static const SrgbEncoder toSrgb8;
     const bool bgr = format == VK_FORMAT_B8G8R8A8_UNORM;
     const size_t n = size_t(image.width) * size_t(image.height);
     for (size_t p = 0; p < n; ++p) {
@@ -321,10 +332,7 @@ struct CurvePanel {
 /// The inverse of encode: window bytes back to linear RGBA (exact for 8-bit sRGB codes).
 void decode(const uint8_t* in, VkFormat format, Image& image) {
     const bool bgr = format == VK_FORMAT_B8G8R8A8_UNORM;
-    auto linear = [](uint8_t v) {
-        const double s = v / 255.0;
-        return float(s <= 0.04045 ? s / 12.92 : std::pow((s + 0.055) / 1.055, 2.4));
-    };
+    auto linear = [](uint8_t v) { return srgbToLinear(float(v) / 255.0f); };
     const size_t n = size_t(image.width) * size_t(image.height);
     for (size_t p = 0; p < n; ++p) {
         float* c = image.rgba.data() + 4 * p;
@@ -439,8 +447,11 @@ int runViewer(const ViewerOptions& o) {
     try {
         std::unique_ptr<vk::VolumeRenderer> renderer;
         vk::Buffer staging;
+        // The camera and preview level whose converged image the staging buffer holds.
+        std::optional<std::pair<Camera, int>> shown;
         auto rebuild = [&](int w, int h) {
             vkDeviceWaitIdle(device);
+            shown.reset();
             settings.width = w, settings.height = h;
             renderer = std::make_unique<vk::VolumeRenderer>(ctx, reader, tf, settings, o.streaming);
             staging.destroy(device);
@@ -496,7 +507,7 @@ int runViewer(const ViewerOptions& o) {
         size_t nextAction = 0;
         int waitFrames = 0;
         bool waitConverged = false, quit = false, done = false, tfChanged = false, resize = false;
-        int resizeW = 0, resizeH = 0, screenshots = 0;
+        int screenshots = 0;
         std::string windowShot;  // pending: read the next presented frame back
         bool showPanel = true;
         int forcedPreview = -1;  // -1: one coarser level while the user moves the camera
@@ -582,7 +593,6 @@ int runViewer(const ViewerOptions& o) {
                 ImGui_ImplVulkan_SetMinImageCount(swap.minImages);
                 rebuild(int(swap.extent.width), int(swap.extent.height));
                 resize = false;
-                (void)resizeW, (void)resizeH;
             }
 
             // Mouse: orbit, pan, zoom (ImGui keeps the events over its panels).
@@ -631,18 +641,26 @@ int runViewer(const ViewerOptions& o) {
                 rebuild(int(swap.extent.width), int(swap.extent.height));
                 settingsChanged = false;
                 tfChanged = false;
+                shown.reset();
             }
             if (tfChanged) {
                 renderer->setTransferFunction(tf);
                 tfChanged = false;
+                shown.reset();
             }
 
-            renderer->setPreviewLevels(forcedPreview >= 0 ? forcedPreview : interacting ? 1 : 0);
-            // Render a few passes of the frame for this camera (progressive).
-            const auto t0 = std::chrono::steady_clock::now();
-            image = renderer->renderStep(camera, o.passesPerFrame, done, &stats);
-            frameMs = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-            encode(image, swap.format, static_cast<uint8_t*>(staging.mapped));
+            const int preview = forcedPreview >= 0 ? forcedPreview : interacting ? 1 : 0;
+            renderer->setPreviewLevels(preview);
+            // Render a few passes of the frame for this camera (progressive), unless the staging
+            // buffer already holds its converged image (a still view: only the overlay redraws).
+            if (!(done && shown && shown->first == camera && shown->second == preview)) {
+                const auto t0 = std::chrono::steady_clock::now();
+                image = renderer->renderStep(camera, o.passesPerFrame, done, &stats);
+                frameMs = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+                encode(image, swap.format, static_cast<uint8_t*>(staging.mapped));
+                if (done) shown = std::pair(camera, preview);
+                else shown.reset();
+            }
 
             // The overlay.
             ImGui_ImplVulkan_NewFrame();

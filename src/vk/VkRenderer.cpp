@@ -956,11 +956,7 @@ Image VolumeRenderer::Impl::render(const Camera& camera, GpuStats& st, bool rest
     const auto start = std::chrono::steady_clock::now();
     const int64_t read0 = processBytesRead();
     const store::BrickCacheStats cache0 = cache->stats();
-    const auto sameCamera = [](const Camera& a, const Camera& b) {
-        return a.eye == b.eye && a.target == b.target && a.up == b.up && a.fovYDeg == b.fovYDeg &&
-               a.orthographicWidth == b.orthographicWidth;
-    };
-    if (restart || !frame.active || !sameCamera(frame.camera, camera)) {
+    if (restart || !frame.active || !(frame.camera == camera)) {
         frame = Frame{};
         frame.active = true;
         frame.camera = camera;
