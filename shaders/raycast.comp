@@ -225,58 +225,71 @@ void main() {
     uvec2 cells = uvec2(0xFFFFFFFFu);  // the current brick's visible cells
     const uint m = (1u << PAGE_SLOT_BITS) - 1u;
     for (int k = k0; k < count; ++k) {
-        vec3 p = first + float(k) * sd;
-        ivec3 q = ivec3(clamp(p, vec3(0.0), P.dims.xyz - 1.0));
-        ivec3 b = min(q / BRICK_SIZE, P.bricks.xyz - 1);
-        int index = (b.z * P.bricks.y + b.y) * P.bricks.x + b.x;
-        if (index != current) {
-            current = index;
-            page = pages[P.stream.x + index];
-            uint slotBits = page & PAGE_SLOT_MASK;
-            gResident = (page & PAGE_CONSTANT) == 0u && slotBits != PAGE_NO_SLOT;
-            if ((page & (PAGE_SKIP | PAGE_CONSTANT)) == 0u && !gResident) {
-                marks[P.stream.x + index] = uint(P.stream.y);
-                next = k;
-                break;
+        // On to the next sample to classify, over skipped bricks and transparent cells. This
+        // inner loop fetches no texels, so the lanes of a SIMD group that skip catch up
+        // cheaply and then classify together (a skip in the outer loop would cost every lane
+        // a whole sample).
+        vec3 p;
+        bool stalled = false;
+        for (;;) {
+            p = first + float(k) * sd;
+            ivec3 q = ivec3(clamp(p, vec3(0.0), P.dims.xyz - 1.0));
+            ivec3 b = min(q / BRICK_SIZE, P.bricks.xyz - 1);
+            int index = (b.z * P.bricks.y + b.y) * P.bricks.x + b.x;
+            if (index != current) {
+                current = index;
+                page = pages[P.stream.x + index];
+                uint slotBits = page & PAGE_SLOT_MASK;
+                gResident = (page & PAGE_CONSTANT) == 0u && slotBits != PAGE_NO_SLOT;
+                if ((page & (PAGE_SKIP | PAGE_CONSTANT)) == 0u && !gResident) {
+                    marks[P.stream.x + index] = uint(P.stream.y);
+                    stalled = true;
+                    break;
+                }
+                if (gResident) {
+                    marks[P.stream.w + P.stream.x + index] = uint(P.stream.y);
+                    ivec3 slot = ivec3(slotBits & m, (slotBits >> PAGE_SLOT_BITS) & m,
+                                       (slotBits >> (2u * PAGE_SLOT_BITS)) & m);
+                    gOffset = slot * P.slots.w - b * BRICK_SIZE + int(P.atlasScale.w);
+                    cells = cellMasks[(slot.z * P.slots.y + slot.y) * P.slots.x + slot.x];
+                } else {
+                    cells = uvec2(0xFFFFFFFFu);
+                }
             }
-            if (gResident) {
-                marks[P.stream.w + P.stream.x + index] = uint(P.stream.y);
-                ivec3 slot = ivec3(slotBits & m, (slotBits >> PAGE_SLOT_BITS) & m,
-                                   (slotBits >> (2u * PAGE_SLOT_BITS)) & m);
-                gOffset = slot * P.slots.w - b * BRICK_SIZE + int(P.atlasScale.w);
-                cells = cellMasks[(slot.z * P.slots.y + slot.y) * P.slots.x + slot.x];
-            } else {
-                cells = uvec2(0xFFFFFFFFu);
+            // The box the ray may jump out of: a brick transparent under this TF, or a
+            // transparent cell of a resident one.
+            vec3 lo, hi;
+            bool jump = false;
+            if ((page & PAGE_SKIP) != 0u) {
+                // Only inner faces bound it: beyond the volume's faces the ray has no samples.
+                lo = mix(vec3(-1e30), vec3(b * BRICK_SIZE), greaterThan(b, ivec3(0)));
+                hi = mix(vec3(1e30), vec3((b + 1) * BRICK_SIZE), lessThan(b, P.bricks.xyz - 1));
+                jump = true;
+            } else if (CELLS > 1 && (cells.x & cells.y) != 0xFFFFFFFFu) {
+                ivec3 c = min((q - b * BRICK_SIZE) / CELL, ivec3(CELLS - 1));
+                int bit = (c.z * CELLS + c.y) * CELLS + c.x;
+                if (((bit < 32 ? cells.x : cells.y) & (1u << uint(bit & 31))) == 0u) {
+                    lo = vec3(b * BRICK_SIZE + c * CELL);
+                    hi = lo + float(CELL);
+                    jump = true;
+                }
             }
-        }
-        if ((page & PAGE_SKIP) != 0u) {
-            // Transparent under this TF: jump to the last sample before the ray leaves the
-            // brick (one sample early, so round-off can never skip a sample of the next one).
+            if (!jump) break;
             float exitK = 1e30;
             for (int a = 0; a < 3; ++a) {
-                if (sd[a] > 0.0 && b[a] < P.bricks[a] - 1)
-                    exitK = min(exitK, (float((b[a] + 1) * BRICK_SIZE) - first[a]) / sd[a]);
-                else if (sd[a] < 0.0 && b[a] > 0)
-                    exitK = min(exitK, (float(b[a] * BRICK_SIZE) - first[a]) / sd[a]);
+                if (sd[a] > 0.0) exitK = min(exitK, (hi[a] - first[a]) / sd[a]);
+                else if (sd[a] < 0.0) exitK = min(exitK, (lo[a] - first[a]) / sd[a]);
             }
-            k = max(k, int(min(ceil(exitK), float(count))) - 2);  // the loop's ++k adds one
-            continue;
+            // To the last sample before the exit (one early, so that round-off never skips a
+            // sample of the next box), and at least one on, so that the ray always advances.
+            k = max(k + 1, int(min(ceil(exitK), float(count))) - 1);
+            if (k >= count) break;
         }
-        if (CELLS > 1 && (cells.x & cells.y) != 0xFFFFFFFFu) {
-            ivec3 c = min((q - b * BRICK_SIZE) / CELL, ivec3(CELLS - 1));
-            int bit = (c.z * CELLS + c.y) * CELLS + c.x;
-            if (((bit < 32 ? cells.x : cells.y) & (1u << uint(bit & 31))) == 0u) {
-                // A transparent cell: on to the last sample before the ray leaves it.
-                vec3 lo = vec3(b * BRICK_SIZE + c * CELL), hi = lo + float(CELL);
-                float exitK = 1e30;
-                for (int a = 0; a < 3; ++a) {
-                    if (sd[a] > 0.0) exitK = min(exitK, (hi[a] - first[a]) / sd[a]);
-                    else if (sd[a] < 0.0) exitK = min(exitK, (lo[a] - first[a]) / sd[a]);
-                }
-                k = max(k, int(min(ceil(exitK), float(count))) - 2);
-                continue;
-            }
+        if (stalled) {
+            next = k;
+            break;
         }
+        if (k >= count) break;
         ++taken;
         float value = density(p);
         vec3 gw = vec3(0.0);

@@ -370,9 +370,35 @@ int benchRender(const Args& a) {
         };
     };
     vk::Context context(vk::DeviceChoice{a.getOr("device", "")}, false);
+    // GPU frame time: the median of 5 frames after a warm-up frame that uploads the bricks.
+    struct Timed {
+        double medianMs = 0, minMs = 0, maxMs = 0;
+        int64_t samples = 0;
+        std::string device;
+        Image image;
+    };
+    auto timeVolcast = [&context](store::StoreReader& reader, const RenderSettings& s,
+                                  const TransferFunction& tf) {
+        vk::VolumeRenderer renderer(context, reader, tf, s);
+        vk::GpuStats stats;
+        renderer.render(s.camera, &stats);
+        std::vector<double> ms;
+        Timed t;
+        for (int f = 0; f < 5; ++f) {
+            t.image = renderer.render(s.camera, &stats);
+            ms.push_back(stats.gpuMs);
+        }
+        std::sort(ms.begin(), ms.end());
+        t.medianMs = ms[2];
+        t.minMs = ms.front();
+        t.maxMs = ms.back();
+        t.samples = stats.samples;
+        t.device = stats.device;
+        return t;
+    };
     std::printf("device: %s\n", context.deviceName().c_str());
-    std::printf("%-18s %5s %-16s %-14s %10s %12s %10s %10s\n", "volume", "size", "estimator",
-                "tf", "median ms", "Msamples/s", "rmse", "max abs");
+    std::printf("%-18s %5s %-22s %-14s %10s %12s %10s %10s  %s\n", "volume", "size", "estimator",
+                "tf", "median ms", "Msamples/s", "rmse", "max abs", "reference");
     nlohmann::json results = nlohmann::json::array();
     const int brickSize = int(parseSizes(a.getOr("brick-size", "32"), "--brick-size")[0]);
     const std::string only = a.getOr("only", "");
@@ -410,50 +436,76 @@ int benchRender(const Args& a) {
                     s.atlasFormat = parseAtlasFormat(a.getOr("atlas-format", "r32f"));
                     s.cellSkipping = !a.has("no-cell-skipping");
                     s.camera = orbitCamera(centre, std::sqrt(diagonal), 30, 20, 1.0);
-                    vk::VolumeRenderer renderer(context, reader, tf, s);
-                    vk::GpuStats stats;
-                    renderer.render(s.camera, &stats);  // warm-up
-                    std::vector<double> ms;
-                    Image image;
-                    for (int f = 0; f < 5; ++f) {
-                        image = renderer.render(s.camera, &stats);
-                        ms.push_back(stats.gpuMs);
-                    }
-                    std::sort(ms.begin(), ms.end());
+                    const Timed t = timeVolcast(reader, s, tf);
                     const Image ref = renderReference(reader, tf, s);
-                    const ImageDifference d = compareImages(image, ref);
-                    const double msps = double(stats.samples) / (ms[2] * 1e3);
-                    std::printf("%-18s %5d %-16s %-14s %10.1f %12.1f %10.2g %10.2g\n", v.name.c_str(),
-                                size, toString(g), tfSpec.name, ms[2], msps, d.rmse, d.maxAbs);
+                    const ImageDifference d = compareImages(t.image, ref);
+                    const double msps = double(t.samples) / (t.medianMs * 1e3);
+                    std::printf("%-18s %5d %-22s %-14s %10.1f %12.1f %10.2g %10.2g  %s\n", v.name.c_str(),
+                                size, toString(g), tfSpec.name, t.medianMs, msps, d.rmse, d.maxAbs, "same");
                     std::fflush(stdout);
                     // VTK's mappers take 1D data TFs only; run them once per TF (their
-                    // gradients are their own).
+                    // gradients are their own). They sample elsewhere along the rays than
+                    // volcast (its reference shares volcast's sample positions), so every
+                    // renderer is measured against a converged image here: the reference at
+                    // 1/8 of the step without early termination. volcast also renders at 2x
+                    // and 4x the step: the fastest of its settings whose RMSE is no larger
+                    // than a mapper's is the comparison at equal error.
                     if (a.has("vtk") && tf.kind == TfKind::Data1D &&
                         (g == GradientMode::PrecomputedCd6 || !tf.usesShading())) {
-                        RenderSettings sb = s;
-                        sb.background = {0, 0, 0, 1};
-                        const Image refOverBlack = renderReference(reader, tf, sb);
+                        RenderSettings sc = s;
+                        sc.background = {0, 0, 0, 1};
+                        sc.stepVoxels = s.stepVoxels / 8;
+                        sc.ertThreshold = 1.0;
+                        const Image converged = renderReference(reader, tf, sc);
+                        struct Row {
+                            std::string name;
+                            double ms, rmse, maxAbs;
+                        };
+                        std::vector<Row> own;
+                        for (double factor : {1.0, 2.0, 4.0}) {
+                            RenderSettings sv = s;
+                            sv.stepVoxels = s.stepVoxels * factor;
+                            const Timed tv = factor == 1.0 ? t : timeVolcast(reader, sv, tf);
+                            const ImageDifference e = compareRgb(tv.image, converged);
+                            own.push_back({str("volcast step ", sv.stepVoxels), tv.medianMs, e.rmse, e.maxAbs});
+                        }
+                        std::vector<Row> peers;
                         for (const char* mapper : {"fixed", "gpu"}) {
                             const auto peer = runVtkPeer(dir, reader, tf, s, mapper);
                             if (!peer) continue;
-                            const ImageDifference pd = compareRgb(peer->image, refOverBlack);
-                            std::printf("%-18s %5d %-16s %-14s %10.1f %12s %10.2g %10.2g\n",
-                                        v.name.c_str(), size,
-                                        mapper == std::string("fixed") ? "VTK fixed-point" : "VTK GPU (llvmpipe)",
-                                        tfSpec.name, 1e3 * peer->medianSeconds, "-", pd.rmse, pd.maxAbs);
-                            std::fflush(stdout);
-                            results.push_back({{"volume", v.name}, {"size", size},
-                                               {"estimator", str("vtk-", mapper)}, {"tf", tfSpec.name},
-                                               {"medianMs", 1e3 * peer->medianSeconds},
-                                               {"rmse", pd.rmse}, {"maxAbs", pd.maxAbs}});
+                            const ImageDifference pd = compareRgb(peer->image, converged);
+                            peers.push_back({mapper == std::string("fixed") ? "VTK fixed-point" : "VTK GPU (llvmpipe)",
+                                             1e3 * peer->medianSeconds, pd.rmse, pd.maxAbs});
                         }
+                        for (const auto& rows : {own, peers})
+                            for (const Row& r : rows) {
+                                std::printf("%-18s %5d %-22s %-14s %10.1f %12s %10.2g %10.2g  %s\n",
+                                            v.name.c_str(), size, r.name.c_str(), tfSpec.name, r.ms, "-",
+                                            r.rmse, r.maxAbs, "converged");
+                                results.push_back({{"volume", v.name}, {"size", size}, {"estimator", r.name},
+                                                   {"tf", tfSpec.name}, {"medianMs", r.ms}, {"rmse", r.rmse},
+                                                   {"maxAbs", r.maxAbs}, {"reference", "converged"}});
+                            }
+                        for (const Row& peer : peers) {
+                            const Row* best = nullptr;
+                            for (const Row& r : own)
+                                if (r.rmse <= peer.rmse && (!best || r.ms < best->ms)) best = &r;
+                            if (best)
+                                std::printf("  equal error: %s %.1f ms (rmse %.2g) against %s %.1f ms (rmse %.2g): "
+                                            "%.2fx the time\n", best->name.c_str(), best->ms, best->rmse,
+                                            peer.name.c_str(), peer.ms, peer.rmse, best->ms / peer.ms);
+                            else
+                                std::printf("  equal error: no volcast step here is as close as %s (rmse %.2g)\n",
+                                            peer.name.c_str(), peer.rmse);
+                        }
+                        std::fflush(stdout);
                     }
                     results.push_back({{"volume", v.name}, {"size", size}, {"estimator", toString(g)},
-                                       {"tf", tfSpec.name}, {"medianMs", ms[2]},
-                                       {"minMs", ms.front()}, {"maxMs", ms.back()},
-                                       {"samples", stats.samples}, {"msamplesPerSecond", msps},
-                                       {"rmse", d.rmse}, {"maxAbs", d.maxAbs},
-                                       {"device", stats.device}});
+                                       {"tf", tfSpec.name}, {"medianMs", t.medianMs},
+                                       {"minMs", t.minMs}, {"maxMs", t.maxMs},
+                                       {"samples", t.samples}, {"msamplesPerSecond", msps},
+                                       {"rmse", d.rmse}, {"maxAbs", d.maxAbs}, {"reference", "same"},
+                                       {"device", t.device}});
                 }
     }
     if (a.has("keep")) std::printf("kept %s\n", dir.c_str());
