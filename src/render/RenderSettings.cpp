@@ -52,6 +52,27 @@ AtlasFormat parseAtlasFormat(const std::string& name) {
     fail(ErrorCategory::Usage, "--atlas-format: unknown format '", name, "' (r32f, r16f, r16, r8)");
 }
 
+const char* toString(TextureFilter f) {
+    switch (f) {
+    case TextureFilter::Auto: return "auto";
+    case TextureFilter::Shader: return "shader";
+    case TextureFilter::Hardware: return "hardware";
+    }
+    return "?";
+}
+
+TextureFilter parseTextureFilter(const std::string& name) {
+    for (TextureFilter f : {TextureFilter::Auto, TextureFilter::Shader, TextureFilter::Hardware})
+        if (name == toString(f)) return f;
+    fail(ErrorCategory::Usage, "--filter: unknown filter '", name, "' (auto, shader, hardware)");
+}
+
+TextureFilter resolveFilter(TextureFilter f, AtlasFormat atlas, bool cpuDevice) {
+    if (f != TextureFilter::Auto) return f;
+    const bool floatWeights = atlas == AtlasFormat::Float32 || atlas == AtlasFormat::Unorm16;
+    return cpuDevice && floatWeights ? TextureFilter::Hardware : TextureFilter::Shader;
+}
+
 double shadingEpsilon(double gradientMagnitudeMax, double valueMagnitude, double minSpacingMm) {
     const double floor = 1e-3 * valueMagnitude / std::max(minSpacingMm, 1e-30);
     return 1e-4 * std::max({gradientMagnitudeMax, floor, 1e-30});

@@ -43,9 +43,13 @@ const char* precomputedEstimator(GradientMode m);
 
 /// How the GPU reconstructs between voxels (the reference always interpolates in double).
 enum class TextureFilter {
-    Shader,    ///< eight texel fetches, float weights: exact and bricking-invariant (default)
+    Auto,      ///< Hardware where the texture unit filters in float (see resolveFilter), else Shader
+    Shader,    ///< eight texel fetches, float weights: exact and bricking-invariant
     Hardware,  ///< the texture unit's linear filter: faster on GPUs, weights may be quantised
 };
+const char* toString(TextureFilter f);
+/// "auto", "shader", "hardware"; Error(Usage) otherwise.
+TextureFilter parseTextureFilter(const std::string& name);
 
 /// How the GPU atlas stores density (the reference always reads the store's float32 values).
 /// Below 32 bits, values are stored as (v - lo) / (hi - lo) over the store's value range and
@@ -55,6 +59,13 @@ enum class AtlasFormat { Float32, Float16, Unorm16, Unorm8 };
 const char* toString(AtlasFormat f);
 /// "r32f", "r16f", "r16", "r8"; Error(Usage) otherwise.
 AtlasFormat parseAtlasFormat(const std::string& name);
+
+/// The filter Auto stands for. A CPU device (lavapipe) filters r32f and r16 texels with float
+/// weights: its texture unit gives the shader filter's image to float round-off (max abs
+/// 8e-6 on Marschner-Lobb) at about 0.75x the time, so Auto takes it there. It quantises r8
+/// (max abs 0.047) and r16f (0.0017), and GPUs quantise the weights themselves (8 bits on
+/// common hardware), so everywhere else Auto keeps the exact shader filter.
+TextureFilter resolveFilter(TextureFilter f, AtlasFormat atlas, bool cpuDevice);
 
 struct RenderSettings {
     int width = 256, height = 256;
@@ -66,7 +77,7 @@ struct RenderSettings {
     double sphereRadius = 1.0;       ///< r of eq. 3 (voxels)
     double ertThreshold = 0.99;      ///< early ray termination
     std::array<double, 4> background{0, 0, 0, 0};  ///< straight RGBA under the volume
-    TextureFilter filter = TextureFilter::Shader;
+    TextureFilter filter = TextureFilter::Auto;
     bool jitter = false;             ///< per-pixel sample offset (see jitterOffset)
     int lod = 0;                     ///< pyramid level, or LOD_AUTO (render/Lod.h's rule)
     AtlasFormat atlasFormat = AtlasFormat::Float32;  ///< GPU only

@@ -45,6 +45,8 @@ public:
     const VkPhysicalDeviceProperties& properties() const { return mProperties; }
     const VkPhysicalDeviceMemoryProperties& memoryProperties() const { return mMemory; }
     std::string deviceName() const { return mProperties.deviceName; }
+    /// A CPU implementation (lavapipe), whose texture unit is code running on the CPU.
+    bool cpuDevice() const { return mProperties.deviceType == VK_PHYSICAL_DEVICE_TYPE_CPU; }
     bool validationEnabled() const { return mMessenger != VK_NULL_HANDLE; }
     /// Validation-layer errors reported so far (tests fail on any).
     int validationErrors() const { return mValidationErrors; }

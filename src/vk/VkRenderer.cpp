@@ -198,6 +198,7 @@ struct VolumeRenderer::Impl {
     store::StoreReader& reader;
     TransferFunction tf;
     const RenderSettings s;
+    const TextureFilter filter;  ///< s.filter resolved for this device (never Auto)
     const StreamingOptions streaming;
     const store::StoreManifest& m;
     Resources R;
@@ -273,7 +274,9 @@ struct VolumeRenderer::Impl {
 VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
                            const TransferFunction& transfer, const RenderSettings& settings,
                            const StreamingOptions& streamingOptions)
-    : ctx(context), reader(store), tf(transfer), s(settings), streaming(streamingOptions),
+    : ctx(context), reader(store), tf(transfer), s(settings),
+      filter(resolveFilter(settings.filter, settings.atlasFormat, context.cpuDevice())),
+      streaming(streamingOptions),
       m(store.manifest()), R(context.device()) {
     const auto start = std::chrono::steady_clock::now();
     const bool needGradient = tf.usesGradientMagnitude() || tf.usesShading() || tf.usesCurvature();
@@ -466,7 +469,7 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
     // Specialization: what the scene does not use is compiled out.
     const uint32_t spec[6] = {uint32_t(tf.kind), uint32_t(s.gradient), uint32_t(tf.shading.model),
                               needGradient ? 1u : 0u,
-                              s.filter == TextureFilter::Shader ? 1u : 0u,
+                              filter == TextureFilter::Shader ? 1u : 0u,
                               uint32_t(m.brickSize)};
     VkSpecializationMapEntry entries[6];
     for (uint32_t i = 0; i < 6; ++i) entries[i] = {i, i * 4, 4};
@@ -532,6 +535,7 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
     qpi.queryCount = 2;
     check(vkCreateQueryPool(ctx.device(), &qpi, nullptr, &R.queries), "query pool");
     setup.device = ctx.deviceName();
+    setup.filter = toString(filter);
     setup.atlasSlots = capacity;
     setup.atlasBytes = capacity * slotBytes;
     setup.gpuBudget = gpuBudget;

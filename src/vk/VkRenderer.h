@@ -43,6 +43,7 @@ struct StreamingOptions {
 /// One frame's account (the first frame includes setting up).
 struct GpuStats {
     std::string device;
+    std::string filter;             ///< the trilinear filter used ("shader" or "hardware")
     int level = 0;                  ///< pyramid level rendered
     int64_t samples = 0;            ///< samples classified on the GPU
     int64_t bricks = 0;             ///< bricks of the level

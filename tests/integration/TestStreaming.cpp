@@ -38,6 +38,10 @@ RenderSettings view(GradientMode g, int size = 64) {
     s.width = s.height = size;
     s.camera = orbitCamera({0, 0, 0}, 346, 30, 20, 1.0);
     s.gradient = g;
+    // The exact filter: streaming puts bricks in other slots, and lavapipe's texture unit (what
+    // Auto takes there) rounds coordinates differently per slot, so only the shader filter
+    // gives bit-identical images, which these tests assert.
+    s.filter = TextureFilter::Shader;
     return s;
 }
 

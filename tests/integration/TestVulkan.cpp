@@ -38,6 +38,10 @@ RenderSettings settings(const store::StoreManifest&, GradientMode g) {
     s.camera = orbitCamera({0, 0, 0}, 346, 30, 20, 1.0);
     s.gradient = g;
     s.stepVoxels = 0.5;
+    // The exact filter, whatever the device (Auto takes lavapipe's texture unit, which rounds
+    // coordinates differently in different atlas slots): the bounds below are the estimators'
+    // and formats' own. Vulkan.AutoFilterTakesTheTextureUnitOnlyWhereItFiltersInFloat checks what Auto picks and costs.
+    s.filter = TextureFilter::Shader;
     return s;
 }
 
@@ -294,6 +298,37 @@ TEST(Vulkan, RealChestCtBoneCoverage) {
                 (long long)stats.bricksResident, (long long)stats.bricks);
     // Measured 0.0805 on lavapipe (2026-12-12); a GPU may differ by float round-off at edges.
     EXPECT_NEAR(coverage, /*measured=*/0.0805, /*tolerance=*/0.005);
+    EXPECT_EQ(context().validationErrors(), 0) << context().lastValidationMessage();
+}
+
+TEST(Vulkan, AutoFilterTakesTheTextureUnitOnlyWhereItFiltersInFloat) {
+    // Auto: lavapipe's texture unit for r32f and r16 (float weights there: the shader filter's
+    // image to coordinate round-off), the exact shader filter for r16f and r8 (lavapipe
+    // quantises those) and on every GPU. Bounds: measured on lavapipe (comments) times ~1.5,
+    // far below the 8-bit output step (2e-3) and the formats' own errors.
+    test::TempDir dir;
+    store::StoreReader reader(sheppLoganStore(dir.path(), 16, false));
+    const TransferFunction tf = parseTransferFunction(SKIN_BONE, "skin-bone");
+    for (AtlasFormat f : {AtlasFormat::Float32, AtlasFormat::Unorm16, AtlasFormat::Float16,
+                          AtlasFormat::Unorm8}) {
+        RenderSettings s = settings(reader.manifest(), GradientMode::DynamicCd6);
+        s.atlasFormat = f;
+        const Image exact = vk::renderVulkan(context(), reader, tf, s);
+        s.filter = TextureFilter::Auto;
+        vk::GpuStats st;
+        const Image automatic = vk::renderVulkan(context(), reader, tf, s, &st);
+        const bool texture = context().cpuDevice() && (f == AtlasFormat::Float32 || f == AtlasFormat::Unorm16);
+        EXPECT_EQ(st.filter, texture ? "hardware" : "shader") << toString(f);
+        const ImageDifference d = compareImages(automatic, exact);
+        std::printf("atlas %-5s auto = %s: rmse %.3g max %.3g against the shader filter\n", toString(f),
+                    st.filter.c_str(), d.rmse, d.maxAbs);
+        if (texture) {
+            EXPECT_LT(d.rmse, 1e-6) << toString(f);    // 5.4e-7 (r32f and r16)
+            EXPECT_LT(d.maxAbs, 7e-5) << toString(f);  // 4.6e-5
+        } else {
+            EXPECT_EQ(d.maxAbs, 0.0) << toString(f);
+        }
+    }
     EXPECT_EQ(context().validationErrors(), 0) << context().lastValidationMessage();
 }
 

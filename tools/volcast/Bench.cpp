@@ -402,9 +402,7 @@ int benchRender(const Args& a) {
     nlohmann::json results = nlohmann::json::array();
     const int brickSize = int(parseSizes(a.getOr("brick-size", "32"), "--brick-size")[0]);
     const std::string only = a.getOr("only", "");
-    const std::string filter = a.getOr("filter", "shader");
-    if (filter != "shader" && filter != "hardware")
-        fail(ErrorCategory::Usage, "--filter: '", filter, "' (shader or hardware)");
+    const TextureFilter filter = parseTextureFilter(a.getOr("filter", "auto"));
     for (Volume& v : volumes) {
         ConvertOptions o;
         o.brickSize = brickSize;
@@ -432,7 +430,7 @@ int benchRender(const Args& a) {
                     RenderSettings s;
                     s.width = s.height = size;
                     s.gradient = g;
-                    s.filter = filter == "hardware" ? TextureFilter::Hardware : TextureFilter::Shader;
+                    s.filter = filter;
                     s.atlasFormat = parseAtlasFormat(a.getOr("atlas-format", "r32f"));
                     s.cellSkipping = !a.has("no-cell-skipping");
                     s.camera = orbitCamera(centre, std::sqrt(diagonal), 30, 20, 1.0);

@@ -325,10 +325,7 @@ RenderSettings renderSettings(const Args& a, const store::StoreManifest& m) {
     s.sphereRadius = parseNumber(a.getOr("sphere-radius", "1"), "--sphere-radius");
     s.jitter = a.has("jitter");
     s.opacityCorrection = !a.has("no-opacity-correction");
-    const std::string filter = a.getOr("filter", "shader");
-    if (filter == "shader") s.filter = TextureFilter::Shader;
-    else if (filter == "hardware") s.filter = TextureFilter::Hardware;
-    else fail(ErrorCategory::Usage, "--filter: '", filter, "' (shader or hardware)");
+    s.filter = parseTextureFilter(a.getOr("filter", "auto"));
     s.ertThreshold = parseNumber(a.getOr("ert", "0.99"), "--ert");
     if (!(s.ertThreshold > 0 && s.ertThreshold <= 1))
         fail(ErrorCategory::Usage, "--ert must be in (0, 1]");
@@ -392,6 +389,7 @@ int renderToFile(const std::string& storePath, const Args& a, const TransferFunc
         samples = stats.samples;
         seconds = stats.totalMs / 1e3;
         j["device"] = stats.device;
+        j["filter"] = stats.filter;
         j["level"] = stats.level;
         j["lod"] = s.lod == LOD_AUTO ? "auto" : std::to_string(s.lod);
         j["bricks"] = {{"volume", stats.bricks}, {"inFrustum", stats.bricksInFrustum},
@@ -543,7 +541,7 @@ std::vector<OptionSpec> withScene(std::vector<OptionSpec> o) {
         {"sphere-samples", 0, "N", "spherical: n of eq. 3 (default 16)"},
         {"sphere-radius", 0, "R", "spherical: r of eq. 3 in voxels (default 1)"},
         {"ert", 0, "A", "early ray termination opacity (default 0.99)"},
-        {"filter", 0, "shader|hardware", "GPU trilinear: exact in-shader (default) or texture unit"},
+        {"filter", 0, "auto|shader|hardware", "GPU trilinear: auto (default: the texture unit where it filters in float, i.e. lavapipe with r32f/r16), exact in-shader, or texture unit"},
         {"jitter", 0, "", "deterministic per-pixel sample offset (no wood-grain rings)"},
         {"no-opacity-correction", 0, "", "take TF opacities per sample, whatever the step (for comparison)"},
         {"background", 0, "R,G,B,A", "background colour (default 0,0,0,0)"},
@@ -667,7 +665,7 @@ const std::vector<CommandSpec>& commands() {
                      {"brick-size", 0, "N", "render: brick size of the stores (default 32)"},
                      {"image-sizes", 0, "N,N", "render: image edges (default 512; --quick 128); sweep: the first (default 256; --quick 128)"},
                      {"volume-sizes", 0, "N,N", "render: volume edges (default 256; --quick 64); sweep: the first (default 128; --quick 64)"},
-                     {"filter", 0, "shader|hardware", "render: GPU trilinear filtering (default shader)"},
+                     {"filter", 0, "auto|shader|hardware", "render: GPU trilinear filtering (default auto)"},
                      {"atlas-format", 0, "r32f|r16f|r16|r8", "render: GPU density texels (default r32f)"},
                      {"only", 0, "TEXT", "render: only cases whose 'volume tf estimator' contains TEXT"},
                      {"no-cell-skipping", 0, "", "render: no empty-space skipping inside bricks (to measure it)"},
