@@ -280,9 +280,17 @@ void main() {
                 if (sd[a] > 0.0) exitK = min(exitK, (hi[a] - first[a]) / sd[a]);
                 else if (sd[a] < 0.0) exitK = min(exitK, (lo[a] - first[a]) / sd[a]);
             }
-            // To the last sample before the exit (one early, so that round-off never skips a
-            // sample of the next box), and at least one on, so that the ray always advances.
-            k = max(k + 1, int(min(ceil(exitK), float(count))) - 1);
+            // To the first sample past the exit. Round-off in exitK could put that one sample
+            // too far, so the sample before it must still lie in the box (the samples of a
+            // straight ray in a convex box are consecutive, and a box holds every sample whose
+            // position it contains). At least one on, so that the ray always advances.
+            int kn = int(min(ceil(exitK), float(count)));
+            while (kn - 1 > k) {
+                vec3 pp = first + float(kn - 1) * sd;
+                if (all(greaterThanEqual(pp, lo)) && all(lessThan(pp, hi))) break;
+                --kn;
+            }
+            k = max(k + 1, kn);
             if (k >= count) break;
         }
         if (stalled) {

@@ -327,7 +327,7 @@ std::optional<PeerResult> runVtkPeer(const fs::path& dir, store::StoreReader& re
     return r;
 }
 
-/// volcast bench render: frame time (median of 5 after a warm-up frame) and samples/s of the
+/// volcast bench render: frame time (median of --repeat frames after a warm-up frame) and samples/s of the
 /// Vulkan ray caster per estimator and transfer function, each with its error against the CPU
 /// reference at the same settings.
 int benchRender(const Args& a) {
@@ -370,26 +370,34 @@ int benchRender(const Args& a) {
         };
     };
     vk::Context context(vk::DeviceChoice{a.getOr("device", "")}, false);
-    // GPU frame time: the median of 5 frames after a warm-up frame that uploads the bricks.
+    // GPU frame time: the median of --repeat frames (default 5) after a warm-up frame that
+    // uploads the bricks.
+    int frames = 5;
+    if (a.has("repeat")) {
+        const double n = parseNumbers(a.get("repeat"), "--repeat")[0];
+        if (n < 1 || n > 1000 || n != std::floor(n))
+            fail(ErrorCategory::Usage, "--repeat: ", a.get("repeat"), " is not a count in 1..1000");
+        frames = int(n);
+    }
     struct Timed {
         double medianMs = 0, minMs = 0, maxMs = 0;
         int64_t samples = 0;
         std::string device;
         Image image;
     };
-    auto timeVolcast = [&context](store::StoreReader& reader, const RenderSettings& s,
+    auto timeVolcast = [&context, frames](store::StoreReader& reader, const RenderSettings& s,
                                   const TransferFunction& tf) {
         vk::VolumeRenderer renderer(context, reader, tf, s);
         vk::GpuStats stats;
         renderer.render(s.camera, &stats);
         std::vector<double> ms;
         Timed t;
-        for (int f = 0; f < 5; ++f) {
+        for (int f = 0; f < frames; ++f) {
             t.image = renderer.render(s.camera, &stats);
             ms.push_back(stats.gpuMs);
         }
         std::sort(ms.begin(), ms.end());
-        t.medianMs = ms[2];
+        t.medianMs = ms[ms.size() / 2];
         t.minMs = ms.front();
         t.maxMs = ms.back();
         t.samples = stats.samples;

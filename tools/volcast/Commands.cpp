@@ -658,7 +658,7 @@ const std::vector<CommandSpec>& commands() {
                      {"output", 'o', "DIR", "sweep: output folder (default volcast-sweep)"},
                      {"force", 0, "", "sweep: replace an existing output folder"},
                      {"tf", 0, "TF.json", "sweep: transfer function for STORE (default: a shaded ramp over its range)"},
-                     {"repeat", 0, "N", "convert: runs per size (default 3); sweep: timed frames per setting (default 7, --quick 3)"},
+                     {"repeat", 0, "N", "convert: runs per size (default 3); render: timed frames per case (default 5); sweep: timed frames per setting (default 7, --quick 3)"},
                      {"keep", 0, "", "render: keep the scratch folder (stores, peer images)"},
                      {"vtk", 0, "", "render: also time VTK's fixed-point and GPU mappers (python3-vtk9, xvfb)"},
                      {"device", 0, "N|NAME", "render: Vulkan device"},
