@@ -405,7 +405,7 @@ int benchRender(const Args& a) {
         return t;
     };
     std::printf("device: %s\n", context.deviceName().c_str());
-    std::printf("%-18s %5s %-22s %-14s %10s %12s %10s %10s  %s\n", "volume", "size", "estimator",
+    std::printf("%-18s %5s %-28s %-14s %10s %12s %10s %10s  %s\n", "volume", "size", "estimator",
                 "tf", "median ms", "Msamples/s", "rmse", "max abs", "reference");
     nlohmann::json results = nlohmann::json::array();
     const int brickSize = int(parseSizes(a.getOr("brick-size", "32"), "--brick-size")[0]);
@@ -446,16 +446,17 @@ int benchRender(const Args& a) {
                     const Image ref = renderReference(reader, tf, s);
                     const ImageDifference d = compareImages(t.image, ref);
                     const double msps = double(t.samples) / (t.medianMs * 1e3);
-                    std::printf("%-18s %5d %-22s %-14s %10.1f %12.1f %10.2g %10.2g  %s\n", v.name.c_str(),
+                    std::printf("%-18s %5d %-28s %-14s %10.1f %12.1f %10.2g %10.2g  %s\n", v.name.c_str(),
                                 size, toString(g), tfSpec.name, t.medianMs, msps, d.rmse, d.maxAbs, "same");
                     std::fflush(stdout);
                     // VTK's mappers take 1D data TFs only; run them once per TF (their
                     // gradients are their own). They sample elsewhere along the rays than
                     // volcast (its reference shares volcast's sample positions), so every
                     // renderer is measured against a converged image here: the reference at
-                    // 1/8 of the step without early termination. volcast also renders at 2x
-                    // and 4x the step: the fastest of its settings whose RMSE is no larger
-                    // than a mapper's is the comparison at equal error.
+                    // 1/8 of the step without early termination. volcast also renders at 0.5x,
+                    // 2x and 4x the step, and with a later early termination (VTK's mappers
+                    // stop at about 0.996): the fastest of its settings whose RMSE is no
+                    // larger than a mapper's is the comparison at equal error.
                     if (a.has("vtk") && tf.kind == TfKind::Data1D &&
                         (g == GradientMode::PrecomputedCd6 || !tf.usesShading())) {
                         RenderSettings sc = s;
@@ -468,13 +469,17 @@ int benchRender(const Args& a) {
                             double ms, rmse, maxAbs;
                         };
                         std::vector<Row> own;
-                        for (double factor : {1.0, 2.0, 4.0}) {
-                            RenderSettings sv = s;
-                            sv.stepVoxels = s.stepVoxels * factor;
-                            const Timed tv = factor == 1.0 ? t : timeVolcast(reader, sv, tf);
-                            const ImageDifference e = compareRgb(tv.image, converged);
-                            own.push_back({str("volcast step ", sv.stepVoxels), tv.medianMs, e.rmse, e.maxAbs});
-                        }
+                        for (double ert : {s.ertThreshold, 0.999})
+                            for (double factor : {0.5, 1.0, 2.0, 4.0}) {
+                                RenderSettings sv = s;
+                                sv.stepVoxels = s.stepVoxels * factor;
+                                sv.ertThreshold = ert;
+                                const bool same = factor == 1.0 && ert == s.ertThreshold;
+                                const Timed tv = same ? t : timeVolcast(reader, sv, tf);
+                                const ImageDifference e = compareRgb(tv.image, converged);
+                                own.push_back({str("volcast step ", sv.stepVoxels, " ert ", ert), tv.medianMs,
+                                               e.rmse, e.maxAbs});
+                            }
                         std::vector<Row> peers;
                         for (const char* mapper : {"fixed", "gpu"}) {
                             const auto peer = runVtkPeer(dir, reader, tf, s, mapper);
@@ -485,7 +490,7 @@ int benchRender(const Args& a) {
                         }
                         for (const auto& rows : {own, peers})
                             for (const Row& r : rows) {
-                                std::printf("%-18s %5d %-22s %-14s %10.1f %12s %10.2g %10.2g  %s\n",
+                                std::printf("%-18s %5d %-28s %-14s %10.1f %12s %10.2g %10.2g  %s\n",
                                             v.name.c_str(), size, r.name.c_str(), tfSpec.name, r.ms, "-",
                                             r.rmse, r.maxAbs, "converged");
                                 results.push_back({{"volume", v.name}, {"size", size}, {"estimator", r.name},
