@@ -302,10 +302,15 @@ void main() {
         float value = density(p);
         vec3 gw = vec3(0.0);
         float gmag = 0.0;
-        if (NEEDS_GRADIENT) {
+        if (NEEDS_GRADIENT && PRECOMPUTED) {
+            // One reconstruction gives the index-space gradient (xyz) and the stored world
+            // magnitude (w); a brick that is not resident is constant.
+            vec4 g = gResident ? sampleAtlas(gradientAtlas, p) : vec4(0.0);
+            gw = toWorldGradient(g.xyz);
+            gmag = g.w;
+        } else if (NEEDS_GRADIENT) {
             gw = toWorldGradient(gradientIndex(p));
-            gmag = safeLength(gw);
-            if (PRECOMPUTED) gmag = gResident ? sampleAtlas(gradientAtlas, p).w : 0.0;
+            if (USES_GMAG) gmag = safeLength(gw);
         }
         vec4 c = classify(value, gmag, p);
         if (c.a <= 0.0) continue;
