@@ -140,6 +140,20 @@ float curvatureAt(vec3 p) {
     return length(k);
 }
 
+// The world gradient at p and its magnitude (the stored one for precomputed gradients: one
+// reconstruction gives the index-space gradient in xyz and the world magnitude in w; a brick
+// that is not resident is constant).
+void gradientAt(vec3 p, out vec3 gw, out float gmag) {
+    if (PRECOMPUTED) {
+        vec4 g = gResident ? sampleAtlas(gradientAtlas, p) : vec4(0.0);
+        gw = toWorldGradient(g.xyz);
+        gmag = g.w;
+    } else {
+        gw = toWorldGradient(gradientIndex(p));
+        gmag = USES_GMAG ? safeLength(gw) : 0.0;
+    }
+}
+
 vec4 classify(float v, float gmag, vec3 p) {
     vec4 d = lut1D(v, P.tfDomain.xy, 0);
     if (TF_KIND == TF_DATA) return d;
@@ -302,18 +316,12 @@ void main() {
         float value = density(p);
         vec3 gw = vec3(0.0);
         float gmag = 0.0;
-        if (NEEDS_GRADIENT && PRECOMPUTED) {
-            // One reconstruction gives the index-space gradient (xyz) and the stored world
-            // magnitude (w); a brick that is not resident is constant.
-            vec4 g = gResident ? sampleAtlas(gradientAtlas, p) : vec4(0.0);
-            gw = toWorldGradient(g.xyz);
-            gmag = g.w;
-        } else if (NEEDS_GRADIENT) {
-            gw = toWorldGradient(gradientIndex(p));
-            if (USES_GMAG) gmag = safeLength(gw);
-        }
+        // A TF that reads the magnitude needs the gradient to classify; otherwise only shading
+        // needs it, and only where the sample is not transparent.
+        if (USES_GMAG) gradientAt(p, gw, gmag);
         vec4 c = classify(value, gmag, p);
         if (c.a <= 0.0) continue;
+        if (NEEDS_GRADIENT && !USES_GMAG) gradientAt(p, gw, gmag);
         c = shade(c, gw, dir);
         float a = 1.0 - pow(1.0 - min(c.a, 1.0), P.sampling.y);
         float w = (1.0 - acc.a) * a;
