@@ -455,7 +455,7 @@ int benchRender(const Args& a) {
                     // renderer is measured against a converged image here: the reference at
                     // 1/8 of the step without early termination. volcast also renders at 0.5x,
                     // 2x and 4x the step, and with a later early termination (VTK's mappers
-                    // stop at about 0.996): the fastest of its settings whose RMSE is no
+                    // terminate later than volcast's default): the fastest of its settings whose RMSE is no
                     // larger than a mapper's is the comparison at equal error.
                     if (a.has("vtk") && tf.kind == TfKind::Data1D &&
                         (g == GradientMode::PrecomputedCd6 || !tf.usesShading())) {
