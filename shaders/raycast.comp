@@ -195,6 +195,14 @@ vec4 shade(vec4 c, vec3 gWorld, vec3 viewDir) {
     return vec4(w * lit + (1.0 - w) * c.rgb, c.a);
 }
 
+// Sample k's index-space position. precise: no fused multiply-add here and a separate one
+// there, so every place that computes it gets the same bits (the skipping loop's box test must
+// agree with the membership of the sample it classifies).
+vec3 samplePosition(vec3 first, vec3 sd, int k) {
+    precise vec3 p = first + float(k) * sd;
+    return p;
+}
+
 layout(std430, binding = BINDING_MARKS) buffer Marks { uint marks[]; };
 layout(std430, binding = BINDING_STATE) buffer States { RayState states[]; };
 layout(std430, binding = BINDING_COUNTERS) buffer CounterBlock { Counters counters; };
@@ -246,7 +254,7 @@ void main() {
         vec3 p;
         bool stalled = false;
         for (;;) {
-            p = first + float(k) * sd;
+            p = samplePosition(first, sd, k);
             ivec3 q = ivec3(clamp(p, vec3(0.0), P.dims.xyz - 1.0));
             ivec3 b = min(q / BRICK_SIZE, P.bricks.xyz - 1);
             int index = (b.z * P.bricks.y + b.y) * P.bricks.x + b.x;
@@ -296,11 +304,13 @@ void main() {
             }
             // To the first sample past the exit. Round-off in exitK could put that one sample
             // too far, so the sample before it must still lie in the box (the samples of a
-            // straight ray in a convex box are consecutive, and a box holds every sample whose
-            // position it contains). At least one on, so that the ray always advances.
+            // straight ray in a convex box are consecutive). A sample belongs to the box whose
+            // integer bounds hold its clamped position, as q above, so this test is exact, also
+            // for rays in the half voxel beyond the faces. At least one on, so that the ray
+            // always advances.
             int kn = int(min(ceil(exitK), float(count)));
             while (kn - 1 > k) {
-                vec3 pp = first + float(kn - 1) * sd;
+                vec3 pp = clamp(samplePosition(first, sd, kn - 1), vec3(0.0), P.dims.xyz - 1.0);
                 if (all(greaterThanEqual(pp, lo)) && all(lessThan(pp, hi))) break;
                 --kn;
             }
