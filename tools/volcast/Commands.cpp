@@ -666,6 +666,7 @@ const std::vector<CommandSpec>& commands() {
                      {"image-sizes", 0, "N,N", "render: image edges (default 512; --quick 128); sweep: the first (default 256; --quick 128)"},
                      {"volume-sizes", 0, "N,N", "render: volume edges (default 256; --quick 64); sweep: the first (default 128; --quick 64)"},
                      {"filter", 0, "auto|shader|hardware", "render: GPU trilinear filtering (default auto)"},
+                     {"step", 0, "VOXELS", "render: sample spacing (default 0.5)"},
                      {"atlas-format", 0, "r32f|r16f|r16|r8", "render: GPU density texels (default r32f)"},
                      {"only", 0, "TEXT", "render: only cases whose 'volume tf estimator' contains TEXT"},
                      {"no-cell-skipping", 0, "", "render: no empty-space skipping inside bricks (to measure it)"},
