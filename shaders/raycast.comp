@@ -33,9 +33,13 @@ layout(constant_id = 5) const int BRICK_SIZE = 32;
 const int CELL = BRICK_SIZE / 4 > 8 ? BRICK_SIZE / 4 : 8;  // the host's cellSize()
 const int CELLS = BRICK_SIZE / CELL;
 
-const bool USES_GMAG = TF_KIND == TF_GRADIENT || TF_KIND == TF_THRESHOLDED ||
-                       TF_KIND == TF_WEIGHTED_2D || TF_KIND == TF_TABLE_2D ||
-                       TF_KIND == TF_CURVATURE;
+const bool TF_KIND_READS_GMAG = TF_KIND == TF_GRADIENT || TF_KIND == TF_THRESHOLDED ||
+                                TF_KIND == TF_WEIGHTED_2D || TF_KIND == TF_TABLE_2D ||
+                                TF_KIND == TF_CURVATURE;
+// NEEDS_GRADIENT is the host's decision (a weighted 2D TF with w_g = 0 and no shading reads no
+// gradient: its gradient atlas and apron are not there). A select, not &&: written with &&,
+// lavapipe's SPIR-V front end rejected the shader ("wrong kind of value").
+const bool USES_GMAG = NEEDS_GRADIENT ? TF_KIND_READS_GMAG : false;
 const bool PRECOMPUTED = GRADIENT_MODE == GRADIENT_PRECOMPUTED_CD6 ||
                          GRADIENT_MODE == GRADIENT_PRECOMPUTED_CD27 ||
                          GRADIENT_MODE == GRADIENT_PRECOMPUTED_ADAPTIVE;
@@ -291,8 +295,11 @@ void main() {
                 ivec3 c = min((q - b * BRICK_SIZE) / CELL, ivec3(CELLS - 1));
                 int bit = (c.z * CELLS + c.y) * CELLS + c.x;
                 if (((bit < 32 ? cells.x : cells.y) & (1u << uint(bit & 31))) == 0u) {
-                    lo = vec3(b * BRICK_SIZE + c * CELL);
-                    hi = lo + float(CELL);
+                    // Faces at the volume's faces do not bound it: clamped positions never
+                    // cross them (as for bricks), so rays in the half voxel beyond jump too.
+                    ivec3 l = b * BRICK_SIZE + c * CELL;
+                    lo = mix(vec3(-1e30), vec3(l), greaterThan(l, ivec3(0)));
+                    hi = mix(vec3(1e30), vec3(l + CELL), lessThan(l + CELL, ivec3(P.dims.xyz)));
                     jump = true;
                 }
             }
@@ -308,7 +315,7 @@ void main() {
             // integer bounds hold its clamped position, as q above, so this test is exact, also
             // for rays in the half voxel beyond the faces. At least one on, so that the ray
             // always advances.
-            int kn = int(min(ceil(exitK), float(count)));
+            int kn = int(clamp(ceil(exitK), float(k + 1), float(count)));
             while (kn - 1 > k) {
                 vec3 pp = clamp(samplePosition(first, sd, kn - 1), vec3(0.0), P.dims.xyz - 1.0);
                 if (all(greaterThanEqual(pp, lo)) && all(lessThan(pp, hi))) break;

@@ -67,10 +67,10 @@ TextureFilter parseTextureFilter(const std::string& name) {
     fail(ErrorCategory::Usage, "--filter: unknown filter '", name, "' (auto, shader, hardware)");
 }
 
-TextureFilter resolveFilter(TextureFilter f, AtlasFormat atlas, bool cpuDevice) {
+TextureFilter resolveFilter(TextureFilter f, AtlasFormat atlas, bool lavapipe) {
     if (f != TextureFilter::Auto) return f;
     const bool floatWeights = atlas == AtlasFormat::Float32 || atlas == AtlasFormat::Unorm16;
-    return cpuDevice && floatWeights ? TextureFilter::Hardware : TextureFilter::Shader;
+    return lavapipe && floatWeights ? TextureFilter::Hardware : TextureFilter::Shader;
 }
 
 double shadingEpsilon(double gradientMagnitudeMax, double valueMagnitude, double minSpacingMm) {

@@ -60,12 +60,13 @@ const char* toString(AtlasFormat f);
 /// "r32f", "r16f", "r16", "r8"; Error(Usage) otherwise.
 AtlasFormat parseAtlasFormat(const std::string& name);
 
-/// The filter Auto stands for. A CPU device (lavapipe) filters r32f and r16 texels with float
-/// weights: its texture unit gives the shader filter's image to float round-off (max abs
-/// 8e-6 on Marschner-Lobb) at about 0.75x the time, so Auto takes it there. It quantises r8
-/// (max abs 0.047) and r16f (0.0017), and GPUs quantise the weights themselves (8 bits on
-/// common hardware), so everywhere else Auto keeps the exact shader filter.
-TextureFilter resolveFilter(TextureFilter f, AtlasFormat atlas, bool cpuDevice);
+/// The filter Auto stands for. lavapipe filters r32f and r16 texels with float weights: its
+/// texture unit gives the shader filter's image to float round-off (max abs 8e-6 on
+/// Marschner-Lobb) at about 0.75x the time, so Auto takes it there. It quantises r8 (max abs
+/// 0.047) and r16f (0.0017), GPUs quantise the weights themselves (8 bits on common hardware),
+/// and other CPU implementations were not measured, so everywhere else Auto keeps the exact
+/// shader filter.
+TextureFilter resolveFilter(TextureFilter f, AtlasFormat atlas, bool lavapipe);
 
 struct RenderSettings {
     int width = 256, height = 256;

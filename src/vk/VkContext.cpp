@@ -161,6 +161,11 @@ Context::Context(const DeviceChoice& choice, bool validation, const Presentation
         vkGetPhysicalDeviceMemoryProperties(mPhysical, &mMemory);
         if (mProperties.apiVersion < VK_API_VERSION_1_2)
             fail(ErrorCategory::Vulkan, mProperties.deviceName, ": Vulkan 1.2 is required");
+        VkPhysicalDeviceDriverProperties driver{VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_DRIVER_PROPERTIES};
+        VkPhysicalDeviceProperties2 properties2{VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_PROPERTIES_2};
+        properties2.pNext = &driver;
+        vkGetPhysicalDeviceProperties2(mPhysical, &properties2);
+        mDriverId = driver.driverID;
 
         uint32_t nq = 0;
         vkGetPhysicalDeviceQueueFamilyProperties(mPhysical, &nq, nullptr);

@@ -45,8 +45,9 @@ public:
     const VkPhysicalDeviceProperties& properties() const { return mProperties; }
     const VkPhysicalDeviceMemoryProperties& memoryProperties() const { return mMemory; }
     std::string deviceName() const { return mProperties.deviceName; }
-    /// A CPU implementation (lavapipe), whose texture unit is code running on the CPU.
-    bool cpuDevice() const { return mProperties.deviceType == VK_PHYSICAL_DEVICE_TYPE_CPU; }
+    /// Mesa's lavapipe (llvmpipe), whose texture filtering precision PLATFORM.md and
+    /// TextureFilter::Auto rely on (other CPU implementations were never measured).
+    bool lavapipe() const { return mDriverId == VK_DRIVER_ID_MESA_LLVMPIPE; }
     bool validationEnabled() const { return mMessenger != VK_NULL_HANDLE; }
     /// Validation-layer errors reported so far (tests fail on any).
     int validationErrors() const { return mValidationErrors; }
@@ -71,6 +72,7 @@ private:
     VkPhysicalDevice mPhysical = VK_NULL_HANDLE;
     VkPhysicalDeviceProperties mProperties{};
     VkPhysicalDeviceMemoryProperties mMemory{};
+    VkDriverId mDriverId{};
     VkDevice mDevice = VK_NULL_HANDLE;
     VkQueue mQueue = VK_NULL_HANDLE;
     uint32_t mQueueFamily = 0;

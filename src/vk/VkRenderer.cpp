@@ -275,7 +275,7 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
                            const TransferFunction& transfer, const RenderSettings& settings,
                            const StreamingOptions& streamingOptions)
     : ctx(context), reader(store), tf(transfer), s(settings),
-      filter(resolveFilter(settings.filter, settings.atlasFormat, context.cpuDevice())),
+      filter(resolveFilter(settings.filter, settings.atlasFormat, context.lavapipe())),
       streaming(streamingOptions),
       m(store.manifest()), R(context.device()) {
     const auto start = std::chrono::steady_clock::now();

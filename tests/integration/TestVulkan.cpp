@@ -317,7 +317,7 @@ TEST(Vulkan, AutoFilterTakesTheTextureUnitOnlyWhereItFiltersInFloat) {
         s.filter = TextureFilter::Auto;
         vk::GpuStats st;
         const Image automatic = vk::renderVulkan(context(), reader, tf, s, &st);
-        const bool texture = context().cpuDevice() && (f == AtlasFormat::Float32 || f == AtlasFormat::Unorm16);
+        const bool texture = context().lavapipe() && (f == AtlasFormat::Float32 || f == AtlasFormat::Unorm16);
         EXPECT_EQ(st.filter, texture ? "hardware" : "shader") << toString(f);
         const ImageDifference d = compareImages(automatic, exact);
         std::printf("atlas %-5s auto = %s: rmse %.3g max %.3g against the shader filter\n", toString(f),

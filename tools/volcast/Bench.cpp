@@ -271,6 +271,13 @@ ImageDifference compareRgb(Image a, Image b) {
     return compareImages(a, b);
 }
 
+/// @p i rounded to 8 bits per channel, as VTK's peer images are (linear 8-bit PNG): so that
+/// both sides carry the same quantisation when measured against a float reference.
+Image quantised8(Image i) {
+    for (float& v : i.rgba) v = std::round(std::clamp(v, 0.0f, 1.0f) * 255.0f) / 255.0f;
+    return i;
+}
+
 /// Renders the scene with VTK's fixed-point or GPU mapper (tools/bench/vtk_peer.py under
 /// Xvfb); nothing when VTK or Xvfb is missing.
 std::optional<PeerResult> runVtkPeer(const fs::path& dir, store::StoreReader& reader,
@@ -380,7 +387,8 @@ int benchRender(const Args& a) {
         frames = int(n);
     }
     struct Timed {
-        double medianMs = 0, minMs = 0, maxMs = 0;
+        double medianMs = 0, minMs = 0, maxMs = 0;  ///< GPU time (timestamps)
+        double wallMs = 0;  ///< median frame wall time: rays set up, passes, image read back
         int64_t samples = 0;
         std::string device;
         Image image;
@@ -390,13 +398,16 @@ int benchRender(const Args& a) {
         vk::VolumeRenderer renderer(context, reader, tf, s);
         vk::GpuStats stats;
         renderer.render(s.camera, &stats);
-        std::vector<double> ms;
+        std::vector<double> ms, wall;
         Timed t;
         for (int f = 0; f < frames; ++f) {
             t.image = renderer.render(s.camera, &stats);
             ms.push_back(stats.gpuMs);
+            wall.push_back(stats.totalMs);
         }
         std::sort(ms.begin(), ms.end());
+        std::sort(wall.begin(), wall.end());
+        t.wallMs = wall[wall.size() / 2];
         t.medianMs = ms[ms.size() / 2];
         t.minMs = ms.front();
         t.maxMs = ms.back();
@@ -459,7 +470,9 @@ int benchRender(const Args& a) {
                     // 1/8 of the step without early termination. volcast also renders at 0.5x,
                     // 2x and 4x the step, and with a later early termination (VTK's mappers
                     // terminate later than volcast's default): the fastest of its settings whose RMSE is no
-                    // larger than a mapper's is the comparison at equal error.
+                    // larger than a mapper's is the comparison at equal error. Like for like: volcast's
+                    // images are rounded to 8 bits as VTK's PNGs are, and its times here are frame wall
+                    // times (VTK's are wall times of Render()), not GPU timestamps.
                     if (a.has("vtk") && tf.kind == TfKind::Data1D &&
                         (g == GradientMode::PrecomputedCd6 || !tf.usesShading())) {
                         RenderSettings sc = s;
@@ -479,8 +492,8 @@ int benchRender(const Args& a) {
                                 sv.ertThreshold = ert;
                                 const bool same = factor == 1.0 && ert == s.ertThreshold;
                                 const Timed tv = same ? t : timeVolcast(reader, sv, tf);
-                                const ImageDifference e = compareRgb(tv.image, converged);
-                                own.push_back({str("volcast step ", sv.stepVoxels, " ert ", ert), tv.medianMs,
+                                const ImageDifference e = compareRgb(quantised8(tv.image), converged);
+                                own.push_back({str("volcast step ", sv.stepVoxels, " ert ", ert), tv.wallMs,
                                                e.rmse, e.maxAbs});
                             }
                         std::vector<Row> peers;
@@ -495,7 +508,7 @@ int benchRender(const Args& a) {
                             for (const Row& r : rows) {
                                 std::printf("%-18s %5d %-28s %-14s %10.1f %12s %10.2g %10.2g  %s\n",
                                             v.name.c_str(), size, r.name.c_str(), tfSpec.name, r.ms, "-",
-                                            r.rmse, r.maxAbs, "converged");
+                                            r.rmse, r.maxAbs, "converged, wall ms");
                                 results.push_back({{"volume", v.name}, {"size", size}, {"estimator", r.name},
                                                    {"tf", tfSpec.name}, {"medianMs", r.ms}, {"rmse", r.rmse},
                                                    {"maxAbs", r.maxAbs}, {"reference", "converged"}});

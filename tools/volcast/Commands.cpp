@@ -541,7 +541,7 @@ std::vector<OptionSpec> withScene(std::vector<OptionSpec> o) {
         {"sphere-samples", 0, "N", "spherical: n of eq. 3 (default 16)"},
         {"sphere-radius", 0, "R", "spherical: r of eq. 3 in voxels (default 1)"},
         {"ert", 0, "A", "early ray termination opacity (default 0.99)"},
-        {"filter", 0, "auto|shader|hardware", "GPU trilinear: auto (default: the texture unit where it filters in float, i.e. lavapipe with r32f/r16), exact in-shader, or texture unit"},
+        {"filter", 0, "auto|shader|hardware", "GPU trilinear: auto (default: the texture unit where it filters in float: lavapipe with r32f/r16), exact in-shader, or texture unit"},
         {"jitter", 0, "", "deterministic per-pixel sample offset (no wood-grain rings)"},
         {"no-opacity-correction", 0, "", "take TF opacities per sample, whatever the step (for comparison)"},
         {"background", 0, "R,G,B,A", "background colour (default 0,0,0,0)"},
