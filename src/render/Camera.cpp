@@ -28,19 +28,22 @@ void checkFinite(const Vec3d& v, const std::string& where) {
 
 }  // namespace
 
+CameraRays::CameraRays(const Camera& c, int width, int height)
+    : mEye(c.eye), mF(normalize(sub(c.target, c.eye))), mR(normalize(cross(mF, c.up))),
+      mU(cross(mR, mF)), mWidth(width), mHeight(height), mAspect(double(width) / double(height)),
+      mHalfWidth(c.orthographicWidth / 2), mTan(std::tan(c.fovYDeg * std::numbers::pi / 360)),
+      mOrthographic(c.orthographic()) {}
+
+Ray CameraRays::operator()(double px, double py) const {
+    const double x = 2 * (px + 0.5) / mWidth - 1;
+    const double y = 1 - 2 * (py + 0.5) / mHeight;
+    if (mOrthographic)
+        return {add(mEye, add(mul(mR, x * mHalfWidth), mul(mU, y * mHalfWidth / mAspect))), mF};
+    return {mEye, normalize(add(mF, add(mul(mR, x * mTan * mAspect), mul(mU, y * mTan))))};
+}
+
 Ray cameraRay(const Camera& c, int width, int height, double px, double py) {
-    const Vec3d f = normalize(sub(c.target, c.eye));
-    const Vec3d r = normalize(cross(f, c.up));
-    const Vec3d u = cross(r, f);
-    const double aspect = double(width) / double(height);
-    const double x = 2 * (px + 0.5) / width - 1;
-    const double y = 1 - 2 * (py + 0.5) / height;
-    if (c.orthographic()) {
-        const double hw = c.orthographicWidth / 2;
-        return {add(c.eye, add(mul(r, x * hw), mul(u, y * hw / aspect))), f};
-    }
-    const double t = std::tan(c.fovYDeg * std::numbers::pi / 360);
-    return {c.eye, normalize(add(f, add(mul(r, x * t * aspect), mul(u, y * t))))};
+    return CameraRays(c, width, height)(px, py);
 }
 
 Camera parseCamera(const std::string& jsonText, const std::string& sourceName) {

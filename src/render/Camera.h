@@ -37,6 +37,20 @@ struct Ray {
     Vec3d origin, direction;
 };
 
+/// The rays of one camera and image size: the camera's basis and field of view are formed
+/// once (a frame asks for every pixel's ray), with the same arithmetic as cameraRay.
+class CameraRays {
+public:
+    CameraRays(const Camera& c, int width, int height);
+    /// The ray through the centre of pixel (px, py); see the file comment.
+    Ray operator()(double px, double py) const;
+
+private:
+    Vec3d mEye, mF, mR, mU;
+    double mWidth, mHeight, mAspect, mHalfWidth, mTan;
+    bool mOrthographic;
+};
+
 /// The ray through the centre of pixel (px, py); see the file comment.
 Ray cameraRay(const Camera& c, int width, int height, double px, double py);
 

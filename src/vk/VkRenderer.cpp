@@ -665,9 +665,10 @@ void VolumeRenderer::Impl::setCamera(const Camera& c, int level) {
     const Vec3d lo{-0.5, -0.5, -0.5};
     const Vec3d hi{double(L.dims[0]) - 0.5, double(L.dims[1]) - 0.5, double(L.dims[2]) - 0.5};
     auto* out = static_cast<float*>(rays->mapped);
+    const CameraRays cameraRays(c, s.width, s.height);
     tbb::parallel_for(0, s.height, [&](int y) {
         for (int x = 0; x < s.width; ++x) {
-            const Ray ray = cameraRay(c, s.width, s.height, x, y);
+            const Ray ray = cameraRays(x, y);
             const Vec3d o = transformPoint(w2i, ray.origin);
             Vec3d d = transformVector(w2i, ray.direction);
             const double dl = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
