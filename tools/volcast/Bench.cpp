@@ -1,5 +1,6 @@
 #include "Bench.h"
 
+#include "converters/dicom/DicomReader.h"
 #include "converters/raw/RawReader.h"
 #include "core/Error.h"
 #include "core/Log.h"
@@ -225,7 +226,18 @@ int benchDicom(const Args& a) {
     const fs::path store = dir / "volcast-bench-dicom.volcast";
     const fs::path niiDir = dir / "volcast-bench-dcm2niix";
     const bool havePeer = std::system("command -v dcm2niix >/dev/null 2>&1") == 0;
+    std::vector<double> decode;
     for (int i = 0; i < repeats; ++i) {
+        // The DICOM floor: scan the folder and decode every plane through the same source,
+        // doing nothing else (no bricking, gradients, pyramid or store), in this process.
+        const double t0 = now();
+        {
+            auto src = openDicom({input});
+            const auto& d = src->info().dims;
+            std::vector<float> plane(size_t(d[0] * d[1]));
+            for (int64_t z = 0; z < d[2]; ++z) src->readPlanes(1, plane.data());
+        }
+        decode.push_back(now() - t0);
         const ChildResult r = runSelf({"convert", input, "-o", store.string(), "--force", "-q"});
         if (!WIFEXITED(r.status) || WEXITSTATUS(r.status) != 0)
             fail(ErrorCategory::Internal, "bench: the conversion of ", input, " failed");
@@ -249,6 +261,9 @@ int benchDicom(const Args& a) {
     std::printf("volcast convert: median %.2f s of %d (%.1f M voxels/s), peak RSS %s, %s written\n",
                 median(ours), repeats, voxels / median(ours) / 1e6, formatBytes(oursRss).c_str(),
                 formatBytes(folderBytes(store)).c_str());
+    std::printf("scan + decode:   median %.2f s of %d (the DICOM part of the conversion: no "
+                "bricking, no store; in process, no start-up)\n",
+                median(decode), repeats);
     if (havePeer)
         std::printf("dcm2niix:        median %.2f s of %d, peak RSS %s (no gradients, no pyramid)\n",
                     median(peer), repeats, formatBytes(peerRss).c_str());
