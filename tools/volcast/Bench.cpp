@@ -135,6 +135,15 @@ std::vector<double> parseNumbers(const std::string& list, const char* what) {
     });
 }
 
+/// --repeat as a count in 1..1000, @p fallback when absent; Error(Usage) otherwise.
+int repeatCount(const Args& a, int fallback) {
+    if (!a.has("repeat")) return fallback;
+    const double n = parseNumbers(a.get("repeat"), "--repeat")[0];
+    if (n < 1 || n > 1000 || n != std::floor(n))
+        fail(ErrorCategory::Usage, "--repeat: ", a.get("repeat"), " is not a count in 1..1000");
+    return int(n);
+}
+
 ChildResult runSelf(const std::vector<std::string>& args) {
     return runProgram(fs::read_symlink("/proc/self/exe").string(), args);
 }
@@ -349,6 +358,104 @@ std::optional<PeerResult> runVtkPeer(const fs::path& dir, store::StoreReader& re
     return r;
 }
 
+struct Timed {
+    double medianMs = 0, minMs = 0, maxMs = 0;  ///< GPU time (timestamps)
+    double wallMs = 0;  ///< median frame wall time: rays set up, passes, image read back
+    int64_t samples = 0;
+    std::string device;
+    Image image;
+};
+
+/// GPU frame time: the median of @p frames frames after a warm-up frame that uploads the
+/// bricks; the image of the last.
+Timed timeVolcast(vk::Context& context, store::StoreReader& reader, const RenderSettings& s,
+                  const TransferFunction& tf, int frames) {
+    vk::VolumeRenderer renderer(context, reader, tf, s);
+    vk::GpuStats stats;
+    renderer.render(s.camera, &stats);
+    std::vector<double> ms, wall;
+    Timed t;
+    for (int f = 0; f < frames; ++f) {
+        t.image = renderer.render(s.camera, &stats);
+        ms.push_back(stats.gpuMs);
+        wall.push_back(stats.totalMs);
+    }
+    std::sort(ms.begin(), ms.end());
+    std::sort(wall.begin(), wall.end());
+    t.wallMs = wall[wall.size() / 2];
+    t.medianMs = ms[ms.size() / 2];
+    t.minMs = ms.front();
+    t.maxMs = ms.back();
+    t.samples = stats.samples;
+    t.device = stats.device;
+    return t;
+}
+
+/// One scene (a 1D data TF, the only kind VTK's mappers take; their gradients are their own)
+/// rendered by VTK's fixed-point and GPU mappers and by volcast at several settings, all
+/// measured against a converged image: the reference at 1/8 of the step without early
+/// termination (VTK samples elsewhere along the rays than volcast, whose own reference shares
+/// its sample positions). volcast renders at 0.5x-4x the step and with a later early
+/// termination too (VTK's mappers stop later than volcast's default); the fastest of its
+/// settings whose RMSE is no larger than a mapper's is the comparison at equal error. Like for
+/// like: volcast's images are rounded to 8 bits as VTK's PNGs are, and times are frame wall
+/// times on both sides (VTK: Render()), not GPU timestamps. @p t: the scene at @p s, timed.
+void compareWithVtk(vk::Context& context, const fs::path& dir, store::StoreReader& reader,
+                    const TransferFunction& tf, const RenderSettings& s, const Timed& t, int frames,
+                    const std::string& volume, const char* tfName, nlohmann::json& results) {
+    RenderSettings sc = s;
+    sc.background = {0, 0, 0, 1};
+    sc.stepVoxels = s.stepVoxels / 8;
+    sc.ertThreshold = 1.0;
+    const Image converged = renderReference(reader, tf, sc);
+    struct Row {
+        std::string name;
+        double ms, rmse, maxAbs;
+    };
+    std::vector<Row> own;
+    for (double ert : {s.ertThreshold, 0.999})
+        for (double factor : {0.5, 1.0, 2.0, 4.0}) {
+            RenderSettings sv = s;
+            sv.stepVoxels = s.stepVoxels * factor;
+            sv.ertThreshold = ert;
+            const bool same = factor == 1.0 && ert == s.ertThreshold;
+            const Timed tv = same ? t : timeVolcast(context, reader, sv, tf, frames);
+            const ImageDifference e = compareRgb(quantised8(tv.image), converged);
+            own.push_back({str("volcast step ", sv.stepVoxels, " ert ", ert), tv.wallMs,
+                           e.rmse, e.maxAbs});
+        }
+    std::vector<Row> peers;
+    for (const char* mapper : {"fixed", "gpu"}) {
+        const auto peer = runVtkPeer(dir, reader, tf, s, mapper);
+        if (!peer) continue;
+        const ImageDifference pd = compareRgb(peer->image, converged);
+        peers.push_back({mapper == std::string("fixed") ? "VTK fixed-point" : "VTK GPU (llvmpipe)",
+                         1e3 * peer->medianSeconds, pd.rmse, pd.maxAbs});
+    }
+    for (const auto& rows : {own, peers})
+        for (const Row& r : rows) {
+            std::printf("%-18s %5d %-28s %-14s %10.1f %12s %10.2g %10.2g  %s\n",
+                        volume.c_str(), s.width, r.name.c_str(), tfName, r.ms, "-",
+                        r.rmse, r.maxAbs, "converged, wall ms");
+            results.push_back({{"volume", volume}, {"size", s.width}, {"estimator", r.name},
+                               {"tf", tfName}, {"wallMs", r.ms}, {"rmse", r.rmse},
+                               {"maxAbs", r.maxAbs}, {"reference", "converged"}});
+        }
+    for (const Row& peer : peers) {
+        const Row* best = nullptr;
+        for (const Row& r : own)
+            if (r.rmse <= peer.rmse && (!best || r.ms < best->ms)) best = &r;
+        if (best)
+            std::printf("  equal error: %s %.1f ms (rmse %.2g) against %s %.1f ms (rmse %.2g): "
+                        "%.2fx the time\n", best->name.c_str(), best->ms, best->rmse,
+                        peer.name.c_str(), peer.ms, peer.rmse, best->ms / peer.ms);
+        else
+            std::printf("  equal error: no volcast step here is as close as %s (rmse %.2g)\n",
+                        peer.name.c_str(), peer.rmse);
+    }
+    std::fflush(stdout);
+}
+
 /// volcast bench render: frame time (median of --repeat frames after a warm-up frame) and samples/s of the
 /// Vulkan ray caster per estimator and transfer function, each with its error against the CPU
 /// reference at the same settings.
@@ -392,44 +499,7 @@ int benchRender(const Args& a) {
         };
     };
     vk::Context context(vk::DeviceChoice{a.getOr("device", "")}, false);
-    // GPU frame time: the median of --repeat frames (default 5) after a warm-up frame that
-    // uploads the bricks.
-    int frames = 5;
-    if (a.has("repeat")) {
-        const double n = parseNumbers(a.get("repeat"), "--repeat")[0];
-        if (n < 1 || n > 1000 || n != std::floor(n))
-            fail(ErrorCategory::Usage, "--repeat: ", a.get("repeat"), " is not a count in 1..1000");
-        frames = int(n);
-    }
-    struct Timed {
-        double medianMs = 0, minMs = 0, maxMs = 0;  ///< GPU time (timestamps)
-        double wallMs = 0;  ///< median frame wall time: rays set up, passes, image read back
-        int64_t samples = 0;
-        std::string device;
-        Image image;
-    };
-    auto timeVolcast = [&context, frames](store::StoreReader& reader, const RenderSettings& s,
-                                  const TransferFunction& tf) {
-        vk::VolumeRenderer renderer(context, reader, tf, s);
-        vk::GpuStats stats;
-        renderer.render(s.camera, &stats);
-        std::vector<double> ms, wall;
-        Timed t;
-        for (int f = 0; f < frames; ++f) {
-            t.image = renderer.render(s.camera, &stats);
-            ms.push_back(stats.gpuMs);
-            wall.push_back(stats.totalMs);
-        }
-        std::sort(ms.begin(), ms.end());
-        std::sort(wall.begin(), wall.end());
-        t.wallMs = wall[wall.size() / 2];
-        t.medianMs = ms[ms.size() / 2];
-        t.minMs = ms.front();
-        t.maxMs = ms.back();
-        t.samples = stats.samples;
-        t.device = stats.device;
-        return t;
-    };
+    const int frames = repeatCount(a, 5);
     std::printf("device: %s\n", context.deviceName().c_str());
     std::printf("%-18s %5s %-28s %-14s %10s %12s %10s %10s  %s\n", "volume", "size", "estimator",
                 "tf", "median ms", "Msamples/s", "rmse", "max abs", "reference");
@@ -471,77 +541,16 @@ int benchRender(const Args& a) {
                     s.atlasFormat = parseAtlasFormat(a.getOr("atlas-format", "r32f"));
                     s.cellSkipping = !a.has("no-cell-skipping");
                     s.camera = orbitCamera(centre, std::sqrt(diagonal), 30, 20, 1.0);
-                    const Timed t = timeVolcast(reader, s, tf);
+                    const Timed t = timeVolcast(context, reader, s, tf, frames);
                     const Image ref = renderReference(reader, tf, s);
                     const ImageDifference d = compareImages(t.image, ref);
                     const double msps = double(t.samples) / (t.medianMs * 1e3);
                     std::printf("%-18s %5d %-28s %-14s %10.1f %12.1f %10.2g %10.2g  %s\n", v.name.c_str(),
                                 size, toString(g), tfSpec.name, t.medianMs, msps, d.rmse, d.maxAbs, "same");
                     std::fflush(stdout);
-                    // VTK's mappers take 1D data TFs only; run them once per TF (their
-                    // gradients are their own). They sample elsewhere along the rays than
-                    // volcast (its reference shares volcast's sample positions), so every
-                    // renderer is measured against a converged image here: the reference at
-                    // 1/8 of the step without early termination. volcast also renders at 0.5x,
-                    // 2x and 4x the step, and with a later early termination (VTK's mappers
-                    // terminate later than volcast's default): the fastest of its settings whose RMSE is no
-                    // larger than a mapper's is the comparison at equal error. Like for like: volcast's
-                    // images are rounded to 8 bits as VTK's PNGs are, and its times here are frame wall
-                    // times (VTK's are wall times of Render()), not GPU timestamps.
                     if (a.has("vtk") && tf.kind == TfKind::Data1D &&
-                        (g == GradientMode::PrecomputedCd6 || !tf.usesShading())) {
-                        RenderSettings sc = s;
-                        sc.background = {0, 0, 0, 1};
-                        sc.stepVoxels = s.stepVoxels / 8;
-                        sc.ertThreshold = 1.0;
-                        const Image converged = renderReference(reader, tf, sc);
-                        struct Row {
-                            std::string name;
-                            double ms, rmse, maxAbs;
-                        };
-                        std::vector<Row> own;
-                        for (double ert : {s.ertThreshold, 0.999})
-                            for (double factor : {0.5, 1.0, 2.0, 4.0}) {
-                                RenderSettings sv = s;
-                                sv.stepVoxels = s.stepVoxels * factor;
-                                sv.ertThreshold = ert;
-                                const bool same = factor == 1.0 && ert == s.ertThreshold;
-                                const Timed tv = same ? t : timeVolcast(reader, sv, tf);
-                                const ImageDifference e = compareRgb(quantised8(tv.image), converged);
-                                own.push_back({str("volcast step ", sv.stepVoxels, " ert ", ert), tv.wallMs,
-                                               e.rmse, e.maxAbs});
-                            }
-                        std::vector<Row> peers;
-                        for (const char* mapper : {"fixed", "gpu"}) {
-                            const auto peer = runVtkPeer(dir, reader, tf, s, mapper);
-                            if (!peer) continue;
-                            const ImageDifference pd = compareRgb(peer->image, converged);
-                            peers.push_back({mapper == std::string("fixed") ? "VTK fixed-point" : "VTK GPU (llvmpipe)",
-                                             1e3 * peer->medianSeconds, pd.rmse, pd.maxAbs});
-                        }
-                        for (const auto& rows : {own, peers})
-                            for (const Row& r : rows) {
-                                std::printf("%-18s %5d %-28s %-14s %10.1f %12s %10.2g %10.2g  %s\n",
-                                            v.name.c_str(), size, r.name.c_str(), tfSpec.name, r.ms, "-",
-                                            r.rmse, r.maxAbs, "converged, wall ms");
-                                results.push_back({{"volume", v.name}, {"size", size}, {"estimator", r.name},
-                                                   {"tf", tfSpec.name}, {"medianMs", r.ms}, {"rmse", r.rmse},
-                                                   {"maxAbs", r.maxAbs}, {"reference", "converged"}});
-                            }
-                        for (const Row& peer : peers) {
-                            const Row* best = nullptr;
-                            for (const Row& r : own)
-                                if (r.rmse <= peer.rmse && (!best || r.ms < best->ms)) best = &r;
-                            if (best)
-                                std::printf("  equal error: %s %.1f ms (rmse %.2g) against %s %.1f ms (rmse %.2g): "
-                                            "%.2fx the time\n", best->name.c_str(), best->ms, best->rmse,
-                                            peer.name.c_str(), peer.ms, peer.rmse, best->ms / peer.ms);
-                            else
-                                std::printf("  equal error: no volcast step here is as close as %s (rmse %.2g)\n",
-                                            peer.name.c_str(), peer.rmse);
-                        }
-                        std::fflush(stdout);
-                    }
+                        (g == GradientMode::PrecomputedCd6 || !tf.usesShading()))
+                        compareWithVtk(context, dir, reader, tf, s, t, frames, v.name, tfSpec.name, results);
                     results.push_back({{"volume", v.name}, {"size", size}, {"estimator", toString(g)},
                                        {"tf", tfSpec.name}, {"medianMs", t.medianMs},
                                        {"minMs", t.minMs}, {"maxMs", t.maxMs},
@@ -618,12 +627,7 @@ int benchSweep(const Args& a) {
     }
     if (a.has("image-sizes")) o.imageSize = int(parseSizes(a.get("image-sizes"), "--image-sizes")[0]);
     if (a.has("volume-sizes")) o.volumeSize = parseSizes(a.get("volume-sizes"), "--volume-sizes")[0];
-    if (a.has("repeat")) {
-        const double n = parseNumbers(a.get("repeat"), "--repeat")[0];
-        if (n < 1 || n > 1000 || n != std::floor(n))
-            fail(ErrorCategory::Usage, "--repeat: ", a.get("repeat"), " is not a count in 1..1000");
-        o.repeats = int(n);
-    }
+    if (a.has("repeat")) o.repeats = repeatCount(a, o.repeats);
     o.device = a.getOr("device", "");
     o.command = commandLine();
     struct Cleanup {
@@ -656,7 +660,7 @@ int runBench(const Args& a) {
     const std::vector<int64_t> sizes = parseSizes(a.getOr("sizes", "512,1024"), "--sizes");
     const fs::path dir = a.getOr("dir", fs::temp_directory_path().string());
     const std::string gradient = a.getOr("gradient", "cd6");
-    const int repeats = std::max(1, int(std::stol(a.getOr("repeat", "3"))));
+    const int repeats = repeatCount(a, 3);
     nlohmann::json results = nlohmann::json::array();
     std::printf("median of %d conversions per size\n", repeats);
     std::printf("%-6s %10s %10s %12s %12s %10s %12s\n", "size", "read s", "convert s",
