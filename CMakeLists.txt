@@ -71,6 +71,7 @@ volcast_module(classify
 # Camera, render settings, geometry and images: shared by the Vulkan path and the reference.
 volcast_module(render
     SOURCES src/render/Camera.cpp src/render/RenderSettings.cpp src/render/Geometry.cpp src/render/Lod.cpp
+            src/render/SkipMap.cpp
             src/render/Image.cpp
     PUBLIC volcast::core nlohmann_json::nlohmann_json
     PRIVATE OpenImageIO::OpenImageIO)

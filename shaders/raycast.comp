@@ -8,10 +8,13 @@
 layout(local_size_x = WORKGROUP_SIZE_X, local_size_y = WORKGROUP_SIZE_Y) in;
 
 layout(std140, binding = BINDING_PARAMS) uniform Params { RenderParams P; };
-layout(std430, binding = BINDING_PAGE_TABLE) readonly buffer PageTable { uint pages[]; };
-// Empty-space skipping inside a resident brick: bit c of its slot's mask is clear when every
-// sample in cell c (CELL^3 voxels, at most 4^3 cells per brick) is transparent under the TF.
-layout(std430, binding = BINDING_CELL_MASKS) readonly buffer CellMasks { uvec2 cellMasks[]; };
+// Read through texel buffers, not storage buffers: lavapipe loads a storage buffer at a per-lane
+// index one lane at a time, a texel fetch with one vector gather.
+layout(binding = BINDING_PAGE_TABLE) uniform usamplerBuffer pages;
+// Empty-space skipping: per cell of CELL^3 voxels of this level, 0 where a sample may be
+// visible (or its brick is not resident yet), else the chessboard distance in cells to the
+// nearest such cell (src/render/SkipMap.h): the cube of cells within distance - 1 is empty.
+layout(binding = BINDING_SKIP_MAP) uniform usampler3D skipMap;
 layout(binding = BINDING_ATLAS) uniform sampler3D atlas;
 layout(binding = BINDING_LUT) uniform sampler2D lut;
 layout(binding = BINDING_TABLE2D) uniform sampler2D table2D;
@@ -31,7 +34,6 @@ layout(constant_id = 4) const bool FILTER_IN_SHADER = true;
 // A constant, so that the divisions by it below compile to multiplications and shifts.
 layout(constant_id = 5) const int BRICK_SIZE = 32;
 const int CELL = BRICK_SIZE / 4 > 8 ? BRICK_SIZE / 4 : 8;  // the host's cellSize()
-const int CELLS = BRICK_SIZE / CELL;
 
 const bool TF_KIND_READS_GMAG = TF_KIND == TF_GRADIENT || TF_KIND == TF_THRESHOLDED ||
                                 TF_KIND == TF_WEIGHTED_2D || TF_KIND == TF_TABLE_2D ||
@@ -247,88 +249,74 @@ void main() {
     vec3 sd = step * d;
     int next = -1;  // where to resume; -1: finished
     int current = -1;  // page index of the brick being sampled
+    int used = -1;     // the last brick marked as used in this pass
     uint page = 0u;
-    uvec2 cells = uvec2(0xFFFFFFFFu);  // the current brick's visible cells
     const uint m = (1u << PAGE_SLOT_BITS) - 1u;
     for (int k = k0; k < count; ++k) {
-        // On to the next sample to classify, over skipped bricks and transparent cells. This
-        // inner loop fetches no texels, so the lanes of a SIMD group that skip catch up
-        // cheaply and then classify together (a skip in the outer loop would cost every lane
-        // a whole sample).
+        // On to the next sample to classify, over empty cells: one skip-map fetch per jump
+        // and no texels, so the lanes of a SIMD group that skip catch up cheaply and then
+        // classify together (a skip in the outer loop would cost every lane a whole sample).
+        // Lean on purpose: lavapipe runs every branch of a loop body for all lanes (masked),
+        // so anything in here is paid by every jump.
         vec3 p;
-        bool stalled = false;
+        ivec3 q;
         for (;;) {
             p = samplePosition(first, sd, k);
-            ivec3 q = ivec3(clamp(p, vec3(0.0), P.dims.xyz - 1.0));
-            ivec3 b = min(q / BRICK_SIZE, P.bricks.xyz - 1);
-            int index = (b.z * P.bricks.y + b.y) * P.bricks.x + b.x;
-            if (index != current) {
-                current = index;
-                page = pages[P.stream.x + index];
-                uint slotBits = page & PAGE_SLOT_MASK;
-                gResident = (page & PAGE_CONSTANT) == 0u && slotBits != PAGE_NO_SLOT;
-                if ((page & (PAGE_SKIP | PAGE_CONSTANT)) == 0u && !gResident) {
-                    marks[P.stream.x + index] = uint(P.stream.y);
-                    stalled = true;
-                    break;
-                }
-                if (gResident) {
-                    marks[P.stream.w + P.stream.x + index] = uint(P.stream.y);
-                    ivec3 slot = ivec3(slotBits & m, (slotBits >> PAGE_SLOT_BITS) & m,
-                                       (slotBits >> (2u * PAGE_SLOT_BITS)) & m);
-                    gOffset = slot * P.slots.w - b * BRICK_SIZE + int(P.atlasScale.w);
-                    cells = cellMasks[(slot.z * P.slots.y + slot.y) * P.slots.x + slot.x];
-                } else {
-                    cells = uvec2(0xFFFFFFFFu);
-                }
-            }
-            // The box the ray may jump out of: a brick transparent under this TF, or a
-            // transparent cell of a resident one.
-            vec3 lo, hi;
-            bool jump = false;
-            if ((page & PAGE_SKIP) != 0u) {
-                // Only inner faces bound it: beyond the volume's faces the ray has no samples.
-                lo = mix(vec3(-1e30), vec3(b * BRICK_SIZE), greaterThan(b, ivec3(0)));
-                hi = mix(vec3(1e30), vec3((b + 1) * BRICK_SIZE), lessThan(b, P.bricks.xyz - 1));
-                jump = true;
-            } else if (CELLS > 1 && (cells.x & cells.y) != 0xFFFFFFFFu) {
-                ivec3 c = min((q - b * BRICK_SIZE) / CELL, ivec3(CELLS - 1));
-                int bit = (c.z * CELLS + c.y) * CELLS + c.x;
-                if (((bit < 32 ? cells.x : cells.y) & (1u << uint(bit & 31))) == 0u) {
-                    // Faces at the volume's faces do not bound it: clamped positions never
-                    // cross them (as for bricks), so rays in the half voxel beyond jump too.
-                    ivec3 l = b * BRICK_SIZE + c * CELL;
-                    lo = mix(vec3(-1e30), vec3(l), greaterThan(l, ivec3(0)));
-                    hi = mix(vec3(1e30), vec3(l + CELL), lessThan(l + CELL, ivec3(P.dims.xyz)));
-                    jump = true;
-                }
-            }
-            if (!jump) break;
+            q = ivec3(clamp(p, vec3(0.0), P.dims.xyz - 1.0));
+            ivec3 c = q / CELL;
+            int dist = int(texelFetch(skipMap, c, 0).r);
+            if (dist == 0) break;
+            // The empty cube around cell c. Faces at the volume's faces do not bound it:
+            // clamped positions never cross them, so rays in the half voxel beyond jump too.
+            ivec3 l = (c - (dist - 1)) * CELL, h = (c + dist) * CELL;
+            vec3 lo = mix(vec3(-1e30), vec3(l), greaterThan(l, ivec3(0)));
+            vec3 hi = mix(vec3(1e30), vec3(h), lessThan(h, ivec3(P.dims.xyz)));
             float exitK = 1e30;
             for (int a = 0; a < 3; ++a) {
                 if (sd[a] > 0.0) exitK = min(exitK, (hi[a] - first[a]) / sd[a]);
                 else if (sd[a] < 0.0) exitK = min(exitK, (lo[a] - first[a]) / sd[a]);
             }
             // To the first sample past the exit. Round-off in exitK could put that one sample
-            // too far, so the sample before it must still lie in the box (the samples of a
-            // straight ray in a convex box are consecutive). A sample belongs to the box whose
-            // integer bounds hold its clamped position, as q above, so this test is exact, also
-            // for rays in the half voxel beyond the faces. At least one on, so that the ray
-            // always advances.
+            // too far, so the sample before it must still lie in the box: the samples of a
+            // straight ray in a convex box are consecutive (computed positions are monotonic
+            // in k), and a sample belongs to the box whose integer bounds hold its clamped
+            // position, as q above, so this test is exact, also for rays in the half voxel
+            // beyond the faces. Where it fails (round-off, or a grazing ray whose positions
+            // hover at a face), the ray advances by one sample only, which is always right.
+            // One test, not a loop walking back (a loop body runs at least once on lavapipe).
             int kn = int(clamp(ceil(exitK), float(k + 1), float(count)));
-            while (kn - 1 > k) {
-                vec3 pp = clamp(samplePosition(first, sd, kn - 1), vec3(0.0), P.dims.xyz - 1.0);
-                if (all(greaterThanEqual(pp, lo)) && all(lessThan(pp, hi))) break;
-                --kn;
-            }
-            k = max(k + 1, kn);
+            vec3 pp = clamp(samplePosition(first, sd, kn - 1), vec3(0.0), P.dims.xyz - 1.0);
+            if (!(all(greaterThanEqual(pp, lo)) && all(lessThan(pp, hi)))) kn = k + 1;
+            k = kn;
             if (k >= count) break;
         }
-        if (stalled) {
-            next = k;
-            break;
-        }
         if (k >= count) break;
+        // The brick of the sample: its page says where its voxels are, or that it is constant
+        // (never uploaded), or that the ray must wait for it.
+        ivec3 b = min(q / BRICK_SIZE, P.bricks.xyz - 1);
+        int index = (b.z * P.bricks.y + b.y) * P.bricks.x + b.x;
+        if (index != current) {
+            current = index;
+            page = texelFetch(pages, P.stream.x + index).r;
+            uint slotBits = page & PAGE_SLOT_MASK;
+            gResident = (page & PAGE_CONSTANT) == 0u && slotBits != PAGE_NO_SLOT;
+            if ((page & (PAGE_SKIP | PAGE_CONSTANT)) == 0u && !gResident) {
+                marks[P.stream.x + index] = uint(P.stream.y);
+                next = k;
+                break;
+            }
+            if (gResident) {
+                ivec3 slot = ivec3(slotBits & m, (slotBits >> PAGE_SLOT_BITS) & m,
+                                   (slotBits >> (2u * PAGE_SLOT_BITS)) & m);
+                gOffset = slot * P.slots.w - b * BRICK_SIZE + int(P.atlasScale.w);
+            }
+        }
+        // A brick the ray only jumped through is not marked as used: it is the first to go
+        // when the atlas is full.
+        if (gResident && current != used) {
+            marks[P.stream.w + P.stream.x + current] = uint(P.stream.y);
+            used = current;
+        }
         ++taken;
         float value = density(p);
         vec3 gw = vec3(0.0);

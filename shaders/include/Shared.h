@@ -20,7 +20,7 @@ VC_CONST WORKGROUP_SIZE_X = 8;
 VC_CONST WORKGROUP_SIZE_Y = 8;
 
 VC_CONST BINDING_PARAMS = 0;      // uniform RenderParams
-VC_CONST BINDING_PAGE_TABLE = 1;  // storage buffer: uint per brick of every level
+VC_CONST BINDING_PAGE_TABLE = 1;  // uniform texel buffer r32ui: uint per brick of every level
 VC_CONST BINDING_ATLAS = 2;       // sampler3D: density bricks with their aprons
 VC_CONST BINDING_LUT = 3;         // sampler2D: row 0 data TF, row 1 gradient TF, row 2 curvature map
 VC_CONST BINDING_TABLE2D = 4;     // sampler2D: 2D (value, |grad|) table
@@ -30,7 +30,7 @@ VC_CONST BINDING_GRADIENT_ATLAS = 7;  // sampler3D rgba32f: precomputed gradient
 VC_CONST BINDING_RAYS = 8;        // storage buffer: vec4 per pixel (first sample, sample count)
 VC_CONST BINDING_MARKS = 9;       // storage buffer: uint per page: requests, then last uses
 VC_CONST BINDING_STATE = 10;      // storage buffer: RayState per pixel (resumable rays)
-VC_CONST BINDING_CELL_MASKS = 11; // storage buffer: uvec2 per atlas slot: its visible cells
+VC_CONST BINDING_SKIP_MAP = 11;   // usampler3D r8ui: per cell of the level, 0 or its distance to a visible one
 
 // Page-table entries: bits 0-29 the atlas slot as x | y << 10 | z << 20 (slot coordinates, so
 // the shader needs no division; PAGE_NO_SLOT: not resident), plus flags. Every sample reads

@@ -87,6 +87,7 @@ struct RenderSettings {
     bool opacityCorrection = true;
     /// GPU only: skip cells of 8^3 or more voxels inside resident bricks that are transparent
     /// under the TF (the image is the same; off for tests and benchmarks of what it saves).
+    /// Off, the skip map still holds the bricks the TF hides.
     bool cellSkipping = true;
 };
 

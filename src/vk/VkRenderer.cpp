@@ -5,6 +5,7 @@
 #include "core/System.h"
 #include "render/Geometry.h"
 #include "render/Lod.h"
+#include "render/SkipMap.h"
 #include "vk/AtlasSlots.h"
 #include "vk/VkContext.h"
 #include "volume/BrickCache.h"
@@ -53,8 +54,10 @@ double seconds(std::chrono::steady_clock::time_point t0) {
 struct Resources {
     VkDevice device;
     std::deque<Buffer> buffers;  // deque: references stay valid as resources are added
+    std::vector<VkBufferView> views;
     std::deque<vk::GpuImage> images;
     VkSampler sampler = VK_NULL_HANDLE;
+    VkSampler nearest = VK_NULL_HANDLE;  // integer images: never filtered
     VkDescriptorSetLayout setLayout = VK_NULL_HANDLE;
     VkPipelineLayout pipelineLayout = VK_NULL_HANDLE;
     VkShaderModule shader = VK_NULL_HANDLE;
@@ -71,8 +74,21 @@ struct Resources {
         if (pipelineLayout) vkDestroyPipelineLayout(device, pipelineLayout, nullptr);
         if (setLayout) vkDestroyDescriptorSetLayout(device, setLayout, nullptr);
         if (sampler) vkDestroySampler(device, sampler, nullptr);
+        if (nearest) vkDestroySampler(device, nearest, nullptr);
+        for (VkBufferView v : views) vkDestroyBufferView(device, v, nullptr);
         for (auto& b : buffers) b.destroy(device);
         for (auto& i : images) i.destroy(device);
+    }
+    /// A view of @p b as texels of @p format, for a uniform texel buffer binding.
+    VkBufferView texelView(const Buffer& b, VkFormat format) {
+        VkBufferViewCreateInfo ci{VK_STRUCTURE_TYPE_BUFFER_VIEW_CREATE_INFO};
+        ci.buffer = b.buffer;
+        ci.format = format;
+        ci.range = VK_WHOLE_SIZE;
+        VkBufferView v = VK_NULL_HANDLE;
+        check(vkCreateBufferView(device, &ci, nullptr, &v), "vkCreateBufferView");
+        views.push_back(v);
+        return v;
     }
     Buffer& buffer(const Context& c, VkDeviceSize size, VkBufferUsageFlags usage, bool host) {
         buffers.push_back(createBuffer(c, std::max<VkDeviceSize>(size, 16), usage, host));
@@ -215,7 +231,7 @@ struct VolumeRenderer::Impl {
     GpuStats setup;  ///< budgets and what setting up cost
     Buffer *params = nullptr, *pageTable = nullptr, *pageHost = nullptr, *marks = nullptr,
            *rays = nullptr, *counters = nullptr, *staging = nullptr, *readback = nullptr,
-           *cellMasks = nullptr;
+           *skipHost = nullptr;
     /// Cells of a brick for empty-space skipping inside it: cellSize()^3 voxels each, at most
     /// 4^3 per brick (the shader's CELL and CELLS).
     int cellSize() const { return std::max(8, m.brickSize / 4); }
@@ -225,8 +241,25 @@ struct VolumeRenderer::Impl {
     /// NaN until the slot is filled.
     std::vector<float> cellRanges;
     size_t cellFloats() const { return size_t(4 * cellsPerAxis() * cellsPerAxis() * cellsPerAxis()); }
+    /// Per slot, bit c set when cell c of its brick may be visible under the current TF
+    /// (all set until the slot is filled).
+    std::vector<uint64_t> slotMasks;
     /// The visible-cell mask of @p slot under the current TF, from cellRanges.
     void updateCellMask(int64_t slot);
+    /// The skip map (SkipMap.h) of the level being rendered, over cells of cellSize()^3
+    /// voxels: built on the host from the page flags and the resident bricks' cell masks, one
+    /// byte per cell in skipHost, copied to skipImage before a pass when it changed. A stale
+    /// map is still right (a cell known to be transparent stays so until the TF changes, and
+    /// the TF change rebuilds it), only less sparse.
+    GpuImage* skipImage = nullptr;
+    int skipLevel = -1;
+    bool skipDirty = true;
+    Index3 skipCells(int level) const {
+        const Index3& d = plans[size_t(level)].layout.dims;
+        const int C = cellSize();
+        return {(d[0] + C - 1) / C, (d[1] + C - 1) / C, (d[2] + C - 1) / C};
+    }
+    void buildSkipMap(int level);
     GpuImage *atlas = nullptr, *gradAtlas = nullptr, *output = nullptr, *lutImage = nullptr,
              *tableImage = nullptr;
     VkDescriptorSet set = VK_NULL_HANDLE;
@@ -343,6 +376,7 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
     slotGrid = atlasSlots(capacity, slotEdge, ctx.properties().limits.maxImageDimension3D);
     slots = std::make_unique<AtlasSlots>(capacity);
     cellRanges.assign(size_t(capacity) * cellFloats(), std::numeric_limits<float>::quiet_NaN());
+    slotMasks.assign(size_t(capacity), ~uint64_t(0));
     cache = std::make_unique<store::BrickCache>(reader, hostBudget);
     batchSlots = std::clamp<int64_t>(STAGING_BYTES / slotBytes, 1, capacity);
     logVerbose(str("atlas: ", capacity, " slots of ", slotEdge, "^3 (", mib(capacity * slotBytes),
@@ -382,10 +416,14 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
     if (pixels * sizeof(gpu::RayState) > maxRange || size_t(totalPages) * 8 > maxRange)
         fail(ErrorCategory::Usage, s.width, "x", s.height, " pixels or ", totalPages,
              " bricks exceed this device's storage buffer range (", maxRange, " bytes)");
+    const uint32_t maxTexels = ctx.properties().limits.maxTexelBufferElements;
+    if (uint64_t(totalPages) > maxTexels)
+        fail(ErrorCategory::Usage, totalPages, " bricks exceed this device's texel buffer size (",
+             maxTexels, " texels)");
     params = &R.buffer(ctx, sizeof(gpu::RenderParams), VK_BUFFER_USAGE_UNIFORM_BUFFER_BIT, true);
     // The page table lives in device memory; a host-visible mirror feeds incremental copies.
     pageTable = &R.buffer(ctx, VkDeviceSize(totalPages) * 4,
-                          VK_BUFFER_USAGE_STORAGE_BUFFER_BIT | VK_BUFFER_USAGE_TRANSFER_DST_BIT, false);
+                          VK_BUFFER_USAGE_UNIFORM_TEXEL_BUFFER_BIT | VK_BUFFER_USAGE_TRANSFER_DST_BIT, false);
     pageHost = &R.buffer(ctx, VkDeviceSize(totalPages) * 4, VK_BUFFER_USAGE_TRANSFER_SRC_BIT, true);
     std::memcpy(pageHost->mapped, pageInit.data(), pageInit.size() * 4);
     marks = &R.buffer(ctx, VkDeviceSize(totalPages) * 8, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
@@ -394,14 +432,17 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
     rays = &R.buffer(ctx, pixels * 16, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
     counters = &R.buffer(ctx, sizeof(gpu::Counters), VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
     readback = &R.buffer(ctx, pixels * 16, VK_BUFFER_USAGE_TRANSFER_DST_BIT, true);
-    cellMasks = &R.buffer(ctx, VkDeviceSize(slots->capacity()) * 8, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
-    std::memset(cellMasks->mapped, 0xFF, size_t(slots->capacity()) * 8);
+    // The finest level has the most cells: one image and one host buffer serve every level.
+    const Index3 cells0 = skipCells(0);
+    skipImage = &R.image(ctx, VK_IMAGE_TYPE_3D, VK_FORMAT_R8_UINT,
+                         {uint32_t(cells0[0]), uint32_t(cells0[1]), uint32_t(cells0[2])}, sampled);
+    skipHost = &R.buffer(ctx, VkDeviceSize(cells0[0] * cells0[1] * cells0[2]), VK_BUFFER_USAGE_TRANSFER_SRC_BIT, true);
 
     // Allocated once and pre-touched (first writes to fresh memory are slow on lavapipe).
     ctx.submitAndWait([&](VkCommandBuffer cmd) {
         const VkClearColorValue zero{};
         const VkImageSubresourceRange all{VK_IMAGE_ASPECT_COLOR_BIT, 0, 1, 0, 1};
-        for (GpuImage* img : {atlas, gradAtlas}) {
+        for (GpuImage* img : {atlas, gradAtlas, skipImage}) {  // skip map 0: nothing skipped
             transition(cmd, img->image, VK_IMAGE_LAYOUT_UNDEFINED, VK_IMAGE_LAYOUT_GENERAL);
             vkCmdClearColorImage(cmd, img->image, VK_IMAGE_LAYOUT_GENERAL, &zero, 1, &all);
         }
@@ -443,14 +484,16 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
     si.mipmapMode = VK_SAMPLER_MIPMAP_MODE_NEAREST;
     si.addressModeU = si.addressModeV = si.addressModeW = VK_SAMPLER_ADDRESS_MODE_CLAMP_TO_EDGE;
     check(vkCreateSampler(ctx.device(), &si, nullptr, &R.sampler), "vkCreateSampler");
+    si.magFilter = si.minFilter = VK_FILTER_NEAREST;
+    check(vkCreateSampler(ctx.device(), &si, nullptr, &R.nearest), "vkCreateSampler");
     constexpr uint32_t BINDINGS = 12;
     const VkDescriptorType types[BINDINGS] = {
-        VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER,         VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,
+        VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER,         VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER,
         VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER,
         VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE,
         VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,         VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER,
         VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,         VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,
-        VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,         VK_DESCRIPTOR_TYPE_STORAGE_BUFFER};
+        VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,         VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER};
     std::vector<VkDescriptorSetLayoutBinding> bindings;
     for (uint32_t b = 0; b < BINDINGS; ++b)
         bindings.push_back({b, types[b], 1, VK_SHADER_STAGE_COMPUTE_BIT, nullptr});
@@ -484,13 +527,14 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
     check(vkCreateComputePipelines(ctx.device(), VK_NULL_HANDLE, 1, &cpi, nullptr, &R.pipeline),
           "compute pipeline");
 
-    VkDescriptorPoolSize sizes[4] = {{VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER, 1},
-                                     {VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, 6},
-                                     {VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, 4},
+    VkDescriptorPoolSize sizes[5] = {{VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER, 1},
+                                     {VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, 4},
+                                     {VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER, 1},
+                                     {VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, 5},
                                      {VK_DESCRIPTOR_TYPE_STORAGE_IMAGE, 1}};
     VkDescriptorPoolCreateInfo dpi{VK_STRUCTURE_TYPE_DESCRIPTOR_POOL_CREATE_INFO};
     dpi.maxSets = 1;
-    dpi.poolSizeCount = 4;
+    dpi.poolSizeCount = 5;
     dpi.pPoolSizes = sizes;
     check(vkCreateDescriptorPool(ctx.device(), &dpi, nullptr, &R.pool), "descriptor pool");
     VkDescriptorSetAllocateInfo dai{VK_STRUCTURE_TYPE_DESCRIPTOR_SET_ALLOCATE_INFO};
@@ -499,7 +543,7 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
     dai.pSetLayouts = &R.setLayout;
     check(vkAllocateDescriptorSets(ctx.device(), &dai, &set), "descriptor set");
     VkDescriptorBufferInfo bParams{params->buffer, 0, VK_WHOLE_SIZE};
-    VkDescriptorBufferInfo bPages{pageTable->buffer, 0, VK_WHOLE_SIZE};
+    const VkBufferView vPages = R.texelView(*pageTable, VK_FORMAT_R32_UINT);
     VkDescriptorBufferInfo bCounters{counters->buffer, 0, VK_WHOLE_SIZE};
     VkDescriptorImageInfo iAtlas{R.sampler, atlas->view, VK_IMAGE_LAYOUT_GENERAL};
     VkDescriptorImageInfo iLut{R.sampler, lut.view, VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL};
@@ -509,7 +553,7 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
     VkDescriptorBufferInfo bRays{rays->buffer, 0, VK_WHOLE_SIZE};
     VkDescriptorBufferInfo bMarks{marks->buffer, 0, VK_WHOLE_SIZE};
     VkDescriptorBufferInfo bStates{states.buffer, 0, VK_WHOLE_SIZE};
-    VkDescriptorBufferInfo bCells{cellMasks->buffer, 0, VK_WHOLE_SIZE};
+    VkDescriptorImageInfo iSkip{R.nearest, skipImage->view, VK_IMAGE_LAYOUT_GENERAL};
     std::vector<VkWriteDescriptorSet> writes(BINDINGS, VkWriteDescriptorSet{VK_STRUCTURE_TYPE_WRITE_DESCRIPTOR_SET});
     for (uint32_t b = 0; b < BINDINGS; ++b) {
         writes[b].dstSet = set;
@@ -518,7 +562,7 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
         writes[b].descriptorType = types[b];
     }
     writes[0].pBufferInfo = &bParams;
-    writes[1].pBufferInfo = &bPages;
+    writes[1].pTexelBufferView = &vPages;
     writes[2].pImageInfo = &iAtlas;
     writes[3].pImageInfo = &iLut;
     writes[4].pImageInfo = &iTable;
@@ -528,7 +572,7 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
     writes[8].pBufferInfo = &bRays;
     writes[9].pBufferInfo = &bMarks;
     writes[10].pBufferInfo = &bStates;
-    writes[11].pBufferInfo = &bCells;
+    writes[11].pImageInfo = &iSkip;
     vkUpdateDescriptorSets(ctx.device(), BINDINGS, writes.data(), 0, nullptr);
     VkQueryPoolCreateInfo qpi{VK_STRUCTURE_TYPE_QUERY_POOL_CREATE_INFO};
     qpi.queryType = VK_QUERY_TYPE_TIMESTAMP;
@@ -851,7 +895,46 @@ void VolumeRenderer::Impl::updateCellMask(int64_t slot) {
             // transparent for every magnitude hides the cell (as bricks are decided).
             if (tf.transparentOver(r[4 * c], r[4 * c + 1], r[4 * c + 2], r[4 * c + 3], LUT_SIZE))
                 mask[c / 32] &= ~(1u << (c % 32));
-    std::memcpy(static_cast<uint32_t*>(cellMasks->mapped) + 2 * slot, mask, sizeof mask);
+    slotMasks[size_t(slot)] = uint64_t(mask[0]) | uint64_t(mask[1]) << 32;
+}
+
+void VolumeRenderer::Impl::buildSkipMap(int level) {
+    const LevelPlan& plan = plans[size_t(level)];
+    const LevelLayout& L = plan.layout;
+    const Index3 cd = skipCells(level);
+    const int N = cellsPerAxis();
+    auto* cells = static_cast<uint8_t*>(skipHost->mapped);
+    const uint32_t* pg = pages();
+    const auto cellAt = [&](int64_t x, int64_t y, int64_t z) -> uint8_t& {
+        return cells[size_t((z * cd[1] + y) * cd[0] + x)];
+    };
+    // Per brick: all its cells empty (1) when the TF hides it, else visible (0) unless its
+    // resident voxels show a cell transparent. Cells of bricks not resident stay visible:
+    // a ray stops there and asks for the brick.
+    tbb::parallel_for(int64_t(0), L.bricks[2], [&](int64_t bz) {
+        for (int64_t by = 0; by < L.bricks[1]; ++by)
+            for (int64_t bx = 0; bx < L.bricks[0]; ++bx) {
+                const int64_t key = plan.offset + (bz * L.bricks[1] + by) * L.bricks[0] + bx;
+                const uint32_t page = pg[key];
+                uint64_t visible = ~uint64_t(0);
+                if (page & gpu::PAGE_SKIP) visible = 0;
+                else if (!(page & gpu::PAGE_CONSTANT) && (page & gpu::PAGE_SLOT_MASK) != gpu::PAGE_NO_SLOT)
+                    visible = slotMasks[size_t(slots->find(key))];
+                for (int cz = 0; cz < N; ++cz)
+                    for (int cy = 0; cy < N; ++cy)
+                        for (int cx = 0; cx < N; ++cx) {
+                            const Index3 c{bx * N + cx, by * N + cy, bz * N + cz};
+                            if (c[0] >= cd[0] || c[1] >= cd[1] || c[2] >= cd[2]) continue;
+                            const int bit = (cz * N + cy) * N + cx;
+                            cellAt(c[0], c[1], c[2]) = (visible >> bit) & 1u ? 0 : 1;
+                        }
+            }
+    });
+    std::vector<uint8_t> grid(cells, cells + cd[0] * cd[1] * cd[2]);
+    chessboardDistance(grid, cd);
+    std::memcpy(cells, grid.data(), grid.size());
+    skipLevel = level;
+    skipDirty = false;
 }
 
 std::vector<int64_t> VolumeRenderer::Impl::load(int level, const std::vector<int64_t>& requested,
@@ -949,6 +1032,7 @@ std::vector<int64_t> VolumeRenderer::Impl::load(int level, const std::vector<int
             memoryBarrier(cmd);
         });
         st.uploadMs += 1e3 * seconds(t0);
+        skipDirty = true;  // resident bricks and their cells changed
         st.bricksUploaded += int64_t(n);
         st.uploadBytes += int64_t(n) * slotBytes + int64_t(dirty.size()) * 4;
         dirty.clear();
@@ -1011,7 +1095,18 @@ Image VolumeRenderer::Impl::render(const Camera& camera, GpuStats& st, bool rest
                     prefetchError = std::current_exception();
                 }
             });
+        const bool newSkipMap = skipDirty || skipLevel != level;
+        if (newSkipMap) buildSkipMap(level);
         ctx.submitAndWait([&](VkCommandBuffer cmd) {
+            if (newSkipMap) {
+                const Index3 cd = skipCells(level);
+                VkBufferImageCopy r{};
+                r.imageSubresource = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 0, 1};
+                r.imageExtent = {uint32_t(cd[0]), uint32_t(cd[1]), uint32_t(cd[2])};
+                memoryBarrier(cmd);  // the previous pass has finished reading it
+                vkCmdCopyBufferToImage(cmd, skipHost->buffer, skipImage->image, VK_IMAGE_LAYOUT_GENERAL, 1, &r);
+                memoryBarrier(cmd);
+            }
             vkCmdResetQueryPool(cmd, R.queries, 0, 2);
             vkCmdBindPipeline(cmd, VK_PIPELINE_BIND_POINT_COMPUTE, R.pipeline);
             vkCmdBindDescriptorSets(cmd, VK_PIPELINE_BIND_POINT_COMPUTE, R.pipelineLayout, 0, 1, &set, 0, nullptr);
@@ -1116,6 +1211,7 @@ void VolumeRenderer::setTransferFunction(const TransferFunction& tf) {
     I.tf = tf;
     // Cells hidden or shown by the new TF: resident bricks' masks from their stored ranges.
     for (int64_t slot = 0; slot < I.slots->capacity(); ++slot) I.updateCellMask(slot);
+    I.skipDirty = true;  // new page flags and cell masks
     I.frame = Impl::Frame{};  // the next step starts a new frame
 }
 

@@ -505,6 +505,11 @@ TEST(Streaming, ChangingTheTfKeepsResidentBricksAndMatchesAFreshRenderer) {
     EXPECT_LT(changed.bricksVisible, first.bricksVisible);
     // Bricks the soft TF loaded stay resident: far fewer uploads than a cold start.
     EXPECT_LT(changed.bricksUploaded, fresh.bricksUploaded / 2);
+    // Back to the wider TF: cells the bone TF had shown transparent are visible again (the
+    // skip map is rebuilt, not kept).
+    renderer.setTransferFunction(soft);
+    EXPECT_EQ(compareImages(renderer.render(s.camera), vk::renderVulkan(context(), reader, soft, s)).maxAbs,
+              0.0);
     // Another kind compiles another shader: the renderer starts over, and is still exact.
     renderer.setTransferFunction(thresholded);
     EXPECT_EQ(compareImages(renderer.render(s.camera), vk::renderVulkan(context(), reader, thresholded, s)).maxAbs,

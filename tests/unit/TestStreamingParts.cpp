@@ -6,12 +6,14 @@
 #include "core/Error.h"
 #include "render/Lod.h"
 #include "render/RenderSettings.h"
+#include "render/SkipMap.h"
 #include "synth/Phantom.h"
 #include "vk/AtlasSlots.h"
 #include "volume/BrickCache.h"
 #include "volume/Histogram2D.h"
 
 #include <cmath>
+#include <random>
 
 using namespace volcast;
 
@@ -188,4 +190,41 @@ TEST(Histogram2D, CountsEveryVoxelAtItsValueAndGradientMagnitude) {
     EXPECT_GT(s.at(7, 0), 0);                         // the ball's inside
     EXPECT_THROW(store::histogram2D(sparse, 9, 8, 8), Error);
     EXPECT_THROW(store::histogram2D(sparse, 0, 0, 8), Error);
+}
+
+TEST(SkipMap, ChessboardDistanceMatchesBruteForce) {
+    // Against the definition: the largest per-axis offset to the nearest visible cell.
+    std::mt19937 rng(7);
+    for (const std::array<int64_t, 3> dims :
+         {std::array<int64_t, 3>{7, 5, 9}, {16, 1, 3}, {1, 1, 1}, {12, 12, 12}}) {
+        for (double density : {0.0, 0.004, 0.05, 0.5}) {
+            const size_t n = size_t(dims[0] * dims[1] * dims[2]);
+            std::vector<uint8_t> cells(n);
+            std::bernoulli_distribution visible(density);
+            for (uint8_t& c : cells) c = visible(rng) ? 0 : 1;
+            const std::vector<uint8_t> in = cells;
+            chessboardDistance(cells, dims);
+            for (int64_t z = 0; z < dims[2]; ++z)
+                for (int64_t y = 0; y < dims[1]; ++y)
+                    for (int64_t x = 0; x < dims[0]; ++x) {
+                        int64_t best = SKIP_DISTANCE_MAX;
+                        for (int64_t qz = 0; qz < dims[2]; ++qz)
+                            for (int64_t qy = 0; qy < dims[1]; ++qy)
+                                for (int64_t qx = 0; qx < dims[0]; ++qx)
+                                    if (in[size_t((qz * dims[1] + qy) * dims[0] + qx)] == 0)
+                                        best = std::min(best, std::max({std::abs(qx - x), std::abs(qy - y),
+                                                                        std::abs(qz - z)}));
+                        ASSERT_EQ(int(cells[size_t((z * dims[1] + y) * dims[0] + x)]), int(best))
+                            << "cell " << x << "," << y << "," << z << " of " << dims[0] << "x"
+                            << dims[1] << "x" << dims[2] << " at density " << density;
+                    }
+        }
+    }
+    // Farther than a byte holds: saturates.
+    std::vector<uint8_t> line(300, 1);
+    line[0] = 0;
+    chessboardDistance(line, {300, 1, 1});
+    EXPECT_EQ(line[1], 1);
+    EXPECT_EQ(line[254], 254);
+    EXPECT_EQ(line[299], SKIP_DISTANCE_MAX);
 }
