@@ -33,6 +33,8 @@ layout(constant_id = 3) const bool NEEDS_GRADIENT = false;
 layout(constant_id = 4) const bool FILTER_IN_SHADER = true;
 // A constant, so that the divisions by it below compile to multiplications and shifts.
 layout(constant_id = 5) const int BRICK_SIZE = 32;
+// The density is the gradient atlas's w (instead of the magnitude, which the TF does not read).
+layout(constant_id = 6) const bool PACKED = false;
 const int CELL = BRICK_SIZE / 4 > 8 ? BRICK_SIZE / 4 : 8;  // the host's cellSize()
 
 const bool TF_KIND_READS_GMAG = TF_KIND == TF_GRADIENT || TF_KIND == TF_THRESHOLDED ||
@@ -41,7 +43,9 @@ const bool TF_KIND_READS_GMAG = TF_KIND == TF_GRADIENT || TF_KIND == TF_THRESHOL
 // NEEDS_GRADIENT is the host's decision (a weighted 2D TF with w_g = 0 and no shading reads no
 // gradient: its gradient atlas and apron are not there). A select, not &&: written with &&,
 // lavapipe's SPIR-V front end rejected the shader ("wrong kind of value").
-const bool USES_GMAG = NEEDS_GRADIENT ? TF_KIND_READS_GMAG : false;
+// Packed, the TF reads no magnitude (the host packs only then; a weighted 2D TF with w_g = 0
+// classifies with a magnitude of 0, which its zero weight cancels).
+const bool USES_GMAG = NEEDS_GRADIENT ? (PACKED ? false : TF_KIND_READS_GMAG) : false;
 const bool PRECOMPUTED = GRADIENT_MODE == GRADIENT_PRECOMPUTED_CD6 ||
                          GRADIENT_MODE == GRADIENT_PRECOMPUTED_CD27 ||
                          GRADIENT_MODE == GRADIENT_PRECOMPUTED_ADAPTIVE;
@@ -80,6 +84,7 @@ vec4 sampleAtlas(sampler3D s, vec3 q) {
 // reach is the background, and so its gradients vanish.
 float density(vec3 p) {
     // Narrow atlas formats hold (v - lo) / (hi - lo): map back (exact for r32f: 0 + 1 * t).
+    if (PACKED) return gResident ? sampleAtlas(gradientAtlas, p).w : P.misc.y;
     return gResident ? P.sampling.z + P.sampling.w * sampleAtlas(atlas, p).r : P.misc.y;
 }
 
@@ -153,7 +158,7 @@ void gradientAt(vec3 p, out vec3 gw, out float gmag) {
     if (PRECOMPUTED) {
         vec4 g = gResident ? sampleAtlas(gradientAtlas, p) : vec4(0.0);
         gw = toWorldGradient(g.xyz);
-        gmag = g.w;
+        gmag = PACKED ? 0.0 : g.w;  // packed, w is the density
     } else {
         gw = toWorldGradient(gradientIndex(p));
         gmag = USES_GMAG ? safeLength(gw) : 0.0;
@@ -318,15 +323,23 @@ void main() {
             used = current;
         }
         ++taken;
-        float value = density(p);
+        float value;
         vec3 gw = vec3(0.0);
         float gmag = 0.0;
-        // A TF that reads the magnitude needs the gradient to classify; otherwise only shading
-        // needs it, and only where the sample is not transparent.
-        if (USES_GMAG) gradientAt(p, gw, gmag);
+        if (PACKED) {
+            // One reconstruction: index-space gradient in xyz, density in w.
+            vec4 g = gResident ? sampleAtlas(gradientAtlas, p) : vec4(0.0, 0.0, 0.0, P.misc.y);
+            value = g.w;
+            gw = toWorldGradient(g.xyz);
+        } else {
+            value = density(p);
+            // A TF that reads the magnitude needs the gradient to classify; otherwise only
+            // shading needs it, and only where the sample is not transparent.
+            if (USES_GMAG) gradientAt(p, gw, gmag);
+        }
         vec4 c = classify(value, gmag, p);
         if (c.a <= 0.0) continue;
-        if (NEEDS_GRADIENT && !USES_GMAG) gradientAt(p, gw, gmag);
+        if (NEEDS_GRADIENT && !USES_GMAG && !PACKED) gradientAt(p, gw, gmag);
         c = shade(c, gw, dir);
         float a = 1.0 - pow(1.0 - min(c.a, 1.0), P.sampling.y);
         float w = (1.0 - acc.a) * a;

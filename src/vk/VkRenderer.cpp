@@ -219,6 +219,10 @@ struct VolumeRenderer::Impl {
     const store::StoreManifest& m;
     Resources R;
     bool gradientAtlas = false;
+    /// The density rides in the gradient atlas's fourth channel (instead of the magnitude,
+    /// which the TF does not read): one fetch per sample gives both, and there is no density
+    /// atlas. Only for r32f, the gradient atlas's own precision.
+    bool packed = false;
     int apron = 1, slotEdge = 0;
     int64_t slotTexels = 0, slotBytes = 0;
     Index3 slotGrid{};
@@ -315,6 +319,7 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
     const bool needGradient = tf.usesGradientMagnitude() || tf.usesShading() || tf.usesCurvature();
     const bool precomputed = precomputedEstimator(s.gradient) != nullptr;
     gradientAtlas = precomputed && needGradient;
+    packed = gradientAtlas && !tf.usesGradientMagnitude() && s.atlasFormat == AtlasFormat::Float32;
     if (gradientAtlas) {
         const std::string want = precomputedEstimator(s.gradient);
         if (m.gradientEstimator != want || !m.hasChannel(store::Channel::Gradient))
@@ -328,7 +333,10 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
              " (use smaller distances or a store with larger bricks)");
     slotEdge = m.brickSize + 2 * apron;
     slotTexels = int64_t(slotEdge) * slotEdge * slotEdge;
-    densityTexelBytes = s.atlasFormat == AtlasFormat::Float32 ? 4 : s.atlasFormat == AtlasFormat::Unorm8 ? 1 : 2;
+    densityTexelBytes = packed ? 0
+                        : s.atlasFormat == AtlasFormat::Float32 ? 4
+                        : s.atlasFormat == AtlasFormat::Unorm8  ? 1
+                                                                : 2;
     if (s.atlasFormat != AtlasFormat::Float32) {
         // Over the store's value range (the background lies within it).
         encodeLo = std::min(m.valueRange[0], m.background.value_or(m.valueRange[0]));
@@ -393,7 +401,7 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
                                    : s.atlasFormat == AtlasFormat::Float16 ? VK_FORMAT_R16_SFLOAT
                                    : s.atlasFormat == AtlasFormat::Unorm16 ? VK_FORMAT_R16_UNORM
                                                                            : VK_FORMAT_R8_UNORM;
-    atlas = &R.image(ctx, VK_IMAGE_TYPE_3D, densityFormat, atlasExtent, sampled);
+    atlas = &R.image(ctx, VK_IMAGE_TYPE_3D, densityFormat, packed ? VkExtent3D{1, 1, 1} : atlasExtent, sampled);
     gradAtlas = &R.image(ctx, VK_IMAGE_TYPE_3D, VK_FORMAT_R32G32B32A32_SFLOAT,
                          gradientAtlas ? atlasExtent : VkExtent3D{1, 1, 1}, sampled);
     const BakedTransferFunction baked = tf.bake(LUT_SIZE);
@@ -510,13 +518,13 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
     smi.pCode = spv_raycast;
     check(vkCreateShaderModule(ctx.device(), &smi, nullptr, &R.shader), "shader module");
     // Specialization: what the scene does not use is compiled out.
-    const uint32_t spec[6] = {uint32_t(tf.kind), uint32_t(s.gradient), uint32_t(tf.shading.model),
+    const uint32_t spec[7] = {uint32_t(tf.kind), uint32_t(s.gradient), uint32_t(tf.shading.model),
                               needGradient ? 1u : 0u,
                               filter == TextureFilter::Shader ? 1u : 0u,
-                              uint32_t(m.brickSize)};
-    VkSpecializationMapEntry entries[6];
-    for (uint32_t i = 0; i < 6; ++i) entries[i] = {i, i * 4, 4};
-    VkSpecializationInfo spi{6, entries, sizeof spec, spec};
+                              uint32_t(m.brickSize), packed ? 1u : 0u};
+    VkSpecializationMapEntry entries[7];
+    for (uint32_t i = 0; i < 7; ++i) entries[i] = {i, i * 4, 4};
+    VkSpecializationInfo spi{7, entries, sizeof spec, spec};
     VkComputePipelineCreateInfo cpi{VK_STRUCTURE_TYPE_COMPUTE_PIPELINE_CREATE_INFO};
     cpi.stage = {VK_STRUCTURE_TYPE_PIPELINE_SHADER_STAGE_CREATE_INFO};
     cpi.stage.stage = VK_SHADER_STAGE_COMPUTE_BIT;
@@ -832,7 +840,7 @@ void VolumeRenderer::Impl::gatherSlot(int level, const Index3& brick, uint8_t* d
                 const bool inWindow = wx >= 0 && wy >= 0 && wz >= 0 && wx < W && wy < W && wz < W;
                 const size_t wi = inWindow ? size_t(wx) + size_t(W) * (size_t(wy) + size_t(W) * size_t(wz)) : 0;
                 if (inWindow) window[wi] = v;
-                switch (s.atlasFormat) {
+                if (!packed) switch (s.atlasFormat) {
                 case AtlasFormat::Float32:
                     std::memcpy(density + 4 * t, &v, 4);
                     break;
@@ -859,7 +867,7 @@ void VolumeRenderer::Impl::gatherSlot(int level, const Index3& brick, uint8_t* d
                     for (int a = 0; a < 3; ++a)
                         gradient[4 * t + size_t(a)] =
                             float(double(g.gradient[3 * local + size_t(a)]) * spacing[size_t(a)]);
-                    gradient[4 * t + 3] = g.gradientMagnitude[local];
+                    gradient[4 * t + 3] = packed ? v : g.gradientMagnitude[local];
                     if (inWindow) gwindow[wi] = g.gradientMagnitude[local];
                 }
             }
@@ -1022,8 +1030,9 @@ std::vector<int64_t> VolumeRenderer::Impl::load(int level, const std::vector<int
         // One copy command with a region per brick (batched uploads are ~25x faster on lavapipe).
         ctx.submitAndWait([&](VkCommandBuffer cmd) {
             memoryBarrier(cmd);  // the previous pass has finished reading the slots
-            vkCmdCopyBufferToImage(cmd, staging->buffer, atlas->image, VK_IMAGE_LAYOUT_GENERAL,
-                                   uint32_t(dRegions.size()), dRegions.data());
+            if (!packed)
+                vkCmdCopyBufferToImage(cmd, staging->buffer, atlas->image, VK_IMAGE_LAYOUT_GENERAL,
+                                       uint32_t(dRegions.size()), dRegions.data());
             if (gradientAtlas)
                 vkCmdCopyBufferToImage(cmd, staging->buffer, gradAtlas->image, VK_IMAGE_LAYOUT_GENERAL,
                                        uint32_t(gRegions.size()), gRegions.data());

@@ -74,6 +74,35 @@ TEST(Vulkan, MatchesTheReferenceForEveryEstimator) {
     EXPECT_EQ(context().validationErrors(), 0) << context().lastValidationMessage();
 }
 
+TEST(Vulkan, DensityPackedWithTheGradientIsTheSameImage) {
+    // A data TF with Phong over precomputed gradients reads no magnitude: the density rides in
+    // the gradient atlas's fourth channel and there is no density atlas. A thresholded TF whose
+    // threshold lies below every value classifies the same, but reads the magnitude, so it
+    // keeps the two atlases: the images must agree to the bit (the exact filter in both).
+    test::TempDir dir;
+    store::StoreReader reader(sheppLoganStore(dir.path(), 16, true));
+    const char* ramp = R"("data": {"points": [{"x": 300, "rgba": [1, 0.9, 0.8, 0]}, {"x": 1000, "rgba": [1, 1, 0.95, 0.8]}]},
+        "shading": {"model": "phong", "ambient": 0.25, "diffuse": 0.7, "specular": 0.25, "shininess": 24})";
+    const TransferFunction data = parseTransferFunction(std::string(R"({"type": "data", )") + ramp + "}", "data");
+    const TransferFunction thresholded = parseTransferFunction(
+        std::string(R"({"type": "thresholded", "threshold": -5000, "gradient": {"points": [{"x": 0, "rgba": [1, 0, 0, 1]}]}, )") +
+            ramp + "}",
+        "thresholded");
+    const RenderSettings s = settings(reader.manifest(), GradientMode::PrecomputedCd6);
+    vk::GpuStats packed, separate;
+    const Image a = vk::renderVulkan(context(), reader, data, s, &packed);
+    const Image b = vk::renderVulkan(context(), reader, thresholded, s, &separate);
+    EXPECT_EQ(compareImages(a, b).maxAbs, 0.0);
+    EXPECT_GT(packed.samples, 0);
+    // 16 bytes per texel of an 18^3 slot (16^3 and a one-voxel apron), against 20 unpacked.
+    EXPECT_EQ(packed.atlasBytes, packed.atlasSlots * 16 * 18 * 18 * 18);
+    EXPECT_EQ(separate.atlasBytes, separate.atlasSlots * 20 * 18 * 18 * 18);
+    const ImageDifference d = compareImages(a, renderReference(reader, data, s));
+    EXPECT_LT(d.rmse, 1e-4);
+    EXPECT_LT(d.maxAbs, 1e-2);
+    EXPECT_EQ(context().validationErrors(), 0) << context().lastValidationMessage();
+}
+
 TEST(Vulkan, BrickSizeDoesNotShow) {
     // With the in-shader filter the weights are exact in float whatever the bricking, so the
     // images must be identical; the texture unit may quantise weights (bounded separately).
