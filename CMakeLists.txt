@@ -74,7 +74,16 @@ volcast_module(render
             src/render/SkipMap.cpp
             src/render/Image.cpp
     PUBLIC volcast::core nlohmann_json::nlohmann_json
-    PRIVATE OpenImageIO::OpenImageIO)
+    PRIVATE ${CMAKE_DL_LIBS})
+# Image files go through OpenImageIO in a module loaded on first use (src/render/ImageCodec.h):
+# linked into every binary, its ~260 shared libraries cost each process ~0.2 s at start-up.
+add_library(volcast_imageio MODULE src/render/ImageCodec.cpp)
+target_include_directories(volcast_imageio PRIVATE ${PROJECT_SOURCE_DIR}/src)
+target_link_libraries(volcast_imageio PRIVATE OpenImageIO::OpenImageIO volcast::warnings)
+set_target_properties(volcast_imageio PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}
+    CXX_VISIBILITY_PRESET hidden)
+target_compile_definitions(volcast_render PRIVATE VOLCAST_MODULE_DIR="${PROJECT_BINARY_DIR}")
+add_dependencies(volcast_render volcast_imageio)
 
 
 # The only module that includes OpenVDB (a TU with openvdb.h costs ~10 s and 0.6 GB to compile).

@@ -3,11 +3,14 @@
 #include "core/Error.h"
 #include "core/OutputPath.h"
 
-#include <OpenImageIO/imageio.h>
+#include "render/ImageCodec.h"
+
+#include <dlfcn.h>
 
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <mutex>
 
 namespace volcast {
 
@@ -29,6 +32,49 @@ float srgbToLinear(float v) {
 }
 
 namespace {
+
+/// The image-file module, loaded once on first use: next to the executable (an installed or
+/// copied volcast), else in the build tree (tests).
+struct ImageModule {
+    decltype(&volcast_image_write) write = nullptr;
+    decltype(&volcast_image_read) read = nullptr;
+    std::string error;  ///< why it did not load
+};
+
+const ImageModule& imageModule() {
+    static ImageModule module;
+    static std::once_flag once;
+    std::call_once(once, [] {
+        constexpr const char* NAME = "libvolcast_imageio.so";
+        std::vector<std::filesystem::path> candidates;
+        std::error_code ec;
+        const auto exe = std::filesystem::read_symlink("/proc/self/exe", ec);
+        if (!ec) candidates.push_back(exe.parent_path() / NAME);
+        const std::filesystem::path built = std::filesystem::path(VOLCAST_MODULE_DIR) / NAME;
+        if (candidates.empty() || candidates.front() != built) candidates.push_back(built);
+        std::string tried;
+        for (const auto& c : candidates) {
+            if (void* h = dlopen(c.c_str(), RTLD_NOW | RTLD_LOCAL)) {
+                module.write = reinterpret_cast<decltype(module.write)>(dlsym(h, "volcast_image_write"));
+                module.read = reinterpret_cast<decltype(module.read)>(dlsym(h, "volcast_image_read"));
+                if (module.write && module.read) return;
+                tried += str(" ", c.string(), " (", "no image functions in it", ")");
+            } else {
+                tried += str(" ", c.string(), " (", dlerror(), ")");
+            }
+        }
+        module = {};
+        module.error = "cannot load the image module:" + tried;
+    });
+    return module;
+}
+
+const ImageModule& requireImageModule(const std::filesystem::path& path) {
+    const ImageModule& m = imageModule();
+    if (!m.write) fail(ErrorCategory::Io, path.string(), ": ", m.error);
+    return m;
+}
+
 std::string lowerExtension(const std::filesystem::path& p) {
     std::string e = p.extension().string();
     for (auto& c : e) c = char(std::tolower(static_cast<unsigned char>(c)));
@@ -45,8 +91,7 @@ void writeImage(const Image& image, const std::filesystem::path& path, bool forc
     // The temporary keeps the extension so that OpenImageIO picks the right writer.
     const std::filesystem::path temp = out.temp().string() + ext;
     const bool png = ext == ".png";
-    OIIO::ImageSpec spec(image.width, image.height, 4, png ? OIIO::TypeDesc::UINT8
-                                                           : OIIO::TypeDesc::FLOAT);
+    const ImageModule& codec = requireImageModule(path);
     std::vector<float> pixels = image.rgba;
     if (png) {
         // PNG holds straight alpha and sRGB colour.
@@ -55,17 +100,13 @@ void writeImage(const Image& image, const std::filesystem::path& path, bool forc
             for (int c = 0; c < 3; ++c)
                 pixels[i + size_t(c)] = linearToSrgb(a > 0 ? pixels[i + size_t(c)] / a : 0.0f);
         }
-        spec.attribute("oiio:ColorSpace", "sRGB");
-    } else {
-        spec.attribute("oiio:ColorSpace", "linear");
     }
-    auto writer = OIIO::ImageOutput::create(temp.string());
-    if (!writer || !writer->open(temp.string(), spec) ||
-        !writer->write_image(OIIO::TypeDesc::FLOAT, pixels.data()) || !writer->close()) {
+    char error[512] = "";
+    if (codec.write(temp.c_str(), image.width, image.height, pixels.data(), png ? 1 : 0,
+                    png ? "sRGB" : "linear", error, sizeof error) != 0) {
         std::error_code ec;
         std::filesystem::remove(temp, ec);
-        fail(ErrorCategory::Io, path.string(), ": cannot write image (",
-             writer ? writer->geterror() : OIIO::geterror(), ")");
+        fail(ErrorCategory::Io, path.string(), ": cannot write image (", error, ")");
     }
     std::error_code ec;
     std::filesystem::rename(temp, out.temp(), ec);
@@ -74,21 +115,28 @@ void writeImage(const Image& image, const std::filesystem::path& path, bool forc
 }
 
 Image readImage(const std::filesystem::path& path, bool pngIsLinear) {
-    auto in = OIIO::ImageInput::open(path.string());
-    if (!in) fail(ErrorCategory::Io, path.string(), ": cannot read image (", OIIO::geterror(), ")");
-    const OIIO::ImageSpec& spec = in->spec();
+    const ImageModule& codec = requireImageModule(path);
+    struct Decoded {
+        int width = 0, height = 0, channels = 0;
+        std::vector<float> pixels;
+    } d;
+    char error[512] = "";
+    const VolcastImageAlloc alloc = [](void* context, int w, int h, int c) {
+        auto* out = static_cast<Decoded*>(context);
+        *out = {w, h, c, std::vector<float>(size_t(w) * size_t(h) * size_t(c))};
+        return out->pixels.data();
+    };
+    if (codec.read(path.c_str(), alloc, &d, error, sizeof error) != 0)
+        fail(ErrorCategory::Io, path.string(), ": cannot read image (", error, ")");
     Image image;
-    image.width = spec.width;
-    image.height = spec.height;
-    std::vector<float> pixels(size_t(spec.width) * size_t(spec.height) * size_t(spec.nchannels));
-    if (!in->read_image(0, 0, 0, spec.nchannels, OIIO::TypeDesc::FLOAT, pixels.data()))
-        fail(ErrorCategory::Io, path.string(), ": ", in->geterror());
+    image.width = d.width;
+    image.height = d.height;
     const bool png = lowerExtension(path) == ".png";
-    image.rgba.assign(size_t(spec.width) * size_t(spec.height) * 4, 1.0f);
-    for (size_t p = 0; p < size_t(spec.width) * size_t(spec.height); ++p) {
+    image.rgba.assign(size_t(d.width) * size_t(d.height) * 4, 1.0f);
+    for (size_t p = 0; p < size_t(d.width) * size_t(d.height); ++p) {
         float* dst = image.rgba.data() + 4 * p;
-        for (int c = 0; c < std::min(4, spec.nchannels); ++c)
-            dst[c] = pixels[p * size_t(spec.nchannels) + size_t(c)];
+        for (int c = 0; c < std::min(4, d.channels); ++c)
+            dst[c] = d.pixels[p * size_t(d.channels) + size_t(c)];
         if (png) {
             for (int c = 0; c < 3; ++c)
                 dst[c] = (pngIsLinear ? dst[c] : srgbToLinear(dst[c])) * dst[3];

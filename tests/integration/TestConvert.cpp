@@ -163,7 +163,7 @@ TEST(ConvertCli, MemoryIsBoundedByTheChunkSlabNotTheScan) {
         }
     }
     // The peak of a tiny conversion is the process's own footprint (shared libraries,
-    // OpenVDB, TBB, Vulkan and OpenImageIO loaded): the big one may only add the slab.
+    // OpenVDB, TBB and Vulkan loaded): the big one may only add the slab.
     auto peakMiB = [&](const std::string& in, const std::string& dims, const std::string& out) {
         const pid_t pid = fork();
         if (pid == 0) {
