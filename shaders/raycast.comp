@@ -83,8 +83,9 @@ vec4 sampleAtlas(sampler3D s, vec3 q) {
 // A brick that is not resident while being sampled is constant: every voxel its stencils
 // reach is the background, and so its gradients vanish.
 float density(vec3 p) {
-    // Narrow atlas formats hold (v - lo) / (hi - lo): map back (exact for r32f: 0 + 1 * t).
+    // Packed, there is no density atlas (no caller reaches this then; kept for safety).
     if (PACKED) return gResident ? sampleAtlas(gradientAtlas, p).w : P.misc.y;
+    // Narrow atlas formats hold (v - lo) / (hi - lo): map back (exact for r32f: 0 + 1 * t).
     return gResident ? P.sampling.z + P.sampling.w * sampleAtlas(atlas, p).r : P.misc.y;
 }
 
@@ -286,12 +287,17 @@ void main() {
             // straight ray in a convex box are consecutive (computed positions are monotonic
             // in k), and a sample belongs to the box whose integer bounds hold its clamped
             // position, as q above, so this test is exact, also for rays in the half voxel
-            // beyond the faces. Where it fails (round-off, or a grazing ray whose positions
-            // hover at a face), the ray advances by one sample only, which is always right.
-            // One test, not a loop walking back (a loop body runs at least once on lavapipe).
+            // beyond the faces. Where it fails, round-off put the landing one too far (a sample
+            // on the exit face), so the sample before that is tested too; where both fail (a
+            // grazing ray whose positions hover at a face), the ray advances by one sample
+            // only, which is always right. Tests, not a loop walking back: a loop body runs
+            // at least once for every lane on lavapipe.
             int kn = int(clamp(ceil(exitK), float(k + 1), float(count)));
             vec3 pp = clamp(samplePosition(first, sd, kn - 1), vec3(0.0), P.dims.xyz - 1.0);
-            if (!(all(greaterThanEqual(pp, lo)) && all(lessThan(pp, hi)))) kn = k + 1;
+            if (!(all(greaterThanEqual(pp, lo)) && all(lessThan(pp, hi)))) {
+                vec3 pq = clamp(samplePosition(first, sd, max(kn - 2, k)), vec3(0.0), P.dims.xyz - 1.0);
+                kn = all(greaterThanEqual(pq, lo)) && all(lessThan(pq, hi)) ? max(kn - 1, k + 1) : k + 1;
+            }
             k = kn;
             if (k >= count) break;
         }

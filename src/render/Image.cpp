@@ -58,9 +58,10 @@ const ImageModule& imageModule() {
                 module.write = reinterpret_cast<decltype(module.write)>(dlsym(h, "volcast_image_write"));
                 module.read = reinterpret_cast<decltype(module.read)>(dlsym(h, "volcast_image_read"));
                 if (module.write && module.read) return;
-                tried += str(" ", c.string(), " (", "no image functions in it", ")");
+                dlclose(h);
+                tried += str(" ", c.string(), " (no image functions in it);");
             } else {
-                tried += str(" ", c.string(), " (", dlerror(), ")");
+                tried += str(" ", dlerror(), ";");  // names the path
             }
         }
         module = {};

@@ -263,6 +263,7 @@ struct VolumeRenderer::Impl {
         const int C = cellSize();
         return {(d[0] + C - 1) / C, (d[1] + C - 1) / C, (d[2] + C - 1) / C};
     }
+    /// Fills skipHost for @p level; the caller copies it to skipImage.
     void buildSkipMap(int level);
     GpuImage *atlas = nullptr, *gradAtlas = nullptr, *output = nullptr, *lutImage = nullptr,
              *tableImage = nullptr;
@@ -442,6 +443,11 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
     readback = &R.buffer(ctx, pixels * 16, VK_BUFFER_USAGE_TRANSFER_DST_BIT, true);
     // The finest level has the most cells: one image and one host buffer serve every level.
     const Index3 cells0 = skipCells(0);
+    const uint32_t maxDim = ctx.properties().limits.maxImageDimension3D;
+    if (cells0[0] > maxDim || cells0[1] > maxDim || cells0[2] > maxDim)
+        fail(ErrorCategory::Usage, reader.folder().string(), ": ", cells0[0], "x", cells0[1], "x",
+             cells0[2], " skip-map cells of ", cellSize(), "^3 voxels exceed this device's 3D image size (",
+             maxDim, ")");
     skipImage = &R.image(ctx, VK_IMAGE_TYPE_3D, VK_FORMAT_R8_UINT,
                          {uint32_t(cells0[0]), uint32_t(cells0[1]), uint32_t(cells0[2])}, sampled);
     skipHost = &R.buffer(ctx, VkDeviceSize(cells0[0] * cells0[1] * cells0[2]), VK_BUFFER_USAGE_TRANSFER_SRC_BIT, true);
@@ -911,7 +917,9 @@ void VolumeRenderer::Impl::buildSkipMap(int level) {
     const LevelLayout& L = plan.layout;
     const Index3 cd = skipCells(level);
     const int N = cellsPerAxis();
-    auto* cells = static_cast<uint8_t*>(skipHost->mapped);
+    // Built in host memory and copied to the mapped buffer once: mapped memory may be
+    // write-combined on a discrete GPU, slow to read back.
+    std::vector<uint8_t> cells(size_t(cd[0] * cd[1] * cd[2]));
     const uint32_t* pg = pages();
     const auto cellAt = [&](int64_t x, int64_t y, int64_t z) -> uint8_t& {
         return cells[size_t((z * cd[1] + y) * cd[0] + x)];
@@ -938,11 +946,8 @@ void VolumeRenderer::Impl::buildSkipMap(int level) {
                         }
             }
     });
-    std::vector<uint8_t> grid(cells, cells + cd[0] * cd[1] * cd[2]);
-    chessboardDistance(grid, cd);
-    std::memcpy(cells, grid.data(), grid.size());
-    skipLevel = level;
-    skipDirty = false;
+    chessboardDistance(cells, cd);
+    std::memcpy(skipHost->mapped, cells.data(), cells.size());
 }
 
 std::vector<int64_t> VolumeRenderer::Impl::load(int level, const std::vector<int64_t>& requested,
@@ -992,6 +997,7 @@ std::vector<int64_t> VolumeRenderer::Impl::load(int level, const std::vector<int
             // a caller that goes on: slots not yet filled become free, and the device learns
             // of the evictions (those bricks' slots were not overwritten, but are free now).
             for (size_t i = first; i < assigned.size(); ++i) slots->release(assigned[i].second);
+            skipDirty = true;
             ctx.submitAndWait([&](VkCommandBuffer cmd) {
                 for (int64_t d : dirty) {
                     const VkBufferCopy c{VkDeviceSize(d) * 4, VkDeviceSize(d) * 4, 4};
@@ -1126,6 +1132,10 @@ Image VolumeRenderer::Impl::render(const Camera& camera, GpuStats& st, bool rest
             memoryBarrier(cmd);
             hostReadBarrier(cmd);  // marks and counters are read on the host next
         });
+        if (newSkipMap) {  // only once it is on the device: a failed submit leaves it dirty
+            skipLevel = level;
+            skipDirty = false;
+        }
         prefetch.wait();
         if (prefetchError) std::rethrow_exception(prefetchError);
         uint64_t ts[2] = {0, 0};
