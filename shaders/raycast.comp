@@ -207,6 +207,16 @@ vec4 shade(vec4 c, vec3 gWorld, vec3 viewDir) {
     return vec4(w * lit + (1.0 - w) * c.rgb, c.a);
 }
 
+// Opacity correction 1 - (1 - a)^y as -expm1(y log1p(-a)), with short series where the
+// arguments are small: written plainly in float, (1 - a)^y rounds near 1 and takes a small
+// result with it (faint TFs at small steps: a 3% bias at a = 1e-4, step 1/64).
+float correctedAlpha(float a, float y) {
+    if (a >= 1.0) return 1.0;
+    float l = a < 0.01 ? -a * (1.0 + a * (0.5 + a * (1.0 / 3.0 + a * 0.25))) : log(1.0 - a);
+    float z = y * l;  // <= 0
+    return z > -0.01 ? -z * (1.0 + z * (0.5 + z * (1.0 / 6.0 + z * (1.0 / 24.0)))) : 1.0 - exp(z);
+}
+
 // Sample k's index-space position. precise: no fused multiply-add here and a separate one
 // there, so every place that computes it gets the same bits (the skipping loop's box test must
 // agree with the membership of the sample it classifies).
@@ -347,7 +357,7 @@ void main() {
         if (c.a <= 0.0) continue;
         if (NEEDS_GRADIENT && !USES_GMAG && !PACKED) gradientAt(p, gw, gmag);
         c = shade(c, gw, dir);
-        float a = 1.0 - pow(1.0 - min(c.a, 1.0), P.sampling.y);
+        float a = correctedAlpha(c.a, P.sampling.y);
         float w = (1.0 - acc.a) * a;
         acc += vec4(w * c.rgb, w);
         if (acc.a >= P.misc.x) break;

@@ -219,6 +219,23 @@ TEST(Stability, TinyAndLargeSteps) {
     Case large{"step 16", cube(24, DType::Float32), ml(24, 1.0), dataTf(0.3, 0.7, true, 0.9)};
     large.step = 16;
     run(large);
+    // A faint TF at a tiny step along long rays: 32768 samples of opacity 1.6e-6 each, where
+    // the plain float form of the opacity correction was 3% off (0.0013 here).
+    VolumeInfo column = cube(16, DType::Float32);
+    column.dims = {16, 16, 512};
+    Case faint{"faint, step 1/64, 512 voxels", column, [](int64_t, int64_t, int64_t) { return 100.0; },
+               dataTf(0, 200, false, 2e-4)};
+    faint.size = 8;
+    faint.step = 1.0 / 64;
+    faint.rmse = 2e-5;
+    faint.maxAbs = 5e-5;
+    faint.adjust = [](RenderSettings& s) {
+        s.camera.eye = {7.5, 7.5, -50};
+        s.camera.target = {7.5, 7.5, 600};
+        s.camera.up = {0, 1, 0};
+        s.camera.orthographicWidth = 12;
+    };
+    run(faint);
 }
 
 TEST(Stability, FarFromTheOriginAndAwkwardCameras) {
