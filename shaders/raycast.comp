@@ -268,6 +268,15 @@ void main() {
     int used = -1;     // the last brick marked as used in this pass
     uint page = 0u;
     const uint m = (1u << PAGE_SLOT_BITS) - 1u;
+    // llvmpipe cuts a shader's loops short after 65535 trips, whatever their conditions
+    // (Streaming.RaysLongerThanALoopOfTheDriverFinish: rays of 131073 samples came out neither
+    // finished nor waiting; with a budget of 32768 trips of the skipping loop they still did,
+    // the two loops' trips counting together): a ray pauses after MAX_PASS_TRIPS trips of the
+    // skipping loop in one pass and resumes in the next. That loop runs at least once per
+    // sample, so the two loops make at most twice as many trips.
+    const int MAX_PASS_TRIPS = 16384;
+    int trips = 0;
+    bool paused = false;
     for (int k = k0; k < count; ++k) {
         // On to the next sample to classify, over empty cells: one skip-map fetch per jump
         // and no texels, so the lanes of a SIMD group that skip catch up cheaply and then
@@ -277,6 +286,10 @@ void main() {
         vec3 p;
         ivec3 q;
         for (;;) {
+            if (++trips > MAX_PASS_TRIPS) {
+                paused = true;
+                break;
+            }
             p = samplePosition(first, sd, k);
             q = ivec3(clamp(p, vec3(0.0), P.dims.xyz - 1.0));
             ivec3 c = q / CELL;
@@ -310,6 +323,10 @@ void main() {
             }
             k = kn;
             if (k >= count) break;
+        }
+        if (paused) {  // sample k is not classified yet: the next pass starts there
+            next = k;
+            break;
         }
         if (k >= count) break;
         // The brick of the sample: its page says where its voxels are, or that it is constant
@@ -366,6 +383,7 @@ void main() {
     uint before = atomicAdd(counters.counts.x, uint(taken));
     if (before + uint(taken) < before) atomicAdd(counters.counts.z, 1u);
     if (next >= 0) atomicAdd(counters.counts.y, 1u);
+    if (paused) atomicAdd(counters.counts.w, 1u);
     states[pixel].acc = acc;
     states[pixel].next = ivec4(next, 0, 0, 0);
     // Written every pass: a waiting ray shows its partial composite (progressive preview).

@@ -73,7 +73,8 @@ struct RayState {
 
 struct Counters {
     uvec4 counts;   // x: samples classified (low 32 bits), z: their carries into the high
-                    // 32 bits; y: rays waiting for bricks; w: 0
+                    // 32 bits; y: rays waiting (for bricks, or paused); w: rays paused
+                    // (their trips in this pass ran out)
 };
 
 struct RenderParams {

@@ -1157,8 +1157,13 @@ Image VolumeRenderer::Impl::render(const Camera& camera, GpuStats& st, bool rest
             frame.done = true;
             break;
         }
-        if (requested.empty())
-            fail(ErrorCategory::Internal, cnt->counts.y, " rays wait for bricks but none was requested");
+        // Rays that paused (their trips in the pass ran out) go on in the next pass as they are.
+        if (requested.empty()) {
+            if (cnt->counts.w == 0)
+                fail(ErrorCategory::Internal, cnt->counts.y, " rays wait for bricks but none was requested");
+            leftover.clear();
+            continue;
+        }
         requestedAll.insert(requested.begin(), requested.end());
         leftover = load(level, requested, st);
     }

@@ -147,6 +147,44 @@ TEST(Streaming, ASingleSlotStillGivesTheExactImage) {
     EXPECT_EQ(context().validationErrors(), 0) << context().lastValidationMessage();
 }
 
+TEST(Streaming, RaysLongerThanALoopOfTheDriverFinish) {
+    // 131073 samples a ray, more than the 65535 iterations llvmpipe lets a loop run: the
+    // second frame finds every brick resident, so nothing splits the rays into passes.
+    test::TempDir dir;
+    VolumeInfo info;
+    info.dims = {8, 8, 2048};
+    info.spacingMm = {1, 1, 1};
+    info.dtype = DType::Float32;
+    info.source = "column";
+    auto src = synth::makeFunctionSource(info, [](int64_t, int64_t, int64_t) { return 100.0; });
+    ConvertOptions o;
+    o.background.reset();
+    convertToStore(*src, dir / "column.volcast", o);
+    store::StoreReader reader(dir / "column.volcast");
+    const TransferFunction tf = parseTransferFunction(
+        R"({"type": "data", "data": {"points": [{"x": 0, "rgba": [1, 1, 1, 0]}, {"x": 200, "rgba": [1, 1, 1, 0.0002]}]},
+            "shading": {"model": "none"}})",
+        "faint");
+    RenderSettings s;
+    s.width = s.height = 4;
+    s.stepVoxels = 1.0 / 64;
+    s.filter = TextureFilter::Shader;
+    s.lod = 0;
+    s.camera.eye = {3.5, 3.5, -50};
+    s.camera.target = {3.5, 3.5, 3000};
+    s.camera.up = {0, 1, 0};
+    s.camera.orthographicWidth = 4;
+    vk::VolumeRenderer renderer(context(), reader, tf, s);
+    vk::GpuStats first, second;
+    renderer.render(s.camera, &first);
+    const Image img = renderer.render(s.camera, &second);
+    EXPECT_EQ(second.bricksUploaded, 0);
+    EXPECT_EQ(second.samples, 16 * 131073);
+    const ImageDifference d = compareImages(img, renderReference(reader, tf, s));
+    EXPECT_LT(d.maxAbs, 5e-5) << "pixel " << d.worstX << "," << d.worstY;
+    EXPECT_EQ(context().validationErrors(), 0) << context().lastValidationMessage();
+}
+
 TEST(Streaming, CappedUploadsPerPassGiveTheSameImage) {
     // The viewer's cap: at most 3 bricks per pass, the rest decoded during the next pass.
     test::TempDir dir;
