@@ -318,8 +318,9 @@ void main() {
             int kn = int(clamp(ceil(exitK), float(k + 1), float(count)));
             vec3 pp = clamp(samplePosition(first, sd, kn - 1), vec3(0.0), P.dims.xyz - 1.0);
             if (!(all(greaterThanEqual(pp, lo)) && all(lessThan(pp, hi)))) {
-                vec3 pq = clamp(samplePosition(first, sd, max(kn - 2, k)), vec3(0.0), P.dims.xyz - 1.0);
-                kn = all(greaterThanEqual(pq, lo)) && all(lessThan(pq, hi)) ? max(kn - 1, k + 1) : k + 1;
+                // Sample k lies in the box, so a failed kn - 1 is past it: kn - 2 >= k.
+                vec3 pq = clamp(samplePosition(first, sd, kn - 2), vec3(0.0), P.dims.xyz - 1.0);
+                kn = all(greaterThanEqual(pq, lo)) && all(lessThan(pq, hi)) ? kn - 1 : k + 1;
             }
             k = kn;
             if (k >= count) break;

@@ -237,7 +237,7 @@ struct VolumeRenderer::Impl {
            *rays = nullptr, *counters = nullptr, *staging = nullptr, *readback = nullptr,
            *skipHost = nullptr;
     /// Cells of a brick for empty-space skipping inside it: cellSize()^3 voxels each, at most
-    /// 4^3 per brick (the shader's CELL and CELLS).
+    /// 4^3 per brick (the shader's CELL; the skip map's cells).
     int cellSize() const { return std::max(8, m.brickSize / 4); }
     int cellsPerAxis() const { return m.brickSize / cellSize(); }
     /// Per slot and cell, the value and (precomputed) gradient-magnitude ranges of the voxels
