@@ -90,6 +90,7 @@ add_dependencies(volcast_render volcast_imageio)
 volcast_module(volume
     SOURCES src/volume/StoreSchema.cpp src/volume/Manifest.cpp src/volume/StoreWriter.cpp
             src/volume/StoreReader.cpp src/volume/BrickStats.cpp src/volume/BrickCache.cpp
+            src/volume/VdbFile.cpp
             src/volume/Histogram2D.cpp
     PUBLIC volcast::core nlohmann_json::nlohmann_json
     PRIVATE OpenVDB::openvdb TBB::tbb)

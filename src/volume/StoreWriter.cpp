@@ -2,9 +2,9 @@
 
 #include "core/Error.h"
 #include "volume/BrickStats.h"
+#include "volume/VdbFile.h"
 #include "volume/VdbUtil.h"
 
-#include <openvdb/io/File.h>
 
 #include <algorithm>
 #include <atomic>
@@ -202,37 +202,26 @@ void StoreWriter::writeChunk(int level, const Index3& chunk,
 
     if (!grids.empty()) {
         const fs::path path = mImpl->folder / chunkPath(level, chunk);
-        try {
-            openvdb::io::File file(path.string());
-            uint32_t compression = openvdb::io::COMPRESS_ACTIVE_MASK;
-            if (m.compression == "blosc" && openvdb::io::Archive::hasBloscCompression())
-                compression |= openvdb::io::COMPRESS_BLOSC;
-            else if (m.compression != "none")
-                compression |= openvdb::io::COMPRESS_ZIP;
-            file.setCompression(compression);
-            // Each chunk is self-describing for other tools (vdb_print -m shows this).
-            openvdb::MetaMap meta;
-            meta.insertMeta("volcast_format", openvdb::StringMetadata(FORMAT_NAME));
-            meta.insertMeta("volcast_format_version", openvdb::Int32Metadata(FORMAT_VERSION));
-            meta.insertMeta("volcast_source", openvdb::StringMetadata(m.source));
-            meta.insertMeta("volcast_modality", openvdb::StringMetadata(m.modality));
-            meta.insertMeta(key::UNITS, openvdb::StringMetadata(m.units));
-            meta.insertMeta("volcast_gradient_estimator",
-                            openvdb::StringMetadata(m.gradientEstimator));
-            meta.insertMeta("volcast_background",
-                            openvdb::StringMetadata(m.background ? str(*m.background) : "none"));
-            meta.insertMeta(key::LEVEL, openvdb::Int32Metadata(level));
-            meta.insertMeta("volcast_chunk", openvdb::Vec3IMetadata(openvdb::Vec3i(
-                                                 int(chunk[0]), int(chunk[1]), int(chunk[2]))));
-            file.write(grids, meta);
-            file.close();
-        } catch (const openvdb::Exception& e) {
-            fail(ErrorCategory::Io, path.string(), ": cannot write chunk (", e.what(), ")");
-        }
-        std::error_code ec;
-        const auto size = fs::file_size(path, ec);
-        if (ec) fail(ErrorCategory::Io, path.string(), ": chunk missing after write");
-        mImpl->bytesWritten += int64_t(size);
+        uint32_t compression = openvdb::io::COMPRESS_ACTIVE_MASK;
+        if (m.compression == "blosc" && openvdb::io::Archive::hasBloscCompression())
+            compression |= openvdb::io::COMPRESS_BLOSC;
+        else if (m.compression != "none")
+            compression |= openvdb::io::COMPRESS_ZIP;
+        // Each chunk is self-describing for other tools (vdb_print -m shows this).
+        openvdb::MetaMap meta;
+        meta.insertMeta("volcast_format", openvdb::StringMetadata(FORMAT_NAME));
+        meta.insertMeta("volcast_format_version", openvdb::Int32Metadata(FORMAT_VERSION));
+        meta.insertMeta("volcast_source", openvdb::StringMetadata(m.source));
+        meta.insertMeta("volcast_modality", openvdb::StringMetadata(m.modality));
+        meta.insertMeta(key::UNITS, openvdb::StringMetadata(m.units));
+        meta.insertMeta("volcast_gradient_estimator",
+                        openvdb::StringMetadata(m.gradientEstimator));
+        meta.insertMeta("volcast_background",
+                        openvdb::StringMetadata(m.background ? str(*m.background) : "none"));
+        meta.insertMeta(key::LEVEL, openvdb::Int32Metadata(level));
+        meta.insertMeta("volcast_chunk", openvdb::Vec3IMetadata(openvdb::Vec3i(
+                                             int(chunk[0]), int(chunk[1]), int(chunk[2]))));
+        mImpl->bytesWritten += vdb::writeFile(path, grids, meta, compression);
     }
 
     Impl::LevelState& state = *mImpl->levels[size_t(level)];
@@ -279,17 +268,11 @@ void StoreWriter::finish(StoreManifest& manifest) {
         }
     }
     const fs::path summaryPath = mImpl->folder / SUMMARY_FILE;
-    try {
-        openvdb::io::File file(summaryPath.string());
-        file.setCompression(openvdb::io::COMPRESS_ZIP | openvdb::io::COMPRESS_ACTIVE_MASK);
-        file.write(grids);
-        file.close();
-    } catch (const openvdb::Exception& e) {
-        fail(ErrorCategory::Io, summaryPath.string(), ": cannot write (", e.what(), ")");
-    }
+    mImpl->bytesWritten +=
+        vdb::writeFile(summaryPath, grids, openvdb::MetaMap(),
+                     openvdb::io::COMPRESS_ZIP | openvdb::io::COMPRESS_ACTIVE_MASK);
     writeManifest(manifest, mImpl->folder / MANIFEST_FILE);
     std::error_code ec;
-    mImpl->bytesWritten += int64_t(fs::file_size(summaryPath, ec));
     mImpl->bytesWritten += int64_t(fs::file_size(mImpl->folder / MANIFEST_FILE, ec));
 }
 

@@ -10,6 +10,9 @@
 
 #include <gmock/gmock.h>
 
+#include <sys/resource.h>
+
+#include <csignal>
 #include <cmath>
 #include <fstream>
 #include <limits>
@@ -277,6 +280,39 @@ TEST(Convert, ExistingOutputNeedsForce) {
     int entries = 0;
     for ([[maybe_unused]] const auto& e : std::filesystem::directory_iterator(dir.path())) ++entries;
     EXPECT_EQ(entries, 1);  // no temporary left beside it
+}
+
+TEST(Convert, AFailedChunkWriteIsAClearErrorAndLeavesNothing) {
+    test::TempDir dir;
+    auto src = testField();
+    // A file size limit makes the kernel refuse a chunk's write part way (EFBIG), as a full
+    // disk would, and works for root (permissions would not). SIGXFSZ would kill the test.
+    struct FileSizeLimit {
+        rlimit saved{};
+        void (*savedHandler)(int) = nullptr;
+        explicit FileSizeLimit(rlim_t bytes) {
+            getrlimit(RLIMIT_FSIZE, &saved);
+            savedHandler = std::signal(SIGXFSZ, SIG_IGN);
+            rlimit limit = saved;
+            limit.rlim_cur = bytes;
+            setrlimit(RLIMIT_FSIZE, &limit);
+        }
+        ~FileSizeLimit() {
+            setrlimit(RLIMIT_FSIZE, &saved);
+            std::signal(SIGXFSZ, savedHandler);
+        }
+    };
+    try {
+        const FileSizeLimit limit(4096);
+        convertToStore(*src, dir / "s.volcast", smallBricks(8, {2, 2, 1}));
+        FAIL() << "a refused write went unnoticed";
+    } catch (const Error& e) {
+        EXPECT_EQ(e.category(), ErrorCategory::Io);
+        EXPECT_THAT(e.message(), testing::HasSubstr(": cannot write ("));
+        EXPECT_THAT(e.message(), testing::HasSubstr("File too large"));
+        EXPECT_THAT(e.message(), testing::ContainsRegex("L0/.*\\.vdb"));
+    }
+    EXPECT_TRUE(std::filesystem::is_empty(dir.path()));  // no partial store
 }
 
 namespace {
