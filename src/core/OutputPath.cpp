@@ -4,6 +4,8 @@
 
 #include <unistd.h>
 
+#include <fstream>
+
 namespace fs = std::filesystem;
 
 namespace volcast {
@@ -56,6 +58,17 @@ void OutputPath::commit() {
         if (ec) fail(ErrorCategory::Io, mFinal.string(), ": cannot rename output: ", ec.message());
     }
     mCommitted = true;
+}
+
+void writeTextFile(const fs::path& path, const std::string& text, bool force) {
+    OutputPath out(path, force);
+    {
+        std::ofstream file(out.temp(), std::ios::binary);
+        file << text;
+        file.close();
+        if (!file) fail(ErrorCategory::Io, path.string(), ": cannot write");
+    }
+    out.commit();
 }
 
 }  // namespace volcast

@@ -30,4 +30,8 @@ private:
     bool mCommitted = false;
 };
 
+/// Writes @p text to @p path through an OutputPath: whole or not at all, every write checked
+/// (Error(Io) naming the path).
+void writeTextFile(const std::filesystem::path& path, const std::string& text, bool force);
+
 }  // namespace volcast

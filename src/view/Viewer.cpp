@@ -56,9 +56,7 @@ std::string readText(const fs::path& path) {
 }
 
 void writeText(const fs::path& path, const std::string& text) {
-    OutputPath out(path, true);
-    std::ofstream(out.temp()) << text << "\n";
-    out.commit();
+    writeTextFile(path, text + "\n", true);
 }
 
 /// GLFW for the lifetime of the viewer; errors become exceptions with GLFW's description.

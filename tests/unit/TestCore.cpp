@@ -67,6 +67,25 @@ TEST(OutputPath, RefusesMissingOrReadOnlyFolder) {
     }
 }
 
+TEST(OutputPath, TextFileIsWholeOrAbsent) {
+    test::TempDir dir;
+    const auto target = dir / "stats.json";
+    const std::string text(100000, 'x');
+    writeTextFile(target, text, false);
+    EXPECT_EQ(std::filesystem::file_size(target), text.size());
+    EXPECT_THROW(writeTextFile(target, "y", false), Error);  // exists, no force
+    std::filesystem::remove(target);
+    try {
+        const test::FileSizeLimit limit(4096);
+        writeTextFile(target, text, true);
+        FAIL() << "a refused write went unnoticed";
+    } catch (const Error& e) {
+        EXPECT_EQ(e.category(), ErrorCategory::Io);
+        EXPECT_NE(e.message().find("stats.json: cannot write"), std::string::npos) << e.message();
+    }
+    EXPECT_TRUE(std::filesystem::is_empty(dir.path()));
+}
+
 TEST(Error, CarriesCategoryAndMessage) {
     try {
         fail(ErrorCategory::Input, "scan.raw", ": truncated at byte ", 42);

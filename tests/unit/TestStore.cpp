@@ -10,9 +10,6 @@
 
 #include <gmock/gmock.h>
 
-#include <sys/resource.h>
-
-#include <csignal>
 #include <cmath>
 #include <fstream>
 #include <limits>
@@ -285,25 +282,8 @@ TEST(Convert, ExistingOutputNeedsForce) {
 TEST(Convert, AFailedChunkWriteIsAClearErrorAndLeavesNothing) {
     test::TempDir dir;
     auto src = testField();
-    // A file size limit makes the kernel refuse a chunk's write part way (EFBIG), as a full
-    // disk would, and works for root (permissions would not). SIGXFSZ would kill the test.
-    struct FileSizeLimit {
-        rlimit saved{};
-        void (*savedHandler)(int) = nullptr;
-        explicit FileSizeLimit(rlim_t bytes) {
-            getrlimit(RLIMIT_FSIZE, &saved);
-            savedHandler = std::signal(SIGXFSZ, SIG_IGN);
-            rlimit limit = saved;
-            limit.rlim_cur = bytes;
-            setrlimit(RLIMIT_FSIZE, &limit);
-        }
-        ~FileSizeLimit() {
-            setrlimit(RLIMIT_FSIZE, &saved);
-            std::signal(SIGXFSZ, savedHandler);
-        }
-    };
     try {
-        const FileSizeLimit limit(4096);
+        const test::FileSizeLimit limit(4096);  // a chunk write is refused part way
         convertToStore(*src, dir / "s.volcast", smallBricks(8, {2, 2, 1}));
         FAIL() << "a refused write went unnoticed";
     } catch (const Error& e) {

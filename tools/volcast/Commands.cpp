@@ -412,11 +412,7 @@ int renderToFile(const std::string& storePath, const Args& a, const TransferFunc
     j["samples"] = samples;
     j["seconds"] = seconds;
     j["samplesPerSecond"] = double(samples) / std::max(seconds, 1e-9);
-    if (a.has("stats")) {
-        OutputPath out(a.get("stats"), true);
-        std::ofstream(out.temp()) << j.dump(2) << "\n";
-        out.commit();
-    }
+    if (a.has("stats")) writeTextFile(a.get("stats"), j.dump(2) + "\n", true);
     logInfo(str("wrote ", a.get("output"), " (", s.width, "x", s.height, ", level ",
                 j.value("level", 0), ", ", samples, " samples in ", seconds, " s, ", backend, ")"));
     return 0;
