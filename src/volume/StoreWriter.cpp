@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <cmath>
 #include <limits>
 
@@ -94,6 +95,7 @@ struct StoreWriter::Impl {
     fs::path folder;
     StoreManifest layout;
     std::atomic<int64_t> bytesWritten{0};
+    std::atomic<int64_t> fileWriteNanos{0};
     struct LevelState {
         std::mutex mutex;
         // Brick-resolution summaries: min/max of density and gradient magnitude.
@@ -129,6 +131,8 @@ StoreWriter::StoreWriter(fs::path folder, const StoreManifest& layout)
 StoreWriter::~StoreWriter() = default;
 
 int64_t StoreWriter::bytesWritten() const { return mImpl->bytesWritten; }
+
+double StoreWriter::fileWriteSeconds() const { return double(mImpl->fileWriteNanos) * 1e-9; }
 
 void StoreWriter::writeChunk(int level, const Index3& chunk,
                              const std::vector<BrickBuffers>& bricks) {
@@ -221,7 +225,11 @@ void StoreWriter::writeChunk(int level, const Index3& chunk,
         meta.insertMeta(key::LEVEL, openvdb::Int32Metadata(level));
         meta.insertMeta("volcast_chunk", openvdb::Vec3IMetadata(openvdb::Vec3i(
                                              int(chunk[0]), int(chunk[1]), int(chunk[2]))));
+        const auto t0 = std::chrono::steady_clock::now();
         mImpl->bytesWritten += vdb::writeFile(path, grids, meta, compression);
+        mImpl->fileWriteNanos += std::chrono::duration_cast<std::chrono::nanoseconds>(
+                                     std::chrono::steady_clock::now() - t0)
+                                     .count();
     }
 
     Impl::LevelState& state = *mImpl->levels[size_t(level)];

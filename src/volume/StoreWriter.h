@@ -40,6 +40,10 @@ public:
     void finish(StoreManifest& manifest);
 
     int64_t bytesWritten() const;
+    /// Seconds spent in writeChunk()'s file writing, summed over threads: OpenVDB's topology
+    /// and leaf serialisation, its compression and the kernel's writes (grid building, the
+    /// brick statistics and everything before are not in it).
+    double fileWriteSeconds() const;
 
 private:
     struct Impl;

@@ -73,12 +73,14 @@ int64_t folderBytes(const fs::path& dir) {
 struct ChildResult {
     int status = 0;
     double seconds = 0;
+    double cpuSeconds = 0;  ///< user + system, all threads
     int64_t peakRss = 0;
 };
 
-/// Runs @p program with @p args in a child process (output discarded): its own peak RSS is
-/// what we report.
-ChildResult runProgram(std::string self, const std::vector<std::string>& args) {
+/// Runs @p program with @p args in a child process, its standard output going to @p stdoutFile
+/// (discarded when empty): its own peak RSS and CPU time are what we report.
+ChildResult runProgram(std::string self, const std::vector<std::string>& args,
+                       const fs::path& stdoutFile = {}) {
     std::vector<char*> argv;
     argv.push_back(self.data());
     std::vector<std::string> copy = args;
@@ -87,7 +89,8 @@ ChildResult runProgram(std::string self, const std::vector<std::string>& args) {
     const double t0 = now();
     const pid_t pid = fork();
     if (pid == 0) {
-        if (std::FILE* null = std::fopen("/dev/null", "w")) dup2(fileno(null), STDOUT_FILENO);
+        const std::string out = stdoutFile.empty() ? "/dev/null" : stdoutFile.string();
+        if (std::FILE* f = std::fopen(out.c_str(), "w")) dup2(fileno(f), STDOUT_FILENO);
         execv(self.c_str(), argv.data());
         _exit(127);
     }
@@ -96,6 +99,8 @@ ChildResult runProgram(std::string self, const std::vector<std::string>& args) {
     wait4(pid, &r.status, 0, &usage);
     r.seconds = now() - t0;
     r.peakRss = int64_t(usage.ru_maxrss) * 1024;
+    auto seconds = [](const timeval& t) { return double(t.tv_sec) + 1e-6 * double(t.tv_usec); };
+    r.cpuSeconds = seconds(usage.ru_utime) + seconds(usage.ru_stime);
     return r;
 }
 
@@ -144,8 +149,8 @@ int repeatCount(const Args& a, int fallback) {
     return int(n);
 }
 
-ChildResult runSelf(const std::vector<std::string>& args) {
-    return runProgram(fs::read_symlink("/proc/self/exe").string(), args);
+ChildResult runSelf(const std::vector<std::string>& args, const fs::path& stdoutFile = {}) {
+    return runProgram(fs::read_symlink("/proc/self/exe").string(), args, stdoutFile);
 }
 
 }  // namespace
@@ -223,18 +228,27 @@ int benchStream(const Args& a) {
 }
 
 /// volcast bench dicom DIR: our conversion (gradients, pyramid, Blosc) against dcm2niix, the
-/// peer a user would otherwise reach for, on the same folder in the same run.
+/// peer a user would otherwise reach for, on the same folder in the same run: its default
+/// uncompressed NIfTI, and its gzipped one (-z y) as the like-for-like compressed output.
 int benchDicom(const Args& a) {
     if (a.positional.size() != 2)
         fail(ErrorCategory::Usage, "volcast bench dicom: expected a DICOM folder");
     const fs::path dir = a.getOr("dir", fs::temp_directory_path().string());
     const std::string input = a.positional[1];
     const int repeats = 3;
-    std::vector<double> ours, peer;
-    int64_t oursRss = 0, peerRss = 0;
     const fs::path store = dir / "volcast-bench-dicom.volcast";
+    const fs::path summary = dir / "volcast-bench-dicom.json";
     const fs::path niiDir = dir / "volcast-bench-dcm2niix";
     const bool havePeer = std::system("command -v dcm2niix >/dev/null 2>&1") == 0;
+    struct Runs {
+        std::vector<double> wall, cpu, fileWrite;
+        int64_t peakRss = 0;
+        void add(const ChildResult& r) {
+            wall.push_back(r.seconds);
+            cpu.push_back(r.cpuSeconds);
+            peakRss = std::max(peakRss, r.peakRss);
+        }
+    } ours, peer, peerGz;
     std::vector<double> decode;
     for (int i = 0; i < repeats; ++i) {
         // The DICOM floor: scan the folder and decode every plane through the same source,
@@ -247,18 +261,21 @@ int benchDicom(const Args& a) {
             for (int64_t z = 0; z < d[2]; ++z) src->readPlanes(1, plane.data());
         }
         decode.push_back(now() - t0);
-        const ChildResult r = runSelf({"convert", input, "-o", store.string(), "--force", "-q"});
+        const ChildResult r =
+            runSelf({"convert", input, "-o", store.string(), "--force", "-q", "--json"}, summary);
         if (!WIFEXITED(r.status) || WEXITSTATUS(r.status) != 0)
             fail(ErrorCategory::Internal, "bench: the conversion of ", input, " failed");
-        ours.push_back(r.seconds);
-        oursRss = std::max(oursRss, r.peakRss);
+        ours.add(r);
+        ours.fileWrite.push_back(
+            nlohmann::json::parse(std::ifstream(summary)).at("fileWriteThreadSeconds").get<double>());
         if (havePeer) {
-            fs::remove_all(niiDir);
-            fs::create_directories(niiDir);
-            const ChildResult p = runProgram("/usr/bin/dcm2niix",
-                                             {"-o", niiDir.string(), "-f", "out", input});
-            peer.push_back(p.seconds);
-            peerRss = std::max(peerRss, p.peakRss);
+            for (const bool gz : {false, true}) {
+                fs::remove_all(niiDir);
+                fs::create_directories(niiDir);
+                (gz ? peerGz : peer)
+                    .add(runProgram("/usr/bin/dcm2niix", {"-z", gz ? "y" : "n", "-o",
+                                                          niiDir.string(), "-f", "out", input}));
+            }
         }
     }
     auto median = [](std::vector<double> v) {
@@ -267,18 +284,27 @@ int benchDicom(const Args& a) {
     };
     store::StoreReader reader(store);
     const double voxels = double(reader.manifest().levels[0].layout.voxelCount());
-    std::printf("volcast convert: median %.2f s of %d (%.1f M voxels/s), peak RSS %s, %s written\n",
-                median(ours), repeats, voxels / median(ours) / 1e6, formatBytes(oursRss).c_str(),
-                formatBytes(folderBytes(store)).c_str());
+    std::printf("volcast convert: median %.2f s of %d (%.1f M voxels/s), %.2f s of CPU, peak RSS "
+                "%s, %s written\n",
+                median(ours.wall), repeats, voxels / median(ours.wall) / 1e6, median(ours.cpu),
+                formatBytes(ours.peakRss).c_str(), formatBytes(folderBytes(store)).c_str());
+    std::printf("  of which writing the chunk files (OpenVDB's serialisation and Blosc, the "
+                "kernel's writes): %.2f s of CPU\n",
+                median(ours.fileWrite));
     std::printf("scan + decode:   median %.2f s of %d (the DICOM part of the conversion: no "
                 "bricking, no store; in process, no start-up)\n",
                 median(decode), repeats);
-    if (havePeer)
-        std::printf("dcm2niix:        median %.2f s of %d, peak RSS %s (no gradients, no pyramid)\n",
-                    median(peer), repeats, formatBytes(peerRss).c_str());
-    else
+    if (havePeer) {
+        std::printf("dcm2niix:        median %.2f s of %d, %.2f s of CPU, peak RSS %s "
+                    "(uncompressed NIfTI, its default; no gradients, no pyramid)\n",
+                    median(peer.wall), repeats, median(peer.cpu), formatBytes(peer.peakRss).c_str());
+        std::printf("dcm2niix -z y:   median %.2f s of %d, %.2f s of CPU (gzipped NIfTI)\n",
+                    median(peerGz.wall), repeats, median(peerGz.cpu));
+    } else {
         std::printf("dcm2niix: not installed (apt-get install dcm2niix)\n");
+    }
     fs::remove_all(store);
+    fs::remove(summary);
     fs::remove_all(niiDir);
     return 0;
 }

@@ -174,7 +174,8 @@ int runConvert(const Args& a) {
                             {"activeFraction", s.activeFraction},
                             {"bytesWritten", s.bytesWritten}, {"peakRssBytes", s.peakRssBytes},
                             {"levels", s.levels}, {"nanVoxelsReplaced", s.nanVoxelsReplaced},
-                            {"valueRange", s.valueRange}};
+                            {"valueRange", s.valueRange},
+                            {"fileWriteThreadSeconds", s.fileWriteSeconds}};
         std::cout << j.dump(2) << "\n";
     } else {
         logInfo(str("wrote ", a.get("output"), ": ", s.voxels, " voxels in ", s.seconds, " s (",
