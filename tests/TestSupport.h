@@ -8,6 +8,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <string>
+#include <vector>
 #include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -93,6 +94,26 @@ inline CommandResult shellCommand(const std::string& command) {
     const int status = pclose(p);
     r.exitCode = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
     return r;
+}
+
+/// Runs the volcast binary with @p args (no shell) in a child process that must succeed, and
+/// returns the child's own peak RSS in MiB.
+inline double volcastPeakRssMiB(std::vector<std::string> args) {
+    std::vector<char*> argv;
+    std::string binary = VOLCAST_BINARY;
+    argv.push_back(binary.data());
+    for (auto& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    const pid_t pid = fork();
+    if (pid == 0) {
+        execv(VOLCAST_BINARY, argv.data());
+        _exit(127);
+    }
+    int status = 0;
+    rusage usage{};
+    wait4(pid, &status, 0, &usage);
+    EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << args.front();
+    return double(usage.ru_maxrss) / 1024.0;
 }
 
 /// Runs the volcast binary with @p args.

@@ -705,6 +705,30 @@ std::unique_ptr<VolumeSource> openDicom(const std::vector<std::string>& paths,
     }
     const DicomSeriesSummary& summary = r.volumes[chosen];
     const VolumeGroup& group = sd.groups[chosen];
+    {
+        // What the scan left out, so that a folder read whole says so (broken files whose
+        // series is unknown are reported below, as bad slices).
+        std::vector<std::string> ignored;
+        auto count = [](size_t n, const char* one, const char* many) {
+            return str(n, " ", n == 1 ? one : many);
+        };
+        if (r.nonDicomFiles > 0)
+            ignored.push_back(count(size_t(r.nonDicomFiles), "file not DICOM", "files not DICOM"));
+        if (r.nonImageObjects > 0)
+            ignored.push_back(count(size_t(r.nonImageObjects), "DICOM object", "DICOM objects") +
+                              " without pixel data (SR, RTSTRUCT, ...)");
+        if (!r.skipped.empty())
+            ignored.push_back(count(r.skipped.size(), "unsupported image", "unsupported images") +
+                              " (" + r.skipped[0] + (r.skipped.size() > 1 ? "; ..." : "") + ")");
+        if (r.volumes.size() > 1)
+            ignored.push_back(count(r.volumes.size() - 1, "other volume", "other volumes") +
+                              " ('volcast info' lists them)");
+        if (!ignored.empty()) {
+            std::string msg = str(joinPaths(paths), ": ", r.files, " files scanned; ignored ");
+            for (size_t i = 0; i < ignored.size(); ++i) msg += (i ? ", " : "") + ignored[i];
+            logInfo(msg);
+        }
+    }
 
     // Bad slices: the series' own, and broken files whose series is unknown.
     std::vector<std::string> bad = summary.badFiles;

@@ -165,18 +165,9 @@ TEST(ConvertCli, MemoryIsBoundedByTheChunkSlabNotTheScan) {
     // The peak of a tiny conversion is the process's own footprint (shared libraries,
     // OpenVDB, TBB and Vulkan loaded): the big one may only add the slab.
     auto peakMiB = [&](const std::string& in, const std::string& dims, const std::string& out) {
-        const pid_t pid = fork();
-        if (pid == 0) {
-            execl(VOLCAST_BINARY, VOLCAST_BINARY, "convert", in.c_str(), "--dims", dims.c_str(),
-                  "--dtype", "uint16", "--brick-size", "16", "--chunk-bricks", "2,2,1", "-q",
-                  "-o", out.c_str(), nullptr);
-            _exit(127);
-        }
-        int status = 0;
-        rusage usage{};
-        wait4(pid, &status, 0, &usage);
-        EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << in;
-        return double(usage.ru_maxrss) / 1024.0;
+        return test::volcastPeakRssMiB({"convert", in, "--dims", dims, "--dtype", "uint16",
+                                        "--brick-size", "16", "--chunk-bricks", "2,2,1", "-q",
+                                        "-o", out});
     };
     {
         std::ofstream tiny(dir / "tiny.raw", std::ios::binary);

@@ -6,6 +6,7 @@
 
 #include "TestSupport.h"
 #include "core/Error.h"
+#include "volume/StoreReader.h"
 
 #include <gdcmDataSet.h>
 #include <gdcmFile.h>
@@ -20,6 +21,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -236,6 +238,72 @@ std::string errorOf(const std::function<void()>& f) {
     return "";
 }
 
+/// A 15-degree gantry tilt: the image plane is tilted, the table (the positions) moves along
+/// z by 3 mm a slice. Four slices of 5 x 6.
+constexpr double TILT = 15.0 * std::numbers::pi / 180.0;
+void writeTiltedSeries(const fs::path& dir, const Series& s) {
+    for (int k = 0; k < 4; ++k) {
+        Slice sl;
+        sl.iop = {1, 0, 0, 0, std::cos(TILT), -std::sin(TILT)};
+        sl.ipp = {-5.0, 7.0, 3.0 * k};
+        sl.instance = k + 1;
+        writeSlice(dir / ("t" + std::to_string(k) + ".dcm"), s, sl, k);
+    }
+}
+/// Where voxel (2, 3, k) of the tilted series lies: its slice's position plus 2 columns and
+/// 3 rows along the tilted orientation.
+Vec3 tiltedVoxel(int k) {
+    return {-5.0 + 2 * 0.8, 7.0 + 3 * 0.5 * std::cos(TILT), 3.0 * k - 3 * 0.5 * std::sin(TILT)};
+}
+
+/// Two CT slices with PixelPaddingValue -2000 and PixelPaddingRangeLimit -1990: the first
+/// row's five voxels are padding (-2000 .. -1992), voxel 5 is -1989, just outside the range.
+void writePaddedSlices(const fs::path& dir, Series s) {
+    s.padding = -2000;
+    for (int k = 0; k < 2; ++k) {
+        gdcm::DataSet ds = baseDataSet(s, 1, k + 1);
+        putText(ds, 0x0020, 0x0032, gdcm::VR::DS, dsValues({0, 0, double(k)}));
+        putText(ds, 0x0020, 0x0037, gdcm::VR::DS, "1\\0\\0\\0\\1\\0");
+        putText(ds, 0x0028, 0x0030, gdcm::VR::DS, "1\\1");
+        putText(ds, 0x0028, 0x1052, gdcm::VR::DS, "-1024");
+        putText(ds, 0x0028, 0x1053, gdcm::VR::DS, "1");
+        putUS(ds, 0x0028, 0x0121, uint16_t(int16_t(-1990)), gdcm::VR::SS);
+        auto px = slicePixels(s, k);
+        for (int i = 0; i < 5; ++i) px[size_t(i)] = uint16_t(int16_t(-2000 + 2 * i));
+        px[5] = uint16_t(int16_t(-1989));
+        putPixels(ds, px);
+        writeDataSet(dir / ("p" + std::to_string(k) + ".dcm"), ds);
+    }
+}
+
+/// A structured report: DICOM, no pixel data.
+void writeStructuredReport(const fs::path& path) {
+    gdcm::DataSet sr;
+    putText(sr, 0x0008, 0x0016, gdcm::VR::UI, "1.2.840.10008.5.1.4.1.1.88.11");
+    putText(sr, 0x0008, 0x0018, gdcm::VR::UI, "1.2.826.0.1.3680043.9.7777.99");
+    putText(sr, 0x0008, 0x0060, gdcm::VR::CS, "SR");
+    putText(sr, 0x0020, 0x000E, gdcm::VR::UI, "1.2.826.0.1.3680043.9.7777.3");
+    writeDataSet(path, sr);
+}
+
+std::string q(const fs::path& p) { return "'" + p.string() + "'"; }
+
+/// `volcast convert ARGS -o OUT -q`, which must succeed; the store it wrote.
+store::StoreManifest convertCli(const std::string& args, const fs::path& out) {
+    const test::CommandResult r = test::volcastCommand("convert " + args + " -q -o " + q(out));
+    EXPECT_EQ(r.exitCode, 0) << r.output;
+    return store::StoreReader(out).manifest();
+}
+
+/// M * (i, j, k, 1) for a row-major 4x4 affine.
+Vec3 apply(const std::array<double, 16>& m, double i, double j, double k) {
+    Vec3 p{};
+    for (int r = 0; r < 3; ++r)
+        p[size_t(r)] = m[size_t(4 * r)] * i + m[size_t(4 * r + 1)] * j + m[size_t(4 * r + 2)] * k +
+                       m[size_t(4 * r + 3)];
+    return p;
+}
+
 class Dicom : public testing::Test {};
 
 // --- synthetic series ----------------------------------------------------------------------------
@@ -348,35 +416,45 @@ TEST_F(Dicom, NonUniformSpacingIsAnError) {
 }
 
 TEST_F(Dicom, GantryTiltIsRepresentedExactlyInDirection) {
-    // A tilted gantry: the image plane is tilted, the table (the positions) moves along z.
     TempDir dir;
-    Series s;
-    const double tilt = 15.0 * std::numbers::pi / 180.0;
-    const Iop iop{1, 0, 0, 0, std::cos(tilt), -std::sin(tilt)};
-    for (int k = 0; k < 4; ++k) {
-        Slice sl;
-        sl.iop = iop;
-        sl.ipp = {-5.0, 7.0, 3.0 * k};
-        sl.instance = k + 1;
-        writeSlice(dir / ("t" + std::to_string(k) + ".dcm"), s, sl, k);
-    }
+    writeTiltedSeries(dir.path(), Series{});
     auto src = openDicom({dir.path().string()});
     const VolumeInfo& info = src->info();
     EXPECT_NEAR(info.spacingMm[2], 3.0, 1e-9);
     EXPECT_NEAR(info.direction[2], 0.0, 1e-12);  // third column: the step, (0, 0, 1)
     EXPECT_NEAR(info.direction[5], 0.0, 1e-12);
     EXPECT_NEAR(info.direction[8], 1.0, 1e-12);
-    EXPECT_NEAR(info.direction[4], std::cos(tilt), 1e-9);  // second column: IOP's column
-    EXPECT_NEAR(info.direction[7], -std::sin(tilt), 1e-9);
+    EXPECT_NEAR(info.direction[4], std::cos(TILT), 1e-9);  // second column: IOP's column
+    EXPECT_NEAR(info.direction[7], -std::sin(TILT), 1e-9);
     EXPECT_NEAR(std::stod(info.metadata.at("sliceAxisTiltDeg")), 15.0, 1e-6);
     // Every voxel lands where its slice's ImagePositionPatient and orientation put it.
     for (int k = 0; k < 4; ++k) {
         const Vec3 p = world(info, 2, 3, k);
-        const Vec3 expect{-5.0 + 2 * 0.8, 7.0 + 3 * 0.5 * std::cos(tilt),
-                          3.0 * k - 3 * 0.5 * std::sin(tilt)};
-        for (int c = 0; c < 3; ++c) EXPECT_NEAR(p[size_t(c)], expect[size_t(c)], 1e-9);
+        for (int c = 0; c < 3; ++c) EXPECT_NEAR(p[size_t(c)], tiltedVoxel(k)[size_t(c)], 1e-9);
     }
     EXPECT_EQ(info.dims[2], 4);  // not resampled
+}
+
+TEST_F(Dicom, GantryTiltSurvivesIntoTheStoreTransformOfEveryLevel) {
+    TempDir dir;
+    fs::create_directories(dir / "in");
+    Series s;  // large enough for a pyramid of 8^3 bricks
+    s.rows = 20;
+    s.columns = 18;
+    writeTiltedSeries(dir / "in", s);
+    const store::StoreManifest m = convertCli(q(dir / "in") + " --brick-size 8", dir / "t.volcast");
+    ASSERT_GE(m.levels.size(), 2u);
+    EXPECT_EQ(m.dims[2], 4);
+    for (int k = 0; k < 4; ++k) {
+        const Vec3 p = apply(m.levels[0].indexToWorld, 2, 3, k);
+        for (int c = 0; c < 3; ++c)
+            EXPECT_NEAR(p[size_t(c)], tiltedVoxel(k)[size_t(c)], 1e-9) << "slice " << k;
+    }
+    // Level 1's voxel (1, 1, 1) is the 2x2x2 box of level-0 voxels 2..3: centred at 2.5.
+    const Vec3 coarse = apply(m.levels[1].indexToWorld, 1, 1, 1);
+    const Vec3 fine = apply(m.levels[0].indexToWorld, 2.5, 2.5, 2.5);
+    for (int c = 0; c < 3; ++c) EXPECT_NEAR(coarse[size_t(c)], fine[size_t(c)], 1e-9);
+    EXPECT_NEAR(std::stod(m.metadata.at("sliceAxisTiltDeg")), 15.0, 1e-6);
 }
 
 TEST_F(Dicom, PerSliceRescale) {
@@ -459,28 +537,30 @@ TEST_F(Dicom, Monochrome1IsInvertedOverTheStoredRange) {
 
 TEST_F(Dicom, PaddingBecomesTheBackgroundHint) {
     TempDir dir;
-    Series s;
-    s.padding = -2000;
-    for (int k = 0; k < 2; ++k) {
-        gdcm::DataSet ds = baseDataSet(s, 1, k + 1);
-        putText(ds, 0x0020, 0x0032, gdcm::VR::DS, dsValues({0, 0, double(k)}));
-        putText(ds, 0x0020, 0x0037, gdcm::VR::DS, "1\\0\\0\\0\\1\\0");
-        putText(ds, 0x0028, 0x0030, gdcm::VR::DS, "1\\1");
-        putText(ds, 0x0028, 0x1052, gdcm::VR::DS, "-1024");
-        putText(ds, 0x0028, 0x1053, gdcm::VR::DS, "1");
-        // Padding range -2000 .. -1990 (PixelPaddingRangeLimit) on the first row.
-        putUS(ds, 0x0028, 0x0121, uint16_t(int16_t(-1990)), gdcm::VR::SS);
-        auto px = slicePixels(s, k);
-        for (int i = 0; i < 5; ++i) px[size_t(i)] = uint16_t(int16_t(-2000 + 2 * i));
-        putPixels(ds, px);
-        writeDataSet(dir / ("p" + std::to_string(k) + ".dcm"), ds);
-    }
+    writePaddedSlices(dir.path(), Series{});
     auto src = openDicom({dir.path().string()});
     ASSERT_TRUE(src->info().backgroundHint);
     EXPECT_EQ(*src->info().backgroundHint, -3024.0);
     const auto v = readAll(*src);
     for (int i = 0; i < 5; ++i) EXPECT_EQ(v[size_t(i)], -3024.0f);
-    EXPECT_EQ(v[5], float(stored(0, 1, 0) - 1024));
+    EXPECT_EQ(v[5], float(-1989 - 1024));  // just outside the padding range: a value
+    EXPECT_EQ(v[6], float(stored(1, 1, 0) - 1024));
+}
+
+TEST_F(Dicom, PaddingIsTheStoresInactiveBackground) {
+    TempDir dir;
+    fs::create_directories(dir / "in");
+    writePaddedSlices(dir / "in", Series{});
+    const store::StoreManifest m = convertCli(q(dir / "in"), dir / "p.volcast");
+    ASSERT_TRUE(m.background);
+    EXPECT_EQ(*m.background, -3024.0);
+    EXPECT_EQ(m.levels[0].activeVoxels, 2 * (30 - 5));  // the padding alone is inactive
+    const auto density = store::StoreReader(dir / "p.volcast").readLevel(0, store::Channel::Density);
+    ASSERT_EQ(density.size(), 60u);
+    for (int k = 0; k < 2; ++k) {
+        for (int i = 0; i < 5; ++i) EXPECT_EQ(density[size_t(30 * k + i)], -3024.0f);
+        EXPECT_EQ(density[size_t(30 * k + 5)], float(-1989 - 1024));
+    }
 }
 
 TEST_F(Dicom, EnhancedMultiFrameWithPerFrameGroups) {
@@ -551,12 +631,7 @@ TEST_F(Dicom, FolderWithSeveralSeriesAndOtherFiles) {
     writeAxialSeries(dir / "a" / "deep", a, {0.0, 1.0, 2.0});
     writeAxialSeries(dir / "b", b, {0.0, 1.5});
     std::ofstream(dir / "README.txt") << "not DICOM\n";
-    gdcm::DataSet sr;  // a structured report: DICOM, no pixel data
-    putText(sr, 0x0008, 0x0016, gdcm::VR::UI, "1.2.840.10008.5.1.4.1.1.88.11");
-    putText(sr, 0x0008, 0x0018, gdcm::VR::UI, "1.2.826.0.1.3680043.9.7777.99");
-    putText(sr, 0x0008, 0x0060, gdcm::VR::CS, "SR");
-    putText(sr, 0x0020, 0x000E, gdcm::VR::UI, "1.2.826.0.1.3680043.9.7777.3");
-    writeDataSet(dir / "report.dcm", sr);
+    writeStructuredReport(dir / "report.dcm");
 
     const auto scan = scanDicom({dir.path().string()});
     EXPECT_EQ(scan.files, 7);
@@ -603,6 +678,117 @@ TEST_F(Dicom, MixedOrientationsInOneSeriesAreSeparateVolumes) {
     o.series = s.uid;
     const std::string err = errorOf([&] { openDicom({dir.path().string()}, o); });
     EXPECT_THAT(err, HasSubstr("mixed orientations"));
+}
+
+TEST_F(Dicom, ConvertReportsWhatItIgnoredAndInfoListsTheVolumes) {
+    TempDir dir;
+    Series a, b, palette;
+    b.uid = "1.2.826.0.1.3680043.9.7777.2";
+    b.seriesNumber = "4";
+    b.modality = "MR";
+    palette.uid = "1.2.826.0.1.3680043.9.7777.5";
+    palette.photometric = "PALETTE COLOR";
+    fs::create_directories(dir / "in" / "b");
+    writeAxialSeries(dir / "in", a, {0.0, 1.0, 2.0});
+    writeAxialSeries(dir / "in" / "b", b, {0.0, 1.5});
+    std::ofstream(dir / "in" / "README.txt") << "not DICOM\n";
+    writeStructuredReport(dir / "in" / "report.dcm");
+    writeSlice(dir / "in" / "palette.dcm", palette, Slice{}, 0);
+    const std::string in = q(dir / "in");
+
+    const test::CommandResult info = test::volcastCommand("info " + in);
+    ASSERT_EQ(info.exitCode, 0) << info.output;
+    for (const std::string& want :
+         {a.uid, b.uid, std::string("CT"), std::string("MR"), std::string("5x6x3"),
+          std::string("5x6x2"), std::string("synthetic"), std::string("8 files: 2 volumes"),
+          std::string("1 not DICOM"), std::string("1 without pixel data"),
+          std::string("1 unsupported"), std::string("palette.dcm: palette colour image")})
+        EXPECT_THAT(info.output, HasSubstr(want));
+
+    // Two volumes: refused without --series, and nothing is written.
+    const test::CommandResult none = test::volcastCommand("convert " + in + " -o " + q(dir / "x.volcast"));
+    EXPECT_NE(none.exitCode, 0);
+    EXPECT_THAT(none.output, HasSubstr("2 volumes found"));
+    EXPECT_THAT(none.output, HasSubstr("--series"));
+    EXPECT_FALSE(fs::exists(dir / "x.volcast"));
+
+    // By UID, with a report of what the scan left out.
+    const test::CommandResult byUid = test::volcastCommand(
+        "convert " + in + " --series " + b.uid + " -o " + q(dir / "b.volcast"));
+    ASSERT_EQ(byUid.exitCode, 0) << byUid.output;
+    EXPECT_THAT(byUid.output,
+                HasSubstr("8 files scanned; ignored 1 file not DICOM, 1 DICOM object without "
+                          "pixel data (SR, RTSTRUCT, ...), 1 unsupported image ("));
+    EXPECT_THAT(byUid.output, HasSubstr("palette.dcm: palette colour image"));
+    EXPECT_THAT(byUid.output, HasSubstr("1 other volume ('volcast info' lists them)"));
+    const store::StoreReader rb(dir / "b.volcast");
+    EXPECT_EQ(rb.manifest().dims[2], 2);
+    EXPECT_EQ(rb.manifest().metadata.at("seriesUid"), b.uid);
+    // By index, as info numbers them (series number 3 first).
+    EXPECT_EQ(convertCli(in + " --series 0", dir / "a.volcast").metadata.at("seriesUid"), a.uid);
+}
+
+TEST_F(Dicom, TheStoreKeepsTheSeriesFactsAndNoIdentifiers) {
+    TempDir dir;
+    fs::create_directories(dir / "in");
+    Series s;
+    writeAxialSeries(dir / "in", s, {0.0, 1.0, 2.0});
+    const store::StoreManifest m = convertCli(q(dir / "in"), dir / "s.volcast");
+    const std::map<std::string, std::string> expected{
+        {"modality", "CT"},          {"manufacturer", "VOLCAST TEST"},
+        {"seriesUid", s.uid},        {"seriesNumber", "3"},
+        {"seriesDescription", "synthetic"}, {"windowCenter", "40"},
+        {"windowWidth", "400"},      {"units", "HU"},
+        {"orientation", "1\\0\\0\\0\\1\\0"}, {"frame", "LPS"},
+        {"fileCount", "3"}};
+    for (const auto& [key, value] : expected) {
+        ASSERT_TRUE(m.metadata.count(key)) << key;
+        EXPECT_EQ(m.metadata.at(key), value) << key;
+    }
+    EXPECT_EQ(m.modality, "CT");
+    EXPECT_EQ(m.units, "HU");
+    // No file of the store holds the patient's name or ID (both are in every slice).
+    for (const auto& e : fs::recursive_directory_iterator(dir / "s.volcast")) {
+        if (!e.is_regular_file()) continue;
+        std::ifstream f(e.path(), std::ios::binary);
+        const std::string bytes{std::istreambuf_iterator<char>(f), std::istreambuf_iterator<char>()};
+        EXPECT_EQ(bytes.find("Secret"), std::string::npos) << e.path();
+        EXPECT_EQ(bytes.find("ID-12345"), std::string::npos) << e.path();
+    }
+    // The digest follows the file list: the same slices under another name differ.
+    const std::string digest = m.metadata.at("fileListDigest");
+    EXPECT_EQ(digest.size(), 16u);
+    EXPECT_EQ(convertCli(q(dir / "in"), dir / "again.volcast").metadata.at("fileListDigest"), digest);
+    fs::rename(dir / "in" / "IM1.dcm", dir / "in" / "renamed.dcm");
+    EXPECT_NE(convertCli(q(dir / "in"), dir / "renamed.volcast").metadata.at("fileListDigest"), digest);
+}
+
+TEST_F(Dicom, MemoryIsBoundedBySlabsNotSlices) {
+#if defined(__SANITIZE_ADDRESS__)
+    GTEST_SKIP() << "peak RSS is not meaningful under AddressSanitizer; the release and ci "
+                    "presets run this test";
+#endif
+    // 480 slices of 256 x 256 (120 MiB as float, 240 MiB with the gradient magnitude)
+    // against 16: the slab of 16^3 bricks and the decoder's look-ahead are a few MiB.
+    TempDir dir;
+    Series s;
+    s.rows = s.columns = 256;
+    s.rowSpacing = s.colSpacing = 1.0;
+    std::vector<double> z(480);
+    for (size_t k = 0; k < z.size(); ++k) z[k] = double(k);
+    fs::create_directories(dir / "big");
+    fs::create_directories(dir / "small");
+    writeAxialSeries(dir / "big", s, z);
+    writeAxialSeries(dir / "small", s, std::vector<double>(z.begin(), z.begin() + 16));
+    auto peakMiB = [&](const fs::path& in, const fs::path& out) {
+        return test::volcastPeakRssMiB({"convert", in.string(), "--brick-size", "16",
+                                        "--chunk-bricks", "2,2,1", "-q", "-o", out.string()});
+    };
+    const double small = peakMiB(dir / "small", dir / "small.volcast");
+    const double big = peakMiB(dir / "big", dir / "big.volcast");
+    std::printf("peak RSS converting 480 DICOM slices of 256^2: %.1f MiB (16 slices: %.1f MiB)\n",
+                big, small);
+    EXPECT_LT(big - small, /*boundMiB=*/48.0);
 }
 
 TEST_F(Dicom, BadSliceStopsTheConversionUnlessSkipped) {
@@ -818,6 +1004,76 @@ TEST_F(Dicom, EveryBrokenFileGivesAClearError) {
         EXPECT_GT(scan.nonImageObjects + int64_t(scan.broken.size()), 0);
     }
     EXPECT_GT(files, 40);
+}
+
+TEST_F(Dicom, BrokenInputThroughTheCliFailsAndWritesNothing) {
+    VOLCAST_REQUIRE_DATA("dicom_edgecases_pydicom");
+    VOLCAST_REQUIRE_DATA("dicom_edgecases_nibabel");
+    std::map<std::string, fs::path> found;
+    for (const char* folder : {"dicom_edgecases_pydicom", "dicom_edgecases_nibabel"})
+        for (const auto& e : fs::recursive_directory_iterator(test::dataDir() / folder))
+            found.emplace(e.path().filename().string(), e.path());
+    TempDir dir;
+    const fs::path out = dir / "out.volcast";
+    for (const char* name :
+         {"MR_truncated.dcm", "badVR.dcm", "meta_missing_tsyntax.dcm", "no_meta.dcm",
+          "ExplVR_BigEndNoMeta.dcm", "emri_small_jpeg_2k_lossless_too_short.dcm",
+          "JPEG2000-embedded-sequence-delimiter.dcm", "SC_rgb_small_odd.dcm", "liver_1frame.dcm",
+          "0.dcm"}) {
+        ASSERT_TRUE(found.count(name)) << name;
+        const test::CommandResult r =
+            test::volcastCommand("convert " + q(found.at(name)) + " -o " + q(out));
+        EXPECT_NE(r.exitCode, 0) << name;
+        EXPECT_THAT(r.output, HasSubstr("error")) << name;
+        EXPECT_THAT(r.output, HasSubstr(name)) << r.output;
+        EXPECT_TRUE(fs::is_empty(dir.path())) << name;  // no store, no temporary
+    }
+    // A folder without images.
+    fs::create_directories(dir / "empty");
+    std::ofstream(dir / "empty" / "notes.txt") << "no images here\n";
+    const test::CommandResult r =
+        test::volcastCommand("convert " + q(dir / "empty") + " -o " + q(out));
+    EXPECT_NE(r.exitCode, 0);
+    EXPECT_THAT(r.output, HasSubstr("no DICOM images found"));
+    EXPECT_EQ(std::distance(fs::directory_iterator(dir.path()), fs::directory_iterator()), 1);
+}
+
+TEST_F(Dicom, RealFilesDecodeToPydicomsRanges) {
+    VOLCAST_REQUIRE_DATA("dicom_edgecases_pydicom");
+    // pydicom's stored minimum and maximum (FILES.tsv), through each file's
+    // RescaleSlope/Intercept (slope 1 in all): every transfer syntax and oddity the other
+    // tests only open. 693_J2KI and 693_UNCI are one image, JPEG 2000 lossless and plain.
+    struct Case {
+        const char* name;
+        double min, max;
+    };
+    const Case cases[] = {
+        {"bad_sequence.dcm", 13 - 1024, 2267 - 1024},  // JPEG lossless, a damaged sequence
+        {"image_dfl.dcm", 0, 255},                      // deflated explicit little endian
+        {"JPEG-lossy.dcm", 0, 264},
+        {"JPGExtended.dcm", 0, 264},
+        {"JPEG2000.dcm", -30, 245},
+        {"JPEG-LL.dcm", 0, 278},
+        {"CT_small.dcm", 128 - 1024, 2191 - 1024},
+        {"693_J2KI.dcm", -2971 - 1024, 2836 - 1024},
+        {"693_UNCI.dcm", -2971 - 1024, 2836 - 1024},
+        {"explicit_VR-UN.dcm", -1024, 1186},            // rescale tags with VR UN
+        {"eCT_Supplemental.dcm", 0 - 1024, 1196 - 1024},  // enhanced CT, 2 frames
+    };
+    std::map<std::string, fs::path> found;
+    for (const auto& e : fs::recursive_directory_iterator(test::dataDir() / "dicom_edgecases_pydicom"))
+        found.emplace(e.path().filename().string(), e.path());
+    std::map<std::string, std::vector<float>> voxels;
+    for (const Case& c : cases) {
+        ASSERT_TRUE(found.count(c.name)) << c.name;
+        const auto v = readAll({found.at(c.name).string()});
+        ASSERT_FALSE(v.empty()) << c.name;
+        const auto [lo, hi] = std::minmax_element(v.begin(), v.end());
+        EXPECT_EQ(*lo, float(c.min)) << c.name;
+        EXPECT_EQ(*hi, float(c.max)) << c.name;
+        voxels[c.name] = v;
+    }
+    EXPECT_EQ(voxels["693_J2KI.dcm"], voxels["693_UNCI.dcm"]);
 }
 
 TEST_F(Dicom, UndecodableSliceIsFilledWhenSkipped) {
