@@ -1040,25 +1040,27 @@ TEST_F(Dicom, BrokenInputThroughTheCliFailsAndWritesNothing) {
 
 TEST_F(Dicom, RealFilesDecodeToPydicomsRanges) {
     VOLCAST_REQUIRE_DATA("dicom_edgecases_pydicom");
-    // pydicom's stored minimum and maximum (FILES.tsv), through each file's
-    // RescaleSlope/Intercept (slope 1 in all): every transfer syntax and oddity the other
-    // tests only open. 693_J2KI and 693_UNCI are one image, JPEG 2000 lossless and plain.
+    // pydicom's shape and stored minimum and maximum (FILES.tsv; its shape is frames, rows,
+    // columns, ours columns x rows x slices), through each file's RescaleSlope/Intercept
+    // (slope 1 in all): every transfer syntax and oddity the other tests only open.
+    // 693_J2KI and 693_UNCI are one image, JPEG 2000 lossless and uncompressed.
     struct Case {
         const char* name;
+        std::array<int64_t, 3> dims;
         double min, max;
     };
     const Case cases[] = {
-        {"bad_sequence.dcm", 13 - 1024, 2267 - 1024},  // JPEG lossless, a damaged sequence
-        {"image_dfl.dcm", 0, 255},                      // deflated explicit little endian
-        {"JPEG-lossy.dcm", 0, 264},
-        {"JPGExtended.dcm", 0, 264},
-        {"JPEG2000.dcm", -30, 245},
-        {"JPEG-LL.dcm", 0, 278},
-        {"CT_small.dcm", 128 - 1024, 2191 - 1024},
-        {"693_J2KI.dcm", -2971 - 1024, 2836 - 1024},
-        {"693_UNCI.dcm", -2971 - 1024, 2836 - 1024},
-        {"explicit_VR-UN.dcm", -1024, 1186},            // rescale tags with VR UN
-        {"eCT_Supplemental.dcm", 0 - 1024, 1196 - 1024},  // enhanced CT, 2 frames
+        {"bad_sequence.dcm", {512, 512, 1}, 13 - 1024, 2267 - 1024},  // JPEG lossless
+        {"image_dfl.dcm", {512, 512, 1}, 0, 255},  // deflated explicit little endian
+        {"JPEG-lossy.dcm", {256, 1024, 1}, 0, 264},
+        {"JPGExtended.dcm", {256, 1024, 1}, 0, 264},
+        {"JPEG2000.dcm", {256, 1024, 1}, -30, 245},
+        {"JPEG-LL.dcm", {256, 1024, 1}, 0, 278},
+        {"CT_small.dcm", {128, 128, 1}, 128 - 1024, 2191 - 1024},
+        {"693_J2KI.dcm", {512, 512, 1}, -2971 - 1024, 2836 - 1024},
+        {"693_UNCI.dcm", {512, 512, 1}, -2971 - 1024, 2836 - 1024},
+        {"explicit_VR-UN.dcm", {512, 512, 1}, -1024, 1186},  // rescale tags with VR UN
+        {"eCT_Supplemental.dcm", {512, 512, 2}, 0 - 1024, 1196 - 1024},  // enhanced, 2 frames
     };
     std::map<std::string, fs::path> found;
     for (const auto& e : fs::recursive_directory_iterator(test::dataDir() / "dicom_edgecases_pydicom"))
@@ -1066,7 +1068,9 @@ TEST_F(Dicom, RealFilesDecodeToPydicomsRanges) {
     std::map<std::string, std::vector<float>> voxels;
     for (const Case& c : cases) {
         ASSERT_TRUE(found.count(c.name)) << c.name;
-        const auto v = readAll({found.at(c.name).string()});
+        auto src = openDicom({found.at(c.name).string()});
+        EXPECT_EQ(src->info().dims, c.dims) << c.name;
+        const auto v = readAll(*src);
         ASSERT_FALSE(v.empty()) << c.name;
         const auto [lo, hi] = std::minmax_element(v.begin(), v.end());
         EXPECT_EQ(*lo, float(c.min)) << c.name;
