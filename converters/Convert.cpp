@@ -296,7 +296,7 @@ ConvertSummary convertToStore(VolumeSource& source, const std::filesystem::path&
     s.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     s.activeFraction = double(m.levels[0].activeVoxels) / double(std::max<int64_t>(s.voxels, 1));
     s.bytesWritten = writer.bytesWritten();
-    s.fileWriteSeconds = writer.fileWriteSeconds();
+    s.fileWriteCpuSeconds = writer.fileWriteCpuSeconds();
     s.peakRssBytes = peakRssBytes();
     s.levels = int(m.levels.size());
     s.nanVoxelsReplaced = scanner.nanReplaced();

@@ -41,7 +41,7 @@ struct ConvertSummary {
     int64_t nanVoxelsReplaced = 0;
     bool densityExactInFloat = true;  ///< false for int32/uint32/float64 sources
     std::array<double, 2> valueRange{0, 0};
-    double fileWriteSeconds = 0;      ///< StoreWriter::fileWriteSeconds(): thread-seconds
+    double fileWriteCpuSeconds = 0;   ///< StoreWriter::fileWriteCpuSeconds(): a lower bound
 };
 
 /// Converts @p source into a new store at @p output. The store is built under a temporary

@@ -1,6 +1,8 @@
 #pragma once
 /// Shared helpers for the GoogleTest suites: where the real data lives and scratch folders.
 
+#include "core/System.h"
+
 #include <gtest/gtest.h>
 
 #include <csignal>
@@ -61,15 +63,16 @@ private:
 class FileSizeLimit {
 public:
     explicit FileSizeLimit(rlim_t bytes) {
-        getrlimit(RLIMIT_FSIZE, &mSaved);
+        EXPECT_EQ(getrlimit(RLIMIT_FSIZE, &mSaved), 0);
         mSavedHandler = std::signal(SIGXFSZ, SIG_IGN);
+        EXPECT_NE(mSavedHandler, SIG_ERR);
         rlimit limit = mSaved;
         limit.rlim_cur = bytes;
-        setrlimit(RLIMIT_FSIZE, &limit);
+        EXPECT_EQ(setrlimit(RLIMIT_FSIZE, &limit), 0);
     }
     ~FileSizeLimit() {
         setrlimit(RLIMIT_FSIZE, &mSaved);
-        std::signal(SIGXFSZ, mSavedHandler);
+        if (mSavedHandler != SIG_ERR) std::signal(SIGXFSZ, mSavedHandler);
     }
     FileSizeLimit(const FileSizeLimit&) = delete;
     FileSizeLimit& operator=(const FileSizeLimit&) = delete;
@@ -97,23 +100,12 @@ inline CommandResult shellCommand(const std::string& command) {
 }
 
 /// Runs the volcast binary with @p args (no shell) in a child process that must succeed, and
-/// returns the child's own peak RSS in MiB.
-inline double volcastPeakRssMiB(std::vector<std::string> args) {
-    std::vector<char*> argv;
-    std::string binary = VOLCAST_BINARY;
-    argv.push_back(binary.data());
-    for (auto& a : args) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    const pid_t pid = fork();
-    if (pid == 0) {
-        execv(VOLCAST_BINARY, argv.data());
-        _exit(127);
-    }
-    int status = 0;
-    rusage usage{};
-    wait4(pid, &status, 0, &usage);
-    EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << args.front();
-    return double(usage.ru_maxrss) / 1024.0;
+/// returns the child's own peak RSS in MiB (runMeasured: not floored by this process's).
+inline double volcastPeakRssMiB(const std::vector<std::string>& args) {
+    const ChildRun r = runMeasured(VOLCAST_BINARY, args);
+    EXPECT_TRUE(r.succeeded()) << args.front();
+    EXPECT_GT(r.peakRssBytes, 0) << args.front();
+    return double(r.peakRssBytes) / (1024.0 * 1024.0);
 }
 
 /// Runs the volcast binary with @p args.

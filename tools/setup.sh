@@ -18,6 +18,7 @@ packages=(
   libgdcm-dev libgdcm-tools
   gnuplot-nox
   libglfw3-dev libimgui-dev xvfb xauth
+  time
 )
 
 missing=()

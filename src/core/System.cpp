@@ -2,13 +2,22 @@
 
 #include "core/Error.h"
 
+#include <fcntl.h>
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <atomic>
 #include <cctype>
+#include <cerrno>
+#include <chrono>
 #include <cmath>
 #include <csignal>
 #include <cstdio>
-#include <sys/resource.h>
-#include <unistd.h>
+#include <cstdlib>
+#include <cstring>
+#include <fstream>
+#include <sstream>
 
 namespace volcast {
 namespace {
@@ -17,9 +26,72 @@ extern "C" void onInterrupt(int) { gInterrupted = 1; }
 }  // namespace
 
 int64_t peakRssBytes() {
+    std::ifstream status("/proc/self/status");
+    std::string line;
+    while (std::getline(status, line))
+        if (line.rfind("VmHWM:", 0) == 0) return int64_t(std::atoll(line.c_str() + 6)) * 1024;
     rusage usage{};
     getrusage(RUSAGE_SELF, &usage);
     return int64_t(usage.ru_maxrss) * 1024;  // Linux reports KiB
+}
+
+bool ChildRun::succeeded() const { return WIFEXITED(status) && WEXITSTATUS(status) == 0; }
+
+ChildRun runMeasured(const std::string& program, const std::vector<std::string>& args,
+                     const std::filesystem::path& stdoutFile) {
+    static const char* const TIME = "/usr/bin/time";
+    if (::access(TIME, X_OK) != 0)
+        fail(ErrorCategory::Usage, TIME, ": not found; measuring ", program,
+             " needs it (apt-get install time; tools/setup.sh installs it)");
+    std::string report = (std::filesystem::temp_directory_path() / "volcast-time-XXXXXX").string();
+    const int reportFd = ::mkstemp(report.data());
+    if (reportFd < 0)
+        fail(ErrorCategory::Io, report, ": cannot create (", std::strerror(errno), ")");
+    ::close(reportFd);
+    // Everything the child needs is built before fork(): after it, only async-signal-safe
+    // calls (open, dup2, execv, _exit).
+    std::vector<std::string> words{TIME, "-f", "%U %S %M", "-o", report, program};
+    words.insert(words.end(), args.begin(), args.end());
+    std::vector<char*> argv;
+    for (auto& w : words) argv.push_back(w.data());
+    argv.push_back(nullptr);
+    const std::string out = stdoutFile.empty() ? std::string("/dev/null") : stdoutFile.string();
+    const auto t0 = std::chrono::steady_clock::now();
+    const pid_t pid = ::fork();
+    if (pid < 0) {
+        const int err = errno;
+        std::remove(report.c_str());
+        fail(ErrorCategory::Io, program, ": cannot start a child process (", std::strerror(err),
+             ")");
+    }
+    if (pid == 0) {
+        const int fd = ::open(out.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0666);
+        if (fd < 0 || ::dup2(fd, STDOUT_FILENO) < 0) _exit(126);
+        ::execv(TIME, argv.data());
+        _exit(127);
+    }
+    ChildRun r;
+    while (::waitpid(pid, &r.status, 0) < 0)
+        if (errno != EINTR) {
+            r.status = -1;
+            break;
+        }
+    r.wallSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    // time writes "Command exited with non-zero status N" (or "terminated by signal") first
+    // when the child failed: the measurement is the last line.
+    std::ifstream in(report);
+    std::string line, last;
+    while (std::getline(in, line))
+        if (!line.empty()) last = line;
+    std::istringstream fields(last);
+    double user = 0, system = 0;
+    int64_t kib = 0;
+    if (fields >> user >> system >> kib) {
+        r.cpuSeconds = user + system;
+        r.peakRssBytes = kib * 1024;
+    }
+    std::remove(report.c_str());
+    return r;
 }
 
 int64_t currentRssBytes() {

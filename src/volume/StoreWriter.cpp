@@ -5,10 +5,12 @@
 #include "volume/VdbFile.h"
 #include "volume/VdbUtil.h"
 
+#include <tbb/task_arena.h>
+
+#include <time.h>
 
 #include <algorithm>
 #include <atomic>
-#include <chrono>
 #include <cmath>
 #include <limits>
 
@@ -95,7 +97,7 @@ struct StoreWriter::Impl {
     fs::path folder;
     StoreManifest layout;
     std::atomic<int64_t> bytesWritten{0};
-    std::atomic<int64_t> fileWriteNanos{0};
+    std::atomic<int64_t> fileWriteCpuNanos{0};
     struct LevelState {
         std::mutex mutex;
         // Brick-resolution summaries: min/max of density and gradient magnitude.
@@ -132,7 +134,9 @@ StoreWriter::~StoreWriter() = default;
 
 int64_t StoreWriter::bytesWritten() const { return mImpl->bytesWritten; }
 
-double StoreWriter::fileWriteSeconds() const { return double(mImpl->fileWriteNanos) * 1e-9; }
+double StoreWriter::fileWriteCpuSeconds() const {
+    return double(mImpl->fileWriteCpuNanos) * 1e-9;
+}
 
 void StoreWriter::writeChunk(int level, const Index3& chunk,
                              const std::vector<BrickBuffers>& bricks) {
@@ -225,11 +229,17 @@ void StoreWriter::writeChunk(int level, const Index3& chunk,
         meta.insertMeta(key::LEVEL, openvdb::Int32Metadata(level));
         meta.insertMeta("volcast_chunk", openvdb::Vec3IMetadata(openvdb::Vec3i(
                                              int(chunk[0]), int(chunk[1]), int(chunk[2]))));
-        const auto t0 = std::chrono::steady_clock::now();
-        mImpl->bytesWritten += vdb::writeFile(path, grids, meta, compression);
-        mImpl->fileWriteNanos += std::chrono::duration_cast<std::chrono::nanoseconds>(
-                                     std::chrono::steady_clock::now() - t0)
-                                     .count();
+        // This thread's CPU time; isolated, so that while OpenVDB's parallel loops inside the
+        // write wait, the thread runs none of the other chunks' work.
+        auto threadNanos = [] {
+            timespec t{};
+            clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+            return int64_t(t.tv_sec) * 1000000000 + t.tv_nsec;
+        };
+        const int64_t t0 = threadNanos();
+        tbb::this_task_arena::isolate(
+            [&] { mImpl->bytesWritten += vdb::writeFile(path, grids, meta, compression); });
+        mImpl->fileWriteCpuNanos += threadNanos() - t0;
     }
 
     Impl::LevelState& state = *mImpl->levels[size_t(level)];

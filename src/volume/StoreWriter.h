@@ -40,10 +40,11 @@ public:
     void finish(StoreManifest& manifest);
 
     int64_t bytesWritten() const;
-    /// Seconds spent in writeChunk()'s file writing, summed over threads: OpenVDB's topology
-    /// and leaf serialisation, its compression and the kernel's writes (grid building, the
-    /// brick statistics and everything before are not in it).
-    double fileWriteSeconds() const;
+    /// CPU seconds of the threads in writeChunk()'s file writing: OpenVDB's topology and leaf
+    /// serialisation, its compression and the kernel's writes (grid building, the brick
+    /// statistics and everything before are not in it). A lower bound: the part of a write
+    /// that OpenVDB hands to other TBB threads (its delayed-load metadata) is not counted.
+    double fileWriteCpuSeconds() const;
 
 private:
     struct Impl;

@@ -2,6 +2,7 @@
 
 #include "core/Error.h"
 
+#include <openvdb/Exceptions.h>
 #include <openvdb/io/Archive.h>
 
 #include <fcntl.h>
@@ -10,6 +11,8 @@
 
 #include <cerrno>
 #include <cstring>
+#include <ios>
+#include <system_error>
 #include <memory>
 #include <ostream>
 #include <streambuf>
@@ -20,15 +23,20 @@ namespace fs = std::filesystem;
 namespace volcast::store::vdb {
 namespace {
 
+/// strerror() is not thread-safe, and chunks are written from several threads.
+std::string errorText(int err) { return std::generic_category().message(err); }
+
 /// A seekable output stream on a file descriptor with a 1 MiB buffer: std::filebuf hands every
 /// write of 1 KiB or more straight to writev(), so io::File's own stream made one system call
 /// per 8^3 leaf (a fifth of a conversion's time went to the kernel's per-write cost).
 class FileStreamBuf : public std::streambuf {
 public:
     explicit FileStreamBuf(const fs::path& path) : mPath(path), mBuffer(new char[BUFFER_BYTES]) {
-        mFd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-        if (mFd < 0)
-            fail(ErrorCategory::Io, path.string(), ": cannot create (", std::strerror(errno), ")");
+        mFd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0666);  // & ~umask
+        if (mFd < 0) {
+            const int err = errno;
+            fail(ErrorCategory::Io, path.string(), ": cannot create (", errorText(err), ")");
+        }
         setp(mBuffer.get(), mBuffer.get() + BUFFER_BYTES);
     }
     ~FileStreamBuf() override {
@@ -44,7 +52,7 @@ public:
         if (::close(fd) != 0 && mErrno == 0) mErrno = errno;
         if (!flushed || mErrno != 0)
             fail(ErrorCategory::Io, mPath.string(), ": cannot write (",
-                 std::strerror(mErrno ? mErrno : EIO), ")");
+                 errorText(mErrno ? mErrno : EIO), ")");
         return int64_t(st.st_size);
     }
 
@@ -116,18 +124,22 @@ int64_t writeFile(const fs::path& path, const openvdb::GridPtrVec& grids,
         }
     };
     FileStreamBuf file(path);
+    auto failed = [&](const char* what) {
+        file.close();  // throws first, with errno, when a write or seek was refused
+        fail(ErrorCategory::Io, path.string(), ": cannot write (", what, ")");
+    };
     try {
         Writer archive;
         archive.setCompression(compression);
         std::ostream os(&file);
         os.exceptions(std::ios_base::badbit | std::ios_base::failbit);
         archive.writeTo(os, grids, meta);
-    } catch (const std::exception& e) {
-        file.close();  // a failed write's errno names the cause better than the stream
-        fail(ErrorCategory::Io, path.string(), ": cannot write (", e.what(), ")");
+    } catch (const std::ios_base::failure& e) {  // our stream's failed write or seek
+        failed(e.what());
+    } catch (const openvdb::Exception& e) {
+        failed(e.what());
     }
     return file.close();
 }
-
 
 }  // namespace volcast::store::vdb

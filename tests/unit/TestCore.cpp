@@ -8,6 +8,7 @@
 #include <gmock/gmock.h>
 
 #include <fstream>
+#include <optional>
 
 using namespace volcast;
 
@@ -75,14 +76,18 @@ TEST(OutputPath, TextFileIsWholeOrAbsent) {
     EXPECT_EQ(std::filesystem::file_size(target), text.size());
     EXPECT_THROW(writeTextFile(target, "y", false), Error);  // exists, no force
     std::filesystem::remove(target);
-    try {
+    std::optional<Error> error;
+    {
         const test::FileSizeLimit limit(4096);
-        writeTextFile(target, text, true);
-        FAIL() << "a refused write went unnoticed";
-    } catch (const Error& e) {
-        EXPECT_EQ(e.category(), ErrorCategory::Io);
-        EXPECT_NE(e.message().find("stats.json: cannot write"), std::string::npos) << e.message();
-    }
+        try {
+            writeTextFile(target, text, true);
+        } catch (const Error& e) {
+            error = e;
+        }
+    }  // asserted after the limit is lifted, so that the test's own output is not refused
+    ASSERT_TRUE(error) << "a refused write went unnoticed";
+    EXPECT_EQ(error->category(), ErrorCategory::Io);
+    EXPECT_THAT(error->message(), testing::HasSubstr("stats.json: cannot write"));
     EXPECT_TRUE(std::filesystem::is_empty(dir.path()));
 }
 

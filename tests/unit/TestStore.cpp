@@ -13,6 +13,7 @@
 #include <cmath>
 #include <fstream>
 #include <limits>
+#include <optional>
 
 using namespace volcast;
 using store::Channel;
@@ -282,16 +283,20 @@ TEST(Convert, ExistingOutputNeedsForce) {
 TEST(Convert, AFailedChunkWriteIsAClearErrorAndLeavesNothing) {
     test::TempDir dir;
     auto src = testField();
-    try {
+    std::optional<Error> error;
+    {
         const test::FileSizeLimit limit(4096);  // a chunk write is refused part way
-        convertToStore(*src, dir / "s.volcast", smallBricks(8, {2, 2, 1}));
-        FAIL() << "a refused write went unnoticed";
-    } catch (const Error& e) {
-        EXPECT_EQ(e.category(), ErrorCategory::Io);
-        EXPECT_THAT(e.message(), testing::HasSubstr(": cannot write ("));
-        EXPECT_THAT(e.message(), testing::HasSubstr("File too large"));
-        EXPECT_THAT(e.message(), testing::ContainsRegex("L0/.*\\.vdb"));
-    }
+        try {
+            convertToStore(*src, dir / "s.volcast", smallBricks(8, {2, 2, 1}));
+        } catch (const Error& e) {
+            error = e;
+        }
+    }  // asserted after the limit is lifted, so that the test's own output is not refused
+    ASSERT_TRUE(error) << "a refused write went unnoticed";
+    EXPECT_EQ(error->category(), ErrorCategory::Io);
+    EXPECT_THAT(error->message(), testing::HasSubstr(": cannot write ("));
+    EXPECT_THAT(error->message(), testing::HasSubstr("File too large"));
+    EXPECT_THAT(error->message(), testing::ContainsRegex("L0/.*\\.vdb"));
     EXPECT_TRUE(std::filesystem::is_empty(dir.path()));  // no partial store
 }
 

@@ -28,7 +28,6 @@
 #include <fstream>
 #include <iostream>
 #include <iterator>
-#include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -78,30 +77,11 @@ struct ChildResult {
 };
 
 /// Runs @p program with @p args in a child process, its standard output going to @p stdoutFile
-/// (discarded when empty): its own peak RSS and CPU time are what we report.
-ChildResult runProgram(std::string self, const std::vector<std::string>& args,
+/// (discarded when empty): its own peak RSS and CPU time are what we report (runMeasured).
+ChildResult runProgram(const std::string& program, const std::vector<std::string>& args,
                        const fs::path& stdoutFile = {}) {
-    std::vector<char*> argv;
-    argv.push_back(self.data());
-    std::vector<std::string> copy = args;
-    for (auto& a : copy) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    const double t0 = now();
-    const pid_t pid = fork();
-    if (pid == 0) {
-        const std::string out = stdoutFile.empty() ? "/dev/null" : stdoutFile.string();
-        if (std::FILE* f = std::fopen(out.c_str(), "w")) dup2(fileno(f), STDOUT_FILENO);
-        execv(self.c_str(), argv.data());
-        _exit(127);
-    }
-    ChildResult r;
-    rusage usage{};
-    wait4(pid, &r.status, 0, &usage);
-    r.seconds = now() - t0;
-    r.peakRss = int64_t(usage.ru_maxrss) * 1024;
-    auto seconds = [](const timeval& t) { return double(t.tv_sec) + 1e-6 * double(t.tv_usec); };
-    r.cpuSeconds = seconds(usage.ru_utime) + seconds(usage.ru_stime);
-    return r;
+    const ChildRun run = runMeasured(program, args, stdoutFile);
+    return {run.status, run.wallSeconds, run.cpuSeconds, run.peakRssBytes};
 }
 
 /// Splits "a,b,c" and converts each item with @p parse(item) (which returns nullopt when the
@@ -267,7 +247,7 @@ int benchDicom(const Args& a) {
             fail(ErrorCategory::Internal, "bench: the conversion of ", input, " failed");
         ours.add(r);
         ours.fileWrite.push_back(
-            nlohmann::json::parse(std::ifstream(summary)).at("fileWriteThreadSeconds").get<double>());
+            nlohmann::json::parse(std::ifstream(summary)).at("fileWriteCpuSeconds").get<double>());
         if (havePeer) {
             for (const bool gz : {false, true}) {
                 fs::remove_all(niiDir);
@@ -289,7 +269,7 @@ int benchDicom(const Args& a) {
                 median(ours.wall), repeats, voxels / median(ours.wall) / 1e6, median(ours.cpu),
                 formatBytes(ours.peakRss).c_str(), formatBytes(folderBytes(store)).c_str());
     std::printf("  of which writing the chunk files (OpenVDB's serialisation and Blosc, the "
-                "kernel's writes): %.2f s of CPU\n",
+                "kernel's writes): at least %.2f s of CPU\n",
                 median(ours.fileWrite));
     std::printf("scan + decode:   median %.2f s of %d (the DICOM part of the conversion: no "
                 "bricking, no store; in process, no start-up)\n",

@@ -175,7 +175,7 @@ int runConvert(const Args& a) {
                             {"bytesWritten", s.bytesWritten}, {"peakRssBytes", s.peakRssBytes},
                             {"levels", s.levels}, {"nanVoxelsReplaced", s.nanVoxelsReplaced},
                             {"valueRange", s.valueRange},
-                            {"fileWriteThreadSeconds", s.fileWriteSeconds}};
+                            {"fileWriteCpuSeconds", s.fileWriteCpuSeconds}};
         std::cout << j.dump(2) << "\n";
     } else {
         logInfo(str("wrote ", a.get("output"), ": ", s.voxels, " voxels in ", s.seconds, " s (",
