@@ -1,6 +1,7 @@
 #pragma once
 /// Shared helpers for the GoogleTest suites: where the real data lives and scratch folders.
 
+#include "core/Error.h"
 #include "core/System.h"
 
 #include <gtest/gtest.h>
@@ -9,6 +10,8 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 #include <sys/resource.h>
@@ -81,6 +84,18 @@ private:
     rlimit mSaved{};
     void (*mSavedHandler)(int) = nullptr;
 };
+
+/// Runs @p f under a FileSizeLimit of @p bytes and returns the Error it threw, if any. Callers
+/// assert on it after the limit is lifted, so that the test's own output is not refused.
+inline std::optional<Error> errorUnderFileSizeLimit(rlim_t bytes, const std::function<void()>& f) {
+    const FileSizeLimit limit(bytes);
+    try {
+        f();
+    } catch (const Error& e) {
+        return e;
+    }
+    return std::nullopt;
+}
 
 struct CommandResult {
     int exitCode = -1;

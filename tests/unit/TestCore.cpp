@@ -76,15 +76,8 @@ TEST(OutputPath, TextFileIsWholeOrAbsent) {
     EXPECT_EQ(std::filesystem::file_size(target), text.size());
     EXPECT_THROW(writeTextFile(target, "y", false), Error);  // exists, no force
     std::filesystem::remove(target);
-    std::optional<Error> error;
-    {
-        const test::FileSizeLimit limit(4096);
-        try {
-            writeTextFile(target, text, true);
-        } catch (const Error& e) {
-            error = e;
-        }
-    }  // asserted after the limit is lifted, so that the test's own output is not refused
+    const std::optional<Error> error =
+        test::errorUnderFileSizeLimit(4096, [&] { writeTextFile(target, text, true); });
     ASSERT_TRUE(error) << "a refused write went unnoticed";
     EXPECT_EQ(error->category(), ErrorCategory::Io);
     EXPECT_THAT(error->message(), testing::HasSubstr("stats.json: cannot write"));

@@ -283,15 +283,9 @@ TEST(Convert, ExistingOutputNeedsForce) {
 TEST(Convert, AFailedChunkWriteIsAClearErrorAndLeavesNothing) {
     test::TempDir dir;
     auto src = testField();
-    std::optional<Error> error;
-    {
-        const test::FileSizeLimit limit(4096);  // a chunk write is refused part way
-        try {
-            convertToStore(*src, dir / "s.volcast", smallBricks(8, {2, 2, 1}));
-        } catch (const Error& e) {
-            error = e;
-        }
-    }  // asserted after the limit is lifted, so that the test's own output is not refused
+    // A chunk write is refused part way, as on a full disk.
+    const std::optional<Error> error = test::errorUnderFileSizeLimit(
+        4096, [&] { convertToStore(*src, dir / "s.volcast", smallBricks(8, {2, 2, 1})); });
     ASSERT_TRUE(error) << "a refused write went unnoticed";
     EXPECT_EQ(error->category(), ErrorCategory::Io);
     EXPECT_THAT(error->message(), testing::HasSubstr(": cannot write ("));
