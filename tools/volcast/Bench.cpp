@@ -235,7 +235,11 @@ int benchDicom(const Args& a) {
         // doing nothing else (no bricking, gradients, pyramid or store), in this process.
         const double t0 = now();
         {
+            // Its report of ignored files is the conversion's to make, not the floor's.
+            const Verbosity saved = verbosity();
+            if (saved == Verbosity::Normal) setVerbosity(Verbosity::Quiet);
             auto src = openDicom({input});
+            setVerbosity(saved);
             const auto& d = src->info().dims;
             std::vector<float> plane(size_t(d[0] * d[1]));
             for (int64_t z = 0; z < d[2]; ++z) src->readPlanes(1, plane.data());
