@@ -6,6 +6,8 @@
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <exception>
+#include <mutex>
 #include <cmath>
 
 namespace volcast {
@@ -96,7 +98,7 @@ void LevelBuilder::processSlab() {
     };
 
     const int64_t chunksX = layout.chunks[0], chunksY = layout.chunks[1];
-    tbb::parallel_for(int64_t(0), chunksX * chunksY, [&](int64_t c) {
+    auto processChunk = [&](int64_t c) {
         const Index3 chunk{c % chunksX, c / chunksX, cz};
         std::vector<Index3> brickIds;
         for (int64_t bz = chunk[2] * cb[2]; bz < std::min((chunk[2] + 1) * cb[2], layout.bricks[2]);
@@ -189,7 +191,22 @@ void LevelBuilder::processSlab() {
             for (const auto& b : bricks) voxels += int64_t(b.density.size());
             mProgress->update(voxels);
         }
+    };
+    // A chunk's error is kept and rethrown after the loop, not thrown through TBB: an
+    // exception leaving a task cancels the other chunks' tasks, and an OpenVDB tree destroyed
+    // in a cancelled task leaks its nodes (Tree::clear frees them in a parallel_for, which
+    // then never runs; LeakSanitizer saw it after a refused chunk write).
+    std::mutex errorMutex;
+    std::exception_ptr error;
+    tbb::parallel_for(int64_t(0), chunksX * chunksY, [&](int64_t c) {
+        try {
+            processChunk(c);
+        } catch (...) {
+            const std::lock_guard<std::mutex> lock(errorMutex);
+            if (!error) error = std::current_exception();
+        }
     });
+    if (error) std::rethrow_exception(error);
 
     // Keep the last planes of this slab: they are the lower halo of the next one.
     mSlabStart = slabEnd;
