@@ -1,13 +1,12 @@
 #include "converters/Pipeline.h"
 
 #include "core/Error.h"
+#include "core/Parallel.h"
 #include "core/System.h"
 
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
-#include <exception>
-#include <mutex>
 #include <cmath>
 
 namespace volcast {
@@ -192,21 +191,8 @@ void LevelBuilder::processSlab() {
             mProgress->update(voxels);
         }
     };
-    // A chunk's error is kept and rethrown after the loop, not thrown through TBB: an
-    // exception leaving a task cancels the other chunks' tasks, and an OpenVDB tree destroyed
-    // in a cancelled task leaks its nodes (Tree::clear frees them in a parallel_for, which
-    // then never runs; LeakSanitizer saw it after a refused chunk write).
-    std::mutex errorMutex;
-    std::exception_ptr error;
-    tbb::parallel_for(int64_t(0), chunksX * chunksY, [&](int64_t c) {
-        try {
-            processChunk(c);
-        } catch (...) {
-            const std::lock_guard<std::mutex> lock(errorMutex);
-            if (!error) error = std::current_exception();
-        }
-    });
-    if (error) std::rethrow_exception(error);
+    // Chunks build and drop OpenVDB grids: a failed write must not cancel the others.
+    parallelForAll(int64_t(0), chunksX * chunksY, processChunk);
 
     // Keep the last planes of this slab: they are the lower halo of the next one.
     mSlabStart = slabEnd;

@@ -2,6 +2,7 @@
 
 #include "core/Error.h"
 #include "core/Log.h"
+#include "core/Parallel.h"
 #include "core/System.h"
 #include "render/Geometry.h"
 #include "render/Lod.h"
@@ -790,7 +791,8 @@ void VolumeRenderer::Impl::decode(int level, const std::vector<int64_t>& pagesWa
     }
     std::sort(needed.begin(), needed.end());
     needed.erase(std::unique(needed.begin(), needed.end()), needed.end());
-    tbb::parallel_for(size_t(0), needed.size(), [&](size_t i) {
+    // Reads drop OpenVDB grids: a faulty chunk must not cancel the other reads.
+    parallelForAll(size_t(0), needed.size(), [&](size_t i) {
         const Index3 b = brickOfPage(L, needed[i]);
         cache->get(level, b, store::BrickCache::Kind::Density);
         if (gradientAtlas) cache->get(level, b, store::BrickCache::Kind::Gradient);
