@@ -6,6 +6,7 @@
 
 #include <gtest/gtest.h>
 
+#include <atomic>
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
@@ -42,8 +43,11 @@ public:
         const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
         std::string name = info ? std::string(info->test_suite_name()) + "." + info->name()
                                 : std::string("volcast");
+        // Unique per object too: a test may hold several at once.
+        static std::atomic<int> serial{0};
         mPath = std::filesystem::temp_directory_path() /
-                ("volcast-test-" + name + "-" + std::to_string(::getpid()));
+                ("volcast-test-" + name + "-" + std::to_string(::getpid()) + "-" +
+                 std::to_string(serial++));
         std::filesystem::remove_all(mPath);
         std::filesystem::create_directories(mPath);
     }

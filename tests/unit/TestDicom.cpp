@@ -805,6 +805,13 @@ TEST_F(Dicom, BadSliceStopsTheConversionUnlessSkipped) {
     DicomOptions o;
     o.skipBadSlices = true;
     EXPECT_EQ(openDicom({dir.path().string()}, o)->info().dims[2], 4);
+    // The CLI names the file it left out (a warning: even with -q).
+    TempDir out;
+    const test::CommandResult r = test::volcastCommand(
+        "convert " + q(dir.path()) + " --skip-bad-slices -q -o " + q(out / "s.volcast"));
+    EXPECT_EQ(r.exitCode, 0) << r.output;
+    EXPECT_THAT(r.output, testing::ContainsRegex("warning: .*IM1\\.dcm.*truncated.*; skipped"));
+    EXPECT_EQ(store::StoreReader(out / "s.volcast").manifest().dims[2], 4);
 
     // An interior bad slice leaves a gap: the missing-slice check still applies.
     TempDir interior;
@@ -927,10 +934,18 @@ TEST_F(Dicom, SignedStreamsFollowTheHeader) {
     for (int r = 0; r < 6; ++r) EXPECT_EQ(jls[size_t((59 + r) * 128 + 58)], expect[r]) << r;
     // J2K stream unsigned, header signed 13-bit: read per the header (warning), as pydicom
     // does: -2000 .. 1896.
-    const auto j2k =
-        readAll({data("dicom_edgecases_pydicom/debian_python3-pydicom/J2K_pixelrep_mismatch.dcm")});
+    const std::string mismatch =
+        data("dicom_edgecases_pydicom/debian_python3-pydicom/J2K_pixelrep_mismatch.dcm");
+    const auto j2k = readAll({mismatch});
     EXPECT_EQ(*std::min_element(j2k.begin(), j2k.end()), -2000.0f);
     EXPECT_EQ(*std::max_element(j2k.begin(), j2k.end()), 1896.0f);
+    // ...and the conversion says so, naming the file (a warning: even with -q).
+    TempDir dir;
+    const test::CommandResult r =
+        test::volcastCommand("convert " + q(mismatch) + " -q -o " + q(dir / "j.volcast"));
+    EXPECT_EQ(r.exitCode, 0) << r.output;
+    EXPECT_THAT(r.output, HasSubstr("J2K_pixelrep_mismatch.dcm: pixel representation mismatch: "
+                                    "the JPEG 2000 stream is unsigned but PixelRepresentation is 1"));
 }
 
 TEST_F(Dicom, TwelveBitMaskingAndSignExtension) {
