@@ -28,7 +28,6 @@
 #include <fstream>
 #include <iostream>
 #include <iterator>
-#include <sys/wait.h>
 #include <unistd.h>
 
 namespace fs = std::filesystem;
@@ -67,21 +66,6 @@ int64_t folderBytes(const fs::path& dir) {
     for (const auto& e : fs::recursive_directory_iterator(dir))
         if (e.is_regular_file()) total += int64_t(e.file_size());
     return total;
-}
-
-struct ChildResult {
-    int status = 0;
-    double seconds = 0;
-    double cpuSeconds = 0;  ///< user + system, all threads
-    int64_t peakRss = 0;
-};
-
-/// Runs @p program with @p args in a child process, its standard output going to @p stdoutFile
-/// (discarded when empty): its own peak RSS and CPU time are what we report (runMeasured).
-ChildResult runProgram(const std::string& program, const std::vector<std::string>& args,
-                       const fs::path& stdoutFile = {}) {
-    const ChildRun run = runMeasured(program, args, stdoutFile);
-    return {run.status, run.wallSeconds, run.cpuSeconds, run.peakRssBytes};
 }
 
 /// Splits "a,b,c" and converts each item with @p parse(item) (which returns nullopt when the
@@ -129,8 +113,9 @@ int repeatCount(const Args& a, int fallback) {
     return int(n);
 }
 
-ChildResult runSelf(const std::vector<std::string>& args, const fs::path& stdoutFile = {}) {
-    return runProgram(fs::read_symlink("/proc/self/exe").string(), args, stdoutFile);
+/// This binary in a child process, measured (runMeasured: its own peak RSS and CPU time).
+ChildRun runSelf(const std::vector<std::string>& args, const fs::path& stdoutFile = {}) {
+    return runMeasured(fs::read_symlink("/proc/self/exe").string(), args, stdoutFile);
 }
 
 }  // namespace
@@ -175,8 +160,8 @@ int benchStream(const Args& a) {
                                           "--tf", tf, "--azimuth", "30", "--elevation", "20",
                                           "--stats", stats.string(), "--force", "-q"};
             args.insert(args.end(), extra.begin(), extra.end());
-            const ChildResult r = runSelf(args);
-            if (!WIFEXITED(r.status) || WEXITSTATUS(r.status) != 0)
+            const ChildRun r = runSelf(args);
+            if (!r.succeeded())
                 fail(ErrorCategory::Internal, "bench stream: the render of ", store.string(), " failed");
             std::ifstream in(stats);
             return std::make_tuple(r, nlohmann::json::parse(in), img);
@@ -187,19 +172,19 @@ int benchStream(const Args& a) {
                     formatBytes(int64_t(dense)).c_str(), convertSeconds, st["level"].get<int>(),
                     (long long)st["bricks"]["inFrustum"].get<int64_t>(),
                     (long long)st["bricks"]["uploaded"].get<int64_t>(),
-                    formatBytes(st["bytesRead"].get<int64_t>()).c_str(), formatBytes(r.peakRss).c_str(),
+                    formatBytes(st["bytesRead"].get<int64_t>()).c_str(), formatBytes(r.peakRssBytes).c_str(),
                     st["ms"]["total"].get<double>(), st["ms"]["gpu"].get<double>(), st["passes"].get<int>());
         std::fflush(stdout);
         nlohmann::json row = {{"extent", n}, {"denseBytes", dense}, {"convertSeconds", convertSeconds},
-                              {"peakRssBytes", r.peakRss}, {"wallSeconds", r.seconds}, {"stats", st}};
+                              {"peakRssBytes", r.peakRssBytes}, {"wallSeconds", r.wallSeconds}, {"stats", st}};
         if (i + 1 == extents.size()) {
             // The same view with everything the device allows: the same image.
             auto [rf, stf, imgf] = renderOnce("full", {});
             const ImageDifference d = compareImages(readImage(img), readImage(imgf));
             std::printf("full budget (%s atlas): max abs difference %.3g, frame %.0f ms, peak RSS %s\n",
                         formatBytes(stf["atlas"]["bytes"].get<int64_t>()).c_str(), d.maxAbs,
-                        stf["ms"]["total"].get<double>(), formatBytes(rf.peakRss).c_str());
-            row["fullBudget"] = {{"maxAbsDifference", d.maxAbs}, {"stats", stf}, {"peakRssBytes", rf.peakRss}};
+                        stf["ms"]["total"].get<double>(), formatBytes(rf.peakRssBytes).c_str());
+            row["fullBudget"] = {{"maxAbsDifference", d.maxAbs}, {"stats", stf}, {"peakRssBytes", rf.peakRssBytes}};
         }
         results.push_back(row);
     }
@@ -223,10 +208,10 @@ int benchDicom(const Args& a) {
     struct Runs {
         std::vector<double> wall, cpu, fileWrite;
         int64_t peakRss = 0;
-        void add(const ChildResult& r) {
-            wall.push_back(r.seconds);
+        void add(const ChildRun& r) {
+            wall.push_back(r.wallSeconds);
             cpu.push_back(r.cpuSeconds);
-            peakRss = std::max(peakRss, r.peakRss);
+            peakRss = std::max(peakRss, r.peakRssBytes);
         }
     } ours, peer, peerGz;
     std::vector<double> decode;
@@ -245,9 +230,9 @@ int benchDicom(const Args& a) {
             for (int64_t z = 0; z < d[2]; ++z) src->readPlanes(1, plane.data());
         }
         decode.push_back(now() - t0);
-        const ChildResult r =
+        const ChildRun r =
             runSelf({"convert", input, "-o", store.string(), "--force", "-q", "--json"}, summary);
-        if (!WIFEXITED(r.status) || WEXITSTATUS(r.status) != 0)
+        if (!r.succeeded())
             fail(ErrorCategory::Internal, "bench: the conversion of ", input, " failed");
         ours.add(r);
         ours.fileWrite.push_back(
@@ -257,7 +242,7 @@ int benchDicom(const Args& a) {
                 fs::remove_all(niiDir);
                 fs::create_directories(niiDir);
                 (gz ? peerGz : peer)
-                    .add(runProgram("/usr/bin/dcm2niix", {"-z", gz ? "y" : "n", "-o",
+                    .add(runMeasured("/usr/bin/dcm2niix", {"-z", gz ? "y" : "n", "-o",
                                                           niiDir.string(), "-f", "out", input}));
             }
         }
@@ -688,27 +673,27 @@ int runBench(const Args& a) {
         }
         const double readSeconds = now() - t0;
         // The median of several runs: this machine is shared, single runs vary by ~10%.
-        std::vector<ChildResult> runs;
+        std::vector<ChildRun> runs;
         for (int i = 0; i < repeats; ++i) {
             runs.push_back(runSelf({"convert", raw.string(), "-o", store.string(), "--force",
                                     "-q", "--gradient", gradient}));
-            if (!WIFEXITED(runs.back().status) || WEXITSTATUS(runs.back().status) != 0)
+            if (!runs.back().succeeded())
                 fail(ErrorCategory::Internal, "bench: the conversion of ", raw.string(), " failed");
         }
         std::sort(runs.begin(), runs.end(),
-                  [](const ChildResult& x, const ChildResult& y) { return x.seconds < y.seconds; });
-        ChildResult r = runs[runs.size() / 2];
-        for (const auto& run : runs) r.peakRss = std::max(r.peakRss, run.peakRss);
+                  [](const ChildRun& x, const ChildRun& y) { return x.wallSeconds < y.wallSeconds; });
+        ChildRun r = runs[runs.size() / 2];
+        for (const auto& run : runs) r.peakRssBytes = std::max(r.peakRssBytes, run.peakRssBytes);
         const int64_t written = folderBytes(store);
         const double voxels = double(n) * double(n) * double(n);
         std::printf("%-6lld %10.2f %10.2f %12.1f %12.1f %10s %12s\n", (long long)n, readSeconds,
-                    r.seconds, voxels / r.seconds / 1e6, voxels / readSeconds / 1e6,
-                    formatBytes(r.peakRss).c_str(), formatBytes(written).c_str());
+                    r.wallSeconds, voxels / r.wallSeconds / 1e6, voxels / readSeconds / 1e6,
+                    formatBytes(r.peakRssBytes).c_str(), formatBytes(written).c_str());
         std::fflush(stdout);
         results.push_back({{"size", n}, {"readSeconds", readSeconds},
-                           {"convertSeconds", r.seconds},
-                           {"voxelsPerSecond", voxels / r.seconds},
-                           {"peakRssBytes", r.peakRss}, {"bytesWritten", written},
+                           {"convertSeconds", r.wallSeconds},
+                           {"voxelsPerSecond", voxels / r.wallSeconds},
+                           {"peakRssBytes", r.peakRssBytes}, {"bytesWritten", written},
                            {"inputBytes", int64_t(voxels) * 2}, {"gradient", gradient}});
         fs::remove(raw);
         fs::remove_all(store);
