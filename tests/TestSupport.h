@@ -101,6 +101,9 @@ inline std::optional<Error> errorUnderFileSizeLimit(rlim_t bytes, const std::fun
     return std::nullopt;
 }
 
+/// @p p in single quotes, for the shell commands of shellCommand() and volcastCommand().
+inline std::string q(const std::filesystem::path& p) { return "'" + p.string() + "'"; }
+
 struct CommandResult {
     int exitCode = -1;
     std::string output;  // stdout and stderr

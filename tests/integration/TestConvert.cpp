@@ -21,9 +21,8 @@ namespace fs = std::filesystem;
 namespace {
 
 using test::CommandResult;
+using test::q;
 using test::volcastCommand;
-
-std::string q(const fs::path& p) { return "'" + p.string() + "'"; }
 
 void writeBytes(const fs::path& p, size_t n, unsigned char value = 7) {
     std::ofstream out(p, std::ios::binary);

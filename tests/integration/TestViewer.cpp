@@ -16,11 +16,10 @@
 
 using namespace volcast;
 namespace fs = std::filesystem;
+using test::q;
 using test::volcastCommand;
 
 namespace {
-
-std::string q(const fs::path& p) { return "'" + p.string() + "'"; }
 
 /// Runs `volcast view ARGS` on a virtual display.
 test::CommandResult view(const std::string& args) {

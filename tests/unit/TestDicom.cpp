@@ -36,6 +36,7 @@ namespace volcast {
 namespace {
 
 namespace fs = std::filesystem;
+using test::q;
 using test::TempDir;
 using testing::HasSubstr;
 
@@ -285,8 +286,6 @@ void writeStructuredReport(const fs::path& path) {
     putText(sr, 0x0020, 0x000E, gdcm::VR::UI, "1.2.826.0.1.3680043.9.7777.3");
     writeDataSet(path, sr);
 }
-
-std::string q(const fs::path& p) { return "'" + p.string() + "'"; }
 
 /// `volcast convert ARGS -o OUT -q`, which must succeed; the store it wrote.
 store::StoreManifest convertCli(const std::string& args, const fs::path& out) {
