@@ -20,9 +20,11 @@ layout(binding = BINDING_LUT) uniform sampler2D lut;
 layout(binding = BINDING_TABLE2D) uniform sampler2D table2D;
 layout(binding = BINDING_OUTPUT, rgba32f) uniform writeonly image2D outImage;
 layout(binding = BINDING_GRADIENT_ATLAS) uniform sampler3D gradientAtlas;
-// Per pixel, set up on the host in double: the index-space position of the ray's first sample
-// (xyz) and its sample count (w). A camera or a volume far from the origin would lose the
-// sample positions to float round-off if the shader intersected the box itself.
+// Per pixel, set up on the host in double, two vec4: the index-space position of the ray's first
+// sample (xyz) and its sample count (w), then the index-space step between samples (xyz: a
+// world step of stepMm, so its index length depends on the direction). A camera or a volume
+// far from the origin would lose the sample positions to float round-off if the shader
+// intersected the box itself.
 layout(std430, binding = BINDING_RAYS) readonly buffer Rays { vec4 rays[]; };
 
 // Features a scene does not use are compiled out (specialization constants).
@@ -229,7 +231,7 @@ layout(std430, binding = BINDING_MARKS) buffer Marks { uint marks[]; };
 layout(std430, binding = BINDING_STATE) buffer States { RayState states[]; };
 layout(std430, binding = BINDING_COUNTERS) buffer CounterBlock { Counters counters; };
 
-// Samples at first + k * step * d for k in [0, count). A ray stops at a brick that is needed
+// Samples at first + k * sd for k in [0, count). A ray stops at a brick that is needed
 // but not resident, records a request for it (marks[page] = pass stamp) and saves its state;
 // the host uploads requested bricks and dispatches again until no ray waits. A straight ray
 // crosses each (convex) brick in one run of samples, so a brick it has left is never needed
@@ -255,14 +257,11 @@ void main() {
         float t = P.forward.w;
         dir = normalize(P.forward.xyz + u * t * P.right.w * P.right.xyz + v * t * P.up.xyz);
     }
-    vec3 d = normalize(vec3(dot(P.worldToIndex0.xyz, dir), dot(P.worldToIndex1.xyz, dir),
-                            dot(P.worldToIndex2.xyz, dir)));
-    vec4 ray = rays[pixel];
+    vec4 ray = rays[2u * pixel];
     vec3 first = ray.xyz;
     int count = int(ray.w);
+    vec3 sd = rays[2u * pixel + 1u].xyz;
     int taken = 0;
-    float step = P.dims.w;
-    vec3 sd = step * d;
     int next = -1;  // where to resume; -1: finished
     int current = -1;  // page index of the brick being sampled
     int used = -1;     // the last brick marked as used in this pass

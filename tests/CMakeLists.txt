@@ -17,6 +17,7 @@ add_executable(volcast_tests
     integration/TestStability.cpp
     integration/TestBench.cpp
     integration/TestViewer.cpp
+    integration/TestPhysicalUnits.cpp
     unit/TestStreamingParts.cpp
     unit/TestCurveEditor.cpp)
 target_link_libraries(volcast_tests PRIVATE volcast::converters volcast::synth volcast::study volcast::reference

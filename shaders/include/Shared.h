@@ -27,7 +27,7 @@ VC_CONST BINDING_TABLE2D = 4;     // sampler2D: 2D (value, |grad|) table
 VC_CONST BINDING_OUTPUT = 5;      // image2D rgba32f
 VC_CONST BINDING_COUNTERS = 6;    // storage buffer: Counters
 VC_CONST BINDING_GRADIENT_ATLAS = 7;  // sampler3D rgba32f: precomputed gradients (index units)
-VC_CONST BINDING_RAYS = 8;        // storage buffer: vec4 per pixel (first sample, sample count)
+VC_CONST BINDING_RAYS = 8;        // storage buffer: 2 vec4 per pixel (first sample, count; step)
 VC_CONST BINDING_MARKS = 9;       // storage buffer: uint per page: requests, then last uses
 VC_CONST BINDING_STATE = 10;      // storage buffer: RayState per pixel (resumable rays)
 VC_CONST BINDING_SKIP_MAP = 11;   // usampler3D r8ui: per cell of the level, 0 or its distance to a visible one
@@ -82,9 +82,8 @@ struct RenderParams {
     vec4 forward;      // xyz: view direction; w: tan(fovY / 2)
     vec4 right;        // xyz; w: aspect (width / height)
     vec4 up;           // xyz
-    vec4 worldToIndex0, worldToIndex1, worldToIndex2;  // rows of the affine world -> index map
     vec4 indexToWorldT0, indexToWorldT1, indexToWorldT2;  // rows of inverse^T (gradients)
-    vec4 dims;         // xyz: dims of the rendered level; w: step (its voxels)
+    vec4 dims;         // xyz: dims of the rendered level; w: 0 (the rays carry their steps)
     ivec4 bricks;      // xyz: bricks per axis; w: brick edge (voxels)
     ivec4 slots;       // xyz: slots per atlas axis; w: slot edge (brick + 2 * apron)
     vec4 atlasScale;   // xyz: 1 / atlas texels per axis; w: apron (voxels)
@@ -101,8 +100,9 @@ struct RenderParams {
     ivec4 image;       // x: width; y: height; z: LUT size; w: 0
     ivec4 stream;      // x: first page of this level; y: pass stamp; z: 1 on a frame's first
                        // pass; w: pages of all levels (the last-use marks follow the requests)
-    vec4 sampling;     // x: sphere radius r; y: opacity-correction exponent (the step in
-                       // level-0 voxels); z, w: density = z + w * atlas texel (0, 1 for r32f)
+    vec4 sampling;     // x: sphere radius r; y: opacity-correction exponent (the step over
+                       // the TF's unit distance); z, w: density = z + w * atlas texel (0, 1
+                       // for r32f)
     vec4 sphereInverse0, sphereInverse1, sphereInverse2;  // rows of the LS normalisation
     vec4 sphereDirections[MAX_SPHERE_SAMPLES / 2];
 };

@@ -556,8 +556,8 @@ public:
         if (!root.is_object())
             bad("", "expected a JSON object at the top level, got ", root.type_name());
         object(root, "",
-               {"type", "description", "data", "gradient", "threshold", "weights", "table",
-                "curvature", "shading"});
+               {"type", "description", "unitDistanceMm", "data", "gradient", "threshold",
+                "weights", "table", "curvature", "shading"});
         const json& type = require(root, "", "type");
         if (!type.is_string()) bad("type", "expected a string, got ", type.type_name());
         const std::string typeName = type.get<std::string>();
@@ -589,7 +589,9 @@ public:
         }
         for (const auto& [key, value] : root.items()) {
             (void)value;
-            if (key == "type" || key == "description" || key == "shading") continue;
+            if (key == "type" || key == "description" || key == "unitDistanceMm" ||
+                key == "shading")
+                continue;
             if (std::find(needs.begin(), needs.end(), key) == needs.end() &&
                 std::find(uses.begin(), uses.end(), key) == uses.end())
                 bad(key, "not used by type '", typeName, "' (remove it)");
@@ -608,6 +610,11 @@ public:
         if (const json* d = find(root, "description")) {
             if (!d->is_string()) bad("description", "expected a string, got ", d->type_name());
             tf.description = d->get<std::string>();
+        }
+        if (const json* u = find(root, "unitDistanceMm")) {
+            const double mm = number(*u, "unitDistanceMm");
+            if (!(mm > 0)) bad("unitDistanceMm", "must be a length > 0 mm (got ", num(mm), ")");
+            tf.unitDistanceMm = mm;
         }
         if (const json* d = find(root, "data")) tf.data = function1D(*d, "data");
         if (const json* g = find(root, "gradient")) tf.gradient = function1D(*g, "gradient");
@@ -786,6 +793,7 @@ std::string toJson(const TransferFunction& tf) {
     OrderedJson j = OrderedJson::object();
     j["type"] = toString(tf.kind);
     if (!tf.description.empty()) j["description"] = tf.description;
+    if (tf.unitDistanceMm) j["unitDistanceMm"] = *tf.unitDistanceMm;
     const TfKind k = tf.kind;
     if (k == TfKind::Data1D || k == TfKind::Thresholded || k == TfKind::Weighted2D ||
         k == TfKind::CurvatureWeighted2D)

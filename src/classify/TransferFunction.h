@@ -5,9 +5,13 @@
 /// lookup tables the GPU samples. The GPU path and the CPU reference both use this model, so it
 /// has no Vulkan in it.
 ///
-/// Conventions. Colours are r, g, b in [0, 1], not premultiplied. Opacity a is per unit step of
-/// one voxel (the renderer corrects it for other step lengths). Values are in the volume's units
-/// (HU for CT, arbitrary 0..255 for MR), gradient magnitudes in units per mm.
+/// Conventions. Colours are r, g, b in [0, 1], not premultiplied. Opacity a is per unit of world
+/// length along the ray: the fraction of light a path of unitDistanceMm through the material
+/// absorbs (VTK's ScalarOpacityUnitDistance). The unit defaults to the store's shortest level-0
+/// voxel edge, so on isotropic scans opacity is per voxel; the renderer corrects each sample for
+/// the length it stands for (render/RenderSettings.h), so the same tissue is as transparent per
+/// millimetre along every axis of an anisotropic scan. Values are in the volume's units (HU for
+/// CT, arbitrary 0..255 for MR), gradient magnitudes in units per mm.
 ///
 /// Kinds (TransferFunction::classify), with T_d the data function, T_g the gradient function:
 /// - Data1D:      T_d(value) (section II).
@@ -45,6 +49,8 @@
 ///   "type": "thresholded",            // data | gradient | thresholded | 2d-weighted |
 ///                                     // 2d-table | curvature            (required)
 ///   "description": "free text",       // optional string
+///   "unitDistanceMm": 1,              // optional: the world length opacities are per (mm,
+///                                     // finite, > 0); default the shortest level-0 voxel edge
 ///   "data":     {"points": [{"x": 250, "rgba": [1, 1, 1, 0]},
 ///                           {"x": 600, "rgba": [1, 0.95, 0.85, 0.5]}]},
 ///   "gradient": {"points": [{"x": 0, "rgba": [0.9, 0.6, 0.5, 0]},
@@ -55,7 +61,8 @@
 ///                                     // only for type curvature
 ///   "table": {"valueRange": [-1000, 2000], "gradientRange": [0, 1000], "size": [2, 1],
 ///             "rgba": [0, 0, 0, 0,  1, 1, 1, 0.5]},  // 2d-table only: nv*ng RGBA, value fastest
-///   "curvature": {"distance": 1,      // eq. 7's d in voxels, > 0 (default 1)
+///   "curvature": {"distance": 1,      // eq. 7's d in voxels of the rendered level along each
+///                                     // index axis, > 0 (default 1)
 ///                 "map": {"points": [{"x": 1.5, "rgba": [1, 1, 1, 1]},
 ///                                    {"x": 1.72, "rgba": [1, 1, 1, 0]}]}},  // curvature only
 ///   "shading": {"model": "phong",     // none | phong | blinn-phong; every key optional, with
@@ -79,7 +86,7 @@
 
 namespace volcast {
 
-/// Colour (0..1, not premultiplied) and opacity per unit step of one voxel.
+/// Colour (0..1, not premultiplied) and opacity per unit distance (see the file comment).
 struct Rgba {
     double r = 0, g = 0, b = 0, a = 0;
     bool operator==(const Rgba&) const = default;
@@ -224,7 +231,7 @@ const char* toString(ShadingParams::Model model);
 
 /// Eq. 7's parameters and the optional curvature map of eq. 8 (see the file comment).
 struct CurvatureParams {
-    double distance = 1.0;  ///< eq. 7's d, in voxels (> 0)
+    double distance = 1.0;  ///< eq. 7's d, in voxels of the rendered level (> 0)
     /// When set, k' = map(k).a replaces k in eq. 8 (the map's colours are unused).
     std::optional<TransferFunction1D> map;
     bool operator==(const CurvatureParams&) const = default;
@@ -244,6 +251,8 @@ class TransferFunction {
 public:
     TfKind kind = TfKind::Data1D;
     std::string description;      ///< free text from the JSON, round-tripped, otherwise unused
+    /// The world length (mm) opacities are per; unset: the store's shortest level-0 voxel edge.
+    std::optional<double> unitDistanceMm;
     TransferFunction1D data;      ///< T_d over the value
     TransferFunction1D gradient;  ///< T_g over the gradient magnitude (units per mm)
     double threshold = 0;         ///< Thresholded: values below use T_g

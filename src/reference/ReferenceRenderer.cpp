@@ -60,9 +60,9 @@ struct Volume {
 
 class Renderer {
 public:
-    Renderer(const Volume& v, const TransferFunction& tf, const RenderSettings& s, int level,
-             const WorldGradient& exact)
-        : mV(v), mTf(tf), mS(s), mExponent(opacityExponent(s, level)), mExact(exact) {
+    Renderer(const Volume& v, const TransferFunction& tf, const RenderSettings& s,
+             const RaySampling& sampling, const WorldGradient& exact)
+        : mV(v), mTf(tf), mS(s), mSampling(sampling), mExact(exact) {
         if (s.gradient == GradientMode::Spherical)
             mSphere = makeSphericalStencil(s.sphereSamples, s.sphereRadius);
     }
@@ -143,33 +143,36 @@ public:
         return c;
     }
 
-    /// Composites one pixel; returns premultiplied RGBA over the background.
+    /// Composites one pixel; returns premultiplied RGBA over the background. Samples are taken
+    /// in world space, s mm along the camera ray, and each is carried into index space by the
+    /// full world-to-index map; the box test alone uses the index-space ray (its parameter is
+    /// the same world distance s).
     std::array<double, 4> pixel(int px, int py, int64_t& samples) const {
         const Ray ray = cameraRay(mS.camera, mS.width, mS.height, px, py);
         const Vec3d o = transformPoint(mV.worldToIndex, ray.origin);
-        Vec3d d = transformVector(mV.worldToIndex, ray.direction);
-        const double dl = norm(d);
-        d = {d[0] / dl, d[1] / dl, d[2] / dl};
+        const Vec3d d = transformVector(mV.worldToIndex, ray.direction);  // index units per mm
         double acc[4] = {0, 0, 0, 0};
-        double t0, t1;
+        double s0, s1;
         const Vec3d lo{-0.5, -0.5, -0.5};
         const Vec3d hi{double(mV.dims[0]) - 0.5, double(mV.dims[1]) - 0.5,
                        double(mV.dims[2]) - 0.5};
-        if (intersectBox(o, d, lo, hi, t0, t1) && t1 >= 0) {
-            const double step = mS.stepVoxels;
+        if (intersectBox(o, d, lo, hi, s0, s1) && s1 >= 0) {
+            const double step = mSampling.stepMm;
             const double j = mS.jitter ? jitterOffset(px, py) : 0.0;
-            for (double k = std::ceil(std::max(t0, 0.0) / step - j); (k + j) * step <= t1; k += 1) {
-                const double t = (k + j) * step;
-                const Vec3d p{o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]};
+            for (double k = std::ceil(std::max(s0, 0.0) / step - j); (k + j) * step <= s1; k += 1) {
+                const double s = (k + j) * step;
+                const Vec3d w{ray.origin[0] + s * ray.direction[0], ray.origin[1] + s * ray.direction[1],
+                              ray.origin[2] + s * ray.direction[2]};
+                const Vec3d p = transformPoint(mV.worldToIndex, w);
                 ++samples;
                 const Rgba c = shade(p, ray.direction);
                 if (c.a <= 0) continue;
-                const double a = 1 - std::pow(1 - std::min(c.a, 1.0), mExponent);
-                const double w = (1 - acc[3]) * a;
-                acc[0] += w * c.r;
-                acc[1] += w * c.g;
-                acc[2] += w * c.b;
-                acc[3] += w;
+                const double a = 1 - std::pow(1 - std::min(c.a, 1.0), mSampling.exponent);
+                const double wt = (1 - acc[3]) * a;
+                acc[0] += wt * c.r;
+                acc[1] += wt * c.g;
+                acc[2] += wt * c.b;
+                acc[3] += wt;
                 if (acc[3] >= mS.ertThreshold) break;
             }
         }
@@ -184,7 +187,7 @@ private:
     const TransferFunction& mTf;
     const RenderSettings& mS;
     SphericalStencil mSphere;
-    double mExponent;  ///< opacity correction (RenderSettings.h)
+    RaySampling mSampling;  ///< world step and opacity correction (RenderSettings.h)
     const WorldGradient& mExact;  ///< ground-truth gradients, or empty
 };
 
@@ -226,7 +229,9 @@ Image renderReference(store::StoreReader& store, const TransferFunction& tf,
         std::max(std::fabs(m.valueRange[0]), std::fabs(m.valueRange[1])),
         std::min({info.spacingMm[0], info.spacingMm[1], info.spacingMm[2]}));
 
-    Renderer r(v, tf, settings, level, exactGradient);
+    const RaySampling sampling =
+        raySampling(settings, baseVoxelMm(m.levels[0].indexToWorld), level, tf.unitDistanceMm);
+    Renderer r(v, tf, settings, sampling, exactGradient);
     Image image;
     image.width = settings.width;
     image.height = settings.height;

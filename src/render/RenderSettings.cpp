@@ -3,6 +3,7 @@
 #include "core/Error.h"
 
 #include <algorithm>
+#include <cmath>
 
 namespace volcast {
 
@@ -71,6 +72,24 @@ TextureFilter resolveFilter(TextureFilter f, AtlasFormat atlas, bool lavapipe) {
     if (f != TextureFilter::Auto) return f;
     const bool floatWeights = atlas == AtlasFormat::Float32 || atlas == AtlasFormat::Unorm16;
     return lavapipe && floatWeights ? TextureFilter::Hardware : TextureFilter::Shader;
+}
+
+double baseVoxelMm(const Affine& m) {
+    double base = INFINITY;
+    for (int c = 0; c < 3; ++c)
+        base = std::min(base, std::sqrt(m[size_t(c)] * m[size_t(c)] + m[size_t(4 + c)] * m[size_t(4 + c)] +
+                                        m[size_t(8 + c)] * m[size_t(8 + c)]));
+    if (!(base > 0) || !std::isfinite(base))
+        fail(ErrorCategory::Format, "index-to-world transform has a voxel edge of length ", base, " mm");
+    return base;
+}
+
+RaySampling raySampling(const RenderSettings& s, double baseMm, int level,
+                        std::optional<double> unitMm) {
+    RaySampling r;
+    r.stepMm = std::ldexp(s.stepVoxels * baseMm, level);
+    r.exponent = s.opacityCorrection ? r.stepMm / unitMm.value_or(baseMm) : 1.0;
+    return r;
 }
 
 double shadingEpsilon(double gradientMagnitudeMax, double valueMagnitude, double minSpacingMm) {

@@ -1,26 +1,40 @@
 #pragma once
 /// @file RenderSettings.h
 /// What both renderers (Vulkan and the CPU reference) are asked to do, and the sampling
-/// contract they share:
+/// contract they share. Lengths along rays are world lengths (mm), so a scan renders with the
+/// same optical depth per millimetre in every direction, whatever its voxel shape:
 ///  - A frame renders one pyramid level (`lod`, see render/Lod.h). Index space is that level's
 ///    voxel coordinates (voxel centres at integers); the volume is the box
-///    [-0.5, dims - 0.5]^3 and values are trilinear over voxels clamped to the edge. Steps,
-///    gradient distances and radii are in that level's voxels.
-///  - A ray is carried into index space by the inverse index-to-world map; its index-space
-///    direction is normalised, and samples lie at t = (k + j) * step (k integer, t >= 0 from
-///    the ray origin), inside the box, so the same samples are taken whatever the bricking;
-///    j is 0, or with jitter on, jitterOffset(px, py) in [0, 1): a fixed per-pixel offset
-///    that turns the wood-grain rings of regular sampling into fine noise, deterministically.
-///  - Opacity correction: alpha' = 1 - (1 - alpha)^e with e the step in level-0 voxels
-///    (opacityExponent): TF opacities are per level-0 voxel, so a coarse level of the same
-///    scene composites the same optical depth with half as many samples per level.
+///    [-0.5, dims - 0.5]^3 and values are trilinear over voxels clamped to the edge.
+///  - A ray is the camera's world ray o + s u (u unit length, s in mm). In index space it is
+///    W(o) + s L(u), W the level's world-to-index map and L its linear part, so s stays the
+///    world distance through anisotropic, tilted and sheared maps alike. Samples lie at
+///    s = (k + j) * stepMm (k integer, s >= 0), inside the box, so the same samples are taken
+///    whatever the bricking; j is 0, or with jitter on, jitterOffset(px, py) in [0, 1): a
+///    fixed per-pixel offset that turns the wood-grain rings of regular sampling into fine
+///    noise, deterministically.
+///  - The step: stepMm = stepVoxels * baseVoxelMm * 2^level (raySampling). `--step` counts
+///    voxels of the shortest level-0 voxel edge (baseVoxelMm); a coarse level steps
+///    proportionally further, the same number of steps per level voxel.
+///  - Opacity: a transfer function's opacity a is per unit of world length along the ray, its
+///    unitDistanceMm (default baseVoxelMm, so that on isotropic scans opacity is per voxel).
+///    Each sample is corrected for the length it stands for: a' = 1 - (1 - a)^e with
+///    e = stepMm / unit, so the optical depth of a path is its length over the unit, from
+///    every direction and at every level.
 ///  - Front-to-back compositing of premultiplied colour, stopping once alpha >= ertThreshold;
 ///    the result is composited over the background colour.
+///  - Lengths around a sample are in index space, voxels of the rendered level along each index
+///    axis: the gradient distance d (eq. 2), the sphere radius r (eq. 3) and the curvature
+///    distance (eq. 7); the estimates are carried to world gradients by the covector map
+///    (exact for linear fields through any affine map), and shading normals are world-space.
+///    The level choice compares world lengths (pixel footprint against voxel size, Lod.h).
 
 #include "render/Camera.h"
+#include "render/Geometry.h"
 
 #include <cmath>
 #include <cstdint>
+#include <optional>
 #include <string>
 
 namespace volcast {
@@ -71,7 +85,7 @@ TextureFilter resolveFilter(TextureFilter f, AtlasFormat atlas, bool lavapipe);
 struct RenderSettings {
     int width = 256, height = 256;
     Camera camera;
-    double stepVoxels = 0.5;
+    double stepVoxels = 0.5;         ///< voxels of baseVoxelMm (see the contract above)
     GradientMode gradient = GradientMode::DynamicCd6;
     double gradientDistance = 1.0;   ///< d of eq. 2 (voxels)
     int sphereSamples = 16;          ///< n of eq. 3
@@ -93,14 +107,23 @@ struct RenderSettings {
 
 constexpr int LOD_AUTO = -1;
 
-/// The opacity-correction exponent of a step of @p stepVoxels voxels of level @p level (each
-/// level halves the resolution, see StoreSchema.h).
-inline double opacityExponent(double stepVoxels, int level) { return std::ldexp(stepVoxels, level); }
+/// The world length (mm) that steps are counted in, and the default opacity unit: the
+/// shortest edge of a level-0 voxel, i.e. the smallest norm of the columns of the linear part
+/// of @p level0IndexToWorld (the smallest spacing of an axis-aligned scan; through a tilted
+/// or sheared map, the world length of one step along each index axis).
+double baseVoxelMm(const Affine& level0IndexToWorld);
 
-/// The exponent a frame of @p s at @p level uses: 1 with opacity correction off.
-inline double opacityExponent(const RenderSettings& s, int level) {
-    return s.opacityCorrection ? opacityExponent(s.stepVoxels, level) : 1.0;
-}
+/// How a frame samples its rays (the contract above).
+struct RaySampling {
+    double stepMm = 0;    ///< world distance between samples
+    double exponent = 1;  ///< opacity-correction exponent stepMm / unit (1 without correction)
+};
+
+/// The sampling of a frame of @p s at @p level of a store whose baseVoxelMm is @p baseMm,
+/// with opacity per @p unitMm of world length (a transfer function's unitDistanceMm; unset:
+/// per @p baseMm).
+RaySampling raySampling(const RenderSettings& s, double baseMm, int level,
+                        std::optional<double> unitMm);
 
 /// The deterministic jitter of pixel (px, py), in [0, 1): a PCG hash of the pixel index.
 inline double jitterOffset(int px, int py) {

@@ -742,6 +742,13 @@ int runViewer(const ViewerOptions& o) {
                             draw->AddRectFilled(lo, ImVec2(lo.x + bw, lo.y + bh), IM_COL32(c, c, c, 255));
                         }
                 }
+                // Opacity is per this world length along the ray (ParaView's and Slicer's scalar
+                // opacity unit distance); unset, the shortest voxel edge.
+                const double baseMm = baseVoxelMm(manifest.levels[0].indexToWorld);
+                float unit = float(tf.unitDistanceMm.value_or(baseMm));
+                if (ImGui::SliderFloat("opacity unit (mm)", &unit, float(baseMm / 16), float(baseMm * 64),
+                                       "%.3g", ImGuiSliderFlags_Logarithmic))
+                    tf.unitDistanceMm = std::max(double(unit), baseMm / 16), tfChanged = true;
                 int model = int(tf.shading.model);
                 const char* models[] = {"none", "phong", "blinn-phong"};
                 if (ImGui::Combo("shading", &model, models, 3))

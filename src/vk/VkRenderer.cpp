@@ -230,6 +230,7 @@ struct VolumeRenderer::Impl {
     int64_t batchSlots = 1;
     std::vector<LevelPlan> plans;
     std::vector<LevelGeometry> geometry;
+    double baseMm = 1;  ///< baseVoxelMm of the store (RenderSettings.h)
     int64_t totalPages = 0;
     std::unique_ptr<AtlasSlots> slots;
     std::unique_ptr<store::BrickCache> cache;
@@ -356,6 +357,7 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
         plans.push_back(p);
         geometry.push_back({m.levels[l].layout.dims, m.levels[l].indexToWorld});
     }
+    baseMm = baseVoxelMm(m.levels[0].indexToWorld);
     std::vector<uint32_t> pageInit(static_cast<size_t>(totalPages));
     int64_t visible = 0;
     for (size_t l = 0; l < plans.size(); ++l) {
@@ -439,7 +441,7 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
     marks = &R.buffer(ctx, VkDeviceSize(totalPages) * 8, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
     std::memset(marks->mapped, 0, size_t(totalPages) * 8);
     Buffer& states = R.buffer(ctx, pixels * sizeof(gpu::RayState), VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, false);
-    rays = &R.buffer(ctx, pixels * 16, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
+    rays = &R.buffer(ctx, pixels * 32, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
     counters = &R.buffer(ctx, sizeof(gpu::Counters), VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
     readback = &R.buffer(ctx, pixels * 16, VK_BUFFER_USAGE_TRANSFER_DST_BIT, true);
     // The finest level has the most cells: one image and one host buffer serve every level.
@@ -683,20 +685,18 @@ void VolumeRenderer::Impl::setLevel(int level) {
     const LevelLayout& L = info.layout;
     auto* p = static_cast<gpu::RenderParams*>(params->mapped);
     const Affine w2i = inverseAffine(info.indexToWorld);
-    p->worldToIndex0 = v4(w2i[0], w2i[1], w2i[2], w2i[3]);
-    p->worldToIndex1 = v4(w2i[4], w2i[5], w2i[6], w2i[7]);
-    p->worldToIndex2 = v4(w2i[8], w2i[9], w2i[10], w2i[11]);
     // World gradient = (world-to-index linear part)^T * index gradient.
     p->indexToWorldT0 = v4(w2i[0], w2i[4], w2i[8], 0);
     p->indexToWorldT1 = v4(w2i[1], w2i[5], w2i[9], 0);
     p->indexToWorldT2 = v4(w2i[2], w2i[6], w2i[10], 0);
-    p->dims = v4(double(L.dims[0]), double(L.dims[1]), double(L.dims[2]), s.stepVoxels);
+    const RaySampling sampling = raySampling(s, baseMm, level, tf.unitDistanceMm);
+    p->dims = v4(double(L.dims[0]), double(L.dims[1]), double(L.dims[2]), 0);
     p->bricks = {int32_t(L.bricks[0]), int32_t(L.bricks[1]), int32_t(L.bricks[2]), m.brickSize};
     p->misc = v4(s.ertThreshold, m.background.value_or(0.0), s.gradientDistance,
                  shadingEpsilon(info.gradientMagnitudeRange[1],
                                 std::max(std::fabs(m.valueRange[0]), std::fabs(m.valueRange[1])),
                                 std::min({info.spacingMm[0], info.spacingMm[1], info.spacingMm[2]})));
-    p->sampling = v4(s.sphereRadius, opacityExponent(s, level), encodeLo, encodeScale);
+    p->sampling = v4(s.sphereRadius, sampling.exponent, encodeLo, encodeScale);
     p->stream.x = int32_t(plans[size_t(level)].offset);
     p->stream.w = int32_t(totalPages);
 }
@@ -719,8 +719,12 @@ void VolumeRenderer::Impl::setCamera(const Camera& c, int level) {
     p->forward = v4(f[0], f[1], f[2], std::tan(c.fovYDeg * M_PI / 360));
     p->right = v4(r[0], r[1], r[2], aspect);
     p->up = v4(u[0], u[1], u[2], 0);
-    // Ray setup in double on the host (see BINDING_RAYS in the shader): first sample and count.
+    // Ray setup in double on the host (see BINDING_RAYS in the shader): first sample, count and
+    // step. In index space the ray is o + t d with t the world distance (d is not normalised:
+    // its length is index units per mm in this direction), so steps of stepMm are the same
+    // world length in every direction.
     const Affine w2i = inverseAffine(info.indexToWorld);
+    const double stepMm = raySampling(s, baseMm, level, tf.unitDistanceMm).stepMm;
     const Vec3d lo{-0.5, -0.5, -0.5};
     const Vec3d hi{double(L.dims[0]) - 0.5, double(L.dims[1]) - 0.5, double(L.dims[2]) - 0.5};
     auto* out = static_cast<float*>(rays->mapped);
@@ -729,22 +733,22 @@ void VolumeRenderer::Impl::setCamera(const Camera& c, int level) {
         for (int x = 0; x < s.width; ++x) {
             const Ray ray = cameraRays(x, y);
             const Vec3d o = transformPoint(w2i, ray.origin);
-            Vec3d d = transformVector(w2i, ray.direction);
-            const double dl = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
-            d = {d[0] / dl, d[1] / dl, d[2] / dl};
+            const Vec3d d = transformVector(w2i, ray.direction);
             // Samples at t = (k + j) * step, k integer, t in [max(t0, 0), t1].
             const double j = s.jitter ? jitterOffset(x, y) : 0.0;
             double t0, t1, kFirst = 0, count = 0;
             if (intersectBox(o, d, lo, hi, t0, t1) && t1 >= 0) {
-                kFirst = std::ceil(std::max(t0, 0.0) / s.stepVoxels - j);
-                count = std::max(0.0, std::floor(t1 / s.stepVoxels - j) - kFirst + 1);
+                kFirst = std::ceil(std::max(t0, 0.0) / stepMm - j);
+                count = std::max(0.0, std::floor(t1 / stepMm - j) - kFirst + 1);
             }
-            float* rr = out + 4 * (size_t(y) * size_t(s.width) + size_t(x));
-            const double t = (kFirst + j) * s.stepVoxels;
-            rr[0] = float(o[0] + t * d[0]);
-            rr[1] = float(o[1] + t * d[1]);
-            rr[2] = float(o[2] + t * d[2]);
+            float* rr = out + 8 * (size_t(y) * size_t(s.width) + size_t(x));
+            const double t = (kFirst + j) * stepMm;
+            for (int a = 0; a < 3; ++a) {
+                rr[a] = float(o[size_t(a)] + t * d[size_t(a)]);
+                rr[4 + a] = float(stepMm * d[size_t(a)]);
+            }
             rr[3] = float(count);
+            rr[7] = 0;
         }
     });
 }

@@ -37,8 +37,7 @@ TEST(ShaderLayout, RenderParamsMatchesGlslFieldByField) {
 #define VOLCAST_FIELD(name) {#name, long(offsetof(RenderParams, name))}
     const std::map<std::string, long> cpp = {
         VOLCAST_FIELD(eye),           VOLCAST_FIELD(forward),       VOLCAST_FIELD(right),
-        VOLCAST_FIELD(up),            VOLCAST_FIELD(worldToIndex0), VOLCAST_FIELD(worldToIndex1),
-        VOLCAST_FIELD(worldToIndex2), VOLCAST_FIELD(indexToWorldT0), VOLCAST_FIELD(indexToWorldT1),
+        VOLCAST_FIELD(up),            VOLCAST_FIELD(indexToWorldT0), VOLCAST_FIELD(indexToWorldT1),
         VOLCAST_FIELD(indexToWorldT2), VOLCAST_FIELD(dims),         VOLCAST_FIELD(bricks),
         VOLCAST_FIELD(slots),         VOLCAST_FIELD(atlasScale),    VOLCAST_FIELD(background),
         VOLCAST_FIELD(tfDomain),      VOLCAST_FIELD(tfParams),      VOLCAST_FIELD(table2D),

@@ -527,6 +527,20 @@ TEST(TransferFunctionJson, RejectsOutOfRangeNumbers) {
         HasSubstr("table.rgba[3]: must be in [0, 1] (got 7)"));
 }
 
+TEST(TransferFunctionJson, UnitDistanceIsOptionalAndAPositiveLength) {
+    const std::string data = std::string("\"data\": ") + POINTS;
+    EXPECT_FALSE(parseTransferFunction(withType("data", data), "tf.json").unitDistanceMm);
+    EXPECT_EQ(parseTransferFunction(withType("data", data + R"(, "unitDistanceMm": 2.5)"), "tf.json")
+                  .unitDistanceMm,
+              2.5);
+    for (const char* bad : {"0", "-0", "-1", "-1e-300"})
+        EXPECT_THAT(parseError(withType("data", data + R"(, "unitDistanceMm": )" + bad)),
+                    ::testing::StartsWith("t.json: unitDistanceMm: must be a length > 0 mm"))
+            << bad;
+    EXPECT_THAT(parseError(withType("data", data + R"(, "unitDistanceMm": "1 mm")")),
+                HasSubstr("unitDistanceMm: expected a number, got string"));
+}
+
 TEST(TransferFunctionJson, RejectsMissingPartsAndWrongTypes) {
     EXPECT_THAT(parseError("{}"), HasSubstr("t.json: type: missing"));
     EXPECT_THAT(parseError("[1, 2]"), HasSubstr("t.json: expected a JSON object at the top level"));
@@ -620,6 +634,7 @@ TEST(TransferFunctionJson, RoundTripsEveryKindExactly) {
         tf.threshold = tf.threshold / 3;  // not a short decimal
         tf.shading.model = ShadingParams::Model(i % 3);
         tf.shading.shininess = 1 + i * 0.1;
+        if (i % 4 == 1) tf.unitDistanceMm = 0.7 + i / 3.0;
         // Parts the kind does not use are not written, so compare what classify sees.
         const TransferFunction parsed = parseTransferFunction(toJson(tf), "rt.json");
         const TransferFunction again = parseTransferFunction(toJson(parsed), "rt.json");
@@ -627,6 +642,7 @@ TEST(TransferFunctionJson, RoundTripsEveryKindExactly) {
         EXPECT_EQ(parsed.kind, tf.kind);
         EXPECT_EQ(parsed.shading, tf.shading);
         EXPECT_EQ(parsed.description, tf.description);
+        EXPECT_EQ(parsed.unitDistanceMm, tf.unitDistanceMm);
         for (double v : {-5.0, 12.3, 50.0, 99.9})
             for (double g : {0.0, 3.3, 11.0})
                 for (double k : {0.2, 1.6})

@@ -6,15 +6,16 @@ vtkGPUVolumeRayCastMapper (OpenGL, here Mesa llvmpipe under Xvfb) with the same 
 size, sample distance and 1D transfer function as volcast, and reports the median frame time
 of 5 frames after a warm-up frame. Made to sample as volcast does (PLATFORM.md): no automatic
 sample distances, no jitter, image sample distance 1, no interactive adjustment; the scalar
-opacity unit distance is one voxel, as volcast's opacity is per voxel of step.
+opacity unit distance is volcast's (the transfer function's unitDistanceMm, by default the
+shortest voxel edge), so both take opacity per the same world length.
 
 Run under Xvfb (VTK renders only through X here), e.g.
   xvfb-run -a -s "-screen 0 2048x2048x24 +extension GLX -noreset" env LIBGL_ALWAYS_SOFTWARE=1 \
     GALLIUM_DRIVER=llvmpipe LP_NUM_THREADS=2 VTK_SMP_MAX_THREADS=2 /usr/bin/python3 \
     tools/bench/vtk_peer.py scene.json
 where scene.json holds: raw, dims, spacing, origin, mapper ("fixed" | "gpu"), width, height, eye,
-target, up, fovYDeg, stepMm, points [[x, r, g, b, a], ...], shading {ambient, diffuse,
-specular, shininess} or null, output (PNG, linear 8-bit RGB over black as VTK writes it).
+target, up, fovYDeg, stepMm, unitDistanceMm, points [[x, r, g, b, a], ...], shading {ambient,
+diffuse, specular, shininess} or null, output (PNG, linear 8-bit RGB over black as VTK writes it).
 Prints one JSON line: {"mapper", "medianSeconds", "seconds": [...]}.
 """
 import json
@@ -62,7 +63,7 @@ def main():
     prop = vtkVolumeProperty()
     prop.SetColor(color)
     prop.SetScalarOpacity(opacity)
-    prop.SetScalarOpacityUnitDistance(min(scene["spacing"]))
+    prop.SetScalarOpacityUnitDistance(scene["unitDistanceMm"])
     prop.SetInterpolationTypeToLinear()
     if scene.get("shading"):
         s = scene["shading"]

@@ -318,6 +318,8 @@ std::optional<PeerResult> runVtkPeer(const fs::path& dir, store::StoreReader& re
         std::ofstream(raw, std::ios::binary)
             .write(reinterpret_cast<const char*>(values.data()), std::streamsize(values.size() * 4));
     }
+    // The same world step and opacity unit (VTK's ScalarOpacityUnitDistance) as volcast's.
+    const double base = baseVoxelMm(m.levels[0].indexToWorld);
     nlohmann::json points = nlohmann::json::array();
     for (const auto& p : tf.data.points())
         points.push_back({p.x, p.rgba.r, p.rgba.g, p.rgba.b, p.rgba.a});
@@ -325,7 +327,8 @@ std::optional<PeerResult> runVtkPeer(const fs::path& dir, store::StoreReader& re
         {"raw", raw.string()}, {"dims", m.dims}, {"spacing", m.spacingMm}, {"origin", m.originMm},
         {"mapper", mapper}, {"width", s.width}, {"height", s.height}, {"eye", s.camera.eye},
         {"target", s.camera.target}, {"up", s.camera.up}, {"fovYDeg", s.camera.fovYDeg},
-        {"stepMm", s.stepVoxels * std::min({m.spacingMm[0], m.spacingMm[1], m.spacingMm[2]})},
+        {"stepMm", raySampling(s, base, 0, tf.unitDistanceMm).stepMm},
+        {"unitDistanceMm", tf.unitDistanceMm.value_or(base)},
         {"points", points}, {"output", (dir / "peer.png").string()}};
     if (tf.usesShading())
         scene["shading"] = {{"ambient", tf.shading.ambient}, {"diffuse", tf.shading.diffuse},

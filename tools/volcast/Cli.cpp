@@ -73,6 +73,7 @@ std::string helpText(const CommandSpec& spec) {
         else os << "\n  " << std::string(28, ' ');
         os << o.help << "\n";
     }
+    if (!spec.notes.empty()) os << "\n" << spec.notes;
     if (!spec.examples.empty()) os << "\nexamples:\n";
     for (const std::string& e : spec.examples) os << "  " << e << "\n";
     return os.str();

@@ -41,6 +41,7 @@ struct CommandSpec {
     std::vector<OptionSpec> options;
     std::vector<std::string> examples;
     std::function<int(const Args&)> run;
+    std::string notes{};  ///< paragraphs after the options (units, conventions); may be empty
 };
 
 /// Parses @p argv (after the command name) against @p spec; throws Error(Usage) naming the

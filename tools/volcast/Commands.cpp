@@ -410,6 +410,10 @@ int renderToFile(const std::string& storePath, const Args& a, const TransferFunc
         fail(ErrorCategory::Usage, "--backend: '", backend, "' (vulkan or reference)");
     }
     writeImage(image, a.get("output"), a.has("force"));
+    // The world lengths behind the image (the sampling contract), for the level rendered.
+    const double base = baseVoxelMm(reader.manifest().levels[0].indexToWorld);
+    j["stepMm"] = raySampling(s, base, j.value("level", 0), tf.unitDistanceMm).stepMm;
+    j["opacityUnitMm"] = tf.unitDistanceMm.value_or(base);
     j["samples"] = samples;
     j["seconds"] = seconds;
     j["samplesPerSecond"] = double(samples) / std::max(seconds, 1e-9);
@@ -521,6 +525,19 @@ std::vector<OptionSpec> withCommon(std::vector<OptionSpec> o) {
     return o;
 }
 
+/// How `render` and `view` measure lengths (render/RenderSettings.h's sampling contract).
+const char* const SCENE_UNITS =
+    "units:\n"
+    "  Lengths along rays are world lengths (mm), the same in every direction, through\n"
+    "  anisotropic, tilted and sheared voxels alike. --step counts the store's shortest level-0\n"
+    "  voxel edge (`volcast info`: the smallest spacing): 0.5 on a 0.98 x 0.98 x 5 mm CT is a\n"
+    "  0.49 mm step along every ray; a coarser pyramid level steps 2^level times further.\n"
+    "  A transfer function's opacity is per unit of world length, its \"unitDistanceMm\" (default:\n"
+    "  the shortest voxel edge, i.e. per voxel on isotropic scans), and each sample is corrected\n"
+    "  for its step, so the image does not depend on --step but for sampling error.\n"
+    "  --gradient-distance, --sphere-radius and a curvature TF's distance are in voxels of the\n"
+    "  rendered level along each index axis; --lod auto compares world sizes (voxel and pixel).\n";
+
 /// The scene options `render` and `view` share (renderSettings reads them): the same
 /// options give the same image in both.
 std::vector<OptionSpec> withScene(std::vector<OptionSpec> o) {
@@ -532,11 +549,11 @@ std::vector<OptionSpec> withScene(std::vector<OptionSpec> o) {
         {"elevation", 0, "DEG", "orbit camera: raise the eye (default 0)"},
         {"zoom", 0, "F", "orbit camera: > 1 moves closer (default 1)"},
         {"tf", 0, "FILE.json", "transfer function (default: a thresholded CT bone/skin TF)"},
-        {"step", 0, "VOXELS", "sample spacing along rays (default 0.5)"},
+        {"step", 0, "VOXELS", "sample spacing along rays, in shortest voxel edges (default 0.5; see units)"},
         {"gradient", 0, "MODE", "precomputed-cd6|precomputed-cd27|precomputed-adaptive|dynamic-cd6 (default)|spherical"},
-        {"gradient-distance", 0, "D", "dynamic-cd6: d of eq. 2 in voxels (default 1)"},
+        {"gradient-distance", 0, "D", "dynamic-cd6: d of eq. 2 in voxels of the rendered level (default 1)"},
         {"sphere-samples", 0, "N", "spherical: n of eq. 3 (default 16)"},
-        {"sphere-radius", 0, "R", "spherical: r of eq. 3 in voxels (default 1)"},
+        {"sphere-radius", 0, "R", "spherical: r of eq. 3 in voxels of the rendered level (default 1)"},
         {"ert", 0, "A", "early ray termination opacity (default 0.99)"},
         {"filter", 0, "auto|shader|hardware", "GPU trilinear: auto (default: the texture unit where it filters in float: lavapipe with r32f/r16), exact in-shader, or texture unit"},
         {"jitter", 0, "", "deterministic per-pixel sample offset (no wood-grain rings)"},
@@ -614,7 +631,7 @@ const std::vector<CommandSpec>& commands() {
          }),
          {"volcast render head.volcast -o head.png --tf tools/tf/ct-bone.json",
           "volcast render head.volcast -o head.exr --azimuth 90 --gradient spherical"},
-         runRender},
+         runRender, SCENE_UNITS},
         {"view", "Interactive viewer: orbit, stream progressively, edit the transfer function.",
          "volcast view STORE [render's scene options] [--script FILE.json]",
          withScene({
@@ -625,7 +642,7 @@ const std::vector<CommandSpec>& commands() {
          }),
          {"volcast view head.volcast --tf tools/tf/ct-bone.json",
           "xvfb-run -a volcast view head.volcast --script tests/view-script.json"},
-         runView},
+         runView, SCENE_UNITS},
         {"compare", "Compare two images in linear float (RMSE, max abs error, PSNR, SSIM).",
          "volcast compare A.exr B.exr [--diff DIFF.png] [--max-abs E] [--json]",
          withCommon({{"diff", 0, "FILE", "write |A - B| (max over channels) scaled by --diff-scale"},
