@@ -6,6 +6,7 @@
 
 #include <tbb/parallel_for.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cmath>
@@ -229,8 +230,17 @@ Image renderReference(store::StoreReader& store, const TransferFunction& tf,
         std::max(std::fabs(m.valueRange[0]), std::fabs(m.valueRange[1])),
         std::min({info.spacingMm[0], info.spacingMm[1], info.spacingMm[2]}));
 
-    const RaySampling sampling =
-        raySampling(settings, baseVoxelMm(m.levels[0].indexToWorld), level, tf.unitDistanceMm);
+    // The contract's lengths (RenderSettings.h), worked out here from the level-0 map rather
+    // than through raySampling: the oracle shares the definition, not the GPU path's code.
+    const Affine& level0 = m.levels[0].indexToWorld;
+    double shortestEdgeMm = INFINITY;
+    for (size_t c = 0; c < 3; ++c)
+        shortestEdgeMm = std::min(shortestEdgeMm, std::hypot(level0[c], level0[4 + c], level0[8 + c]));
+    RaySampling sampling;
+    sampling.stepMm = settings.stepVoxels * shortestEdgeMm * std::pow(2.0, level);
+    sampling.exponent = settings.opacityCorrection
+                            ? sampling.stepMm / tf.unitDistanceMm.value_or(shortestEdgeMm)
+                            : 1.0;
     Renderer r(v, tf, settings, sampling, exactGradient);
     Image image;
     image.width = settings.width;

@@ -85,11 +85,11 @@ TextureFilter resolveFilter(TextureFilter f, AtlasFormat atlas, bool lavapipe);
 struct RenderSettings {
     int width = 256, height = 256;
     Camera camera;
-    double stepVoxels = 0.5;         ///< voxels of baseVoxelMm (see the contract above)
+    double stepVoxels = 0.5;         ///< in baseVoxelMm * 2^level (see the contract above)
     GradientMode gradient = GradientMode::DynamicCd6;
-    double gradientDistance = 1.0;   ///< d of eq. 2 (voxels)
+    double gradientDistance = 1.0;   ///< d of eq. 2 (voxels of the rendered level, per index axis)
     int sphereSamples = 16;          ///< n of eq. 3
-    double sphereRadius = 1.0;       ///< r of eq. 3 (voxels)
+    double sphereRadius = 1.0;       ///< r of eq. 3 (voxels of the rendered level, index space)
     double ertThreshold = 0.99;      ///< early ray termination
     std::array<double, 4> background{0, 0, 0, 0};  ///< straight RGBA under the volume
     TextureFilter filter = TextureFilter::Auto;

@@ -34,6 +34,7 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <numbers>
 
 using namespace volcast;
 
@@ -232,42 +233,113 @@ TEST(PhysicalUnits, BallOpacityIsItsChordOverTheUnitFromEveryDirection) {
 
 TEST(PhysicalUnits, PyramidLevelsCompositeTheSameOpticalDepth) {
     test::TempDir dir;
-    store::StoreReader reader(makeBall(dir, ANISOTROPIC_114));
-    const store::StoreManifest& m = reader.manifest();
-    ASSERT_GE(m.levels.size(), 3u);
-    const TransferFunction tf = ballTf(1.0);
-    for (int level : {1, 2}) {
-        for (const View& v : views()) {
-            SCOPED_TRACE(std::string("level ") + std::to_string(level) + ", " + v.name);
-            // The same world step as level 0's checks: the step counts voxels of the level.
-            RenderSettings s = viewSettings(v.camera, level);
-            s.stepVoxels = std::ldexp(0.2, -level);
-            for (bool gpu : {true, false}) {
-                const Image img = gpu ? vk::renderVulkan(test::vulkanContext(), reader, tf, s)
-                                      : renderReference(reader, tf, s);
-                // The coarse reconstruction's band is wider (the file comment).
-                const double worst = checkBands(img, s, m, level, 0.2, 1.0);
-                std::printf("level %d %-8s %-9s centre alpha %.5f (closed form %.5f), worst %.2g\n",
-                            level, v.name, gpu ? "vulkan" : "reference",
-                            img.pixel(s.width / 2, s.height / 2)[3], alphaOf(2 * RADIUS_MM, 1.0), worst);
-                if (HasFailure()) return;
+    // A unit other than the shortest edge, and the default unit on a grid whose shortest edge
+    // is not 1 mm: neither may scale with the level.
+    struct Config {
+        const Grid& grid;
+        std::optional<double> unit;
+    };
+    for (const Config& cfg : {Config{ANISOTROPIC_114, 2.5}, Config{ANISOTROPIC_0521, std::nullopt}}) {
+        store::StoreReader reader(makeBall(dir, cfg.grid));
+        const store::StoreManifest& m = reader.manifest();
+        ASSERT_GE(m.levels.size(), 3u);
+        const TransferFunction tf = ballTf(cfg.unit);
+        const double base = baseVoxelMm(m.levels[0].indexToWorld);
+        const double u = cfg.unit.value_or(base);
+        for (int level : {1, 2}) {
+            for (const View& v : views()) {
+                SCOPED_TRACE(std::string(cfg.grid.name) + ", level " + std::to_string(level) + ", " + v.name);
+                // The same world step at every level: the step counts edges of the level.
+                RenderSettings s = viewSettings(v.camera, level);
+                s.stepVoxels = std::ldexp(0.2, -level);
+                const double stepMm = 0.2 * base;
+                for (bool gpu : {true, false}) {
+                    const Image img = gpu ? vk::renderVulkan(test::vulkanContext(), reader, tf, s)
+                                          : renderReference(reader, tf, s);
+                    // The coarse reconstruction's band is wider (the file comment).
+                    const double worst = checkBands(img, s, m, level, stepMm, u);
+                    std::printf("%-16s level %d %-8s %-9s centre alpha %.5f (closed form %.5f), worst %.2g\n",
+                                cfg.grid.name, level, v.name, gpu ? "vulkan" : "reference",
+                                img.pixel(s.width / 2, s.height / 2)[3], alphaOf(2 * RADIUS_MM, u), worst);
+                    if (HasFailure()) return;
+                }
             }
         }
     }
+}
+
+TEST(PhysicalUnits, EveryRayIsSampledAtTheSameWorldStep) {
+    // A uniform medium filling the box (a constant TF): every ray of an axis view crosses the
+    // 128 mm cube whole, so it takes floor(128 / step) or one more samples, along the fine
+    // axes as along the coarse one, and its alpha is that of 128 mm within one sample.
+    test::TempDir dir;
+    const TransferFunction tf = parseTransferFunction(
+        R"({"type": "data", "data": {"points": [{"x": 0, "rgba": [1, 1, 1, 0.001]}]}, "shading": {"model": "none"}})",
+        "uniform medium");
+    for (const Grid& g : {ANISOTROPIC_114, ANISOTROPIC_0521}) {
+        store::StoreReader reader(makeBall(dir, g));
+        const double base = baseVoxelMm(reader.manifest().levels[0].indexToWorld);
+        for (const View& v : views()) {
+            if (std::string(v.name) == "oblique") continue;  // its rays cross corners
+            SCOPED_TRACE(std::string(g.name) + ", " + v.name);
+            const RenderSettings s = viewSettings(v.camera);
+            const double stepMm = s.stepVoxels * base;
+            const double perRay = std::floor(128 / stepMm), pixels = double(s.width) * s.height;
+            vk::GpuStats gpuStats;
+            ReferenceStats refStats;
+            const Image gpu = vk::renderVulkan(test::vulkanContext(), reader, tf, s, &gpuStats);
+            const Image ref = renderReference(reader, tf, s, &refStats);
+            for (double samples : {double(gpuStats.samples), double(refStats.samples)}) {
+                EXPECT_GE(samples, pixels * perRay);
+                EXPECT_LE(samples, pixels * (perRay + 1));
+            }
+            // The TF names no unit: opacity per shortest edge.
+            const double lo = 1 - std::pow(1 - 0.001, perRay * stepMm / base);
+            const double hi = 1 - std::pow(1 - 0.001, (perRay + 1) * stepMm / base);
+            for (const Image* img : {&gpu, &ref})
+                for (size_t i = 3; i < img->rgba.size(); i += 4) {
+                    ASSERT_GE(img->rgba[i], lo - ROUND_OFF);
+                    ASSERT_LE(img->rgba[i], hi + ROUND_OFF);
+                }
+            std::printf("%-16s %-8s samples per ray %.2f (vulkan) %.2f (reference); 128 mm / step = %.0f\n",
+                        g.name, v.name, double(gpuStats.samples) / pixels, double(refStats.samples) / pixels,
+                        128 / stepMm);
+        }
+    }
+}
+
+TEST(PhysicalUnits, TheBaseVoxelIsTheShortestIndexAxisStepThroughTheFullMap) {
+    // 2 x 2 x 1 mm voxels whose slice axis leans 30 degrees: the rows of the map are as short as
+    // cos(30) = 0.87 mm, the index axes 2, 2 and 1 mm long.
+    const double t = std::numbers::pi / 6;
+    const Affine m{2, 0, 0, 5, 0, 2, std::sin(t), -3, 0, 0, std::cos(t), 7, 0, 0, 0, 1};
+    EXPECT_DOUBLE_EQ(baseVoxelMm(m), 1.0);
+    RenderSettings s;
+    s.stepVoxels = 0.25;
+    const RaySampling level2 = raySampling(s, baseVoxelMm(m), 2, std::nullopt);
+    EXPECT_DOUBLE_EQ(level2.stepMm, 1.0);
+    EXPECT_DOUBLE_EQ(level2.exponent, 1.0);  // the default unit is the level-0 edge: 1 mm
+    EXPECT_DOUBLE_EQ(raySampling(s, 1.0, 0, 0.5).exponent, 0.5);
+    s.opacityCorrection = false;
+    EXPECT_DOUBLE_EQ(raySampling(s, 1.0, 3, 0.5).exponent, 1.0);
+    EXPECT_THROW(baseVoxelMm(Affine{0, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1}), Error);
 }
 
 TEST(PhysicalUnits, AnIsotropicAndAnAnisotropicGridOfOneObjectRenderAlike) {
     test::TempDir dir;
     store::StoreReader isoReader(makeBall(dir, ISOTROPIC));
     const TransferFunction tf = ballTf(1.0);
-    for (const Grid& g : {ANISOTROPIC_114, SHEARED}) {
+    for (const Grid& g : {ANISOTROPIC_114, ANISOTROPIC_0521, SHEARED}) {
         store::StoreReader anisoReader(makeBall(dir, g));
         for (const View& v : views()) {
             SCOPED_TRACE(std::string(g.name) + ", " + v.name);
             const RenderSettings s = viewSettings(v.camera);
-            const double stepMm = s.stepVoxels;  // both grids' shortest edge is 1 mm
+            const double stepMm = s.stepVoxels;  // the isotropic grid's edge is 1 mm
+            // The same world step on the anisotropic grid, whatever its shortest edge.
+            RenderSettings sa = s;
+            sa.stepVoxels = stepMm / baseVoxelMm(anisoReader.manifest().levels[0].indexToWorld);
             const Image a = vk::renderVulkan(test::vulkanContext(), isoReader, tf, s);
-            const Image b = vk::renderVulkan(test::vulkanContext(), anisoReader, tf, s);
+            const Image b = vk::renderVulkan(test::vulkanContext(), anisoReader, tf, sa);
             // Each image lies in its own grid's band, so the two differ by at most the width of
             // the union of the bands.
             for (int y = 0; y < s.height; ++y)
@@ -322,5 +394,5 @@ TEST(PhysicalUnits, TheCommandLineStatesItsUnitsAndRefusesABadOne) {
     }
     const test::CommandResult help = test::volcastCommand("help render");
     EXPECT_NE(help.output.find("\"unitDistanceMm\""), std::string::npos) << help.output;
-    EXPECT_NE(help.output.find("--step counts the store's shortest level-0"), std::string::npos);
+    EXPECT_NE(help.output.find("--step counts the shortest voxel edge"), std::string::npos);
 }

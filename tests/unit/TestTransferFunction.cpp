@@ -537,6 +537,9 @@ TEST(TransferFunctionJson, UnitDistanceIsOptionalAndAPositiveLength) {
         EXPECT_THAT(parseError(withType("data", data + R"(, "unitDistanceMm": )" + bad)),
                     ::testing::StartsWith("t.json: unitDistanceMm: must be a length > 0 mm"))
             << bad;
+    // JSON has no infinity; a number beyond double's range is refused, never taken as one.
+    EXPECT_THAT(parseError(withType("data", data + R"(, "unitDistanceMm": 1e999)")),
+                ::testing::StartsWith("t.json: "));
     EXPECT_THAT(parseError(withType("data", data + R"(, "unitDistanceMm": "1 mm")")),
                 HasSubstr("unitDistanceMm: expected a number, got string"));
 }

@@ -529,9 +529,9 @@ std::vector<OptionSpec> withCommon(std::vector<OptionSpec> o) {
 const char* const SCENE_UNITS =
     "units:\n"
     "  Lengths along rays are world lengths (mm), the same in every direction, through\n"
-    "  anisotropic, tilted and sheared voxels alike. --step counts the store's shortest level-0\n"
-    "  voxel edge (`volcast info`: the smallest spacing): 0.5 on a 0.98 x 0.98 x 5 mm CT is a\n"
-    "  0.49 mm step along every ray; a coarser pyramid level steps 2^level times further.\n"
+    "  anisotropic, tilted and sheared voxels alike. --step counts the shortest voxel edge of\n"
+    "  the rendered level (level 0: `volcast info`'s smallest spacing): 0.5 on a 0.98 x 0.98 x 5\n"
+    "  mm CT is a 0.49 mm step along every ray at level 0; level l steps 2^l times further.\n"
     "  A transfer function's opacity is per unit of world length, its \"unitDistanceMm\" (default:\n"
     "  the shortest voxel edge, i.e. per voxel on isotropic scans), and each sample is corrected\n"
     "  for its step, so the image does not depend on --step but for sampling error.\n"
