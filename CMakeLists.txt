@@ -91,7 +91,7 @@ volcast_module(volume
     SOURCES src/volume/StoreSchema.cpp src/volume/Manifest.cpp src/volume/StoreWriter.cpp
             src/volume/StoreReader.cpp src/volume/BrickStats.cpp src/volume/BrickCache.cpp
             src/volume/VdbFile.cpp
-            src/volume/Histogram2D.cpp
+            src/volume/Histogram2D.cpp src/volume/MagnitudeHistogram.cpp
     PUBLIC volcast::core nlohmann_json::nlohmann_json
     PRIVATE OpenVDB::openvdb TBB::tbb)
 target_precompile_headers(volcast_volume PRIVATE src/volume/OpenVdbPch.h)

@@ -139,17 +139,25 @@ vec4 weighted(vec4 d, vec4 g) {
     return vec4(c, clamp(a, 0.0, 1.0));
 }
 
+// Eq. 7, regularised where gradients vanish (TransferFunction.h, Geometry.h's curvatureEq7):
+// per axis, the cosine between (gh, eps) and (gl, eps). Everything is divided by the largest
+// component first, so that neither |g|^2 overflows (|g| ~ 1e30) nor eps^2 underflows where it
+// matters.
 float curvatureAt(vec3 p) {
     float d = P.curvature.x;
+    float eps = P.curvatureFlat.x;
     vec3 k;
     for (int a = 0; a < 3; ++a) {
         vec3 o = vec3(0.0);
         o[a] = d;
         vec3 gh = toWorldGradient(gradientIndex(p + o));
         vec3 gl = toWorldGradient(gradientIndex(p - o));
-        float nh = safeLength(gh), nl = safeLength(gl);
-        // Normalised first: dot(gh, gl) itself overflows for large gradients.
-        k[a] = (nh > 0.0 && nl > 0.0) ? dot(gh / nh, gl / nl) : 1.0;
+        vec3 m = max(abs(gh), abs(gl));
+        float s = max(max(max(m.x, m.y), m.z), eps);
+        float e = s > 0.0 ? eps / s : 0.0;
+        vec3 h = s > 0.0 ? gh / s : vec3(0.0), l = s > 0.0 ? gl / s : vec3(0.0);
+        float den = sqrt(dot(h, h) + e * e) * sqrt(dot(l, l) + e * e);
+        k[a] = den > 0.0 ? (dot(h, l) + e * e) / den : 1.0;
     }
     return length(k);
 }

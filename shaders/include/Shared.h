@@ -94,6 +94,7 @@ struct RenderParams {
                        // (lo, 1 / (hi - lo))
     vec4 curvature;    // x: d (voxels); y, z: curvature map domain (lo, 1 / (hi - lo)); w: has
                        // map (0/1)
+    vec4 curvatureFlat;  // x: eq. 7's eps, the flat-gradient magnitude (units per mm); yzw: 0
     vec4 shading;      // ambient, diffuse, specular, shininess
     vec4 misc;         // x: ERT threshold; y: background density; z: gradient d; w: shading eps
     ivec4 modes;       // x: TF kind; y: gradient mode; z: shading model; w: sphere directions

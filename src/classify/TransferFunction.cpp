@@ -541,12 +541,17 @@ public:
     }
 
     CurvatureParams curvature(const json& j, const std::string& path) const {
-        object(j, path, {"distance", "map"});
+        object(j, path, {"distance", "flatBelow", "map"});
         CurvatureParams c;
         if (const json* d = find(j, "distance")) {
             c.distance = number(*d, child(path, "distance"));
             if (!(c.distance > 0))
                 bad(child(path, "distance"), "must be > 0 voxels (got ", num(c.distance), ")");
+        }
+        if (const json* f = find(j, "flatBelow")) {
+            c.flatBelow = number(*f, child(path, "flatBelow"));
+            if (!(*c.flatBelow >= 0))
+                bad(child(path, "flatBelow"), "must be >= 0 (got ", num(*c.flatBelow), ")");
         }
         if (const json* m = find(j, "map")) c.map = function1D(*m, child(path, "map"));
         return c;
@@ -821,6 +826,7 @@ std::string toJson(const TransferFunction& tf) {
     if (k == TfKind::CurvatureWeighted2D) {
         OrderedJson c = OrderedJson::object();
         c["distance"] = tf.curvature.distance;
+        if (tf.curvature.flatBelow) c["flatBelow"] = *tf.curvature.flatBelow;
         if (tf.curvature.map) c["map"] = toJson(*tf.curvature.map);
         j["curvature"] = std::move(c);
     }

@@ -30,6 +30,14 @@
 ///   the opacity is w_k k' (p_d + p_g) clamped once to [0, 1] (the unclamped sum is modulated).
 ///   k is eq. 7's estimate, the norm of the three dot products of normalised gradients at +-d
 ///   along each axis: sqrt(3) on a flat surface, less where it curves (it lies in [0, sqrt(3)]).
+///   Where the gradients are small the directions are noise, and their dot product is
+///   ill-conditioned (a float round-off in a gradient near zero turns it any way). Each dot
+///   product is therefore the cosine between the 4-vectors (g_h, eps) and (g_l, eps):
+///   (g_h . g_l + eps^2) / (sqrt(|g_h|^2 + eps^2) sqrt(|g_l|^2 + eps^2)), which is the plain
+///   cosine where |g| >> eps, tends to 1 (flat) where |g| << eps, and changes by at most about
+///   2 |dg| / eps for a change dg of a gradient. eps is CurvatureParams::flatBelow, by default
+///   the rendered level's median gradient magnitude (the store records it: in a scan most
+///   voxels lie inside tissue or air, where the gradient is noise); 0 gives plain eq. 7.
 ///   k' is k itself, or map(k).a (the opacity channel of CurvatureParams::map; its colour is
 ///   unused) when a map is given. Raw eq. 7 gives the LARGER factor to FLAT surfaces, so with
 ///   k' = k the flat skin would be emphasised over the curved brain, the opposite of Fig. 6(b)
@@ -63,6 +71,8 @@
 ///             "rgba": [0, 0, 0, 0,  1, 1, 1, 0.5]},  // 2d-table only: nv*ng RGBA, value fastest
 ///   "curvature": {"distance": 1,      // eq. 7's d in voxels of the rendered level along each
 ///                                     // index axis, > 0 (default 1)
+///                 "flatBelow": 20,    // |grad| (units/mm, >= 0) below which gradients count as
+///                                     // flat; default: the level's median |grad|
 ///                 "map": {"points": [{"x": 1.5, "rgba": [1, 1, 1, 1]},
 ///                                    {"x": 1.72, "rgba": [1, 1, 1, 0]}]}},  // curvature only
 ///   "shading": {"model": "phong",     // none | phong | blinn-phong; every key optional, with
@@ -232,6 +242,9 @@ const char* toString(ShadingParams::Model model);
 /// Eq. 7's parameters and the optional curvature map of eq. 8 (see the file comment).
 struct CurvatureParams {
     double distance = 1.0;  ///< eq. 7's d, in voxels of the rendered level (> 0)
+    /// Eq. 7's gradients count as flat below this magnitude (units per mm; see the file
+    /// comment); unset: the median gradient magnitude of the rendered level.
+    std::optional<double> flatBelow;
     /// When set, k' = map(k).a replaces k in eq. 8 (the map's colours are unused).
     std::optional<TransferFunction1D> map;
     bool operator==(const CurvatureParams&) const = default;

@@ -26,6 +26,7 @@ struct Volume {
     Affine indexToWorld{}, worldToIndex{};
     std::array<double, 3> spacing{};
     double gradientScale = 1;  ///< a gradient magnitude far below any in the data (shading)
+    double curvatureFlatBelow = 0;  ///< eq. 7's eps (TransferFunction.h)
 
     double voxel(int64_t i, int64_t j, int64_t k) const {
         i = std::clamp<int64_t>(i, 0, dims[0] - 1);
@@ -100,9 +101,10 @@ public:
         return transformCovector(mV.worldToIndex, gi);
     }
 
-    /// Eq. 7 (a vanishing gradient counts as flat).
+    /// Eq. 7, regularised below the flat-gradient magnitude (TransferFunction.h).
     double curvature(const Vec3d& p) const {
-        return curvatureEq7([&](const Vec3d& q) { return gradient(q); }, p, mTf.curvature.distance);
+        return curvatureEq7([&](const Vec3d& q) { return gradient(q); }, p, mTf.curvature.distance,
+                            mV.curvatureFlatBelow);
     }
 
     /// Straight RGBA of the sample at index position @p p seen along world direction @p dir.
@@ -225,6 +227,7 @@ Image renderReference(store::StoreReader& store, const TransferFunction& tf,
         v.gradient = store.readLevel(level, Channel::Gradient);
         v.gradientMagnitude = store.readLevel(level, Channel::GradientMagnitude);
     }
+    v.curvatureFlatBelow = tf.curvature.flatBelow.value_or(info.gradientMagnitudeMedian());
     v.gradientScale = shadingEpsilon(
         info.gradientMagnitudeRange[1],
         std::max(std::fabs(m.valueRange[0]), std::fabs(m.valueRange[1])),

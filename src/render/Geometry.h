@@ -36,20 +36,22 @@ struct SphericalStencil {
 };
 SphericalStencil makeSphericalStencil(int n, double radius);
 
-/// Eq. 7: the magnitude of the vector of dot products of the normalised gradients at
-/// p +- d along each index axis; @p gradient(q) is the gradient at index position q. A
-/// vanishing gradient counts as flat (dot product 1), as in the shader.
+/// Eq. 7, regularised where gradients vanish (TransferFunction.h): the magnitude of the vector
+/// of the cosines between (g(p + d e_a), eps) and (g(p - d e_a), eps) along each index axis a;
+/// @p gradient(q) is the world gradient at index position q, @p eps a gradient magnitude
+/// (units per mm). Plain eq. 7 for eps = 0, where a vanishing gradient counts as flat (1).
 template <typename Gradient>
-double curvatureEq7(const Gradient& gradient, const Vec3d& p, double d) {
+double curvatureEq7(const Gradient& gradient, const Vec3d& p, double d, double eps) {
     auto dot = [](const Vec3d& a, const Vec3d& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; };
+    const double e2 = eps * eps;
     Vec3d k{};
     for (size_t a = 0; a < 3; ++a) {
         Vec3d hi = p, lo = p;
         hi[a] += d;
         lo[a] -= d;
         const Vec3d gh = gradient(hi), gl = gradient(lo);
-        const double nh = std::sqrt(dot(gh, gh)), nl = std::sqrt(dot(gl, gl));
-        k[a] = nh > 0 && nl > 0 ? dot(gh, gl) / (nh * nl) : 1.0;
+        const double den = std::sqrt(dot(gh, gh) + e2) * std::sqrt(dot(gl, gl) + e2);
+        k[a] = den > 0 ? (dot(gh, gl) + e2) / den : 1.0;
     }
     return std::sqrt(dot(k, k));
 }

@@ -293,9 +293,10 @@ std::vector<AccuracyRow> runEstimatorStudy(const StudyOptions& o,
                         const double c = (a[0] * d[0] + a[1] * d[1] + a[2] * d[2]) / (na * nd);
                         angles.push_back(std::acos(std::clamp(c, -1.0, 1.0)) * 180 / std::numbers::pi);
                         rel.push_back(std::fabs(nd - na) / na);
+                        // Plain eq. 7 (eps 0): the estimators' own curvature error.
                         const double kt = curvatureEq7([&](const G3& p) { return analyticGradient(g, p); },
-                                                    points[i], o.curvatureDistance);
-                        const double ke = curvatureEq7(eval, points[i], o.curvatureDistance);
+                                                    points[i], o.curvatureDistance, 0.0);
+                        const double ke = curvatureEq7(eval, points[i], o.curvatureDistance, 0.0);
                         curv.push_back(std::fabs(ke - kt));
                     }
                     row.meanDeg = mean(angles);

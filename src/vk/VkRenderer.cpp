@@ -697,6 +697,7 @@ void VolumeRenderer::Impl::setLevel(int level) {
                                 std::max(std::fabs(m.valueRange[0]), std::fabs(m.valueRange[1])),
                                 std::min({info.spacingMm[0], info.spacingMm[1], info.spacingMm[2]})));
     p->sampling = v4(s.sphereRadius, sampling.exponent, encodeLo, encodeScale);
+    p->curvatureFlat = v4(tf.curvature.flatBelow.value_or(info.gradientMagnitudeMedian()), 0, 0, 0);
     p->stream.x = int32_t(plans[size_t(level)].offset);
     p->stream.w = int32_t(totalPages);
 }

@@ -4,6 +4,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 
@@ -49,7 +50,8 @@ static json toJson(const StoreManifest& m, bool withChunks) {
                    {"indexToWorld", l.indexToWorld},
                    {"activeVoxels", l.activeVoxels},
                    {"nonEmptyBricks", l.nonEmptyBricks},
-                   {"gradientMagnitudeRange", l.gradientMagnitudeRange}};
+                   {"gradientMagnitudeRange", l.gradientMagnitudeRange},
+                   {"gradientMagnitudePercentiles", l.gradientMagnitudePercentiles}};
         if (withChunks) lj["chunkFiles"] = chunks;
         levels.push_back(lj);
     }
@@ -205,6 +207,14 @@ StoreManifest readManifest(const std::filesystem::path& path) {
         field(levels[i], "activeVoxels", l.activeVoxels, file);
         field(levels[i], "nonEmptyBricks", l.nonEmptyBricks, file);
         field(levels[i], "gradientMagnitudeRange", l.gradientMagnitudeRange, file);
+        // Optional: stores written before it was recorded lack it.
+        if (levels[i].contains("gradientMagnitudePercentiles")) {
+            field(levels[i], "gradientMagnitudePercentiles", l.gradientMagnitudePercentiles, file);
+            const auto& q = l.gradientMagnitudePercentiles;
+            if (q.size() != 101 || !(q[0] >= 0) || !std::is_sorted(q.begin(), q.end()))
+                fail(ErrorCategory::Format, file, ": level ", i,
+                     " gradientMagnitudePercentiles must be 101 increasing values >= 0");
+        }
         field(levels[i], "chunkFiles", l.chunkFiles, file);
         for (const Index3& c : l.chunkFiles)
             for (int a = 0; a < 3; ++a)

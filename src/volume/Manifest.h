@@ -24,6 +24,14 @@ struct LevelInfo {
     int64_t nonEmptyBricks = 0;
     std::vector<Index3> chunkFiles;         ///< chunks that exist (others hold no brick)
     std::array<double, 2> gradientMagnitudeRange{0, 0};
+    /// Percentiles 0, 1, ..., 100 of the gradient magnitude of the voxels that are not
+    /// background (within 9%, MagnitudeHistogram.h); empty in stores written without them.
+    std::vector<double> gradientMagnitudePercentiles;
+    /// The median gradient magnitude: in a scan most voxels lie inside tissue or air, where
+    /// the gradient is noise, so this is the gradient scale of the noise. 0 when unknown.
+    double gradientMagnitudeMedian() const {
+        return gradientMagnitudePercentiles.size() == 101 ? gradientMagnitudePercentiles[50] : 0.0;
+    }
 };
 
 struct StoreManifest {

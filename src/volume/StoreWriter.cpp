@@ -2,6 +2,7 @@
 
 #include "core/Error.h"
 #include "volume/BrickStats.h"
+#include "volume/MagnitudeHistogram.h"
 #include "volume/VdbFile.h"
 #include "volume/VdbUtil.h"
 
@@ -106,6 +107,7 @@ struct StoreWriter::Impl {
         int64_t nonEmptyBricks = 0;
         std::vector<Index3> chunkFiles;
         Range gradientMagnitude;
+        MagnitudeHistogram gradientMagnitudes;  ///< of the voxels that are not background
     };
     std::vector<std::unique_ptr<LevelState>> levels;
 };
@@ -155,6 +157,7 @@ void StoreWriter::writeChunk(int level, const Index3& chunk,
     std::vector<Summary> summaries;
     int64_t active = 0;
     Range chunkGmag;
+    MagnitudeHistogram chunkGmags;
     for (const BrickBuffers& b : bricks) {
         const size_t n = size_t(b.extent[0] * b.extent[1] * b.extent[2]);
         CHECK_EQ(b.density.size(), n);
@@ -169,6 +172,8 @@ void StoreWriter::writeChunk(int level, const Index3& chunk,
         anyDensity = anyDensity || st.anyDensityNotBackground;
         anyGmag = st.anyGradientNonZero;
         if (!anyDensity && !anyGmag) continue;  // empty: the summary's absence says so
+        for (size_t i = 0; i < n; ++i)
+            if (dense || b.density[i] != background) chunkGmags.add(b.gradientMagnitude[i]);
         const Coord origin = vdb::brickOrigin(b.brick, m.brickSize);
 
         auto density = FloatGrid::create(background);
@@ -257,6 +262,7 @@ void StoreWriter::writeChunk(int level, const Index3& chunk,
     if (!summaries.empty()) {
         state.gradientMagnitude.add(chunkGmag.min);
         state.gradientMagnitude.add(chunkGmag.max);
+        state.gradientMagnitudes.merge(chunkGmags);
     }
 }
 
@@ -273,6 +279,7 @@ void StoreWriter::finish(StoreManifest& manifest) {
                                           ? std::array<double, 2>{state.gradientMagnitude.min,
                                                                   state.gradientMagnitude.max}
                                           : std::array<double, 2>{0, 0};
+        info.gradientMagnitudePercentiles = state.gradientMagnitudes.percentiles();
         // Brick b of the summary sits at the world position of the brick's first voxel.
         auto transform = vdb::levelTransform(info.indexToWorld);
         transform->preScale(double(manifest.brickSize));

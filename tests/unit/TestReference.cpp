@@ -165,3 +165,32 @@ TEST(ReferenceRenderer, JitterIsDeterministicAndKeepsTheClosedForm) {
         EXPECT_NEAR(img.pixel(px, 4)[3], 1 - std::pow(0.95, n * 0.7), 1e-6) << px;
     }
 }
+
+TEST(Curvature, RegularisedEq7IsPlainAboveTheFlatMagnitudeAndFlatBelowIt) {
+    // Gradients pointing away from (0, -10, 0), seen from the origin at d = 1: along x the
+    // two are (+-1, 10), at cosine 99 / 101; along y and z they are parallel.
+    const auto circle = [](double scale) {
+        return [scale](const Vec3d& q) { return Vec3d{scale * q[0], scale * (q[1] + 10), 0.0}; };
+    };
+    const Vec3d p{0, 0, 0};
+    const double plain = std::sqrt(std::pow(99.0 / 101.0, 2) + 2);
+    EXPECT_NEAR(curvatureEq7(circle(1), p, 1, 0.0), plain, 1e-12);
+    // |g| = 10 per unit scale: eps far below leaves it, far above flattens it to sqrt(3).
+    EXPECT_NEAR(curvatureEq7(circle(1e3), p, 1, 1e-2), plain, 1e-9);
+    EXPECT_NEAR(curvatureEq7(circle(1e-6), p, 1, 1.0), std::sqrt(3.0), 1e-9);
+    // A vanishing gradient counts as flat with eps = 0, and without NaN.
+    EXPECT_EQ(curvatureEq7([](const Vec3d&) { return Vec3d{0, 0, 0}; }, p, 1, 0.0), std::sqrt(3.0));
+    // Conditioning: where the gradients nearly vanish, a change dg of one of them moves each
+    // cosine by at most about 2 |dg| / eps (plain eq. 7 turns it over).
+    const double eps = 5, dg = 1e-3;
+    for (int t = 0; t < 50; ++t) {
+        const Vec3d g0{std::cos(t), std::sin(t * 1.7), std::sin(t * 0.3)};  // |g| ~ 1 << eps
+        const auto field = [&](double shift) {
+            return [&, shift](const Vec3d& q) {
+                return q[0] > 0 ? Vec3d{g0[0] + shift, g0[1], g0[2]} : Vec3d{-g0[1], g0[0], g0[2]};
+            };
+        };
+        const double k0 = curvatureEq7(field(0), p, 1, eps), k1 = curvatureEq7(field(dg), p, 1, eps);
+        EXPECT_LE(std::fabs(k1 - k0), 2 * dg / eps * std::sqrt(3.0)) << t;
+    }
+}

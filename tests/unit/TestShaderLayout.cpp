@@ -41,7 +41,7 @@ TEST(ShaderLayout, RenderParamsMatchesGlslFieldByField) {
         VOLCAST_FIELD(indexToWorldT2), VOLCAST_FIELD(dims),         VOLCAST_FIELD(bricks),
         VOLCAST_FIELD(slots),         VOLCAST_FIELD(atlasScale),    VOLCAST_FIELD(background),
         VOLCAST_FIELD(tfDomain),      VOLCAST_FIELD(tfParams),      VOLCAST_FIELD(table2D),
-        VOLCAST_FIELD(curvature),     VOLCAST_FIELD(shading),       VOLCAST_FIELD(misc),
+        VOLCAST_FIELD(curvature),     VOLCAST_FIELD(curvatureFlat),     VOLCAST_FIELD(shading),       VOLCAST_FIELD(misc),
         VOLCAST_FIELD(modes),         VOLCAST_FIELD(image),         VOLCAST_FIELD(stream),
         VOLCAST_FIELD(sampling),
         VOLCAST_FIELD(sphereInverse0), VOLCAST_FIELD(sphereInverse1), VOLCAST_FIELD(sphereInverse2),

@@ -6,10 +6,12 @@
 #include "core/Error.h"
 #include "core/System.h"
 #include "synth/Phantom.h"
+#include "volume/MagnitudeHistogram.h"
 #include "volume/StoreReader.h"
 
 #include <gmock/gmock.h>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <limits>
@@ -407,5 +409,52 @@ TEST(Convert, AdaptiveGradientIsItsEstimatorOnTheWholeGridWhateverTheLayout) {
                     for (int c = 0; c < 3; ++c) mismatches += g[v + size_t(c)] != e[size_t(c)];
                 }
         EXPECT_EQ(mismatches, 0u) << "level " << l;
+    }
+}
+
+TEST(MagnitudeHistogram, PercentilesAreWithinABinOfTheExactOnes) {
+    // Values over six decades, a third of them zero: each percentile lies within one bin (1/8
+    // octave, 9%) of the exact one, zeros give 0, and merging two halves changes nothing.
+    std::vector<float> values;
+    for (int i = 0; i < 30000; ++i)
+        values.push_back(i % 3 == 0 ? 0.0f : float(1e-3 * std::pow(1e6, std::fmod(i * 0.6180339887, 1.0))));
+    store::MagnitudeHistogram all, a, b;
+    for (size_t i = 0; i < values.size(); ++i) {
+        all.add(values[i]);
+        (i % 2 ? a : b).add(values[i]);
+    }
+    a.merge(b);
+    std::vector<float> sorted = values;
+    std::sort(sorted.begin(), sorted.end());
+    EXPECT_EQ(all.count(), int64_t(values.size()));
+    EXPECT_EQ(a.percentiles(), all.percentiles());
+    for (int p = 0; p <= 100; ++p) {
+        const double exact = sorted[size_t(std::lround(p / 100.0 * double(sorted.size() - 1)))];
+        const double got = all.percentile(p);
+        if (exact == 0) EXPECT_EQ(got, 0.0) << p;
+        else EXPECT_NEAR(got, exact, 0.09 * exact) << "percentile " << p;
+    }
+    EXPECT_EQ(store::MagnitudeHistogram().percentile(50), 0.0);
+}
+
+TEST(BrickStore, ManifestRecordsGradientMagnitudePercentilesOfEveryLevel) {
+    test::TempDir dir;
+    auto src = testField();
+    convertToStore(*src, dir / "s.volcast", smallBricks(8, {2, 2, 1}));
+    StoreReader reader(dir / "s.volcast");
+    const auto& m = reader.manifest();
+    for (size_t l = 0; l < m.levels.size(); ++l) {
+        const auto& q = m.levels[l].gradientMagnitudePercentiles;
+        ASSERT_EQ(q.size(), 101u) << "level " << l;
+        // The exact median over the voxels that are not background (density 0 here).
+        const auto density = reader.readLevel(int(l), Channel::Density);
+        const auto magnitude = reader.readLevel(int(l), Channel::GradientMagnitude);
+        std::vector<float> g;
+        for (size_t i = 0; i < density.size(); ++i)
+            if (density[i] != 0.0f) g.push_back(magnitude[i]);
+        std::sort(g.begin(), g.end());
+        const double exact = g[(g.size() - 1) / 2];
+        EXPECT_NEAR(m.levels[l].gradientMagnitudeMedian(), exact, 0.09 * exact) << "level " << l;
+        EXPECT_LE(q.back(), m.levels[l].gradientMagnitudeRange[1] * 1.09);
     }
 }

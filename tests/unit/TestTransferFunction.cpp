@@ -505,6 +505,8 @@ TEST(TransferFunctionJson, RejectsOutOfRangeNumbers) {
                 HasSubstr("data.points[0].rgba: expected 4 elements, got 3"));
     EXPECT_THAT(parseError(withType("curvature", twoParts + R"(, "curvature": {"distance": 0})")),
                 HasSubstr("curvature.distance: must be > 0 voxels"));
+    EXPECT_THAT(parseError(withType("curvature", twoParts + R"(, "curvature": {"flatBelow": -1})")),
+                HasSubstr("curvature.flatBelow: must be >= 0 (got -1)"));
     EXPECT_THAT(parseError(withType("data", std::string("\"data\": ") + POINTS +
                                                 R"(, "shading": {"shininess": 0.5})")),
                 HasSubstr("shading.shininess: must be in [1, 1000]"));
@@ -638,6 +640,7 @@ TEST(TransferFunctionJson, RoundTripsEveryKindExactly) {
         tf.shading.model = ShadingParams::Model(i % 3);
         tf.shading.shininess = 1 + i * 0.1;
         if (i % 4 == 1) tf.unitDistanceMm = 0.7 + i / 3.0;
+        if (i % 3 == 1) tf.curvature.flatBelow = i / 7.0;
         // Parts the kind does not use are not written, so compare what classify sees.
         const TransferFunction parsed = parseTransferFunction(toJson(tf), "rt.json");
         const TransferFunction again = parseTransferFunction(toJson(parsed), "rt.json");
@@ -646,6 +649,9 @@ TEST(TransferFunctionJson, RoundTripsEveryKindExactly) {
         EXPECT_EQ(parsed.shading, tf.shading);
         EXPECT_EQ(parsed.description, tf.description);
         EXPECT_EQ(parsed.unitDistanceMm, tf.unitDistanceMm);
+        if (tf.kind == TfKind::CurvatureWeighted2D) {
+            EXPECT_EQ(parsed.curvature, tf.curvature);
+        }
         for (double v : {-5.0, 12.3, 50.0, 99.9})
             for (double g : {0.0, 3.3, 11.0})
                 for (double k : {0.2, 1.6})

@@ -1,0 +1,37 @@
+#pragma once
+/// @file MagnitudeHistogram.h
+/// Percentiles of non-negative values of unknown range (gradient magnitudes) in one pass and
+/// bounded memory: values are binned by the top bits of their float32 pattern (8 exponent
+/// bits and 3 mantissa bits), so bins are 1/8 octave wide over all of float's range, need no
+/// range in advance and merge by adding counts. A percentile is interpolated linearly within
+/// its bin, so it lies within one bin (9%) of the exact one.
+
+#include <array>
+#include <cstdint>
+#include <cstring>
+#include <vector>
+
+namespace volcast::store {
+
+class MagnitudeHistogram {
+public:
+    /// Counts @p v (>= 0 and finite; the converter's gradient magnitudes are).
+    void add(float v) {
+        uint32_t bits;
+        std::memcpy(&bits, &v, sizeof bits);
+        ++mCounts[bits >> SHIFT];
+    }
+    void merge(const MagnitudeHistogram& other);
+    int64_t count() const;
+    /// The @p p-th percentile (p in [0, 100]) of the counted values; 0 when none were counted.
+    double percentile(double p) const;
+    /// Percentiles 0, 1, ..., 100.
+    std::vector<double> percentiles() const;
+
+private:
+    static constexpr int SHIFT = 20;  // keeps the exponent and 3 mantissa bits
+    static constexpr int BINS = 1 << (31 - SHIFT);
+    std::array<int64_t, BINS> mCounts{};
+};
+
+}  // namespace volcast::store
