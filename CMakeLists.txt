@@ -68,24 +68,6 @@ volcast_module(classify
     SOURCES src/classify/Gradient.cpp src/classify/TransferFunction.cpp src/classify/CurveEditor.cpp
     PUBLIC volcast::core nlohmann_json::nlohmann_json)
 
-# Camera, render settings, geometry and images: shared by the Vulkan path and the reference.
-volcast_module(render
-    SOURCES src/render/Camera.cpp src/render/RenderSettings.cpp src/render/Geometry.cpp src/render/Lod.cpp
-            src/render/SkipMap.cpp
-            src/render/Image.cpp
-    PUBLIC volcast::core nlohmann_json::nlohmann_json
-    PRIVATE ${CMAKE_DL_LIBS})
-# Image files go through OpenImageIO in a module loaded on first use (src/render/ImageCodec.h):
-# linked into every binary, its ~260 shared libraries cost each process ~0.2 s at start-up.
-add_library(volcast_imageio MODULE src/render/ImageCodec.cpp)
-target_include_directories(volcast_imageio PRIVATE ${PROJECT_SOURCE_DIR}/src)
-target_link_libraries(volcast_imageio PRIVATE OpenImageIO::OpenImageIO volcast::warnings)
-set_target_properties(volcast_imageio PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}
-    CXX_VISIBILITY_PRESET hidden)
-target_compile_definitions(volcast_render PRIVATE VOLCAST_MODULE_DIR="${PROJECT_BINARY_DIR}")
-add_dependencies(volcast_render volcast_imageio)
-
-
 # The only module that includes OpenVDB (a TU with openvdb.h costs ~10 s and 0.6 GB to compile).
 volcast_module(volume
     SOURCES src/volume/StoreSchema.cpp src/volume/Manifest.cpp src/volume/StoreWriter.cpp
@@ -97,6 +79,23 @@ volcast_module(volume
 target_precompile_headers(volcast_volume PRIVATE src/volume/OpenVdbPch.h)
 set_source_files_properties(src/volume/BrickStats.cpp PROPERTIES
     COMPILE_OPTIONS "-ffinite-math-only;-fno-signed-zeros" SKIP_PRECOMPILE_HEADERS ON)
+
+# Camera, render settings, geometry and images: shared by the Vulkan path and the reference.
+volcast_module(render
+    SOURCES src/render/Camera.cpp src/render/RenderSettings.cpp src/render/Geometry.cpp src/render/Lod.cpp
+            src/render/SkipMap.cpp
+            src/render/Image.cpp src/render/StoreTransferFunction.cpp
+    PUBLIC volcast::core volcast::classify volcast::volume nlohmann_json::nlohmann_json
+    PRIVATE ${CMAKE_DL_LIBS})
+# Image files go through OpenImageIO in a module loaded on first use (src/render/ImageCodec.h):
+# linked into every binary, its ~260 shared libraries cost each process ~0.2 s at start-up.
+add_library(volcast_imageio MODULE src/render/ImageCodec.cpp)
+target_include_directories(volcast_imageio PRIVATE ${PROJECT_SOURCE_DIR}/src)
+target_link_libraries(volcast_imageio PRIVATE OpenImageIO::OpenImageIO volcast::warnings)
+set_target_properties(volcast_imageio PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}
+    CXX_VISIBILITY_PRESET hidden)
+target_compile_definitions(volcast_render PRIVATE VOLCAST_MODULE_DIR="${PROJECT_BINARY_DIR}")
+add_dependencies(volcast_render volcast_imageio)
 
 # The oracle: an independent double-precision CPU ray caster over the original voxels.
 volcast_module(reference

@@ -18,6 +18,7 @@ add_executable(volcast_tests
     integration/TestBench.cpp
     integration/TestViewer.cpp
     integration/TestPhysicalUnits.cpp
+    integration/TestAccuracy.cpp
     unit/TestStreamingParts.cpp
     unit/TestCurveEditor.cpp)
 target_link_libraries(volcast_tests PRIVATE volcast::converters volcast::synth volcast::study volcast::reference

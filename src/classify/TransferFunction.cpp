@@ -248,6 +248,55 @@ Lut2D TransferFunction2DTable::bake() const {
 
 // --- TransferFunction --------------------------------------------------------------------------
 
+const char* toString(FunctionDomain d) {
+    switch (d) {
+    case FunctionDomain::Absolute: return "absolute";
+    case FunctionDomain::Normalized: return "normalized";
+    case FunctionDomain::Percentile: return "percentile";
+    }
+    return "?";
+}
+
+namespace {
+/// x of @p domain in the scan's units: over @p range, or through the 101 percentiles @p q.
+double resolveX(double x, FunctionDomain domain, const std::array<double, 2>& range,
+                const std::vector<double>& q) {
+    if (domain == FunctionDomain::Normalized) return range[0] + x * (range[1] - range[0]);
+    if (domain == FunctionDomain::Absolute) return x;
+    const double p = std::clamp(x, 0.0, 100.0);
+    const size_t lo = std::min(size_t(p), size_t(99));
+    return q[lo] + (p - double(lo)) * (q[lo + 1] - q[lo]);
+}
+
+TransferFunction1D resolveFunction(const TransferFunction1D& f, FunctionDomain domain,
+                                   const std::array<double, 2>& range, const std::vector<double>& q) {
+    std::vector<ControlPoint> points = f.points();
+    for (size_t i = 0; i < points.size(); ++i) {
+        points[i].x = resolveX(points[i].x, domain, range, q);
+        // A percentile range of one value maps distinct points onto it: keep their order.
+        if (i > 0 && !(points[i].x > points[i - 1].x))
+            points[i].x = std::nextafter(points[i - 1].x, INFINITY);
+    }
+    return TransferFunction1D(std::move(points));
+}
+}  // namespace
+
+TransferFunction resolveDomains(const TransferFunction& tf, const DomainScales& scales) {
+    if (tf.absolute()) return tf;
+    const bool percentiles = tf.dataDomain == FunctionDomain::Percentile ||
+                             tf.gradientDomain == FunctionDomain::Percentile;
+    if (percentiles && (scales.valuePercentiles.size() != 101 || scales.gradientPercentiles.size() != 101))
+        fail(ErrorCategory::Usage,
+             "a percentile transfer function needs the store's percentiles (convert it again)");
+    TransferFunction r = tf;
+    r.data = resolveFunction(tf.data, tf.dataDomain, scales.valueRange, scales.valuePercentiles);
+    r.threshold = resolveX(tf.threshold, tf.dataDomain, scales.valueRange, scales.valuePercentiles);
+    const double width = scales.valueRange[1] - scales.valueRange[0];  // gradients: per mm
+    r.gradient = resolveFunction(tf.gradient, tf.gradientDomain, {0, width}, scales.gradientPercentiles);
+    r.dataDomain = r.gradientDomain = FunctionDomain::Absolute;
+    return r;
+}
+
 const char* toString(TfKind kind) {
     switch (kind) {
         case TfKind::Data1D:
@@ -456,8 +505,37 @@ public:
         return j;
     }
 
+    /// A data or gradient function with its domain: x within [0, 1] or [0, 100] for the
+    /// relative domains.
+    TransferFunction1D function1D(const json& j, const std::string& path, FunctionDomain& domain) const {
+        object(j, path, {"domain", "points"});
+        domain = FunctionDomain::Absolute;
+        if (const json* d = find(j, "domain")) {
+            const std::string dp = child(path, "domain");
+            if (!d->is_string()) bad(dp, "expected a string, got ", d->type_name());
+            const std::string name = d->get<std::string>();
+            if (name == "normalized") domain = FunctionDomain::Normalized;
+            else if (name == "percentile") domain = FunctionDomain::Percentile;
+            else if (name != "absolute")
+                bad(dp, "unknown domain '", name, "' (expected absolute, normalized or percentile)");
+        }
+        TransferFunction1D f = points1D(j, path);
+        const double top = domain == FunctionDomain::Normalized ? 1 : 100;
+        if (domain != FunctionDomain::Absolute)
+            for (size_t i = 0; i < f.points().size(); ++i)
+                if (!(f.points()[i].x >= 0 && f.points()[i].x <= top))
+                    bad(element(child(path, "points"), i) + ".x", "must be in [0, ", num(top), "] for domain '",
+                        toString(domain), "' (got ", num(f.points()[i].x), ")");
+        return f;
+    }
+
+    /// A function without a domain (the curvature map).
     TransferFunction1D function1D(const json& j, const std::string& path) const {
         object(j, path, {"points"});
+        return points1D(j, path);
+    }
+
+    TransferFunction1D points1D(const json& j, const std::string& path) const {
         const std::string pointsPath = child(path, "points");
         const json& points = array(require(j, path, "points"), pointsPath);
         if (points.empty()) bad(pointsPath, "needs at least one control point");
@@ -621,9 +699,16 @@ public:
             if (!(mm > 0)) bad("unitDistanceMm", "must be a length > 0 mm (got ", num(mm), ")");
             tf.unitDistanceMm = mm;
         }
-        if (const json* d = find(root, "data")) tf.data = function1D(*d, "data");
-        if (const json* g = find(root, "gradient")) tf.gradient = function1D(*g, "gradient");
-        if (const json* t = find(root, "threshold")) tf.threshold = number(*t, "threshold");
+        if (const json* d = find(root, "data")) tf.data = function1D(*d, "data", tf.dataDomain);
+        if (const json* g = find(root, "gradient"))
+            tf.gradient = function1D(*g, "gradient", tf.gradientDomain);
+        if (const json* t = find(root, "threshold")) {
+            tf.threshold = number(*t, "threshold");
+            const double top = tf.dataDomain == FunctionDomain::Normalized ? 1 : 100;
+            if (tf.dataDomain != FunctionDomain::Absolute && !(tf.threshold >= 0 && tf.threshold <= top))
+                bad("threshold", "must be in [0, ", num(top), "] for the data domain '",
+                    toString(tf.dataDomain), "' (got ", num(tf.threshold), ")");
+        }
         if (const json* w = find(root, "weights")) {
             const bool curv = tf.kind == TfKind::CurvatureWeighted2D;
             object(*w, "weights", {"data", "gradient", "curvature"});
@@ -722,6 +807,15 @@ OrderedJson toJson(const TransferFunction1D& f) {
     return j;
 }
 
+/// A data or gradient function with its domain (written only when not absolute, first).
+OrderedJson toJson(const TransferFunction1D& f, FunctionDomain domain) {
+    OrderedJson j = OrderedJson::object();
+    if (domain != FunctionDomain::Absolute) j["domain"] = toString(domain);
+    j["points"] = toJson(f)["points"];
+    return j;
+}
+
+
 /// A scalar's text; invalid UTF-8 in a hand-set description is replaced, not thrown.
 std::string scalar(const OrderedJson& j) {
     return j.dump(-1, ' ', false, OrderedJson::error_handler_t::replace);
@@ -802,10 +896,10 @@ std::string toJson(const TransferFunction& tf) {
     const TfKind k = tf.kind;
     if (k == TfKind::Data1D || k == TfKind::Thresholded || k == TfKind::Weighted2D ||
         k == TfKind::CurvatureWeighted2D)
-        j["data"] = toJson(tf.data);
+        j["data"] = toJson(tf.data, tf.dataDomain);
     if (k == TfKind::Gradient1D || k == TfKind::Thresholded || k == TfKind::Weighted2D ||
         k == TfKind::CurvatureWeighted2D)
-        j["gradient"] = toJson(tf.gradient);
+        j["gradient"] = toJson(tf.gradient, tf.gradientDomain);
     if (k == TfKind::Thresholded) j["threshold"] = tf.threshold;
     if (k == TfKind::Weighted2D || k == TfKind::CurvatureWeighted2D) {
         OrderedJson w = OrderedJson::object();

@@ -59,9 +59,12 @@
 ///   "description": "free text",       // optional string
 ///   "unitDistanceMm": 1,              // optional: the world length opacities are per (mm,
 ///                                     // finite, > 0); default the shortest level-0 voxel edge
-///   "data":     {"points": [{"x": 250, "rgba": [1, 1, 1, 0]},
+///   "data":     {"domain": "absolute",  // absolute (default) | normalized | percentile:
+///                                     // what x is in, see FunctionDomain (also threshold's)
+///                "points": [{"x": 250, "rgba": [1, 1, 1, 0]},
 ///                           {"x": 600, "rgba": [1, 0.95, 0.85, 0.5]}]},
-///   "gradient": {"points": [{"x": 0, "rgba": [0.9, 0.6, 0.5, 0]},
+///   "gradient": {"domain": "percentile", // likewise, over gradient magnitudes
+///                "points": [{"x": 0, "rgba": [0.9, 0.6, 0.5, 0]},
 ///                           {"x": 300, "rgba": [0.9, 0.6, 0.5, 0.1]}]},
 ///   "threshold": 250,                 // thresholded only (required there)
 ///   "weights": {"data": 1, "gradient": 1, "curvature": 1},  // 2d-weighted and curvature;
@@ -250,6 +253,25 @@ struct CurvatureParams {
     bool operator==(const CurvatureParams&) const = default;
 };
 
+/// What the x of a data or gradient function's control points (and a thresholded function's
+/// threshold) are measured in. Absolute: the scan's own units (HU, or units per mm for
+/// gradient magnitudes). Normalized: [0, 1] over the store's value range [lo, hi] (data), or
+/// fractions of (hi - lo) per mm (gradient: a scan with 16 times the values has 16 times the
+/// gradients). Percentile: [0, 100], percentiles of the store's values or of its level-0
+/// gradient magnitudes (those of the voxels that are not background). The last two make one
+/// function portable across scans of different ranges (8-bit and 12-bit MR); a renderer binds
+/// them to a store (resolveDomains) before classifying.
+enum class FunctionDomain { Absolute, Normalized, Percentile };
+/// "absolute", "normalized", "percentile" (the JSON names).
+const char* toString(FunctionDomain d);
+
+/// What FunctionDomain::Normalized and Percentile are relative to, for one store.
+struct DomainScales {
+    std::array<double, 2> valueRange{0, 1};
+    std::vector<double> valuePercentiles;     ///< 0, 1, ..., 100 (101 values)
+    std::vector<double> gradientPercentiles;  ///< 0, 1, ..., 100 (101 values), of level 0
+};
+
 /// The baked tables of a TransferFunction for the GPU (the scalar parameters stay in it).
 struct BakedTransferFunction {
     Lut1D data, gradient;
@@ -268,6 +290,8 @@ public:
     std::optional<double> unitDistanceMm;
     TransferFunction1D data;      ///< T_d over the value
     TransferFunction1D gradient;  ///< T_g over the gradient magnitude (units per mm)
+    FunctionDomain dataDomain = FunctionDomain::Absolute;      ///< of data and threshold
+    FunctionDomain gradientDomain = FunctionDomain::Absolute;  ///< of gradient
     double threshold = 0;         ///< Thresholded: values below use T_g
     double wData = 1, wGradient = 1, wCurvature = 1;  ///< eq. 6 and 8's w_d, w_g, w_k
     TransferFunction2DTable table;
@@ -278,6 +302,12 @@ public:
     /// @p curvature k of eq. 7 (ignored unless usesCurvature()). See the file comment for each
     /// kind. Opacity is in [0, 1]; colour in [0, 1].
     Rgba classify(double value, double gradientMagnitude, double curvature) const;
+
+    /// True when every domain is absolute (classify, bake and transparentOver need that:
+    /// resolveDomains makes it so).
+    bool absolute() const {
+        return dataDomain == FunctionDomain::Absolute && gradientDomain == FunctionDomain::Absolute;
+    }
 
     /// Whether classify depends on the gradient magnitude (not for Data1D, nor for Weighted2D
     /// and CurvatureWeighted2D with wGradient == 0).
@@ -303,6 +333,13 @@ public:
 
     bool operator==(const TransferFunction&) const = default;
 };
+
+/// @p tf with every domain absolute: normalized and percentile control points (and the
+/// threshold) mapped through @p scales (percentiles interpolated linearly between whole
+/// percentiles). Points that map onto the same value (a percentile range holding one value)
+/// are kept in order a minimal distance apart. Throws Error(Usage) when @p scales lacks
+/// percentiles that @p tf needs.
+TransferFunction resolveDomains(const TransferFunction& tf, const DomainScales& scales);
 
 /// Parses the JSON form (see the file comment). Throws Error(Input) whose message starts with
 /// @p sourceName and names the JSON path of the problem, e.g.

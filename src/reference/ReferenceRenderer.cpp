@@ -3,6 +3,7 @@
 #include "core/Error.h"
 #include "render/Geometry.h"
 #include "render/Lod.h"
+#include "render/StoreTransferFunction.h"
 
 #include <tbb/parallel_for.h>
 
@@ -196,11 +197,12 @@ private:
 
 }  // namespace
 
-Image renderReference(store::StoreReader& store, const TransferFunction& tf,
+Image renderReference(store::StoreReader& store, const TransferFunction& transfer,
                       const RenderSettings& settings, ReferenceStats* stats,
                       const WorldGradient& exactGradient) {
     const auto start = std::chrono::steady_clock::now();
     const store::StoreManifest& m = store.manifest();
+    const TransferFunction tf = bindToStore(transfer, m);
     std::vector<LevelGeometry> levels;
     for (const auto& l : m.levels) levels.push_back({l.layout.dims, l.indexToWorld});
     const int level =

@@ -7,6 +7,7 @@
 #include "view/Presets.h"
 #include "volume/Histogram2D.h"
 #include "render/Image.h"
+#include "render/StoreTransferFunction.h"
 #include "vk/VkContext.h"
 #include "volume/StoreReader.h"
 
@@ -370,7 +371,8 @@ int runViewer(const ViewerOptions& o) {
 
     store::StoreReader reader(o.store);
     const auto& manifest = reader.manifest();
-    TransferFunction tf = o.tf;
+    // Edited in the store's own units: relative domains are bound to the store on loading.
+    TransferFunction tf = bindToStore(o.tf, manifest);
     RenderSettings settings = o.settings;
     Orbit orbit;
     orbit.from(settings.camera);
@@ -539,7 +541,7 @@ int runViewer(const ViewerOptions& o) {
                         orbit.elevation = std::clamp(orbit.elevation + a["orbit"].at(1).get<double>(), -89.0, 89.0);
                         camera = orbit.camera();
                     } else if (a.contains("tf")) {
-                        tf = loadTransferFunction(a["tf"].get<std::string>());
+                        tf = bindToStore(loadTransferFunction(a["tf"].get<std::string>()), manifest);
                         resetEditors();
                         tfChanged = true;
                     } else if (a.contains("resize")) {
@@ -683,7 +685,7 @@ int runViewer(const ViewerOptions& o) {
                 if (ImGui::BeginCombo("preset", "choose...")) {
                     for (const Preset& p : PRESETS)
                         if (ImGui::Selectable(p.name)) {
-                            tf = parseTransferFunction(p.json, p.name);
+                            tf = bindToStore(parseTransferFunction(p.json, p.name), manifest);
                             resetEditors();
                             tfChanged = true;
                         }
@@ -804,7 +806,7 @@ int runViewer(const ViewerOptions& o) {
                     ImGui::PopID();
                 };
                 fileRow("TF", tfPath, sizeof tfPath, [&] { writeText(tfPath, toJson(tf)); }, [&] {
-                    tf = loadTransferFunction(tfPath);
+                    tf = bindToStore(loadTransferFunction(tfPath), manifest);
                     resetEditors();
                     tfChanged = true;
                 });

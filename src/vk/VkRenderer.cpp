@@ -6,6 +6,7 @@
 #include "core/System.h"
 #include "render/Geometry.h"
 #include "render/Lod.h"
+#include "render/StoreTransferFunction.h"
 #include "render/SkipMap.h"
 #include "vk/AtlasSlots.h"
 #include "vk/VkContext.h"
@@ -314,7 +315,7 @@ struct VolumeRenderer::Impl {
 VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
                            const TransferFunction& transfer, const RenderSettings& settings,
                            const StreamingOptions& streamingOptions)
-    : ctx(context), reader(store), tf(transfer), s(settings),
+    : ctx(context), reader(store), tf(bindToStore(transfer, store.manifest())), s(settings),
       filter(resolveFilter(settings.filter, settings.atlasFormat, context.lavapipe())),
       streaming(streamingOptions),
       m(store.manifest()), R(context.device()) {
@@ -1230,11 +1231,12 @@ void VolumeRenderer::setPreviewLevels(int levels) {
     mImpl->frame.active = false;  // the same camera at another level is another frame
 }
 
-void VolumeRenderer::setTransferFunction(const TransferFunction& tf) {
+void VolumeRenderer::setTransferFunction(const TransferFunction& transfer) {
     Impl& I = *mImpl;
+    const TransferFunction tf = bindToStore(transfer, I.m);
     if (!sameStructure(I.tf, tf, I.s)) {
         // Another shader or apron: start over (bricks are read again as rays ask for them).
-        mImpl = std::make_unique<Impl>(I.ctx, I.reader, tf, I.s, I.streaming);
+        mImpl = std::make_unique<Impl>(I.ctx, I.reader, transfer, I.s, I.streaming);
         return;
     }
     I.uploadTables(tf, /*first=*/false);

@@ -92,6 +92,23 @@ std::string manifestJson(const StoreManifest& m, bool withChunks) {
     return toJson(m, withChunks).dump(2);
 }
 
+std::vector<double> percentiles(const Histogram& h) {
+    std::vector<double> out(101, 0.0);
+    int64_t n = 0;
+    for (int64_t c : h.counts) n += c;
+    if (n == 0) return out;
+    const double width = (h.max - h.min) / double(h.counts.size());
+    size_t bin = 0;
+    int64_t before = 0;
+    for (int p = 0; p <= 100; ++p) {
+        const double rank = p / 100.0 * double(n - 1);
+        while (bin + 1 < h.counts.size() && rank >= double(before + h.counts[bin])) before += h.counts[bin++];
+        const double f = h.counts[bin] ? std::min((rank - double(before)) / double(h.counts[bin]), 1.0) : 0.0;
+        out[size_t(p)] = h.min + (double(bin) + f) * width;
+    }
+    return out;
+}
+
 void writeManifest(const StoreManifest& m, const std::filesystem::path& path) {
     std::ofstream out(path);
     out << toJson(m, true).dump(1) << "\n";

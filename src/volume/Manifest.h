@@ -65,6 +65,10 @@ struct StoreManifest {
     bool hasChannel(Channel c) const;
 };
 
+/// Percentiles 0, 1, ..., 100 of the values @p h counted, each bin's values taken as spread
+/// evenly over it (so within a bin width of the exact ones); zeros when it counted none.
+std::vector<double> percentiles(const Histogram& h);
+
 /// Index-to-world 4x4 (row-major) of level @p level: direction * diag(spacing * 2^level),
 /// translated by origin plus the half-voxel shift of the level (see StoreSchema.h).
 std::array<double, 16> levelIndexToWorld(const StoreManifest& m, int level);

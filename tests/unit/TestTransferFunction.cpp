@@ -546,6 +546,57 @@ TEST(TransferFunctionJson, UnitDistanceIsOptionalAndAPositiveLength) {
                 HasSubstr("unitDistanceMm: expected a number, got string"));
 }
 
+TEST(TransferFunctionJson, RelativeDomainsParseValidateAndRoundTrip) {
+    const TransferFunction tf = parseTransferFunction(R"({"type": "thresholded", "threshold": 40,
+        "data": {"domain": "percentile", "points": [{"x": 10, "rgba": [1, 1, 1, 0]}, {"x": 90, "rgba": [1, 1, 1, 1]}]},
+        "gradient": {"domain": "normalized", "points": [{"x": 0, "rgba": [1, 1, 1, 0]}, {"x": 0.5, "rgba": [1, 1, 1, 1]}]}})",
+                                                      "rel.json");
+    EXPECT_EQ(tf.dataDomain, FunctionDomain::Percentile);
+    EXPECT_EQ(tf.gradientDomain, FunctionDomain::Normalized);
+    EXPECT_FALSE(tf.absolute());
+    EXPECT_EQ(parseTransferFunction(toJson(tf), "rt.json"), tf);
+    EXPECT_THAT(parseError(withType("data", R"("data": {"domain": "percentile", "points": [{"x": 101, "rgba": [1, 1, 1, 1]}]})")),
+                HasSubstr("data.points[0].x: must be in [0, 100] for domain 'percentile' (got 101)"));
+    EXPECT_THAT(parseError(withType("data", R"("data": {"domain": "normalized", "points": [{"x": -0.1, "rgba": [1, 1, 1, 1]}]})")),
+                HasSubstr("data.points[0].x: must be in [0, 1] for domain 'normalized'"));
+    EXPECT_THAT(parseError(withType("data", R"("data": {"domain": "relative", "points": [{"x": 0, "rgba": [1, 1, 1, 1]}]})")),
+                HasSubstr("data.domain: unknown domain 'relative' (expected absolute, normalized or percentile)"));
+    EXPECT_THAT(parseError(withType("thresholded", std::string(R"("threshold": 2, "data": {"domain": "normalized", "points": [{"x": 0, "rgba": [1, 1, 1, 1]}]}, "gradient": )") + POINTS)),
+                HasSubstr("threshold: must be in [0, 1] for the data domain 'normalized' (got 2)"));
+    // The curvature map has no domain (k is a number of its own).
+    EXPECT_THAT(parseError(withType("curvature", std::string("\"data\": ") + POINTS + ", \"gradient\": " + POINTS +
+                                                      R"(, "curvature": {"map": {"domain": "normalized", "points": [{"x": 0, "rgba": [1, 1, 1, 1]}]}})")),
+                HasSubstr("curvature.map.domain: unknown key (allowed: points)"));
+}
+
+TEST(TransferFunction, RelativeDomainsResolveThroughTheScales) {
+    TransferFunction tf = parseTransferFunction(R"({"type": "thresholded", "threshold": 50,
+        "data": {"domain": "percentile", "points": [{"x": 10, "rgba": [1, 1, 1, 0]}, {"x": 55.5, "rgba": [1, 1, 1, 0.5]}, {"x": 60, "rgba": [1, 1, 1, 1]}]},
+        "gradient": {"domain": "normalized", "points": [{"x": 0.25, "rgba": [1, 1, 1, 0]}, {"x": 0.5, "rgba": [1, 1, 1, 1]}]}})",
+                                                "rel.json");
+    DomainScales s;
+    s.valueRange = {-100, 300};
+    for (int p = 0; p <= 100; ++p) {
+        // Values: percentile p at 2p + 7, but for a plateau: percentiles 50..60 all at 107.
+        s.valuePercentiles.push_back(p >= 50 && p <= 60 ? 107 : 2.0 * p + 7);
+        s.gradientPercentiles.push_back(p);
+    }
+    const TransferFunction r = resolveDomains(tf, s);
+    EXPECT_TRUE(r.absolute());
+    EXPECT_DOUBLE_EQ(r.data.points()[0].x, 27);
+    EXPECT_DOUBLE_EQ(r.threshold, 107);
+    // 55.5 and 60 both fall on the plateau: kept in order, a minimal distance apart.
+    EXPECT_DOUBLE_EQ(r.data.points()[1].x, 107);
+    EXPECT_GT(r.data.points()[2].x, 107);
+    EXPECT_LT(r.data.points()[2].x, 107 + 1e-9);
+    // Normalized gradients: fractions of the value range (400) per mm.
+    EXPECT_DOUBLE_EQ(r.gradient.points()[0].x, 100);
+    EXPECT_DOUBLE_EQ(r.gradient.points()[1].x, 200);
+    EXPECT_EQ(resolveDomains(r, s), r);
+    s.valuePercentiles.clear();
+    EXPECT_THROW(resolveDomains(tf, s), Error);
+}
+
 TEST(TransferFunctionJson, RejectsMissingPartsAndWrongTypes) {
     EXPECT_THAT(parseError("{}"), HasSubstr("t.json: type: missing"));
     EXPECT_THAT(parseError("[1, 2]"), HasSubstr("t.json: expected a JSON object at the top level"));
@@ -624,8 +675,14 @@ TEST(TransferFunctionJson, ExamplesMatchTheirFigures) {
     EXPECT_EQ(skin.classify(40, 10, 0).a, 0);     // soft tissue inside
     EXPECT_GT(skin.classify(1000, 0, 0).a, 0);    // bone
     // Fig. 6(b): the map suppresses flat surfaces (k = sqrt(3)) and keeps curved ones.
-    const TransferFunction mr = loadTransferFunction(examplesDir() / "mr-brain-curvature.json");
+    // Normalized: bound to a 0..255 scan, the points of the paper's 8-bit MR.
+    DomainScales eightBit;
+    eightBit.valueRange = {0, 255};
+    const TransferFunction mr =
+        resolveDomains(loadTransferFunction(examplesDir() / "mr-brain-curvature.json"), eightBit);
     ASSERT_TRUE(mr.curvature.map.has_value());
+    EXPECT_NEAR(mr.data.points()[0].x, 50, 1e-3);
+    EXPECT_NEAR(mr.gradient.points()[3].x, 100, 1e-3);
     EXPECT_EQ(mr.classify(100, 30, SQRT3).a, 0);
     EXPECT_GT(mr.classify(100, 30, 1.4).a, 0);
     EXPECT_TRUE(mr.usesCurvature());

@@ -1,0 +1,257 @@
+// The Vulkan path against the CPU reference at the settings a user renders with (the default
+// filter, estimator, step, level of detail and early termination), and with each filter, on the
+// real scans of ../shared/data, for every transfer-function kind and estimator; and relative
+// transfer functions that mean the same on scans of different value ranges.
+//
+// Bounds: the suite's GPU-vs-reference bounds, rmse < 1e-4 and max < 1e-2 on linear RGBA (as
+// TestVulkan). What separates the two backends is float against double: sample positions,
+// texel coordinates (the texture unit's, under the default filter on lavapipe), 4096-entry
+// tables against exact piecewise-linear functions. A transfer function multiplies those input
+// differences by its slopes (opacity per value, per gradient magnitude, per curvature), so the
+// inputs that matter are the ill-conditioned ones: eq. 7's normalised gradients where the
+// gradient nearly vanishes, which curvature's flat-gradient regularisation (TransferFunction.h)
+// bounds to about 2 |dg| / eps.
+#include "TestSupport.h"
+#include "VulkanSupport.h"
+
+#include "converters/Convert.h"
+#include "converters/dicom/DicomReader.h"
+#include "converters/raw/RawReader.h"
+#include "reference/ReferenceRenderer.h"
+#include "render/Geometry.h"
+#include "render/StoreTransferFunction.h"
+#include "synth/Phantom.h"
+#include "vk/VkContext.h"
+#include "vk/VkRenderer.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <map>
+
+using namespace volcast;
+
+namespace {
+
+std::filesystem::path examples() { return std::filesystem::path(VOLCAST_SOURCE_DIR) / "tools" / "tf"; }
+
+/// Transfer functions of every kind in relative domains, so that one set serves every scan:
+/// the brightest tenth of the values, the strongest tenth of the gradients.
+const std::map<std::string, std::string>& kindTfs() {
+    static const std::map<std::string, std::string> tfs = {
+        {"data", R"({"type": "data", "data": {"domain": "percentile", "points": [
+            {"x": 88, "rgba": [0.9, 0.8, 0.7, 0]}, {"x": 99, "rgba": [1, 0.95, 0.9, 0.4]}]}})"},
+        {"gradient", R"({"type": "gradient", "gradient": {"domain": "percentile", "points": [
+            {"x": 85, "rgba": [0.9, 0.6, 0.5, 0]}, {"x": 99, "rgba": [0.9, 0.6, 0.5, 0.3]}]}})"},
+        {"thresholded", R"({"type": "thresholded", "threshold": 90,
+            "data": {"domain": "percentile", "points": [{"x": 90, "rgba": [1, 1, 1, 0]}, {"x": 99.5, "rgba": [1, 0.9, 0.8, 0.6]}]},
+            "gradient": {"domain": "percentile", "points": [{"x": 80, "rgba": [0.9, 0.6, 0.5, 0]}, {"x": 98, "rgba": [0.9, 0.6, 0.5, 0.2]}]}})"},
+        {"2d-weighted", R"({"type": "2d-weighted", "weights": {"data": 0.5, "gradient": 1},
+            "data": {"domain": "percentile", "points": [{"x": 70, "rgba": [0.8, 0.5, 0.5, 0]}, {"x": 95, "rgba": [0.9, 0.6, 0.5, 0.05]}]},
+            "gradient": {"domain": "percentile", "points": [{"x": 85, "rgba": [1, 0.85, 0.75, 0]}, {"x": 97, "rgba": [1, 0.85, 0.75, 0.15]}]},
+            "shading": {"model": "blinn-phong"}})"},
+        {"curvature", R"({"type": "curvature", "weights": {"data": 1, "gradient": 0.5, "curvature": 1},
+            "data": {"domain": "percentile", "points": [{"x": 80, "rgba": [0.85, 0.75, 0.7, 0]}, {"x": 95, "rgba": [0.9, 0.8, 0.75, 0.1]}]},
+            "gradient": {"domain": "percentile", "points": [{"x": 85, "rgba": [1, 0.9, 0.85, 0]}, {"x": 97, "rgba": [1, 0.9, 0.85, 0.2]}]},
+            "curvature": {"map": {"points": [{"x": 1.5, "rgba": [1, 1, 1, 1]}, {"x": 1.72, "rgba": [1, 1, 1, 0]}]}}})"},
+    };
+    return tfs;
+}
+
+/// A Kniss-style table over the store's value and gradient ranges: opaque where both are high.
+TransferFunction tableTf(const store::StoreManifest& m) {
+    const double v0 = m.valueRange[0], v1 = m.valueRange[1];
+    const double g1 = std::max(m.levels[0].gradientMagnitudeRange[1], 1e-6);
+    std::vector<double> rgba;
+    const int nv = 8, ng = 4;
+    for (int j = 0; j < ng; ++j)
+        for (int i = 0; i < nv; ++i) {
+            const double a = (i >= 5 ? 0.15 : 0.0) * (j >= 1 ? 1.0 : 0.3);
+            rgba.insert(rgba.end(), {0.9, 0.8, 0.7, a});
+        }
+    TransferFunction tf;
+    tf.kind = TfKind::Table2D;
+    tf.table = TransferFunction2DTable({v0, v1}, {0, g1}, nv, ng, rgba);
+    return tf;
+}
+
+struct Scan {
+    std::string name;
+    std::filesystem::path store;
+    std::vector<std::string> presets;  ///< example TFs of tools/tf/ written for this scan
+};
+
+/// Renders @p tf both ways and checks the suite's bounds, at the defaults and each filter.
+void agree(const Scan& scan, store::StoreReader& reader, const std::string& tfName,
+           const TransferFunction& tf, GradientMode gradient) {
+    RenderSettings s;  // the defaults: step, filter, estimator, level of detail, termination
+    s.width = s.height = 48;
+    s.gradient = gradient;
+    const auto& m = reader.manifest();
+    Affine w = m.levels[0].indexToWorld;
+    const Vec3d lo = transformPoint(w, {-0.5, -0.5, -0.5});
+    const Vec3d hi = transformPoint(w, {m.dims[0] - 0.5, m.dims[1] - 0.5, m.dims[2] - 0.5});
+    s.camera = orbitCamera({(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, (lo[2] + hi[2]) / 2},
+                           std::hypot(hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]), 35, 20, 1.2);
+    const Image ref = renderReference(reader, tf, s);
+    double peak = 0;
+    for (size_t i = 3; i < ref.rgba.size(); i += 4) peak = std::max(peak, double(ref.rgba[i]));
+    std::string autoPicks;
+    for (TextureFilter f : {TextureFilter::Auto, TextureFilter::Shader, TextureFilter::Hardware}) {
+        if (toString(f) == autoPicks) continue;  // the same render as the default's
+        s.filter = f;
+        vk::GpuStats st;
+        const Image gpu = vk::renderVulkan(test::vulkanContext(), reader, tf, s, &st);
+        if (f == TextureFilter::Auto) autoPicks = st.filter;
+        const ImageDifference d = compareImages(gpu, ref);
+        std::printf("%-7s %-22s %-20s %-8s (%-8s) rmse %.2g max %.2g (alpha peak %.2f, level %d)\n",
+                    scan.name.c_str(), tfName.c_str(), toString(gradient), toString(f), st.filter.c_str(),
+                    d.rmse, d.maxAbs, peak, st.level);
+        const std::string what = scan.name + " " + tfName + " " + toString(gradient) + " " + toString(f);
+        EXPECT_LT(d.rmse, 1e-4) << what << " worst at " << d.worstX << "," << d.worstY;
+        EXPECT_LT(d.maxAbs, 1e-2) << what << " worst at " << d.worstX << "," << d.worstY;
+    }
+    EXPECT_GT(peak, 0.05) << scan.name << " " << tfName << ": the view shows nothing to compare";
+}
+
+/// The presets and the kinds @p kinds (every kind when empty; {"none"}: presets only) at
+/// @p gradient on @p scan.
+void agreeAll(const Scan& scan, GradientMode gradient, const std::vector<std::string>& kinds = {}) {
+    store::StoreReader reader(scan.store);
+    auto wanted = [&](const std::string& k) {
+        return kinds.empty() || std::find(kinds.begin(), kinds.end(), k) != kinds.end();
+    };
+    for (const auto& [name, json] : kindTfs())
+        if (wanted(name)) agree(scan, reader, name, parseTransferFunction(json, name), gradient);
+    if (wanted("2d-table")) agree(scan, reader, "2d-table", tableTf(reader.manifest()), gradient);
+    for (const std::string& p : scan.presets)
+        agree(scan, reader, p, loadTransferFunction(examples() / (p + ".json")), gradient);
+}
+
+/// Every kind at the default estimator; the others with the kinds that use their gradients
+/// most (curvature normalises them, thresholded classifies by their magnitude).
+const std::vector<std::string> GRADIENT_KINDS{"curvature", "thresholded"};
+
+/// The real scans as stores, each converted once per test process, when first asked for.
+class RealScans : public ::testing::Test {
+protected:
+    /// "mr-acr" and "mr-head" (cd6, cd27, adaptive gradients by @p e), "chest" (cd6), "ct"
+    /// (no gradient channel: its 44 M voxels of gradients would be 0.7 GB in the reference).
+    static const std::filesystem::path& store(const std::string& scan, GradientEstimator e = GradientEstimator::Cd6) {
+        const std::string key = scan + "-" + toString(e);
+        if (auto it = sStores.find(key); it != sStores.end()) return it->second;
+        if (!sDir) sDir = std::make_unique<test::TempDir>();
+        const auto data = test::dataDir();
+        std::unique_ptr<VolumeSource> src;
+        if (scan == "mr-acr") {
+            src = openDicom({(data / "mr_acr_phantom_siemens/dicom").string()});
+        } else if (scan == "mr-head") {
+            src = openRawFamily((data / "raw_mr_head_vtk/HeadMRVolume.mhd").string(), RawOptions{});
+        } else if (scan == "chest") {
+            RawOptions ro;
+            ro.dims = std::array<int64_t, 3>{256, 256, 133};
+            ro.dtype = DType::UInt8;
+            ro.spacingMm = std::array<double, 3>{1.40625, 1.40625, 2.5};
+            src = openRawFamily(
+                (data / "raw_ct_chest_lidc2_vtkjs/LIDC2.vti/data/b1ad142a1ebc80f957fcdc329e876d51.gz").string(), ro);
+        } else {
+            src = openDicom({(data / "ct_atcm_phantom_ge/dicom").string()});
+        }
+        ConvertOptions o;
+        o.storeGradient = scan != "ct";
+        o.estimator = e;
+        const auto path = *sDir / (key + ".volcast");
+        convertToStore(*src, path, o);
+        return sStores[key] = path;
+    }
+    static void TearDownTestSuite() {
+        sStores.clear();
+        sDir.reset();
+    }
+    static inline std::unique_ptr<test::TempDir> sDir;
+    static inline std::map<std::string, std::filesystem::path> sStores;
+};
+
+}  // namespace
+
+TEST_F(RealScans, MrPhantomAgreesForEveryKindAndEstimator) {
+    VOLCAST_REQUIRE_DATA("mr_acr_phantom_siemens");
+    const std::vector<std::string> presets{"mr-brain-curvature"};
+    agreeAll({"MR ACR", store("mr-acr"), presets}, GradientMode::DynamicCd6);
+    agreeAll({"MR ACR", store("mr-acr"), presets}, GradientMode::Spherical, GRADIENT_KINDS);
+    agreeAll({"MR ACR", store("mr-acr"), presets}, GradientMode::PrecomputedCd6, GRADIENT_KINDS);
+    agreeAll({"MR ACR", store("mr-acr", GradientEstimator::Cd27), presets}, GradientMode::PrecomputedCd27, GRADIENT_KINDS);
+    agreeAll({"MR ACR", store("mr-acr", GradientEstimator::Adaptive), presets}, GradientMode::PrecomputedAdaptive, GRADIENT_KINDS);
+    EXPECT_EQ(test::vulkanContext().validationErrors(), 0) << test::vulkanContext().lastValidationMessage();
+}
+
+TEST_F(RealScans, MrHeadAgreesForEveryKindAndEstimator) {
+    VOLCAST_REQUIRE_DATA("raw_mr_head_vtk");
+    const std::vector<std::string> presets{"mr-brain-curvature"};
+    agreeAll({"MR head", store("mr-head"), presets}, GradientMode::DynamicCd6);
+    agreeAll({"MR head", store("mr-head"), presets}, GradientMode::Spherical, GRADIENT_KINDS);
+    agreeAll({"MR head", store("mr-head"), presets}, GradientMode::PrecomputedCd6, GRADIENT_KINDS);
+    agreeAll({"MR head", store("mr-head", GradientEstimator::Cd27), presets}, GradientMode::PrecomputedCd27, GRADIENT_KINDS);
+    agreeAll({"MR head", store("mr-head", GradientEstimator::Adaptive), presets}, GradientMode::PrecomputedAdaptive, GRADIENT_KINDS);
+}
+
+TEST_F(RealScans, ChestCtAgreesForEveryKind) {
+    VOLCAST_REQUIRE_DATA("raw_ct_chest_lidc2_vtkjs");
+    agreeAll({"chest", store("chest"), {}}, GradientMode::DynamicCd6);
+    agreeAll({"chest", store("chest"), {}}, GradientMode::PrecomputedCd6, GRADIENT_KINDS);
+}
+
+TEST_F(RealScans, FullSizeCtAgreesWithTheCtPresets) {
+    VOLCAST_REQUIRE_DATA("ct_atcm_phantom_ge");
+    const Scan ct{"GE CT", store("ct"),
+                  {"ct-bone", "ct-gradient", "ct-skin-bone-thresholded", "ct-brain-2d", "mr-brain-curvature"}};
+    // The presets only (mr-brain-curvature is the curvature kind): every render reads or
+    // uploads the 44 M voxels again.
+    agreeAll(ct, GradientMode::DynamicCd6, {"none"});
+}
+
+TEST(RelativeTransferFunctions, OnePresetLooksTheSameOn8BitAnd12BitScans) {
+    // The 8-bit MR head, and the same voxels times 16 as a 12-bit scan (0..4080): normalized
+    // and percentile functions bind to points 16 times as large, gradients included, so the
+    // two render the same image (their inputs differ by a power of two, exactly).
+    VOLCAST_REQUIRE_DATA("raw_mr_head_vtk");
+    test::TempDir dir;
+    auto src8 = openRawFamily((test::dataDir() / "raw_mr_head_vtk/HeadMRVolume.mhd").string(), RawOptions{});
+    convertToStore(*src8, dir / "mr8.volcast", ConvertOptions{});
+    store::StoreReader r8(dir / "mr8.volcast");
+    const auto values = r8.readLevel(0, store::Channel::Density);
+    VolumeInfo info = src8->info();
+    info.dtype = DType::UInt16;
+    const auto dims = info.dims;
+    auto src12 = synth::makeFunctionSource(info, [&](int64_t i, int64_t j, int64_t k) {
+        return 16.0 * values[size_t(i + dims[0] * (j + dims[1] * k))];
+    });
+    convertToStore(*src12, dir / "mr12.volcast", ConvertOptions{});
+    store::StoreReader r12(dir / "mr12.volcast");
+    EXPECT_EQ(r12.manifest().valueRange[1], 16 * r8.manifest().valueRange[1]);
+    for (const std::string& name : {std::string("mr-brain-curvature"), std::string("percentile thresholded")}) {
+        const TransferFunction tf = name == "mr-brain-curvature"
+                                        ? loadTransferFunction(examples() / (name + ".json"))
+                                        : parseTransferFunction(kindTfs().at("thresholded"), name);
+        ASSERT_FALSE(tf.absolute());
+        const TransferFunction b8 = bindToStore(tf, r8.manifest()), b12 = bindToStore(tf, r12.manifest());
+        for (size_t i = 0; i < b8.data.points().size(); ++i)
+            EXPECT_DOUBLE_EQ(b12.data.points()[i].x, 16 * b8.data.points()[i].x) << name;
+        for (size_t i = 0; i < b8.gradient.points().size(); ++i)
+            EXPECT_DOUBLE_EQ(b12.gradient.points()[i].x, 16 * b8.gradient.points()[i].x) << name;
+        RenderSettings s;
+        s.width = s.height = 64;
+        s.camera = orbitCamera(transformPoint(r8.manifest().levels[0].indexToWorld, {23.5, 30.5, 20.5}),
+                               330, 30, 15, 1.2);
+        const Image a = vk::renderVulkan(test::vulkanContext(), r8, tf, s);
+        const Image b = vk::renderVulkan(test::vulkanContext(), r12, tf, s);
+        double peak = 0;
+        for (size_t i = 3; i < a.rgba.size(); i += 4) peak = std::max(peak, double(a.rgba[i]));
+        const ImageDifference d = compareImages(a, b);
+        std::printf("%-24s 8-bit vs 12-bit: rmse %.2g max %.2g (alpha peak %.2f)\n", name.c_str(), d.rmse,
+                    d.maxAbs, peak);
+        EXPECT_GT(peak, 0.05) << name;
+        // Float round-off only: the texture unit's coordinates and values 16 times as large.
+        EXPECT_LT(d.maxAbs, 1e-4) << name;
+    }
+}
