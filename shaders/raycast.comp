@@ -140,9 +140,9 @@ vec4 weighted(vec4 d, vec4 g) {
 }
 
 // Eq. 7, regularised where gradients vanish (TransferFunction.h, Geometry.h's curvatureEq7):
-// per axis, the cosine between (gh, eps) and (gl, eps). Everything is divided by the largest
-// component first, so that neither |g|^2 overflows (|g| ~ 1e30) nor eps^2 underflows where it
-// matters.
+// per axis, the cosine between (gh, eps) and (gl, eps). Each 4-vector is divided by its own
+// largest component first, so that nothing overflows (|g| ~ 1e30) and neither length underflows
+// (gradients of very different magnitudes, eps = 0).
 float curvatureAt(vec3 p) {
     float d = P.curvature.x;
     float eps = P.curvatureFlat.x;
@@ -152,12 +152,15 @@ float curvatureAt(vec3 p) {
         o[a] = d;
         vec3 gh = toWorldGradient(gradientIndex(p + o));
         vec3 gl = toWorldGradient(gradientIndex(p - o));
-        vec3 m = max(abs(gh), abs(gl));
-        float s = max(max(max(m.x, m.y), m.z), eps);
-        float e = s > 0.0 ? eps / s : 0.0;
-        vec3 h = s > 0.0 ? gh / s : vec3(0.0), l = s > 0.0 ? gl / s : vec3(0.0);
-        float den = sqrt(dot(h, h) + e * e) * sqrt(dot(l, l) + e * e);
-        k[a] = den > 0.0 ? (dot(h, l) + e * e) / den : 1.0;
+        vec3 mh = abs(gh), ml = abs(gl);
+        float sh = max(max(max(mh.x, mh.y), mh.z), eps), sl = max(max(max(ml.x, ml.y), ml.z), eps);
+        if (sh <= 0.0 || sl <= 0.0) {  // a vanishing gradient and eps = 0: flat
+            k[a] = 1.0;
+            continue;
+        }
+        vec3 h = gh / sh, l = gl / sl;
+        float eh = eps / sh, el = eps / sl;  // each 4-vector's largest component is 1
+        k[a] = (dot(h, l) + eh * el) / (sqrt(dot(h, h) + eh * eh) * sqrt(dot(l, l) + el * el));
     }
     return length(k);
 }

@@ -283,11 +283,12 @@ TransferFunction1D resolveFunction(const TransferFunction1D& f, FunctionDomain d
 
 TransferFunction resolveDomains(const TransferFunction& tf, const DomainScales& scales) {
     if (tf.absolute()) return tf;
-    const bool percentiles = tf.dataDomain == FunctionDomain::Percentile ||
-                             tf.gradientDomain == FunctionDomain::Percentile;
-    if (percentiles && (scales.valuePercentiles.size() != 101 || scales.gradientPercentiles.size() != 101))
-        fail(ErrorCategory::Usage,
-             "a percentile transfer function needs the store's percentiles (convert it again)");
+    if (tf.dataDomain == FunctionDomain::Percentile && scales.valuePercentiles.size() != 101)
+        fail(ErrorCategory::Usage, "a percentile data function needs the store's value percentiles");
+    if (tf.gradientDomain == FunctionDomain::Percentile && scales.gradientPercentiles.size() != 101)
+        fail(ErrorCategory::Usage, "a percentile gradient function needs the store's gradient-magnitude "
+                                   "percentiles (stores converted before they were recorded lack them: "
+                                   "convert it again)");
     TransferFunction r = tf;
     r.data = resolveFunction(tf.data, tf.dataDomain, scales.valueRange, scales.valuePercentiles);
     r.threshold = resolveX(tf.threshold, tf.dataDomain, scales.valueRange, scales.valuePercentiles);
@@ -371,6 +372,7 @@ bool TransferFunction::usesCurvature() const {
 
 bool TransferFunction::transparentOver(double vLo, double vHi, double gLo, double gHi,
                                        uint32_t lutSize) const {
+    CHECK(absolute());
     if (!(vLo <= vHi) || !(gLo <= gHi)) return false;
     // Two entry spacings cover the pair of entries a GPU sample interpolates, plus its rounding.
     auto margin = [&](const TransferFunction1D& f) {
@@ -411,6 +413,7 @@ bool TransferFunction::transparentOver(double vLo, double vHi, double gLo, doubl
 }
 
 BakedTransferFunction TransferFunction::bake(uint32_t lutSize) const {
+    CHECK(absolute());  // relative domains are bound to a store first (resolveDomains)
     BakedTransferFunction baked;
     baked.data = data.bake(lutSize);
     baked.gradient = gradient.bake(lutSize);
@@ -627,9 +630,8 @@ public:
                 bad(child(path, "distance"), "must be > 0 voxels (got ", num(c.distance), ")");
         }
         if (const json* f = find(j, "flatBelow")) {
-            c.flatBelow = number(*f, child(path, "flatBelow"));
-            if (!(*c.flatBelow >= 0))
-                bad(child(path, "flatBelow"), "must be >= 0 (got ", num(*c.flatBelow), ")");
+            // Within float's range: the shader squares eps / |g| terms, the reference eps itself.
+            c.flatBelow = numberIn(*f, child(path, "flatBelow"), 0, 1e30);
         }
         if (const json* m = find(j, "map")) c.map = function1D(*m, child(path, "map"));
         return c;

@@ -35,9 +35,11 @@
 ///   product is therefore the cosine between the 4-vectors (g_h, eps) and (g_l, eps):
 ///   (g_h . g_l + eps^2) / (sqrt(|g_h|^2 + eps^2) sqrt(|g_l|^2 + eps^2)), which is the plain
 ///   cosine where |g| >> eps, tends to 1 (flat) where |g| << eps, and changes by at most about
-///   2 |dg| / eps for a change dg of a gradient. eps is CurvatureParams::flatBelow, by default
-///   the rendered level's median gradient magnitude (the store records it: in a scan most
-///   voxels lie inside tissue or air, where the gradient is noise); 0 gives plain eq. 7.
+///   2 |dg| / eps for a change dg of a gradient (at |g| = eps a cosine is half-way to flat).
+///   eps is CurvatureParams::flatBelow, by default the rendered level's median gradient
+///   magnitude (the store records it: in a scan most voxels lie inside tissue or air, where the
+///   gradient is noise). It is 0, plain eq. 7, where most voxels have no gradient at all (a
+///   noise-free volume), and for stores converted before the median was recorded.
 ///   k' is k itself, or map(k).a (the opacity channel of CurvatureParams::map; its colour is
 ///   unused) when a map is given. Raw eq. 7 gives the LARGER factor to FLAT surfaces, so with
 ///   k' = k the flat skin would be emphasised over the curved brain, the opposite of Fig. 6(b)
@@ -63,7 +65,7 @@
 ///                                     // what x is in, see FunctionDomain (also threshold's)
 ///                "points": [{"x": 250, "rgba": [1, 1, 1, 0]},
 ///                           {"x": 600, "rgba": [1, 0.95, 0.85, 0.5]}]},
-///   "gradient": {"domain": "percentile", // likewise, over gradient magnitudes
+///   "gradient": {"domain": "absolute",  // likewise, over gradient magnitudes
 ///                "points": [{"x": 0, "rgba": [0.9, 0.6, 0.5, 0]},
 ///                           {"x": 300, "rgba": [0.9, 0.6, 0.5, 0.1]}]},
 ///   "threshold": 250,                 // thresholded only (required there)
@@ -74,8 +76,9 @@
 ///             "rgba": [0, 0, 0, 0,  1, 1, 1, 0.5]},  // 2d-table only: nv*ng RGBA, value fastest
 ///   "curvature": {"distance": 1,      // eq. 7's d in voxels of the rendered level along each
 ///                                     // index axis, > 0 (default 1)
-///                 "flatBelow": 20,    // |grad| (units/mm, >= 0) below which gradients count as
-///                                     // flat; default: the level's median |grad|
+///                 "flatBelow": 20,    // eps: the |grad| (units/mm, in [0, 1e30], absolute in
+///                                     // every domain) around which eq. 7 turns to flat;
+///                                     // default: the rendered level's median |grad|
 ///                 "map": {"points": [{"x": 1.5, "rgba": [1, 1, 1, 1]},
 ///                                    {"x": 1.72, "rgba": [1, 1, 1, 0]}]}},  // curvature only
 ///   "shading": {"model": "phong",     // none | phong | blinn-phong; every key optional, with
@@ -245,8 +248,8 @@ const char* toString(ShadingParams::Model model);
 /// Eq. 7's parameters and the optional curvature map of eq. 8 (see the file comment).
 struct CurvatureParams {
     double distance = 1.0;  ///< eq. 7's d, in voxels of the rendered level (> 0)
-    /// Eq. 7's gradients count as flat below this magnitude (units per mm; see the file
-    /// comment); unset: the median gradient magnitude of the rendered level.
+    /// Eq. 7's eps (units per mm, absolute in every domain): gradients well below it count as
+    /// flat (see the file comment); unset: the median gradient magnitude of the rendered level.
     std::optional<double> flatBelow;
     /// When set, k' = map(k).a replaces k in eq. 8 (the map's colours are unused).
     std::optional<TransferFunction1D> map;
@@ -257,8 +260,11 @@ struct CurvatureParams {
 /// threshold) are measured in. Absolute: the scan's own units (HU, or units per mm for
 /// gradient magnitudes). Normalized: [0, 1] over the store's value range [lo, hi] (data), or
 /// fractions of (hi - lo) per mm (gradient: a scan with 16 times the values has 16 times the
-/// gradients). Percentile: [0, 100], percentiles of the store's values or of its level-0
-/// gradient magnitudes (those of the voxels that are not background). The last two make one
+/// gradients; the range is the observed one, so one outlying voxel moves every point).
+/// Percentile: [0, 100], percentiles of the store's values (every voxel, from its 256-bin
+/// histogram) or of its level-0 gradient magnitudes (the voxels that are not background). A
+/// percentile range that holds a single value maps its points onto that value, a minimal
+/// distance apart: a step. The last two make one
 /// function portable across scans of different ranges (8-bit and 12-bit MR); a renderer binds
 /// them to a store (resolveDomains) before classifying.
 enum class FunctionDomain { Absolute, Normalized, Percentile };

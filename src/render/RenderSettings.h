@@ -76,9 +76,9 @@ AtlasFormat parseAtlasFormat(const std::string& name);
 
 /// The filter Auto stands for. lavapipe filters r32f and r16 texels with float weights: its
 /// texture unit gives the shader filter's image to float round-off (max abs 8e-6 on
-/// Marschner-Lobb) at about 0.75x the time, and keeps every estimator and TF kind within the
-/// GPU-vs-reference bounds on real scans (tests/integration/TestAccuracy.cpp; curvature thanks
-/// to its flat-gradient regularisation), so Auto takes it there. It quantises r8 (max abs
+/// Marschner-Lobb) at about 0.75x the time, and stays within the GPU-vs-reference bounds on
+/// the real scans of tests/integration/TestAccuracy.cpp for every TF kind and estimator tested
+/// there (curvature thanks to its flat-gradient regularisation), so Auto takes it there. It quantises r8 (max abs
 /// 0.047) and r16f (0.0017), GPUs quantise the weights themselves (8 bits on common hardware),
 /// and other CPU implementations were not measured, so everywhere else Auto keeps the exact
 /// shader filter.

@@ -7,6 +7,7 @@
 #include "core/OutputPath.h"
 #include "reference/ReferenceRenderer.h"
 #include "render/Geometry.h"
+#include "render/StoreTransferFunction.h"
 #include "synth/Phantom.h"
 #include "vk/VkContext.h"
 #include "vk/VkRenderer.h"
@@ -260,7 +261,6 @@ SweepResult runSweep(const SweepOptions& o, vk::Context* givenContext) {
             }
             d.stores["base"] = d.stores["adaptive"];
         }
-        const TransferFunction tf = parseTransferFunction(d.tf, d.name + " transfer function");
         std::map<std::string, std::unique_ptr<store::StoreReader>> readers;
         auto reader = [&](const std::string& key) -> store::StoreReader& {
             auto& r = readers[key];
@@ -269,6 +269,10 @@ SweepResult runSweep(const SweepOptions& o, vk::Context* givenContext) {
         };
         store::StoreReader& base = reader("base");
         const auto& m = base.manifest();
+        // Bound once, to the base store: the variants' stores (other estimators) have other
+        // gradient percentiles, and every setting must render the same classification.
+        const TransferFunction tf =
+            bindToStore(parseTransferFunction(d.tf, d.name + " transfer function"), m);
         const Vec3d centre = transformPoint(
             m.levels[0].indexToWorld, {(m.dims[0] - 1) / 2.0, (m.dims[1] - 1) / 2.0, (m.dims[2] - 1) / 2.0});
         double diagonal = 0;

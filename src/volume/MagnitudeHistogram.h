@@ -4,7 +4,8 @@
 /// bounded memory: values are binned by the top bits of their float32 pattern (8 exponent
 /// bits and 3 mantissa bits), so bins are 1/8 octave wide over all of float's range, need no
 /// range in advance and merge by adding counts. A percentile is interpolated linearly within
-/// its bin, so it lies within one bin (9%) of the exact one.
+/// its bin, so it lies within one bin (9%) of the value of its rank rounded down (where the
+/// values leave gaps, the exact interpolated percentile may lie between bins far apart).
 
 #include <array>
 #include <cstdint>
@@ -15,11 +16,11 @@ namespace volcast::store {
 
 class MagnitudeHistogram {
 public:
-    /// Counts @p v (>= 0 and finite; the converter's gradient magnitudes are).
+    /// Counts @p v (finite; its sign is ignored, so -0 counts as 0).
     void add(float v) {
         uint32_t bits;
         std::memcpy(&bits, &v, sizeof bits);
-        ++mCounts[bits >> SHIFT];
+        ++mCounts[(bits & 0x7FFFFFFFu) >> SHIFT];
     }
     void merge(const MagnitudeHistogram& other);
     int64_t count() const;

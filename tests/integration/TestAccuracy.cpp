@@ -84,7 +84,8 @@ struct Scan {
 /// Renders @p tf both ways and checks the suite's bounds, at the defaults and each filter.
 void agree(const Scan& scan, store::StoreReader& reader, const std::string& tfName,
            const TransferFunction& tf, GradientMode gradient) {
-    RenderSettings s;  // the defaults: step, filter, estimator, level of detail, termination
+    RenderSettings s;  // the defaults: step, filter, estimator, termination
+    s.lod = LOD_AUTO;  // the command line's default level of detail
     s.width = s.height = 48;
     s.gradient = gradient;
     const auto& m = reader.manifest();

@@ -180,6 +180,14 @@ TEST(Curvature, RegularisedEq7IsPlainAboveTheFlatMagnitudeAndFlatBelowIt) {
     EXPECT_NEAR(curvatureEq7(circle(1e-6), p, 1, 1.0), std::sqrt(3.0), 1e-9);
     // A vanishing gradient counts as flat with eps = 0, and without NaN.
     EXPECT_EQ(curvatureEq7([](const Vec3d&) { return Vec3d{0, 0, 0}; }, p, 1, 0.0), std::sqrt(3.0));
+    const auto oneSided = [](const Vec3d& q) { return q[0] > 0 ? Vec3d{1, 0, 0} : Vec3d{0, 0, 0}; };
+    EXPECT_EQ(curvatureEq7(oneSided, p, 1, 0.0), std::sqrt(3.0));
+    // Half-way: perpendicular gradients of magnitude eps have the cosine (0 + eps^2) / (2 eps^2).
+    const double e = 3;
+    const auto perpendicular = [e](const Vec3d& q) { return q[0] > 0 ? Vec3d{e, 0, 0} : Vec3d{0, e, 0}; };
+    EXPECT_NEAR(curvatureEq7(perpendicular, p, 1, e), std::sqrt(0.25 + 1 + 1), 1e-12);
+    // Huge magnitudes stay finite and plain.
+    EXPECT_NEAR(curvatureEq7(circle(1e30), p, 1, 1.0), plain, 1e-9);
     // Conditioning: where the gradients nearly vanish, a change dg of one of them moves each
     // cosine by at most about 2 |dg| / eps (plain eq. 7 turns it over).
     const double eps = 5, dg = 1e-3;

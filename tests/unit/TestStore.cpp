@@ -435,6 +435,28 @@ TEST(MagnitudeHistogram, PercentilesAreWithinABinOfTheExactOnes) {
         else EXPECT_NEAR(got, exact, 0.09 * exact) << "percentile " << p;
     }
     EXPECT_EQ(store::MagnitudeHistogram().percentile(50), 0.0);
+    // Monotonic; a negative zero counts as zero (the sign bit is ignored).
+    const std::vector<double> q = all.percentiles();
+    EXPECT_TRUE(std::is_sorted(q.begin(), q.end()));
+    store::MagnitudeHistogram signs;
+    signs.add(-0.0f);
+    signs.add(4.0f);
+    EXPECT_EQ(signs.count(), 2);
+    EXPECT_EQ(signs.percentile(0), 0.0);
+    EXPECT_NEAR(signs.percentile(100), 4.0, 0.09 * 4);
+}
+
+TEST(BrickStore, ValuePercentilesComeFromTheHistogram) {
+    // Four equal bins over [0, 8]: counts 1, 0, 2, 1, the values of ranks 0..3 taken as spread
+    // evenly over their bins (rank 0 from 0, ranks 1 and 2 from 4 and 5, rank 3 from 6).
+    store::Histogram h{0, 8, {1, 0, 2, 1}};
+    const std::vector<double> q = store::percentiles(h);
+    ASSERT_EQ(q.size(), 101u);
+    EXPECT_DOUBLE_EQ(q[0], 0);
+    EXPECT_DOUBLE_EQ(q[50], 4.5);  // rank 1.5: half way between ranks 1 (at 4) and 2 (at 5)
+    EXPECT_DOUBLE_EQ(q[100], 6);            // rank 3: the start of the last bin
+    EXPECT_TRUE(std::is_sorted(q.begin(), q.end()));
+    EXPECT_EQ(store::percentiles(store::Histogram{0, 1, {0, 0}}), std::vector<double>(101, 0.0));
 }
 
 TEST(BrickStore, ManifestRecordsGradientMagnitudePercentilesOfEveryLevel) {

@@ -506,7 +506,9 @@ TEST(TransferFunctionJson, RejectsOutOfRangeNumbers) {
     EXPECT_THAT(parseError(withType("curvature", twoParts + R"(, "curvature": {"distance": 0})")),
                 HasSubstr("curvature.distance: must be > 0 voxels"));
     EXPECT_THAT(parseError(withType("curvature", twoParts + R"(, "curvature": {"flatBelow": -1})")),
-                HasSubstr("curvature.flatBelow: must be >= 0 (got -1)"));
+                HasSubstr("curvature.flatBelow: must be in [0, 1e+30] (got -1)"));
+    EXPECT_THAT(parseError(withType("curvature", twoParts + R"(, "curvature": {"flatBelow": 1e40})")),
+                HasSubstr("curvature.flatBelow: must be in [0, 1e+30]"));
     EXPECT_THAT(parseError(withType("data", std::string("\"data\": ") + POINTS +
                                                 R"(, "shading": {"shininess": 0.5})")),
                 HasSubstr("shading.shininess: must be in [1, 1000]"));
@@ -571,7 +573,8 @@ TEST(TransferFunctionJson, RelativeDomainsParseValidateAndRoundTrip) {
 
 TEST(TransferFunction, RelativeDomainsResolveThroughTheScales) {
     TransferFunction tf = parseTransferFunction(R"({"type": "thresholded", "threshold": 50,
-        "data": {"domain": "percentile", "points": [{"x": 10, "rgba": [1, 1, 1, 0]}, {"x": 55.5, "rgba": [1, 1, 1, 0.5]}, {"x": 60, "rgba": [1, 1, 1, 1]}]},
+        "data": {"domain": "percentile", "points": [{"x": 10, "rgba": [1, 1, 1, 0]}, {"x": 20.25, "rgba": [1, 1, 1, 0.2]},
+            {"x": 55.5, "rgba": [1, 1, 1, 0.5]}, {"x": 60, "rgba": [1, 1, 1, 1]}, {"x": 100, "rgba": [1, 1, 1, 1]}]},
         "gradient": {"domain": "normalized", "points": [{"x": 0.25, "rgba": [1, 1, 1, 0]}, {"x": 0.5, "rgba": [1, 1, 1, 1]}]}})",
                                                 "rel.json");
     DomainScales s;
@@ -584,16 +587,27 @@ TEST(TransferFunction, RelativeDomainsResolveThroughTheScales) {
     const TransferFunction r = resolveDomains(tf, s);
     EXPECT_TRUE(r.absolute());
     EXPECT_DOUBLE_EQ(r.data.points()[0].x, 27);
+    EXPECT_DOUBLE_EQ(r.data.points()[1].x, 47.5);  // between percentiles 20 (47) and 21 (49)
     EXPECT_DOUBLE_EQ(r.threshold, 107);
     // 55.5 and 60 both fall on the plateau: kept in order, a minimal distance apart.
-    EXPECT_DOUBLE_EQ(r.data.points()[1].x, 107);
-    EXPECT_GT(r.data.points()[2].x, 107);
-    EXPECT_LT(r.data.points()[2].x, 107 + 1e-9);
+    EXPECT_DOUBLE_EQ(r.data.points()[2].x, 107);
+    EXPECT_GT(r.data.points()[3].x, 107);
+    EXPECT_LT(r.data.points()[3].x, 107 + 1e-9);
+    EXPECT_DOUBLE_EQ(r.data.points()[4].x, 207);  // percentile 100
     // Normalized gradients: fractions of the value range (400) per mm.
     EXPECT_DOUBLE_EQ(r.gradient.points()[0].x, 100);
     EXPECT_DOUBLE_EQ(r.gradient.points()[1].x, 200);
     EXPECT_EQ(resolveDomains(r, s), r);
+    // Gradient percentiles: percentile p at p here.
+    tf.gradientDomain = FunctionDomain::Percentile;
+    EXPECT_DOUBLE_EQ(resolveDomains(tf, s).gradient.points()[1].x, 0.5);
     s.valuePercentiles.clear();
+    EXPECT_THROW(resolveDomains(tf, s), Error);
+    // Only the percentiles a function uses are needed.
+    tf.dataDomain = FunctionDomain::Normalized;
+    tf.threshold = 0.5;
+    EXPECT_DOUBLE_EQ(resolveDomains(tf, s).threshold, 100);
+    s.gradientPercentiles.clear();
     EXPECT_THROW(resolveDomains(tf, s), Error);
 }
 

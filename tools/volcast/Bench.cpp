@@ -14,6 +14,7 @@
 #include "vk/VkContext.h"
 #include "vk/VkRenderer.h"
 #include "render/Image.h"
+#include "render/StoreTransferFunction.h"
 #include "volume/StoreReader.h"
 
 #include <algorithm>
@@ -320,8 +321,9 @@ std::optional<PeerResult> runVtkPeer(const fs::path& dir, store::StoreReader& re
     }
     // The same world step and opacity unit (VTK's ScalarOpacityUnitDistance) as volcast's.
     const double base = baseVoxelMm(m.levels[0].indexToWorld);
+    const TransferFunction bound = bindToStore(tf, m);
     nlohmann::json points = nlohmann::json::array();
-    for (const auto& p : tf.data.points())
+    for (const auto& p : bound.data.points())
         points.push_back({p.x, p.rgba.r, p.rgba.g, p.rgba.b, p.rgba.a});
     nlohmann::json scene = {
         {"raw", raw.string()}, {"dims", m.dims}, {"spacing", m.spacingMm}, {"origin", m.originMm},
