@@ -3,14 +3,24 @@
 // real scans of ../shared/data, for every transfer-function kind and estimator; and relative
 // transfer functions that mean the same on scans of different value ranges.
 //
-// Bounds: the suite's GPU-vs-reference bounds, rmse < 1e-4 and max < 1e-2 on linear RGBA (as
-// TestVulkan). What separates the two backends is float against double: sample positions,
-// texel coordinates (the texture unit's, under the default filter on lavapipe), 4096-entry
-// tables against exact piecewise-linear functions. A transfer function multiplies those input
-// differences by its slopes (opacity per value, per gradient magnitude, per curvature), so the
-// inputs that matter are the ill-conditioned ones: eq. 7's normalised gradients where the
-// gradient nearly vanishes, which curvature's flat-gradient regularisation (TransferFunction.h)
-// bounds to about 2 |dg| / eps.
+// Bounds. What separates the two backends is float against double: sample positions, texel
+// coordinates (the texture unit's, under the default filter on lavapipe), 4096-entry tables
+// against exact piecewise-linear functions. The classified inputs are checked first, on a slice
+// through each scan (ClassifiedInputsAgreeOnASliceThroughEachScan):
+//  - value: a position error of a float's 2^-24 relative to coordinates of at most 2048 texels
+//    (lavapipe's largest 3D image) is 1.2e-4 voxel, and a value can change by at most the
+//    value range within a voxel: |dv| <= 1.2e-4 of the range;
+//  - |g|: the estimators are differences of such values over d voxels, required within 1e-4 of
+//    the level's largest magnitude;
+//  - curvature: eq. 7 as regularised (TransferFunction.h) moves by at most 2 |dg| / eps per dot
+//    product, and eps (the median |g|) is within 1/300 of the largest |g| on these scans, so
+//    |dk| <= 2 sqrt(3) 300 * 1e-4 = 0.1 at worst; required within 1e-3, a hundred times below.
+// A transfer function multiplies these by its slopes: a sample's opacity moves by at most
+// S_v |dv| + S_g |dg| + S_k |dk| (S: the largest opacity change per unit of each input), and a
+// pixel by at most the sum of that over the samples a ray composites in the TFs' ramps. With the
+// inputs above and the example TFs' slopes (ct-bone: 0.8 per 700 HU, so 1.2e-4 x 3400 HU gives
+// 5e-4 per sample), the images must then stay within the suite's GPU-vs-reference bounds,
+// rmse < 1e-4 and max < 1e-2 on linear RGBA (as TestVulkan), which the renders below check.
 #include "TestSupport.h"
 #include "VulkanSupport.h"
 
@@ -19,6 +29,7 @@
 #include "converters/raw/RawReader.h"
 #include "reference/ReferenceRenderer.h"
 #include "render/Geometry.h"
+#include "render/Lod.h"
 #include "render/StoreTransferFunction.h"
 #include "synth/Phantom.h"
 #include "vk/VkContext.h"
@@ -254,5 +265,89 @@ TEST(RelativeTransferFunctions, OnePresetLooksTheSameOn8BitAnd12BitScans) {
         EXPECT_GT(peak, 0.05) << name;
         // Float round-off only: the texture unit's coordinates and values 16 times as large.
         EXPECT_LT(d.maxAbs, 1e-4) << name;
+    }
+}
+
+namespace {
+
+/// The classified inputs of the first sample of every ray, read through transfer functions
+/// that are linear in them: an orthographic image plane through the middle of the scan starts
+/// every ray there, so the first samples form a slice through it, and an opaque first sample
+/// ends each ray. value: colour (v - lo) / (hi - lo); gradient: |g| / gmax; curvature:
+/// opacity k / sqrt(3) without opacity correction and with termination at any opacity.
+struct Probe {
+    const char* name;
+    std::string tf;
+    int channel;     ///< where the input is: 0 red, 3 alpha
+    double scale;    ///< the input is channel * scale
+};
+
+std::vector<Probe> probes(const store::StoreManifest& m, int level) {
+    char v[256], g[256];
+    const double gmax = std::max(m.levels[size_t(level)].gradientMagnitudeRange[1], 1e-6);
+    std::snprintf(v, sizeof v, R"({"type": "data", "shading": {"model": "none"}, "data": {"points": [
+        {"x": %.17g, "rgba": [0, 0, 0, 1]}, {"x": %.17g, "rgba": [1, 1, 1, 1]}]}})", m.valueRange[0], m.valueRange[1]);
+    std::snprintf(g, sizeof g, R"({"type": "gradient", "shading": {"model": "none"}, "gradient": {"points": [
+        {"x": 0, "rgba": [0, 0, 0, 1]}, {"x": %.17g, "rgba": [1, 1, 1, 1]}]}})", gmax);
+    const std::string k = R"({"type": "curvature", "shading": {"model": "none"},
+        "weights": {"data": 1, "gradient": 0, "curvature": 0.5773502691896258},
+        "data": {"points": [{"x": 0, "rgba": [1, 1, 1, 1]}]}, "gradient": {"points": [{"x": 0, "rgba": [1, 1, 1, 0]}]}})";
+    return {{"value", v, 0, m.valueRange[1] - m.valueRange[0]}, {"|g|", g, 0, gmax}, {"curvature", k, 3, std::sqrt(3.0)}};
+}
+
+}  // namespace
+
+TEST_F(RealScans, ClassifiedInputsAgreeOnASliceThroughEachScan) {
+    VOLCAST_REQUIRE_DATA("ct_atcm_phantom_ge");
+    struct Case {
+        const char* scan;
+        GradientMode gradient;
+    };
+    for (const Case& c : {Case{"mr-acr", GradientMode::DynamicCd6}, Case{"mr-acr", GradientMode::Spherical},
+                          Case{"mr-acr", GradientMode::PrecomputedCd6}, Case{"mr-head", GradientMode::DynamicCd6},
+                          Case{"chest", GradientMode::DynamicCd6}, Case{"ct", GradientMode::DynamicCd6}}) {
+        store::StoreReader reader(store(c.scan));
+        const auto& m = reader.manifest();
+        RenderSettings s;
+        s.lod = LOD_AUTO;
+        s.width = s.height = 48;
+        s.gradient = c.gradient;
+        const Affine& w = m.levels[0].indexToWorld;
+        const Vec3d lo = transformPoint(w, {-0.5, -0.5, -0.5});
+        const Vec3d hi = transformPoint(w, {m.dims[0] - 0.5, m.dims[1] - 0.5, m.dims[2] - 0.5});
+        const Vec3d mid{(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, (lo[2] + hi[2]) / 2};
+        s.camera.eye = mid;
+        s.camera.target = {mid[0] + 0.1, mid[1] + 1, mid[2] + 0.2};
+        s.camera.orthographicWidth = std::max(std::fabs(hi[0] - lo[0]), std::fabs(hi[2] - lo[2]));
+        std::vector<LevelGeometry> levels;
+        for (const auto& l : m.levels) levels.push_back({l.layout.dims, l.indexToWorld});
+        const int level = chooseLevel(s.camera, s.width, s.height, levels, LOD_AUTO);
+        for (const Probe& p : probes(m, level)) {
+            RenderSettings ps = s;
+            if (std::string(p.name) == "curvature") {
+                ps.opacityCorrection = false;  // alpha is k / sqrt(3) itself
+                ps.ertThreshold = 1e-12;       // and the first sample with any ends the ray
+            }
+            const TransferFunction tf = parseTransferFunction(p.tf, p.name);
+            const Image ref = renderReference(reader, tf, ps);
+            for (TextureFilter f : {TextureFilter::Auto, TextureFilter::Shader}) {
+                ps.filter = f;
+                const Image gpu = vk::renderVulkan(test::vulkanContext(), reader, tf, ps);
+                double worst = 0, sum = 0;
+                for (size_t i = size_t(p.channel); i < gpu.rgba.size(); i += 4) {
+                    const double d = std::fabs(double(gpu.rgba[i]) - double(ref.rgba[i]));
+                    worst = std::max(worst, d);
+                    sum += d;
+                }
+                std::printf("%-7s %-20s %-6s %-9s max |d| %.2g of its range (%.3g), mean %.2g\n", c.scan,
+                            toString(c.gradient), toString(f), p.name, worst, worst * p.scale,
+                            sum / double(gpu.rgba.size() / 4));
+                // The file comment's input bounds: value and |g| relative to their ranges, the
+                // curvature k itself.
+                const double bound = p.channel == 3 ? 1e-3 / p.scale : (std::string(p.name) == "value" ? 1.2e-4 : 1e-4);
+                EXPECT_LT(worst, bound) << c.scan << " " << toString(c.gradient) << " " << toString(f) << " "
+                                        << p.name;
+            }
+        }
     }
 }
