@@ -102,3 +102,13 @@ TEST(Sweep, QuickSweepMeasuresEveryFactorAgainstTheReference) {
     EXPECT_THROW(study::runSweep(o, &test::vulkanContext()), Error);
     EXPECT_TRUE(fs::exists(o.out / "sweep.csv"));
 }
+
+TEST(Bench, ConvertCreatesItsScratchFolder) {
+    test::TempDir dir;
+    const fs::path scratch = dir / "not" / "there";
+    const test::CommandResult r =
+        test::volcastCommand("bench convert --sizes 16 --repeat 1 --dir " + test::q(scratch));
+    EXPECT_EQ(r.exitCode, 0) << r.output;
+    EXPECT_TRUE(fs::is_directory(scratch));
+    EXPECT_NE(r.output.find("\n16 "), std::string::npos) << r.output;  // the 16^3 row
+}

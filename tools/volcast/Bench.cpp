@@ -119,6 +119,16 @@ ChildRun runSelf(const std::vector<std::string>& args, const fs::path& stdoutFil
     return runMeasured(fs::read_symlink("/proc/self/exe").string(), args, stdoutFile);
 }
 
+/// A benchmark's scratch folder: --dir (default the system's temporary folder), created when it
+/// does not exist yet.
+fs::path scratchDir(const Args& a) {
+    const fs::path dir = a.getOr("dir", fs::temp_directory_path().string());
+    std::error_code ec;
+    fs::create_directories(dir, ec);
+    if (ec) fail(ErrorCategory::Io, dir.string(), ": cannot create the benchmark folder (", ec.message(), ")");
+    return dir;
+}
+
 }  // namespace
 
 /// volcast bench stream: the scale demonstration of issue 5. Sparse nested shells of a fixed
@@ -126,7 +136,7 @@ ChildRun runSelf(const std::vector<std::string>& args, const fs::path& stdoutFil
 /// process under a 256 MiB atlas and a 1 GiB host cache; the largest also at full budget.
 int benchStream(const Args& a) {
     const std::vector<int64_t> extents = parseSizes(a.getOr("extents", "256,512,1024,2048"), "--extents");
-    const fs::path dir = a.getOr("dir", fs::temp_directory_path().string());
+    const fs::path dir = scratchDir(a);
     const std::string size = a.getOr("width", "1024");
     const std::string tf = (fs::path(VOLCAST_SOURCE_DIR) / "tools" / "tf" / "shells.json").string();
     std::printf("%-6s %12s %9s %6s %9s %9s %12s %10s %10s %10s %10s\n", "extent", "dense", "convert s",
@@ -199,7 +209,7 @@ int benchStream(const Args& a) {
 int benchDicom(const Args& a) {
     if (a.positional.size() != 2)
         fail(ErrorCategory::Usage, "volcast bench dicom: expected a DICOM folder");
-    const fs::path dir = a.getOr("dir", fs::temp_directory_path().string());
+    const fs::path dir = scratchDir(a);
     const std::string input = a.positional[1];
     const int repeats = 3;
     const fs::path store = dir / "volcast-bench-dicom.volcast";
@@ -461,7 +471,7 @@ void compareWithVtk(vk::Context& context, const fs::path& dir, store::StoreReade
 /// reference at the same settings.
 int benchRender(const Args& a) {
     const bool quick = a.has("quick");
-    const fs::path dir = fs::path(a.getOr("dir", fs::temp_directory_path().string())) /
+    const fs::path dir = scratchDir(a) /
                          str("volcast-bench-render-", getpid());
     fs::create_directories(dir);
     struct Volume {
@@ -617,7 +627,7 @@ int benchSweep(const Args& a) {
     o.quick = a.has("quick");
     o.out = a.getOr("output", "volcast-sweep");
     o.force = a.has("force");
-    o.scratch = fs::path(a.getOr("dir", fs::temp_directory_path().string())) / str("volcast-sweep-", getpid());
+    o.scratch = scratchDir(a) / str("volcast-sweep-", getpid());
     if (a.positional.size() == 2) o.store = a.positional[1];
     else if (a.positional.size() > 2) fail(ErrorCategory::Usage, "volcast bench sweep: expected at most one store");
     if (a.has("tf")) {
@@ -658,7 +668,7 @@ int runBench(const Args& a) {
     if (a.positional.empty() || a.positional[0] != "convert")
         fail(ErrorCategory::Usage, "volcast bench: expected 'convert' or 'dicom' (see 'volcast help bench')");
     const std::vector<int64_t> sizes = parseSizes(a.getOr("sizes", "512,1024"), "--sizes");
-    const fs::path dir = a.getOr("dir", fs::temp_directory_path().string());
+    const fs::path dir = scratchDir(a);
     const std::string gradient = a.getOr("gradient", "cd6");
     const int repeats = repeatCount(a, 3);
     nlohmann::json results = nlohmann::json::array();
