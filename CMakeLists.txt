@@ -151,7 +151,7 @@ volcast_module(synth
     SOURCES src/synth/Phantom.cpp
     PUBLIC volcast::converters)
 
-# Analyses behind the benchmarks (issue 7): the estimator accuracy study, the run-time
+# Analyses behind the benchmarks: the estimator accuracy study, the run-time
 # against error sweep.
 volcast_module(study
     SOURCES src/study/EstimatorAccuracy.cpp src/study/Sweep.cpp

@@ -1,6 +1,6 @@
 #pragma once
 /// @file CurveEditor.h
-/// The model behind the viewer's transfer-function panel (issue 6): one 1D function's control
+/// The model behind the viewer's transfer-function panel: one 1D function's control
 /// points inserted, removed, dragged and recoloured, each edit leaving a function the parser
 /// would accept (at least one point, x strictly increasing, components in [0, 1]). It holds
 /// no window state, so it is unit-tested on its own; the viewer draws points() and forwards

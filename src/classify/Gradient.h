@@ -7,7 +7,7 @@
 ///   neighbours across it with Sobel weights (1 2 1) x (1 2 1) / 16. It is exact on linear
 ///   fields like cd6, and smoother (less noise-sensitive); see the README for its accuracy.
 ///
-/// - adaptive: ours, not the paper's (issue 7, README "Estimator accuracy"). Five candidate
+/// - adaptive: ours, not the paper's (README "Estimator accuracy"). Five candidate
 ///   estimators, sharpest (least bias, most noise) first: 4th-order central differences
 ///   (1 -8 0 8 -1)/12; the same with (1 2 1)/4 smoothing across the axis; cd27 (Sobel); 4th-order
 ///   differences with (1 4 6 4 1)/16 smoothing across; central differences with that smoothing.

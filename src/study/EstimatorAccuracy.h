@@ -1,6 +1,6 @@
 #pragma once
 /// @file EstimatorAccuracy.h
-/// The estimator accuracy study of issue 7: every gradient estimator against the analytic
+/// The estimator accuracy study: every gradient estimator against the analytic
 /// gradient of the Marschner-Lobb signal (f_M = 6, alpha = 0.25 on [-1, 1]^3), clean and
 /// with Gaussian noise, at grid points and at sample positions along rays, with the cost of
 /// each estimate and the error of eq. 7's curvature built on it.

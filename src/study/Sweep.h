@@ -1,7 +1,7 @@
 #pragma once
 /// @file Sweep.h
 /// `volcast bench sweep`: run time against error for every setting that trades one for the
-/// other (issue 7). One factor at a time is varied from a baseline (step 0.5 voxel,
+/// other. One factor at a time is varied from a baseline (step 0.5 voxel,
 /// dynamic-cd6 d = 1, in-shader trilinear filtering, r32f atlas, opacity correction on, early
 /// termination at 0.99, level 0, 32^3 bricks); each variant is timed on the GPU (median and
 /// spread of repeated frames after a warm-up frame, all bricks resident) and compared with one

@@ -1,6 +1,6 @@
 #pragma once
 /// @file Viewer.h
-/// `volcast view`: the interactive viewer (issue 6). A GLFW window with a Vulkan swapchain
+/// `volcast view`: the interactive viewer. A GLFW window with a Vulkan swapchain
 /// shows the same ray caster as `volcast render` (vk::VolumeRenderer, no second renderer),
 /// progressively: each displayed frame runs a few passes (renderStep), so a moving camera
 /// shows what is resident while the requested bricks stream in (one pyramid level coarser

@@ -232,6 +232,7 @@ struct VolumeRenderer::Impl {
     std::vector<LevelPlan> plans;
     std::vector<LevelGeometry> geometry;
     double baseMm = 1;  ///< baseVoxelMm of the store (RenderSettings.h)
+    RaySampling sampling;  ///< of the frame's level: setLevel sets it, setCamera's rays use it
     int64_t totalPages = 0;
     std::unique_ptr<AtlasSlots> slots;
     std::unique_ptr<store::BrickCache> cache;
@@ -283,6 +284,7 @@ struct VolumeRenderer::Impl {
     /// slots, those that become transparent give them up.
     void replan(const TransferFunction& transfer);
     void setLevel(int level);
+    /// The rays of camera @p c at @p level; after setLevel(level).
     void setCamera(const Camera& c, int level);
     int64_t countFrustum(const Camera& c, int level) const;
     /// Makes as many of @p requested (page indices of @p level) resident as the atlas allows;
@@ -690,7 +692,7 @@ void VolumeRenderer::Impl::setLevel(int level) {
     p->indexToWorldT0 = v4(w2i[0], w2i[4], w2i[8], 0);
     p->indexToWorldT1 = v4(w2i[1], w2i[5], w2i[9], 0);
     p->indexToWorldT2 = v4(w2i[2], w2i[6], w2i[10], 0);
-    const RaySampling sampling = raySampling(s, baseMm, level, tf.unitDistanceMm);
+    sampling = raySampling(s, baseMm, level, tf.unitDistanceMm);
     p->dims = v4(double(L.dims[0]), double(L.dims[1]), double(L.dims[2]), 0);
     p->bricks = {int32_t(L.bricks[0]), int32_t(L.bricks[1]), int32_t(L.bricks[2]), m.brickSize};
     p->misc = v4(s.ertThreshold, m.background.value_or(0.0), s.gradientDistance,
@@ -726,7 +728,7 @@ void VolumeRenderer::Impl::setCamera(const Camera& c, int level) {
     // its length is index units per mm in this direction), so steps of stepMm are the same
     // world length in every direction.
     const Affine w2i = inverseAffine(info.indexToWorld);
-    const double stepMm = raySampling(s, baseMm, level, tf.unitDistanceMm).stepMm;
+    const double stepMm = sampling.stepMm;  // setLevel's, for this level
     const Vec3d lo{-0.5, -0.5, -0.5};
     const Vec3d hi{double(L.dims[0]) - 0.5, double(L.dims[1]) - 0.5, double(L.dims[2]) - 0.5};
     auto* out = static_cast<float*>(rays->mapped);

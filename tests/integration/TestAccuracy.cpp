@@ -86,6 +86,19 @@ TransferFunction tableTf(const store::StoreManifest& m) {
     return tf;
 }
 
+/// Opposite corners of the level-0 box in world space, and its centre.
+struct WorldBox {
+    Vec3d lo, hi, centre;
+};
+WorldBox worldBox(const store::StoreManifest& m) {
+    const Affine& w = m.levels[0].indexToWorld;
+    WorldBox b;
+    b.lo = transformPoint(w, {-0.5, -0.5, -0.5});
+    b.hi = transformPoint(w, {m.dims[0] - 0.5, m.dims[1] - 0.5, m.dims[2] - 0.5});
+    for (size_t a = 0; a < 3; ++a) b.centre[a] = (b.lo[a] + b.hi[a]) / 2;
+    return b;
+}
+
 struct Scan {
     std::string name;
     std::filesystem::path store;
@@ -100,11 +113,9 @@ void agree(const Scan& scan, store::StoreReader& reader, const std::string& tfNa
     s.width = s.height = 48;
     s.gradient = gradient;
     const auto& m = reader.manifest();
-    Affine w = m.levels[0].indexToWorld;
-    const Vec3d lo = transformPoint(w, {-0.5, -0.5, -0.5});
-    const Vec3d hi = transformPoint(w, {m.dims[0] - 0.5, m.dims[1] - 0.5, m.dims[2] - 0.5});
-    s.camera = orbitCamera({(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, (lo[2] + hi[2]) / 2},
-                           std::hypot(hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]), 35, 20, 1.2);
+    const WorldBox b = worldBox(m);
+    s.camera = orbitCamera(b.centre, std::hypot(b.hi[0] - b.lo[0], b.hi[1] - b.lo[1], b.hi[2] - b.lo[2]),
+                           35, 20, 1.2);
     const Image ref = renderReference(reader, tf, s);
     double peak = 0;
     for (size_t i = 3; i < ref.rgba.size(); i += 4) peak = std::max(peak, double(ref.rgba[i]));
@@ -312,13 +323,10 @@ TEST_F(RealScans, ClassifiedInputsAgreeOnASliceThroughEachScan) {
         s.lod = LOD_AUTO;
         s.width = s.height = 48;
         s.gradient = c.gradient;
-        const Affine& w = m.levels[0].indexToWorld;
-        const Vec3d lo = transformPoint(w, {-0.5, -0.5, -0.5});
-        const Vec3d hi = transformPoint(w, {m.dims[0] - 0.5, m.dims[1] - 0.5, m.dims[2] - 0.5});
-        const Vec3d mid{(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, (lo[2] + hi[2]) / 2};
-        s.camera.eye = mid;
-        s.camera.target = {mid[0] + 0.1, mid[1] + 1, mid[2] + 0.2};
-        s.camera.orthographicWidth = std::max(std::fabs(hi[0] - lo[0]), std::fabs(hi[2] - lo[2]));
+        const WorldBox b = worldBox(m);
+        s.camera.eye = b.centre;
+        s.camera.target = {b.centre[0] + 0.1, b.centre[1] + 1, b.centre[2] + 0.2};
+        s.camera.orthographicWidth = std::max(std::fabs(b.hi[0] - b.lo[0]), std::fabs(b.hi[2] - b.lo[2]));
         std::vector<LevelGeometry> levels;
         for (const auto& l : m.levels) levels.push_back({l.layout.dims, l.indexToWorld});
         const int level = chooseLevel(s.camera, s.width, s.height, levels, LOD_AUTO);

@@ -1,4 +1,4 @@
-// Numerical stability (issue 7): extreme values, spacings, estimator parameters, steps,
+// Numerical stability: extreme values, spacings, estimator parameters, steps,
 // positions and degenerate shapes. Each case renders on the GPU and with the double
 // reference and requires a finite image within the GPU-vs-reference bounds of TestVulkan
 // (rmse < 1e-4, max < 1e-2 on linear RGBA) unless the case says why it differs.

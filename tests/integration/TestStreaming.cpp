@@ -1,4 +1,4 @@
-// Out-of-core streaming (issue 5) on lavapipe: images independent of the atlas budget, only
+// Out-of-core streaming on lavapipe: images independent of the atlas budget, only
 // the bricks a view needs loaded, level of detail, faults named. Small sizes: CI runs these.
 #include "TestSupport.h"
 #include "VulkanSupport.h"

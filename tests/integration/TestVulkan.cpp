@@ -325,7 +325,7 @@ TEST(Vulkan, RealChestCtBoneCoverage) {
     const double coverage = double(opaque) / (128.0 * 128.0);
     std::printf("chest CT bone coverage %.4f, bricks resident %lld of %lld\n", coverage,
                 (long long)stats.bricksResident, (long long)stats.bricks);
-    // Measured 0.0805 on lavapipe (2026-12-12); a GPU may differ by float round-off at edges.
+    // Measured 0.0805 on lavapipe; a GPU may differ by float round-off at edges.
     EXPECT_NEAR(coverage, /*measured=*/0.0805, /*tolerance=*/0.005);
     EXPECT_EQ(context().validationErrors(), 0) << context().lastValidationMessage();
 }

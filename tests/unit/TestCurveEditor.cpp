@@ -1,4 +1,4 @@
-// The transfer-function editor's model (issue 6), without a window.
+// The transfer-function editor's model, without a window.
 #include "classify/CurveEditor.h"
 #include "core/Error.h"
 

@@ -131,7 +131,7 @@ fs::path scratchDir(const Args& a) {
 
 }  // namespace
 
-/// volcast bench stream: the scale demonstration of issue 5. Sparse nested shells of a fixed
+/// volcast bench stream: the scale demonstration. Sparse nested shells of a fixed
 /// physical size (512 mm) at growing extents, converted once, rendered at 1024^2 in a child
 /// process under a 256 MiB atlas and a 1 GiB host cache; the largest also at full budget.
 int benchStream(const Args& a) {
