@@ -71,7 +71,7 @@ volcast_module(classify
 # The only module that includes OpenVDB (a TU with openvdb.h costs ~10 s and 0.6 GB to compile).
 volcast_module(volume
     SOURCES src/volume/StoreSchema.cpp src/volume/Manifest.cpp src/volume/StoreWriter.cpp
-            src/volume/StoreReader.cpp src/volume/BrickStats.cpp src/volume/BrickCache.cpp
+            src/volume/StoreReader.cpp src/volume/BrickStats.cpp
             src/volume/VdbFile.cpp
             src/volume/Histogram2D.cpp src/volume/MagnitudeHistogram.cpp
     PUBLIC volcast::core nlohmann_json::nlohmann_json
@@ -82,8 +82,7 @@ set_source_files_properties(src/volume/BrickStats.cpp PROPERTIES
 
 # Camera, render settings, geometry and images: shared by the Vulkan path and the reference.
 volcast_module(render
-    SOURCES src/render/Camera.cpp src/render/RenderSettings.cpp src/render/Geometry.cpp src/render/Lod.cpp
-            src/render/SkipMap.cpp
+    SOURCES src/render/Camera.cpp src/render/RenderSettings.cpp src/render/Geometry.cpp
             src/render/Image.cpp src/render/StoreTransferFunction.cpp
     PUBLIC volcast::core volcast::classify volcast::volume nlohmann_json::nlohmann_json
     PRIVATE ${CMAKE_DL_LIBS})
@@ -97,10 +96,20 @@ set_target_properties(volcast_imageio PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${PROJ
 target_compile_definitions(volcast_render PRIVATE VOLCAST_MODULE_DIR="${PROJECT_BINARY_DIR}")
 add_dependencies(volcast_render volcast_imageio)
 
+# Brick streaming without a GPU: level of detail, page planning, atlas layout and slots, the
+# host brick cache, slot filling, the skip map. Backends implement stream::AtlasBackend.
+volcast_module(stream
+    SOURCES src/stream/Lod.cpp src/stream/PagePlan.cpp src/stream/AtlasLayout.cpp
+            src/stream/AtlasSlots.cpp src/stream/BrickCache.cpp src/stream/SlotFill.cpp
+            src/stream/SkipMap.cpp src/stream/BrickStreamer.cpp
+    PUBLIC volcast::volume volcast::classify volcast::render
+    PRIVATE TBB::tbb)
+target_include_directories(volcast_stream PRIVATE ${PROJECT_SOURCE_DIR}/shaders)
+
 # The oracle: an independent double-precision CPU ray caster over the original voxels.
 volcast_module(reference
     SOURCES src/reference/ReferenceRenderer.cpp
-    PUBLIC volcast::volume volcast::classify volcast::render
+    PUBLIC volcast::volume volcast::classify volcast::render volcast::stream
     PRIVATE TBB::tbb)
 
 # Shaders compile at build time into SPIR-V arrays in a header: nothing is read at run time.
@@ -127,8 +136,8 @@ add_custom_target(volcast_shaders DEPENDS ${VOLCAST_SHADER_DIR}/raycast.spv.h
 
 # The only module that includes Vulkan.
 volcast_module(vk
-    SOURCES src/vk/VkContext.cpp src/vk/VkRenderer.cpp src/vk/AtlasSlots.cpp
-    PUBLIC volcast::volume volcast::classify volcast::render Vulkan::Vulkan
+    SOURCES src/vk/VkContext.cpp src/vk/VkRenderer.cpp
+    PUBLIC volcast::volume volcast::classify volcast::render volcast::stream Vulkan::Vulkan
     PRIVATE TBB::tbb)
 target_include_directories(volcast_vk PRIVATE ${VOLCAST_SHADER_DIR} ${PROJECT_SOURCE_DIR}/shaders)
 # Vulkan's idiom `VkXCreateInfo info{VK_STRUCTURE_TYPE_...}` value-initialises the rest.

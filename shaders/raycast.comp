@@ -37,7 +37,8 @@ layout(constant_id = 4) const bool FILTER_IN_SHADER = true;
 layout(constant_id = 5) const int BRICK_SIZE = 32;
 // The density is the gradient atlas's w (instead of the magnitude, which the TF does not read).
 layout(constant_id = 6) const bool PACKED = false;
-const int CELL = BRICK_SIZE / 4 > 8 ? BRICK_SIZE / 4 : 8;  // the host's cellSize()
+const int CELL = BRICK_SIZE / int(CELLS_PER_BRICK_EDGE) > int(CELL_MIN_EDGE)
+                     ? BRICK_SIZE / int(CELLS_PER_BRICK_EDGE) : int(CELL_MIN_EDGE);  // stream::cellEdge
 
 const bool TF_KIND_READS_GMAG = TF_KIND == TF_GRADIENT || TF_KIND == TF_THRESHOLDED ||
                                 TF_KIND == TF_WEIGHTED_2D || TF_KIND == TF_TABLE_2D ||

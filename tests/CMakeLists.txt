@@ -20,6 +20,7 @@ add_executable(volcast_tests
     integration/TestPhysicalUnits.cpp
     integration/TestAccuracy.cpp
     unit/TestStreamingParts.cpp
+    unit/TestBrickStreamer.cpp
     unit/TestCurveEditor.cpp)
 target_link_libraries(volcast_tests PRIVATE volcast::converters volcast::synth volcast::study volcast::reference
     volcast::vk volcast::warnings

@@ -1,7 +1,7 @@
-// Shared between GLSL (shaders/*.comp) and C++ (src/vk/): binding indices, workgroup size,
-// page-table codes and the std140 parameter block. Compiles as both, like NanoVDB's PNanoVDB.h.
-// Every struct member is a 16-byte vector so std140 and C++ layouts agree without padding
-// rules; TestVkLayout checks each offset.
+// Shared between GLSL (shaders/*.comp) and C++ (src/vk/, src/stream/): binding indices,
+// workgroup size, page-table codes, cell and LUT sizes and the std140 parameter block.
+// Compiles as both, like NanoVDB's PNanoVDB.h. Every struct member is a 16-byte vector so
+// std140 and C++ layouts agree without padding rules; TestShaderLayout checks each offset.
 #ifndef VOLCAST_SHADERS_SHARED_H
 #define VOLCAST_SHADERS_SHARED_H
 
@@ -62,7 +62,15 @@ VC_CONST SHADING_NONE = 0;
 VC_CONST SHADING_PHONG = 1;
 VC_CONST SHADING_BLINN_PHONG = 2;
 
-VC_CONST MAX_SPHERE_SAMPLES = 1024;  // n of eq. 3; n / 2 directions are stored
+VC_CONST MAX_SPHERE_SAMPLES = 1024;
+
+// Texels per baked TF row (BINDING_LUT); the host decides transparency at the same resolution.
+VC_CONST LUT_SIZE = 4096;
+
+// Empty-space skipping inside bricks: cells of max(CELL_MIN_EDGE, brick / CELLS_PER_BRICK_EDGE)
+// voxels a side, so a brick has at most 4^3 cells (one bit each in a 64-bit mask).
+VC_CONST CELL_MIN_EDGE = 8;
+VC_CONST CELLS_PER_BRICK_EDGE = 4;  // n of eq. 3; n / 2 directions are stored
 
 // A ray's progress between passes: rays stop at a brick that is not resident, ask for it and
 // resume there in the next pass, with the same samples composited in the same order.

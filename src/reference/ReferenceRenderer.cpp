@@ -2,7 +2,7 @@
 
 #include "core/Error.h"
 #include "render/Geometry.h"
-#include "render/Lod.h"
+#include "stream/Lod.h"
 #include "render/StoreTransferFunction.h"
 
 #include <tbb/parallel_for.h>
@@ -111,7 +111,7 @@ public:
     /// Straight RGBA of the sample at index position @p p seen along world direction @p dir.
     Rgba shade(const Vec3d& p, const Vec3d& dir) const {
         const bool needGradient =
-            mTf.usesGradientMagnitude() || mTf.usesShading() || mTf.usesCurvature();
+            mTf.usesGradient();
         Vec3d g{};
         double gmag = 0;
         if (needGradient) {
@@ -203,10 +203,8 @@ Image renderReference(store::StoreReader& store, const TransferFunction& transfe
     const auto start = std::chrono::steady_clock::now();
     const store::StoreManifest& m = store.manifest();
     const TransferFunction tf = bindToStore(transfer, m);
-    std::vector<LevelGeometry> levels;
-    for (const auto& l : m.levels) levels.push_back({l.layout.dims, l.indexToWorld});
     const int level =
-        chooseLevel(settings.camera, settings.width, settings.height, levels, settings.lod);
+        stream::chooseLevel(settings.camera, settings.width, settings.height, m, settings.lod);
     const store::LevelInfo& info = m.levels[size_t(level)];
     Volume v;
     v.dims = info.layout.dims;
@@ -215,7 +213,7 @@ Image renderReference(store::StoreReader& store, const TransferFunction& transfe
     v.worldToIndex = inverseAffine(v.indexToWorld);
     v.density = store.readLevel(level, Channel::Density);
     const bool precomputed = precomputedEstimator(settings.gradient) != nullptr && !exactGradient;
-    const bool needGradient = tf.usesGradientMagnitude() || tf.usesShading() || tf.usesCurvature();
+    const bool needGradient = tf.usesGradient();
     if (precomputed && needGradient) {
         const std::string want = precomputedEstimator(settings.gradient);
         if (m.gradientEstimator != want)

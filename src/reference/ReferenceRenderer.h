@@ -19,14 +19,14 @@ namespace volcast {
 
 struct ReferenceStats {
     int64_t samples = 0;  ///< samples classified (inside the volume, before termination)
-    int level = 0;        ///< pyramid level rendered (settings.lod, or render/Lod.h's rule)
+    int level = 0;        ///< pyramid level rendered (settings.lod, or stream/Lod.h's rule)
     double seconds = 0;
 };
 
 /// A known gradient field (units per mm) at a world position (mm).
 using WorldGradient = std::function<std::array<double, 3>(const std::array<double, 3>& worldMm)>;
 
-/// Renders the level that settings.lod picks (render/Lod.h). Throws Error(Usage) when the
+/// Renders the level that settings.lod picks (stream/Lod.h). Throws Error(Usage) when the
 /// settings need a channel the store lacks (precomputed gradients without --store-gradient, or
 /// of another estimator). With @p exactGradient, gradients (shading, magnitude, curvature) come
 /// from it instead of any estimator: the ground truth of an analytic test volume, so that a

@@ -3,7 +3,7 @@
 /// What both renderers (Vulkan and the CPU reference) are asked to do, and the sampling
 /// contract they share. Lengths along rays are world lengths (mm), so a scan renders with the
 /// same optical depth per millimetre in every direction, whatever its voxel shape:
-///  - A frame renders one pyramid level (`lod`, see render/Lod.h). Index space is that level's
+///  - A frame renders one pyramid level (`lod`, see stream/Lod.h). Index space is that level's
 ///    voxel coordinates (voxel centres at integers); the volume is the box
 ///    [-0.5, dims - 0.5]^3 and values are trilinear over voxels clamped to the edge.
 ///  - A ray is the camera's world ray o + s u (u unit length, s in mm). In index space it is
@@ -96,7 +96,7 @@ struct RenderSettings {
     std::array<double, 4> background{0, 0, 0, 0};  ///< straight RGBA under the volume
     TextureFilter filter = TextureFilter::Auto;
     bool jitter = false;             ///< per-pixel sample offset (see jitterOffset)
-    int lod = 0;                     ///< pyramid level, or LOD_AUTO (render/Lod.h's rule)
+    int lod = 0;                     ///< pyramid level, or LOD_AUTO (stream/Lod.h's rule)
     AtlasFormat atlasFormat = AtlasFormat::Float32;  ///< GPU only
     /// Off: TF opacities are taken per sample, whatever the step (what a renderer without
     /// opacity correction does; for benchmarks that measure what the correction buys).

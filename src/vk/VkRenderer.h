@@ -28,9 +28,9 @@ namespace volcast::vk {
 
 class Context;
 
-/// Memory the renderer may use. 0 picks the default (printed with -v): for the atlas, half
-/// the device's largest device-local heap, at most 2 GiB (lavapipe binds no larger 3D image);
-/// for the host brick cache, a quarter of physical RAM, at most 4 GiB.
+/// Memory the renderer may use. 0 picks the default (printed with -v; stream/AtlasLayout.h):
+/// for the atlas, half the device's largest device-local heap, at most 2 GiB (lavapipe binds
+/// no larger 3D image); for the host brick cache, a quarter of physical RAM, at most 4 GiB.
 struct StreamingOptions {
     int64_t gpuBudget = 0;   ///< atlas bytes (density and, when used, gradient atlas)
     int64_t hostBudget = 0;  ///< decoded bricks kept in RAM
@@ -64,7 +64,7 @@ struct GpuStats {
 };
 
 /// A prepared scene: pages planned for every level, atlas and pipeline built once; then any
-/// number of frames from different cameras (each frame picks its level, see render/Lod.h).
+/// number of frames from different cameras (each frame picks its level, see stream/Lod.h).
 /// Bricks stay resident across frames, evicted least recently used first.
 class VolumeRenderer {
 public:
@@ -105,10 +105,5 @@ private:
 Image renderVulkan(Context& context, store::StoreReader& store, const TransferFunction& tf,
                    const RenderSettings& settings, GpuStats* stats = nullptr,
                    const StreamingOptions& streaming = {});
-
-/// The atlas apron (voxels) that a scene's stencil needs: trilinear interpolation needs one
-/// voxel; gradients on the fly at distance d or radius r, and curvature at distance d_k, add
-/// their reach, so every sample reads only its own brick's slot.
-int stencilApron(const TransferFunction& tf, const RenderSettings& settings);
 
 }  // namespace volcast::vk

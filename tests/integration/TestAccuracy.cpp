@@ -29,7 +29,7 @@
 #include "converters/raw/RawReader.h"
 #include "reference/ReferenceRenderer.h"
 #include "render/Geometry.h"
-#include "render/Lod.h"
+#include "stream/Lod.h"
 #include "render/StoreTransferFunction.h"
 #include "synth/Phantom.h"
 #include "vk/VkContext.h"
@@ -327,9 +327,7 @@ TEST_F(RealScans, ClassifiedInputsAgreeOnASliceThroughEachScan) {
         s.camera.eye = b.centre;
         s.camera.target = {b.centre[0] + 0.1, b.centre[1] + 1, b.centre[2] + 0.2};
         s.camera.orthographicWidth = std::max(std::fabs(b.hi[0] - b.lo[0]), std::fabs(b.hi[2] - b.lo[2]));
-        std::vector<LevelGeometry> levels;
-        for (const auto& l : m.levels) levels.push_back({l.layout.dims, l.indexToWorld});
-        const int level = chooseLevel(s.camera, s.width, s.height, levels, LOD_AUTO);
+        const int level = stream::chooseLevel(s.camera, s.width, s.height, m, LOD_AUTO);
         for (const Probe& p : probes(m, level)) {
             RenderSettings ps = s;
             if (std::string(p.name) == "curvature") {

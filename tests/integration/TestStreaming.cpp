@@ -7,7 +7,6 @@
 #include "core/Error.h"
 #include "reference/ReferenceRenderer.h"
 #include "render/Geometry.h"
-#include "render/Lod.h"
 #include "synth/Phantom.h"
 #include "vk/VkContext.h"
 #include "vk/VkRenderer.h"

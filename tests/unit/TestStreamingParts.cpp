@@ -4,48 +4,49 @@
 
 #include "converters/Convert.h"
 #include "core/Error.h"
-#include "render/Lod.h"
+#include "stream/Lod.h"
 #include "render/RenderSettings.h"
-#include "render/SkipMap.h"
+#include "stream/SkipMap.h"
 #include "synth/Phantom.h"
-#include "vk/AtlasSlots.h"
-#include "volume/BrickCache.h"
+#include "stream/AtlasSlots.h"
+#include "stream/BrickCache.h"
 #include "volume/Histogram2D.h"
 
 #include <cmath>
 #include <random>
 
 using namespace volcast;
+using namespace volcast::stream;
 
 TEST(AtlasSlots, FillsFreeSlotsThenEvictsTheLeastRecentlyUsed) {
-    vk::AtlasSlots slots(3);
+    stream::AtlasSlots slots(3);
     slots.beginBatch();
     for (int64_t key : {10, 11, 12}) {
         const auto a = slots.assign(key);
-        EXPECT_NE(a.slot, vk::AtlasSlots::NONE);
-        EXPECT_EQ(a.evicted, vk::AtlasSlots::NONE);
+        EXPECT_NE(a.slot, stream::AtlasSlots::NONE);
+        EXPECT_EQ(a.evicted, stream::AtlasSlots::NONE);
     }
     // Full, and every slot belongs to this batch: nothing can be given up.
-    EXPECT_EQ(slots.assign(13).slot, vk::AtlasSlots::NONE);
+    EXPECT_EQ(slots.assign(13).slot, stream::AtlasSlots::NONE);
     slots.beginBatch();
     slots.touch(slots.find(10));  // 11 is now the oldest, then 12
     const auto a = slots.assign(13);
     EXPECT_EQ(a.evicted, 11);
-    EXPECT_EQ(slots.find(11), vk::AtlasSlots::NONE);
+    EXPECT_EQ(slots.find(11), stream::AtlasSlots::NONE);
     EXPECT_EQ(slots.find(13), a.slot);
     const auto b = slots.assign(14);
     EXPECT_EQ(b.evicted, 12);
     // 10 is the only slot not filled in this batch.
     const auto c = slots.assign(15);
     EXPECT_EQ(c.evicted, 10);
-    EXPECT_EQ(slots.assign(16).slot, vk::AtlasSlots::NONE);
+    EXPECT_EQ(slots.assign(16).slot, stream::AtlasSlots::NONE);
     slots.release(slots.find(13));
     EXPECT_EQ(slots.occupied(), 2);
-    EXPECT_EQ(slots.assign(16).evicted, vk::AtlasSlots::NONE);
+    EXPECT_EQ(slots.assign(16).evicted, stream::AtlasSlots::NONE);
 }
 
 TEST(AtlasSlots, TouchInsideABatchKeepsItsSlotsPinned) {
-    vk::AtlasSlots slots(2);
+    stream::AtlasSlots slots(2);
     slots.beginBatch();
     slots.assign(1);
     slots.beginBatch();
@@ -53,7 +54,7 @@ TEST(AtlasSlots, TouchInsideABatchKeepsItsSlotsPinned) {
     slots.touch(slots.find(1));  // 1 becomes newer than 2, but 2 is pinned in this batch
     const auto a = slots.assign(3);
     EXPECT_EQ(a.evicted, 1);
-    EXPECT_THROW(vk::AtlasSlots{0}, Error);
+    EXPECT_THROW(stream::AtlasSlots{0}, Error);
 }
 
 namespace {
@@ -74,8 +75,8 @@ TEST(BrickCache, KeepsToItsBudgetAndEvictsTheOldest) {
     store::StoreReader reader(denseStore(dir / "ramp.volcast", {32, 16, 16},
                                          [](int64_t i, int64_t j, int64_t k) { return double(i + j + k); }));
     const int64_t brickBytes = 8 * 8 * 8 * 4;
-    store::BrickCache cache(reader, 3 * brickBytes);
-    using K = store::BrickCache::Kind;
+    stream::BrickCache cache(reader, 3 * brickBytes);
+    using K = stream::BrickCache::Kind;
     auto b0 = cache.get(0, {0, 0, 0}, K::Density);
     EXPECT_EQ(b0->density[1], 1.0f);  // voxel (1, 0, 0)
     cache.get(0, {1, 0, 0}, K::Density);

@@ -10,7 +10,6 @@
 #include "synth/Phantom.h"
 #include "reference/ReferenceRenderer.h"
 #include "render/Geometry.h"
-#include "render/Lod.h"
 #include "vk/VkContext.h"
 #include "view/Viewer.h"
 #include "vk/VkRenderer.h"

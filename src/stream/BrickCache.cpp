@@ -1,6 +1,6 @@
-#include "volume/BrickCache.h"
+#include "stream/BrickCache.h"
 
-namespace volcast::store {
+namespace volcast::stream {
 
 BrickCache::BrickCache(StoreReader& reader, int64_t budgetBytes)
     : mReader(reader), mBudget(std::max<int64_t>(budgetBytes, 0)) {}
@@ -45,4 +45,4 @@ BrickCacheStats BrickCache::stats() const {
     return mStats;
 }
 
-}  // namespace volcast::store
+}  // namespace volcast::stream

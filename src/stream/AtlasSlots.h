@@ -11,7 +11,7 @@
 #include <utility>
 #include <vector>
 
-namespace volcast::vk {
+namespace volcast::stream {
 
 class AtlasSlots {
 public:
@@ -52,4 +52,4 @@ private:
     uint64_t mClock = 0, mBatch = 1;
 };
 
-}  // namespace volcast::vk
+}  // namespace volcast::stream

@@ -1,6 +1,6 @@
 #pragma once
 /// @file BrickCache.h
-/// Decoded bricks in RAM under a byte budget (`--host-budget`), least recently used evicted
+/// Decoded bricks in RAM under a byte budget (the host budget), least recently used evicted
 /// first. Renderers gather atlas slots (a brick plus an apron of its neighbours' voxels) from
 /// it, so a brick read for one slot's apron is not read again for its own slot. Thread-safe:
 /// worker threads decode misses in parallel; a brick being used stays valid after eviction
@@ -13,7 +13,10 @@
 #include <memory>
 #include <mutex>
 
-namespace volcast::store {
+namespace volcast::stream {
+using store::Index3;
+using store::Channel;
+using store::StoreReader;
 
 /// One brick's voxels (brickExtent of them, x fastest). Density bricks hold only density;
 /// gradient bricks the gradient (3 per voxel, per mm along each index axis) and its magnitude.
@@ -61,4 +64,4 @@ private:
     BrickCacheStats mStats;
 };
 
-}  // namespace volcast::store
+}  // namespace volcast::stream

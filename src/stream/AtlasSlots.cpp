@@ -1,10 +1,10 @@
-#include "vk/AtlasSlots.h"
+#include "stream/AtlasSlots.h"
 
 #include "core/Error.h"
 
 #include <algorithm>
 
-namespace volcast::vk {
+namespace volcast::stream {
 
 AtlasSlots::AtlasSlots(int64_t capacity) {
     if (capacity < 1) fail(ErrorCategory::Usage, "an atlas needs at least one slot");
@@ -73,4 +73,4 @@ void AtlasSlots::release(int64_t slot) {
     mFree.push_back(slot);
 }
 
-}  // namespace volcast::vk
+}  // namespace volcast::stream

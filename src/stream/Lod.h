@@ -13,11 +13,12 @@
 
 #include "render/Camera.h"
 #include "render/Geometry.h"
+#include "volume/Manifest.h"
 
 #include <cstdint>
 #include <vector>
 
-namespace volcast {
+namespace volcast::stream {
 
 /// What the level choice needs of a pyramid level.
 struct LevelGeometry {
@@ -29,6 +30,10 @@ struct LevelGeometry {
 /// LOD_AUTO for the rule above.
 int chooseLevel(const Camera& camera, int width, int height,
                 const std::vector<LevelGeometry>& levels, int lod);
+/// The same for the levels of a store.
+int chooseLevel(const Camera& camera, int width, int height, const store::StoreManifest& m, int lod);
+/// What chooseLevel needs of each of @p m's levels.
+std::vector<LevelGeometry> levelGeometry(const store::StoreManifest& m);
 
 /// World-space size of one pixel at depth @p depth (mm along the view direction).
 double pixelFootprint(const Camera& camera, int width, int height, double depth);
@@ -38,4 +43,8 @@ double pixelFootprint(const Camera& camera, int width, int height, double depth)
 bool boxInFrustum(const Camera& camera, int width, int height, const Affine& indexToWorld,
                   const Vec3d& lo, const Vec3d& hi);
 
-}  // namespace volcast
+/// Bricks of @p level of @p m whose voxel boxes pass boxInFrustum.
+int64_t bricksInFrustum(const Camera& camera, int width, int height, const store::StoreManifest& m,
+                        int level);
+
+}  // namespace volcast::stream

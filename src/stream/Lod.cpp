@@ -1,4 +1,4 @@
-#include "render/Lod.h"
+#include "stream/Lod.h"
 
 #include "core/Error.h"
 #include "render/RenderSettings.h"
@@ -6,7 +6,7 @@
 #include <algorithm>
 #include <cmath>
 
-namespace volcast {
+namespace volcast::stream {
 namespace {
 
 /// The camera's orthonormal frame (forward, right, up), as in Camera.h.
@@ -106,4 +106,32 @@ bool boxInFrustum(const Camera& c, int width, int height, const Affine& indexToW
              allOutside([&](const Vec3d& p) { return -p[1] > ty * p[2]; }));
 }
 
-}  // namespace volcast
+std::vector<LevelGeometry> levelGeometry(const store::StoreManifest& m) {
+    std::vector<LevelGeometry> levels;
+    for (const store::LevelInfo& l : m.levels) levels.push_back({l.layout.dims, l.indexToWorld});
+    return levels;
+}
+
+int chooseLevel(const Camera& camera, int width, int height, const store::StoreManifest& m, int lod) {
+    return chooseLevel(camera, width, height, levelGeometry(m), lod);
+}
+
+int64_t bricksInFrustum(const Camera& camera, int width, int height, const store::StoreManifest& m,
+                        int level) {
+    const store::LevelInfo& info = m.levels[size_t(level)];
+    const store::LevelLayout& L = info.layout;
+    const int B = m.brickSize;
+    int64_t n = 0;
+    for (int64_t z = 0; z < L.bricks[2]; ++z)
+        for (int64_t y = 0; y < L.bricks[1]; ++y)
+            for (int64_t x = 0; x < L.bricks[0]; ++x) {
+                const Vec3d lo{double(x * B) - 0.5, double(y * B) - 0.5, double(z * B) - 0.5};
+                const Vec3d hi{double(std::min((x + 1) * B, L.dims[0])) - 0.5,
+                               double(std::min((y + 1) * B, L.dims[1])) - 0.5,
+                               double(std::min((z + 1) * B, L.dims[2])) - 0.5};
+                n += boxInFrustum(camera, width, height, info.indexToWorld, lo, hi) ? 1 : 0;
+            }
+    return n;
+}
+
+}  // namespace volcast::stream

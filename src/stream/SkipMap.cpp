@@ -1,10 +1,10 @@
-#include "render/SkipMap.h"
+#include "stream/SkipMap.h"
 
 #include "core/Error.h"
 
 #include <algorithm>
 
-namespace volcast {
+namespace volcast::stream {
 
 namespace {
 uint8_t plusOne(uint8_t v) { return uint8_t(std::min<int>(v, SKIP_DISTANCE_MAX - 1) + 1); }
@@ -49,4 +49,4 @@ void chessboardDistance(std::vector<uint8_t>& cells, const std::array<int64_t, 3
             std::copy_n(row(y + 1, z + 1) + 1, nx, cells.data() + (z * ny + y) * nx);
 }
 
-}  // namespace volcast
+}  // namespace volcast::stream

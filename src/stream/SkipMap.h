@@ -9,7 +9,7 @@
 #include <cstdint>
 #include <vector>
 
-namespace volcast {
+namespace volcast::stream {
 
 /// The largest distance stored (one byte per cell); farther cells say SKIP_DISTANCE_MAX.
 constexpr int SKIP_DISTANCE_MAX = 255;
@@ -21,4 +21,4 @@ constexpr int SKIP_DISTANCE_MAX = 255;
 /// metric (a chessboard distance is the length of a shortest 26-connected path).
 void chessboardDistance(std::vector<uint8_t>& cells, const std::array<int64_t, 3>& dims);
 
-}  // namespace volcast
+}  // namespace volcast::stream
