@@ -22,8 +22,7 @@ add_executable(volcast_tests
     unit/TestStreamingParts.cpp
     unit/TestBrickStreamer.cpp
     unit/TestCurveEditor.cpp)
-target_link_libraries(volcast_tests PRIVATE volcast::converters volcast::synth volcast::study volcast::reference
-    volcast::vk volcast::warnings
+target_link_libraries(volcast_tests PRIVATE volcast::volcast volcast::warnings
     GTest::gtest GTest::gmock GTest::gtest_main ZLIB::ZLIB TBB::tbb gdcmMSFF)
 target_include_directories(volcast_tests PRIVATE ${GDCM_INCLUDE_DIRS})
 target_include_directories(volcast_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests)
@@ -32,4 +31,23 @@ target_compile_definitions(volcast_tests PRIVATE VOLCAST_SOURCE_DIR="${PROJECT_S
     VOLCAST_SHADER_REFLECTION="${VOLCAST_SHADER_DIR}/raycast.reflection.txt")
 target_include_directories(volcast_tests PRIVATE ${PROJECT_SOURCE_DIR}/shaders)
 add_dependencies(volcast_tests volcast)
-gtest_discover_tests(volcast_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+# One label per test: `slow` takes more than about 5 s on 2 cores; of the others, `gpu` renders
+# on a Vulkan device (lavapipe in CI) and `unit` does not. `ctest -LE slow` is the fast subset,
+# `ctest -L unit` the fast tests that need no GPU. (gtest_discover_tests loses a list value in
+# PROPERTIES, so a test cannot carry two labels.) Suites are gpu as a whole; slow tests are named.
+set(GPU_SUITES "Vulkan.*:Streaming.*:Stability.*:PhysicalUnits.*:RealScans.*:RelativeTransferFunctions.*:Viewer.*:Bench.*:Sweep.*")
+set(SLOW "ConvertCli.MemoryIsBoundedByTheChunkSlabNotTheScan:Dicom.MemoryIsBoundedBySlabsNotSlices:RealScans.*:Streaming.ImageDoesNotDependOnTheAtlasBudget:Streaming.ASingleSlotStillGivesTheExactImage:Vulkan.EveryTransferFunctionKindMatchesTheReference:PhysicalUnits.BallOpacityIsItsChordOverTheUnitFromEveryDirection")
+function(discover filter labels)
+    gtest_discover_tests(volcast_tests TEST_FILTER "${filter}" DISCOVERY_TIMEOUT 60
+        PROPERTIES TIMEOUT 300 LABELS "${labels}")
+endfunction()
+discover("${GPU_SUITES}-${SLOW}" gpu)
+discover("*-${GPU_SUITES}:${SLOW}" unit)
+discover("${SLOW}" slow)
+
+# Another project builds against the installed tree with find_package(volcast).
+add_test(NAME Consumer.BuildsAndRendersAgainstTheInstalledLibrary
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.sh ${PROJECT_BINARY_DIR}
+            ${CMAKE_CURRENT_BINARY_DIR}/consumer)
+set_tests_properties(Consumer.BuildsAndRendersAgainstTheInstalledLibrary PROPERTIES
+    LABELS slow TIMEOUT 600)

@@ -12,7 +12,7 @@ packages=(
   libopenvdb-dev libopenvdb-tools libboost-iostreams-dev libtbb-dev libblosc-dev zlib1g-dev
   nlohmann-json3-dev
   libvulkan-dev vulkan-validationlayers mesa-vulkan-drivers vulkan-tools
-  glslang-tools glslang-dev
+  glslang-tools glslang-dev clang-format
   libopenimageio-dev openimageio-tools
   libgtest-dev libgmock-dev
   libgdcm-dev libgdcm-tools

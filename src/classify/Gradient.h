@@ -5,9 +5,10 @@
 /// - cd6: central differences over the six face neighbours (eq. 1), divided by the spacing.
 /// - cd27: the 3x3x3 estimator: central differences along one axis averaged over the 3x3
 ///   neighbours across it with Sobel weights (1 2 1) x (1 2 1) / 16. It is exact on linear
-///   fields like cd6, and smoother (less noise-sensitive); see the README for its accuracy.
+///   fields like cd6, and smoother (less noise-sensitive); see docs/benchmarks/estimators.md for
+///   its accuracy.
 ///
-/// - adaptive: ours, not the paper's (README "Estimator accuracy"). Five candidate
+/// - adaptive: ours, not the paper's (docs/gradients.md). Five candidate
 ///   estimators, sharpest (least bias, most noise) first: 4th-order central differences
 ///   (1 -8 0 8 -1)/12; the same with (1 2 1)/4 smoothing across the axis; cd27 (Sobel); 4th-order
 ///   differences with (1 4 6 4 1)/16 smoothing across; central differences with that smoothing.
@@ -46,7 +47,8 @@ int gradientReach(GradientEstimator e);
 namespace gradient_detail {
 /// The adaptive rule's threshold on |g_i - g_j|^2 in units of its noise variance (a chi-square
 /// variable with 3 degrees of freedom when the two agree but for noise; 20 is its 99.98%
-/// point). Chosen on the 64^3 study (README: swept 3..50), then held fixed for 41^3 and 128^3.
+/// point). Chosen on the 64^3 study (docs/benchmarks/estimators.md: swept 3..50), then held fixed
+/// for 41^3 and 128^3.
 constexpr double THRESHOLD = 20.0;
 constexpr int CANDIDATES = 5;
 /// The candidates as separable filters over offsets -3..3 (per voxel): the derivative along

@@ -324,7 +324,9 @@ public:
     bool usesShading() const { return shading.model != ShadingParams::Model::None; }
     /// Whether a renderer needs the gradient at a sample at all (its magnitude, shading or
     /// curvature).
-    bool usesGradient() const { return usesGradientMagnitude() || usesShading() || usesCurvature(); }
+    bool usesGradient() const {
+        return usesGradientMagnitude() || usesShading() || usesCurvature();
+    }
 
     /// True when every sample whose value lies in [vLo, vHi] and gradient magnitude in
     /// [gLo, gHi] is fully transparent whatever its curvature; bricks with such ranges are never

@@ -2,8 +2,8 @@
 
 #include "core/Error.h"
 #include "render/Geometry.h"
-#include "stream/Lod.h"
 #include "render/StoreTransferFunction.h"
+#include "stream/Lod.h"
 
 #include <tbb/parallel_for.h>
 
@@ -110,8 +110,7 @@ public:
 
     /// Straight RGBA of the sample at index position @p p seen along world direction @p dir.
     Rgba shade(const Vec3d& p, const Vec3d& dir) const {
-        const bool needGradient =
-            mTf.usesGradient();
+        const bool needGradient = mTf.usesGradient();
         Vec3d g{};
         double gmag = 0;
         if (needGradient) {

@@ -33,8 +33,8 @@ float srgbToLinear(float v) {
 
 namespace {
 
-/// The image-file module, loaded once on first use: next to the executable (an installed or
-/// copied volcast), else in the build tree (tests).
+/// The image-file module, loaded once on first use from volcast/ beside the shared object that
+/// holds this code (libvolcast.so, in the build tree and installed alike).
 struct ImageModule {
     decltype(&volcast_image_write) write = nullptr;
     decltype(&volcast_image_read) read = nullptr;
@@ -45,14 +45,14 @@ const ImageModule& imageModule() {
     static ImageModule module;
     static std::once_flag once;
     std::call_once(once, [] {
-        constexpr const char* NAME = "libvolcast_imageio.so";
         std::vector<std::filesystem::path> candidates;
-        std::error_code ec;
-        const auto exe = std::filesystem::read_symlink("/proc/self/exe", ec);
-        if (!ec) candidates.push_back(exe.parent_path() / NAME);
-        const std::filesystem::path built = std::filesystem::path(VOLCAST_MODULE_DIR) / NAME;
-        if (candidates.empty() || candidates.front() != built) candidates.push_back(built);
-        std::string tried;
+        Dl_info self{};
+        if (dladdr(reinterpret_cast<void*>(&imageModule), &self) && self.dli_fname) {
+            std::error_code ec;
+            const auto lib = std::filesystem::canonical(self.dli_fname, ec);
+            if (!ec) candidates.push_back(lib.parent_path() / "volcast" / "libvolcast_imageio.so");
+        }
+        std::string tried = candidates.empty() ? " the library's own path is unknown;" : "";
         for (const auto& c : candidates) {
             if (void* h = dlopen(c.c_str(), RTLD_NOW | RTLD_LOCAL)) {
                 module.write = reinterpret_cast<decltype(module.write)>(dlsym(h, "volcast_image_write"));

@@ -42,7 +42,7 @@ SlotFormat slotFormat(const TransferFunction& tf, const RenderSettings& s,
     f.edge = m.brickSize + 2 * f.apron;
     f.texels = int64_t(f.edge) * f.edge * f.edge;
     f.density = s.atlasFormat;
-    f.densityTexelBytes = f.packed ? 0
+    f.densityTexelBytes = f.packed                                ? 0
                           : s.atlasFormat == AtlasFormat::Float32 ? 4
                           : s.atlasFormat == AtlasFormat::Unorm8  ? 1
                                                                   : 2;
@@ -60,10 +60,11 @@ namespace {
 /// axis) within the 3D limit and the page table's 10 bits per axis (coordinates 0..1022);
 /// @p count is reduced to what fits. The grid is as close to a cube as it can be.
 store::Index3 slotGrid(int64_t& count, int edge, uint32_t maxDim) {
-    const int64_t perAxis = std::clamp<int64_t>(int64_t(maxDim - 1) / edge, 1,
-                                                (int64_t(1) << gpu::PAGE_SLOT_BITS) - 1);
+    const int64_t perAxis =
+        std::clamp<int64_t>(int64_t(maxDim - 1) / edge, 1, (int64_t(1) << gpu::PAGE_SLOT_BITS) - 1);
     count = std::min(count, perAxis * perAxis * perAxis);
-    const int64_t sx = std::clamp<int64_t>(int64_t(std::ceil(std::cbrt(double(count)))), 1, perAxis);
+    const int64_t sx =
+        std::clamp<int64_t>(int64_t(std::ceil(std::cbrt(double(count)))), 1, perAxis);
     const int64_t rest = (count + sx - 1) / sx;
     const int64_t sy = std::clamp<int64_t>(int64_t(std::ceil(std::sqrt(double(rest)))), 1, perAxis);
     int64_t sz = (count + sx * sy - 1) / (sx * sy);
@@ -77,13 +78,15 @@ AtlasShape atlasShape(int64_t budgetBytes, const SlotFormat& f, int64_t visibleB
     if (budgetBytes < f.bytes())
         fail(ErrorCategory::Usage, "an atlas budget of ", budgetBytes,
              " bytes is less than one atlas slot (", f.bytes(), " bytes: a ", f.brickSize,
-             "^3 brick with a ", f.apron, "-voxel apron", f.gradient ? ", density and gradient" : "",
-             ")");
+             "^3 brick with a ", f.apron, "-voxel apron",
+             f.gradient ? ", density and gradient" : "", ")");
     // No more slots than bricks that can ever be needed, nor than one image can hold.
     AtlasShape shape;
-    shape.capacity = std::min<int64_t>(budgetBytes / f.bytes(), std::max<int64_t>(visibleBricks, 1));
-    shape.capacity = std::min<int64_t>(
-        shape.capacity, limits.maxImageBytes / (f.texels * (f.gradient ? 16 : f.densityTexelBytes)));
+    shape.capacity =
+        std::min<int64_t>(budgetBytes / f.bytes(), std::max<int64_t>(visibleBricks, 1));
+    shape.capacity =
+        std::min<int64_t>(shape.capacity, limits.maxImageBytes /
+                                              (f.texels * (f.gradient ? 16 : f.densityTexelBytes)));
     shape.grid = slotGrid(shape.capacity, f.edge, limits.maxImageDimension);
     return shape;
 }

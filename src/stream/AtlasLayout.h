@@ -23,9 +23,9 @@ int stencilApron(const TransferFunction& tf, const RenderSettings& settings);
 struct SlotFormat {
     int brickSize = 0;
     int apron = 1;
-    int edge = 0;          ///< brickSize + 2 apron texels per axis
-    int64_t texels = 0;    ///< edge^3
-    bool gradient = false; ///< a gradient atlas: xyz the gradient in index units of the level
+    int edge = 0;           ///< brickSize + 2 apron texels per axis
+    int64_t texels = 0;     ///< edge^3
+    bool gradient = false;  ///< a gradient atlas: xyz the gradient in index units of the level
     /// The density rides in the gradient atlas's fourth channel (instead of the magnitude,
     /// which the TF does not read): one fetch per sample gives both, and there is no density
     /// atlas. Only for r32f, the gradient atlas's own precision.
@@ -53,8 +53,8 @@ SlotFormat slotFormat(const TransferFunction& tf, const RenderSettings& settings
 
 /// What a backend's 3D images allow.
 struct AtlasLimits {
-    uint32_t maxImageDimension = 2048;           ///< texels per axis of one 3D image
-    int64_t maxImageBytes = int64_t(2) << 30;    ///< lavapipe binds no larger 3D image
+    uint32_t maxImageDimension = 2048;         ///< texels per axis of one 3D image
+    int64_t maxImageBytes = int64_t(2) << 30;  ///< lavapipe binds no larger 3D image
 };
 
 /// Slots the atlas has and their arrangement: grid[0] x grid[1] x grid[2] slots, slot s at

@@ -19,7 +19,9 @@ int64_t AtlasSlots::find(int64_t key) const {
     return it == mIndex.end() ? NONE : it->second;
 }
 
-bool AtlasSlots::pinned(int64_t slot) const { return mBatchOf[size_t(slot)] == mBatch; }
+bool AtlasSlots::pinned(int64_t slot) const {
+    return mBatchOf[size_t(slot)] == mBatch;
+}
 
 void AtlasSlots::touch(int64_t slot) {
     const size_t s = size_t(slot);
@@ -66,8 +68,10 @@ AtlasSlots::Assignment AtlasSlots::assign(int64_t key) {
 void AtlasSlots::release(int64_t slot) {
     const size_t s = size_t(slot);
     if (mKey[s] == NONE) return;
-    if (pinned(slot)) std::erase(mPinned, slot);
-    else mByAge.erase({mLastUse[s], slot});
+    if (pinned(slot))
+        std::erase(mPinned, slot);
+    else
+        mByAge.erase({mLastUse[s], slot});
     mIndex.erase(mKey[s]);
     mKey[s] = NONE;
     mFree.push_back(slot);

@@ -42,13 +42,13 @@ public:
 private:
     bool pinned(int64_t slot) const;
 
-    std::vector<int64_t> mKey;         // per slot: brick key or NONE
-    std::vector<uint64_t> mLastUse;    // per slot: clock of the last use
-    std::vector<uint64_t> mBatchOf;    // per slot: batch that filled it
-    std::vector<int64_t> mFree;        // free slots, taken from the back
-    std::vector<int64_t> mPinned;      // filled in this batch (not evictable, not in mByAge)
+    std::vector<int64_t> mKey;       // per slot: brick key or NONE
+    std::vector<uint64_t> mLastUse;  // per slot: clock of the last use
+    std::vector<uint64_t> mBatchOf;  // per slot: batch that filled it
+    std::vector<int64_t> mFree;      // free slots, taken from the back
+    std::vector<int64_t> mPinned;    // filled in this batch (not evictable, not in mByAge)
     std::set<std::pair<uint64_t, int64_t>> mByAge;  // other occupied slots, oldest first
-    std::unordered_map<int64_t, int64_t> mIndex;     // key -> slot
+    std::unordered_map<int64_t, int64_t> mIndex;    // key -> slot
     uint64_t mClock = 0, mBatch = 1;
 };
 

@@ -14,8 +14,8 @@
 #include <mutex>
 
 namespace volcast::stream {
-using store::Index3;
 using store::Channel;
+using store::Index3;
 using store::StoreReader;
 
 /// One brick's voxels (brickExtent of them, x fastest). Density bricks hold only density;
@@ -23,7 +23,8 @@ using store::StoreReader;
 struct BrickData {
     std::vector<float> density, gradient, gradientMagnitude;
     int64_t bytes() const {
-        return int64_t((density.size() + gradient.size() + gradientMagnitude.size()) * sizeof(float));
+        return int64_t((density.size() + gradient.size() + gradientMagnitude.size()) *
+                       sizeof(float));
     }
 };
 

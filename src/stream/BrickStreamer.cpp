@@ -26,8 +26,10 @@ double msSince(std::chrono::steady_clock::time_point t0) {
 std::vector<PageRun> runsOf(const std::vector<int64_t>& pages) {
     std::vector<PageRun> runs;
     for (int64_t p : pages) {
-        if (!runs.empty() && runs.back().first + runs.back().count == p) ++runs.back().count;
-        else runs.push_back({p, 1});
+        if (!runs.empty() && runs.back().first + runs.back().count == p)
+            ++runs.back().count;
+        else
+            runs.push_back({p, 1});
     }
     return runs;
 }
@@ -37,14 +39,18 @@ std::vector<PageRun> runsOf(const std::vector<int64_t>& pages) {
 BrickStreamer::BrickStreamer(store::StoreReader& reader, const TransferFunction& tf,
                              const RenderSettings& settings, const StreamBudget& budget,
                              const AtlasLimits& limits)
-    : mReader(reader), mManifest(reader.manifest()), mTf(tf), mCellSkipping(settings.cellSkipping),
+    : mReader(reader),
+      mManifest(reader.manifest()),
+      mTf(tf),
+      mCellSkipping(settings.cellSkipping),
       mMaxUploads(budget.maxUploadsPerPass),
       mSlot(slotFormat(tf, settings, mManifest, reader.folder().string())),
       mCellFloats(cellRangeFloats(mManifest.brickSize)),
       mPages(planPages(reader, tf, mSlot.gradient)),
       mShape(atlasShape(budget.gpuBytes, mSlot, mPages.visible(), limits)),
       mBatchSlots(std::clamp<int64_t>(STAGING_BYTES / mSlot.bytes(), 1, mShape.capacity)),
-      mSlots(mShape.capacity), mCache(reader, budget.hostBytes),
+      mSlots(mShape.capacity),
+      mCache(reader, budget.hostBytes),
       mCellRanges(size_t(mShape.capacity) * mCellFloats, std::numeric_limits<float>::quiet_NaN()),
       mSlotMasks(size_t(mShape.capacity), ~uint64_t(0)) {}
 
@@ -136,8 +142,9 @@ std::vector<int64_t> BrickStreamer::load(int level, const std::vector<int64_t>& 
     uint32_t* pg = mPages.codes.data();
     const size_t cap = mMaxUploads > 0 ? size_t(mMaxUploads) : requested.size();
     for (int64_t key : requested) {
-        const AtlasSlots::Assignment a = leftover.empty() && assigned.size() < cap ? mSlots.assign(key)
-                                                                                    : AtlasSlots::Assignment{};
+        const AtlasSlots::Assignment a = leftover.empty() && assigned.size() < cap
+                                             ? mSlots.assign(key)
+                                             : AtlasSlots::Assignment{};
         if (a.slot == AtlasSlots::NONE) {
             leftover.push_back(key);
             continue;
@@ -163,9 +170,10 @@ std::vector<int64_t> BrickStreamer::load(int level, const std::vector<int64_t>& 
             uint8_t* base = backend.staging();
             tbb::parallel_for(size_t(0), n, [&](size_t i) {
                 const store::Index3 b = brickOfPage(p.layout, keys[i] - p.offset);
-                float* gradient = mSlot.gradient ? reinterpret_cast<float*>(
-                                                       base + mSlot.gradientOffset(int64_t(i), mBatchSlots))
-                                                 : nullptr;
+                float* gradient = mSlot.gradient
+                                      ? reinterpret_cast<float*>(
+                                            base + mSlot.gradientOffset(int64_t(i), mBatchSlots))
+                                      : nullptr;
                 fillSlot(mCache, mManifest, level, b, mSlot, base + mSlot.densityOffset(int64_t(i)),
                          gradient, cellRanges(slots[i]));
                 updateCellMask(slots[i]);  // the GPU reads it only after this batch's upload
@@ -206,7 +214,8 @@ void BrickStreamer::abandon(const std::vector<std::pair<int64_t, int64_t>>& assi
 }
 
 void BrickStreamer::updateCellMask(int64_t slot) {
-    mSlotMasks[size_t(slot)] = visibleCells(cellRanges(slot), mManifest.brickSize, mTf, mCellSkipping);
+    mSlotMasks[size_t(slot)] =
+        visibleCells(cellRanges(slot), mManifest.brickSize, mTf, mCellSkipping);
 }
 
 store::Index3 BrickStreamer::skipCells(int level) const {
@@ -234,8 +243,10 @@ std::vector<uint8_t> BrickStreamer::buildSkipMap(int level) const {
                 const int64_t key = p.offset + (bz * L.bricks[1] + by) * L.bricks[0] + bx;
                 const uint32_t page = pg[key];
                 uint64_t visible = ~uint64_t(0);
-                if (page & gpu::PAGE_SKIP) visible = 0;
-                else if (!(page & gpu::PAGE_CONSTANT) && (page & gpu::PAGE_SLOT_MASK) != gpu::PAGE_NO_SLOT)
+                if (page & gpu::PAGE_SKIP)
+                    visible = 0;
+                else if (!(page & gpu::PAGE_CONSTANT) &&
+                         (page & gpu::PAGE_SLOT_MASK) != gpu::PAGE_NO_SLOT)
                     visible = mSlotMasks[size_t(mSlots.find(key))];
                 for (int cz = 0; cz < N; ++cz)
                     for (int cy = 0; cy < N; ++cy)

@@ -20,7 +20,8 @@ Frame frameOf(const Camera& c) {
         return Vec3d{v[0] / l, v[1] / l, v[2] / l};
     };
     auto cross = [](const Vec3d& a, const Vec3d& b) {
-        return Vec3d{a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
+        return Vec3d{a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]};
     };
     Frame fr;
     fr.f = normalise({c.target[0] - c.eye[0], c.target[1] - c.eye[1], c.target[2] - c.eye[2]});
@@ -29,7 +30,9 @@ Frame frameOf(const Camera& c) {
     return fr;
 }
 
-double dot(const Vec3d& a, const Vec3d& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+double dot(const Vec3d& a, const Vec3d& b) {
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+}
 
 /// The eight corners of [lo, hi] in world space, relative to the eye, in camera coordinates
 /// (x right, y up, z forward).
@@ -49,8 +52,9 @@ std::array<Vec3d, 8> cameraCorners(const Camera& c, const Affine& indexToWorld, 
 double voxelSize(const Affine& m) {
     double s = 0;
     for (int a = 0; a < 3; ++a)
-        s = std::max(s, std::sqrt(m[size_t(a)] * m[size_t(a)] + m[size_t(4 + a)] * m[size_t(4 + a)] +
-                                  m[size_t(8 + a)] * m[size_t(8 + a)]));
+        s = std::max(s,
+                     std::sqrt(m[size_t(a)] * m[size_t(a)] + m[size_t(4 + a)] * m[size_t(4 + a)] +
+                               m[size_t(8 + a)] * m[size_t(8 + a)]));
     return s;
 }
 
@@ -74,7 +78,8 @@ int chooseLevel(const Camera& c, int width, int height, const std::vector<LevelG
     const Vec3d lo{-0.5, -0.5, -0.5};
     const Vec3d hi{double(g.dims[0]) - 0.5, double(g.dims[1]) - 0.5, double(g.dims[2]) - 0.5};
     double nearest = 1e300;
-    for (const Vec3d& q : cameraCorners(c, g.indexToWorld, lo, hi)) nearest = std::min(nearest, q[2]);
+    for (const Vec3d& q : cameraCorners(c, g.indexToWorld, lo, hi))
+        nearest = std::min(nearest, q[2]);
     const double footprint = pixelFootprint(c, width, height, nearest);
     int level = 0;
     for (size_t l = 1; l < levels.size(); ++l)
@@ -88,9 +93,7 @@ bool boxInFrustum(const Camera& c, int width, int height, const Affine& indexToW
     const double aspect = double(width) / double(height);
     // Each side as a(x, y, z) <= 0 for points inside; the box is outside when all corners are
     // outside one side.
-    auto allOutside = [&](auto outside) {
-        return std::all_of(q.begin(), q.end(), outside);
-    };
+    auto allOutside = [&](auto outside) { return std::all_of(q.begin(), q.end(), outside); };
     if (allOutside([](const Vec3d& p) { return p[2] < 0; })) return false;
     if (c.orthographic()) {
         const double hw = c.orthographicWidth / 2, hh = hw / aspect;
@@ -112,7 +115,8 @@ std::vector<LevelGeometry> levelGeometry(const store::StoreManifest& m) {
     return levels;
 }
 
-int chooseLevel(const Camera& camera, int width, int height, const store::StoreManifest& m, int lod) {
+int chooseLevel(const Camera& camera, int width, int height, const store::StoreManifest& m,
+                int lod) {
     return chooseLevel(camera, width, height, levelGeometry(m), lod);
 }
 

@@ -31,7 +31,8 @@ struct LevelGeometry {
 int chooseLevel(const Camera& camera, int width, int height,
                 const std::vector<LevelGeometry>& levels, int lod);
 /// The same for the levels of a store.
-int chooseLevel(const Camera& camera, int width, int height, const store::StoreManifest& m, int lod);
+int chooseLevel(const Camera& camera, int width, int height, const store::StoreManifest& m,
+                int lod);
 /// What chooseLevel needs of each of @p m's levels.
 std::vector<LevelGeometry> levelGeometry(const store::StoreManifest& m);
 

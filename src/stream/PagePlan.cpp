@@ -74,7 +74,8 @@ PageTable planPages(const store::StoreReader& reader, const TransferFunction& tf
     }
     t.codes.resize(size_t(total));
     for (size_t l = 0; l < t.plans.size(); ++l)
-        planLevel(reader, tf, int(l), gradientFromStore, t.plans[l], t.codes.data() + t.plans[l].offset);
+        planLevel(reader, tf, int(l), gradientFromStore, t.plans[l],
+                  t.codes.data() + t.plans[l].offset);
     return t;
 }
 

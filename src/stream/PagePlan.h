@@ -39,7 +39,8 @@ PageTable planPages(const store::StoreReader& reader, const TransferFunction& tf
 
 /// The brick of local page @p local (x fastest) of a level of layout @p L.
 inline store::Index3 brickOfPage(const store::LevelLayout& L, int64_t local) {
-    return {local % L.bricks[0], local / L.bricks[0] % L.bricks[1], local / (L.bricks[0] * L.bricks[1])};
+    return {local % L.bricks[0], local / L.bricks[0] % L.bricks[1],
+            local / (L.bricks[0] * L.bricks[1])};
 }
 
 }  // namespace volcast::stream

@@ -7,7 +7,9 @@
 namespace volcast::stream {
 
 namespace {
-uint8_t plusOne(uint8_t v) { return uint8_t(std::min<int>(v, SKIP_DISTANCE_MAX - 1) + 1); }
+uint8_t plusOne(uint8_t v) {
+    return uint8_t(std::min<int>(v, SKIP_DISTANCE_MAX - 1) + 1);
+}
 }  // namespace
 
 void chessboardDistance(std::vector<uint8_t>& cells, const std::array<int64_t, 3>& dims) {
@@ -31,7 +33,8 @@ void chessboardDistance(std::vector<uint8_t>& cells, const std::array<int64_t, 3
         for (int64_t z = s > 0 ? 1 : nz; z >= 1 && z <= nz; z += s)
             for (int64_t y = s > 0 ? 1 : ny; y >= 1 && y <= ny; y += s) {
                 uint8_t* r = row(y, z);
-                const uint8_t* n[4] = {row(y - 1, z - s), row(y, z - s), row(y + 1, z - s), row(y - s, z)};
+                const uint8_t* n[4] = {row(y - 1, z - s), row(y, z - s), row(y + 1, z - s),
+                                       row(y - s, z)};
                 for (int64_t x = 1; x <= nx; ++x) {
                     uint8_t m = r[x];
                     for (const uint8_t* q : n)
@@ -39,9 +42,11 @@ void chessboardDistance(std::vector<uint8_t>& cells, const std::array<int64_t, 3
                     t[size_t(x)] = m;
                 }
                 if (s > 0)
-                    for (int64_t x = 1; x <= nx; ++x) r[x] = std::min(t[size_t(x)], plusOne(r[x - 1]));
+                    for (int64_t x = 1; x <= nx; ++x)
+                        r[x] = std::min(t[size_t(x)], plusOne(r[x - 1]));
                 else
-                    for (int64_t x = nx; x >= 1; --x) r[x] = std::min(t[size_t(x)], plusOne(r[x + 1]));
+                    for (int64_t x = nx; x >= 1; --x)
+                        r[x] = std::min(t[size_t(x)], plusOne(r[x + 1]));
             }
     }
     for (int64_t z = 0; z < nz; ++z)

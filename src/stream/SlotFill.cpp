@@ -21,25 +21,25 @@ namespace {
 /// Writes density @p v as texel @p t of format @p f.
 void encodeDensity(const SlotFormat& f, float v, size_t t, uint8_t* density) {
     switch (f.density) {
-    case AtlasFormat::Float32:
-        std::memcpy(density + 4 * t, &v, 4);
-        break;
-    case AtlasFormat::Float16: {
-        const _Float16 h = static_cast<_Float16>((double(v) - f.encodeLo) / f.encodeScale);
-        std::memcpy(density + 2 * t, &h, 2);
-        break;
-    }
-    case AtlasFormat::Unorm16: {
-        const double u = std::clamp((double(v) - f.encodeLo) / f.encodeScale, 0.0, 1.0);
-        const uint16_t q = uint16_t(std::lround(u * 65535.0));
-        std::memcpy(density + 2 * t, &q, 2);
-        break;
-    }
-    case AtlasFormat::Unorm8: {
-        const double u = std::clamp((double(v) - f.encodeLo) / f.encodeScale, 0.0, 1.0);
-        density[t] = uint8_t(std::lround(u * 255.0));
-        break;
-    }
+        case AtlasFormat::Float32:
+            std::memcpy(density + 4 * t, &v, 4);
+            break;
+        case AtlasFormat::Float16: {
+            const _Float16 h = static_cast<_Float16>((double(v) - f.encodeLo) / f.encodeScale);
+            std::memcpy(density + 2 * t, &h, 2);
+            break;
+        }
+        case AtlasFormat::Unorm16: {
+            const double u = std::clamp((double(v) - f.encodeLo) / f.encodeScale, 0.0, 1.0);
+            const uint16_t q = uint16_t(std::lround(u * 65535.0));
+            std::memcpy(density + 2 * t, &q, 2);
+            break;
+        }
+        case AtlasFormat::Unorm8: {
+            const double u = std::clamp((double(v) - f.encodeLo) / f.encodeScale, 0.0, 1.0);
+            density[t] = uint8_t(std::lround(u * 255.0));
+            break;
+        }
     }
 }
 
@@ -57,20 +57,25 @@ void cellRanges(const std::vector<float>& window, const std::vector<float>& gwin
                     for (int y = cy * C; y <= (cy + 1) * C; ++y) {
                         const size_t row = size_t(W) * (size_t(y) + size_t(W) * size_t(z));
                         for (int x = cx * C; x <= (cx + 1) * C; ++x) {
-                            lo = std::min(lo, window[row + size_t(x)]), hi = std::max(hi, window[row + size_t(x)]);
-                            if (gradient) glo = std::min(glo, gwindow[row + size_t(x)]), ghi = std::max(ghi, gwindow[row + size_t(x)]);
+                            lo = std::min(lo, window[row + size_t(x)]),
+                            hi = std::max(hi, window[row + size_t(x)]);
+                            if (gradient)
+                                glo = std::min(glo, gwindow[row + size_t(x)]),
+                                ghi = std::max(ghi, gwindow[row + size_t(x)]);
                         }
                     }
                 if (!gradient) glo = 0, ghi = std::numeric_limits<float>::max();
                 const size_t c = size_t((cz * N + cy) * N + cx);
-                ranges[4 * c] = lo, ranges[4 * c + 1] = hi, ranges[4 * c + 2] = glo, ranges[4 * c + 3] = ghi;
+                ranges[4 * c] = lo, ranges[4 * c + 1] = hi, ranges[4 * c + 2] = glo,
+                           ranges[4 * c + 3] = ghi;
             }
 }
 
 }  // namespace
 
-void fillSlot(BrickCache& cache, const store::StoreManifest& m, int level, const store::Index3& brick,
-              const SlotFormat& f, uint8_t* density, float* gradient, float* ranges) {
+void fillSlot(BrickCache& cache, const store::StoreManifest& m, int level,
+              const store::Index3& brick, const SlotFormat& f, uint8_t* density, float* gradient,
+              float* ranges) {
     const store::LevelLayout& L = m.levels[size_t(level)].layout;
     const std::array<double, 3>& spacing = m.levels[size_t(level)].spacingMm;
     const int B = f.brickSize, E = f.edge, apron = f.apron;
@@ -82,7 +87,8 @@ void fillSlot(BrickCache& cache, const store::StoreManifest& m, int level, const
         rel[size_t(a)].resize(size_t(E));
         loc[size_t(a)].resize(size_t(E));
         for (int x = 0; x < E; ++x) {
-            const int64_t g = std::clamp<int64_t>(brick[size_t(a)] * B + x - apron, 0, L.dims[size_t(a)] - 1);
+            const int64_t g =
+                std::clamp<int64_t>(brick[size_t(a)] * B + x - apron, 0, L.dims[size_t(a)] - 1);
             const int64_t nb = g / B;
             rel[size_t(a)][size_t(x)] = int(nb - brick[size_t(a)] + 1);
             loc[size_t(a)][size_t(x)] = int(g - nb * B);
@@ -94,7 +100,8 @@ void fillSlot(BrickCache& cache, const store::StoreManifest& m, int level, const
     }
     std::array<std::shared_ptr<const BrickData>, 27> dens, grad;
     for (int r = 0; r < 27; ++r) {
-        const store::Index3 nb{brick[0] + r % 3 - 1, brick[1] + r / 3 % 3 - 1, brick[2] + r / 9 - 1};
+        const store::Index3 nb{brick[0] + r % 3 - 1, brick[1] + r / 3 % 3 - 1,
+                               brick[2] + r / 9 - 1};
         if (nb[0] < 0 || nb[1] < 0 || nb[2] < 0 || nb[0] >= L.bricks[0] || nb[1] >= L.bricks[1] ||
             nb[2] >= L.bricks[2])
             continue;
@@ -102,7 +109,8 @@ void fillSlot(BrickCache& cache, const store::StoreManifest& m, int level, const
         if (gradient) grad[size_t(r)] = cache.get(level, nb, BrickCache::Kind::Gradient);
     }
     const int W = B + 1;  // brick-local voxels 0..B: the brick and the next voxel on each axis
-    std::vector<float> window(size_t(W) * size_t(W) * size_t(W)), gwindow(gradient ? window.size() : 0);
+    std::vector<float> window(size_t(W) * size_t(W) * size_t(W)),
+        gwindow(gradient ? window.size() : 0);
     for (int z = 0; z < E; ++z)
         for (int y = 0; y < E; ++y) {
             const int rz = rel[2][size_t(z)], ry = rel[1][size_t(y)];
@@ -110,13 +118,14 @@ void fillSlot(BrickCache& cache, const store::StoreManifest& m, int level, const
             for (int x = 0; x < E; ++x) {
                 const int rx = rel[0][size_t(x)];
                 const size_t r = size_t(rx + 3 * (ry + 3 * rz));
-                const size_t local = size_t(loc[0][size_t(x)] + extent[0][size_t(rx)] *
-                                                                    (ly + extent[1][size_t(ry)] * lz));
+                const size_t local = size_t(
+                    loc[0][size_t(x)] + extent[0][size_t(rx)] * (ly + extent[1][size_t(ry)] * lz));
                 const size_t t = size_t(x) + size_t(E) * (size_t(y) + size_t(E) * size_t(z));
                 const float v = dens[r]->density[local];
                 const int wx = x - apron, wy = y - apron, wz = z - apron;
                 const bool inWindow = wx >= 0 && wy >= 0 && wz >= 0 && wx < W && wy < W && wz < W;
-                const size_t wi = inWindow ? size_t(wx) + size_t(W) * (size_t(wy) + size_t(W) * size_t(wz)) : 0;
+                const size_t wi =
+                    inWindow ? size_t(wx) + size_t(W) * (size_t(wy) + size_t(W) * size_t(wz)) : 0;
                 if (inWindow) window[wi] = v;
                 if (!f.packed) encodeDensity(f, v, t, density);
                 if (gradient) {
@@ -133,7 +142,8 @@ void fillSlot(BrickCache& cache, const store::StoreManifest& m, int level, const
     cellRanges(window, gwindow, B, gradient != nullptr, ranges);
 }
 
-uint64_t visibleCells(const float* r, int brickSize, const TransferFunction& tf, bool cellSkipping) {
+uint64_t visibleCells(const float* r, int brickSize, const TransferFunction& tf,
+                      bool cellSkipping) {
     const int N = cellsPerBrickAxis(brickSize), n = N * N * N;
     uint32_t mask[2] = {0xFFFFFFFFu, 0xFFFFFFFFu};
     if (cellSkipping && !std::isnan(r[0]))
@@ -141,7 +151,8 @@ uint64_t visibleCells(const float* r, int brickSize, const TransferFunction& tf,
             // With a gradient atlas the shader reads the stored magnitudes, whose range the
             // cell knows; gradients on the fly differ from them, and then only a TF
             // transparent for every magnitude hides the cell (as bricks are decided).
-            if (tf.transparentOver(r[4 * c], r[4 * c + 1], r[4 * c + 2], r[4 * c + 3], gpu::LUT_SIZE))
+            if (tf.transparentOver(r[4 * c], r[4 * c + 1], r[4 * c + 2], r[4 * c + 3],
+                                   gpu::LUT_SIZE))
                 mask[c / 32] &= ~(1u << (c % 32));
     return uint64_t(mask[0]) | uint64_t(mask[1]) << 32;
 }

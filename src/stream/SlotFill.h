@@ -16,7 +16,9 @@ namespace volcast::stream {
 /// Edge (voxels) of the skip cells of bricks of @p brickSize (Shared.h's rule).
 int cellEdge(int brickSize);
 /// Cells per brick axis (at most 4).
-inline int cellsPerBrickAxis(int brickSize) { return brickSize / cellEdge(brickSize); }
+inline int cellsPerBrickAxis(int brickSize) {
+    return brickSize / cellEdge(brickSize);
+}
 /// Floats of one slot's cell ranges: 4 per cell (value lo, hi; magnitude lo, hi).
 inline size_t cellRangeFloats(int brickSize) {
     const int n = cellsPerBrickAxis(brickSize);
@@ -29,8 +31,9 @@ inline size_t cellRangeFloats(int brickSize) {
 /// ranges of the voxels each cell's samples interpolate (the cell and one voxel beyond on each
 /// upper face; magnitudes only with a gradient atlas, else [0, FLT_MAX]). Bricks come from
 /// @p cache (errors from reading propagate).
-void fillSlot(BrickCache& cache, const store::StoreManifest& m, int level, const store::Index3& brick,
-              const SlotFormat& f, uint8_t* density, float* gradient, float* ranges);
+void fillSlot(BrickCache& cache, const store::StoreManifest& m, int level,
+              const store::Index3& brick, const SlotFormat& f, uint8_t* density, float* gradient,
+              float* ranges);
 
 /// Bit c set when cell c of a slot with @p ranges may hold a visible sample under @p tf (all
 /// set when @p ranges is unfilled, NaN, or @p cellSkipping is off).

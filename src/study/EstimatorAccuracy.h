@@ -5,7 +5,7 @@
 /// with Gaussian noise, at grid points and at sample positions along rays, with the cost of
 /// each estimate and the error of eq. 7's curvature built on it.
 ///
-/// What is measured where (the README's "Estimator accuracy" table comes from here):
+/// What is measured where (docs/benchmarks/estimators.md's tables come from here):
 ///  - Points: grid points, or samples at 0.5-voxel steps with a random phase along random
 ///    rays, kept when the clean signal is within `band` of the 0.5 isosurface (where a renderer
 ///    classifies and shades) and at least three voxels inside the volume (the estimators'

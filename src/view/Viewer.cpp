@@ -683,9 +683,9 @@ int runViewer(const ViewerOptions& o) {
                 const float ch = std::clamp(0.25f * float(h), 50.0f, 120.0f);
                 ImGui::SetNextItemWidth(cw * 0.6f);
                 if (ImGui::BeginCombo("preset", "choose...")) {
-                    for (const Preset& p : PRESETS)
+                    for (const Embedded& p : EMBEDDED)
                         if (ImGui::Selectable(p.name)) {
-                            tf = bindToStore(parseTransferFunction(p.json, p.name), manifest);
+                            tf = bindToStore(parseTransferFunction(p.text, p.name), manifest);
                             resetEditors();
                             tfChanged = true;
                         }

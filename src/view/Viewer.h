@@ -11,7 +11,7 @@
 /// Display path: the renderer's image (linear, premultiplied, over the background) is encoded
 /// to 8-bit sRGB on the host and copied into the swapchain image, under the overlay. On
 /// lavapipe that is the cheap part; on a discrete GPU it is a round trip through host memory
-/// (a device-side blit is the next step, noted in the README).
+/// (a device-side blit would save it; docs/viewer.md).
 ///
 /// Mouse and keys (ParaView / 3D Slicer conventions): left drag orbits about the focal point,
 /// shift + left or middle drag pans, right drag or the wheel zooms; r resets; x, y, z (shift:

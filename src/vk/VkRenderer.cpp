@@ -5,10 +5,10 @@
 #include "core/Parallel.h"
 #include "core/System.h"
 #include "render/Geometry.h"
+#include "render/StoreTransferFunction.h"
 #include "stream/BrickStreamer.h"
 #include "stream/Lod.h"
 #include "stream/SlotFill.h"
-#include "render/StoreTransferFunction.h"
 #include "vk/VkContext.h"
 
 #include "include/Shared.h"
@@ -36,9 +36,9 @@ static_assert(uint32_t(GradientMode::DynamicCd6) == gpu::GRADIENT_DYNAMIC_CD6);
 static_assert(uint32_t(GradientMode::Spherical) == gpu::GRADIENT_SPHERICAL);
 static_assert(uint32_t(GradientMode::PrecomputedAdaptive) == gpu::GRADIENT_PRECOMPUTED_ADAPTIVE);
 
+using gpu::LUT_SIZE;
 using store::Index3;
 using store::LevelLayout;
-using gpu::LUT_SIZE;
 /// The three baked rows (data, gradient, curvature map) of LUT_SIZE rgba32f texels.
 constexpr size_t LUT_BYTES = size_t(LUT_SIZE) * 3 * 4 * sizeof(float);
 
@@ -108,7 +108,9 @@ double reciprocalWidth(double lo, double hi) {
     return w > 0 ? std::min(1.0 / w, double(std::numeric_limits<float>::max())) : 0.0;
 }
 
-std::string mib(int64_t bytes) { return str(std::llround(double(bytes) / (1 << 20)), " MiB"); }
+std::string mib(int64_t bytes) {
+    return str(std::llround(double(bytes) / (1 << 20)), " MiB");
+}
 }  // namespace
 
 struct VolumeRenderer::Impl : stream::AtlasBackend {
@@ -197,7 +199,8 @@ stream::StreamBudget resolveBudget(const Context& ctx, const StreamingOptions& o
         if (mem.memoryHeaps[h].flags & VK_MEMORY_HEAP_DEVICE_LOCAL_BIT)
             heap = std::max(heap, mem.memoryHeaps[h].size);
     stream::StreamBudget b;
-    b.gpuBytes = o.gpuBudget > 0 ? o.gpuBudget : stream::defaultGpuBudget(int64_t(heap), atlasLimits(ctx));
+    b.gpuBytes =
+        o.gpuBudget > 0 ? o.gpuBudget : stream::defaultGpuBudget(int64_t(heap), atlasLimits(ctx));
     b.hostBytes = o.hostBudget > 0 ? o.hostBudget : stream::defaultHostBudget();
     b.maxUploadsPerPass = o.maxUploadsPerPass;
     return b;
@@ -207,9 +210,14 @@ stream::StreamBudget resolveBudget(const Context& ctx, const StreamingOptions& o
 VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
                            const TransferFunction& transfer, const RenderSettings& settings,
                            const StreamingOptions& streamingOptions)
-    : ctx(context), reader(store), tf(bindToStore(transfer, store.manifest())), s(settings),
+    : ctx(context),
+      reader(store),
+      tf(bindToStore(transfer, store.manifest())),
+      s(settings),
       filter(resolveFilter(settings.filter, settings.atlasFormat, context.lavapipe())),
-      streaming(streamingOptions), m(store.manifest()), R(context.device()) {
+      streaming(streamingOptions),
+      m(store.manifest()),
+      R(context.device()) {
     const auto start = std::chrono::steady_clock::now();
     const stream::StreamBudget budget = resolveBudget(ctx, streaming);
     streamer = std::make_unique<stream::BrickStreamer>(reader, tf, s, budget, atlasLimits(ctx));
@@ -217,10 +225,10 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
     baseMm = baseVoxelMm(m.levels[0].indexToWorld);
     const stream::SlotFormat& slot = streamer->slot();
     const int64_t capacity = streamer->shape().capacity;
-    logVerbose(str("atlas: ", capacity, " slots of ", slot.edge, "^3 (", mib(capacity * slot.bytes()),
-                   " of a GPU budget of ", mib(budget.gpuBytes), "), ", streamer->visibleBricks(),
-                   " bricks visible under the TF over ", streamer->levels(), " levels; host brick cache ",
-                   mib(budget.hostBytes)));
+    logVerbose(str("atlas: ", capacity, " slots of ", slot.edge, "^3 (",
+                   mib(capacity * slot.bytes()), " of a GPU budget of ", mib(budget.gpuBytes),
+                   "), ", streamer->visibleBricks(), " bricks visible under the TF over ",
+                   streamer->levels(), " levels; host brick cache ", mib(budget.hostBytes)));
     createImages();
     createBuffers();
     clearAndUploadPages();
@@ -237,7 +245,6 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
     setup.totalMs = 1e3 * seconds(start);
 }
 
-
 void VolumeRenderer::Impl::createImages() {
     const stream::SlotFormat& slot = streamer->slot();
     const Index3 e = streamer->shape().extent(slot);
@@ -248,15 +255,19 @@ void VolumeRenderer::Impl::createImages() {
                                    : s.atlasFormat == AtlasFormat::Unorm16 ? VK_FORMAT_R16_UNORM
                                                                            : VK_FORMAT_R8_UNORM;
     const VkExtent3D none{1, 1, 1};
-    atlas = &R.image(ctx, VK_IMAGE_TYPE_3D, densityFormat, slot.packed ? none : atlasExtent, sampled);
+    atlas =
+        &R.image(ctx, VK_IMAGE_TYPE_3D, densityFormat, slot.packed ? none : atlasExtent, sampled);
     gradAtlas = &R.image(ctx, VK_IMAGE_TYPE_3D, VK_FORMAT_R32G32B32A32_SFLOAT,
                          slot.gradient ? atlasExtent : none, sampled);
     const BakedTransferFunction baked = tf.bake(LUT_SIZE);
     tableBytes = baked.table.rgba.size() * sizeof(float);
-    stagingBuffer = &R.buffer(ctx, std::max<VkDeviceSize>(VkDeviceSize(streamer->batchSlots() * slot.bytes()),
-                                                    LUT_BYTES + tableBytes),
-                        VK_BUFFER_USAGE_TRANSFER_SRC_BIT, true);
-    lutImage = &R.image(ctx, VK_IMAGE_TYPE_2D, VK_FORMAT_R32G32B32A32_SFLOAT, {LUT_SIZE, 3, 1}, sampled);
+    stagingBuffer =
+        &R.buffer(ctx,
+                  std::max<VkDeviceSize>(VkDeviceSize(streamer->batchSlots() * slot.bytes()),
+                                         LUT_BYTES + tableBytes),
+                  VK_BUFFER_USAGE_TRANSFER_SRC_BIT, true);
+    lutImage =
+        &R.image(ctx, VK_IMAGE_TYPE_2D, VK_FORMAT_R32G32B32A32_SFLOAT, {LUT_SIZE, 3, 1}, sampled);
     tableImage = &R.image(ctx, VK_IMAGE_TYPE_2D, VK_FORMAT_R32G32B32A32_SFLOAT,
                           {baked.table.sizeValue, baked.table.sizeGradient, 1}, sampled);
     output = &R.image(ctx, VK_IMAGE_TYPE_2D, VK_FORMAT_R32G32B32A32_SFLOAT,
@@ -291,7 +302,8 @@ void VolumeRenderer::Impl::createBuffers() {
     pageHost = &R.buffer(ctx, VkDeviceSize(totalPages) * 4, VK_BUFFER_USAGE_TRANSFER_SRC_BIT, true);
     marks = &R.buffer(ctx, VkDeviceSize(totalPages) * 8, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
     std::memset(marks->mapped, 0, size_t(totalPages) * 8);
-    states = &R.buffer(ctx, pixels * sizeof(gpu::RayState), VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, false);
+    states =
+        &R.buffer(ctx, pixels * sizeof(gpu::RayState), VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, false);
     rays = &R.buffer(ctx, pixels * 32, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
     counters = &R.buffer(ctx, sizeof(gpu::Counters), VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
     readback = &R.buffer(ctx, pixels * 16, VK_BUFFER_USAGE_TRANSFER_DST_BIT, true);
@@ -327,8 +339,8 @@ void VolumeRenderer::Impl::initParams() {
     int directions = 0;
     if (s.gradient == GradientMode::Spherical) {
         if (s.sphereSamples > int(gpu::MAX_SPHERE_SAMPLES))
-            fail(ErrorCategory::Usage, "the spherical estimator takes at most ", gpu::MAX_SPHERE_SAMPLES,
-                 " samples on the GPU (asked for ", s.sphereSamples, ")");
+            fail(ErrorCategory::Usage, "the spherical estimator takes at most ",
+                 gpu::MAX_SPHERE_SAMPLES, " samples on the GPU (asked for ", s.sphereSamples, ")");
         const SphericalStencil st = makeSphericalStencil(s.sphereSamples, s.sphereRadius);
         directions = int(st.directions.size());
         for (int i = 0; i < directions; ++i)
@@ -341,7 +353,6 @@ void VolumeRenderer::Impl::initParams() {
     p->modes = {int32_t(tf.kind), int32_t(s.gradient), int32_t(tf.shading.model), directions};
     p->image = {s.width, s.height, int32_t(LUT_SIZE), 0};
 }
-
 
 void VolumeRenderer::Impl::createPipeline() {
     VkSamplerCreateInfo si{VK_STRUCTURE_TYPE_SAMPLER_CREATE_INFO};
@@ -375,10 +386,13 @@ void VolumeRenderer::Impl::createPipeline() {
     smi.pCode = spv_raycast;
     check(vkCreateShaderModule(ctx.device(), &smi, nullptr, &R.shader), "shader module");
     // Specialization: what the scene does not use is compiled out.
-    const uint32_t spec[7] = {uint32_t(tf.kind), uint32_t(s.gradient), uint32_t(tf.shading.model),
+    const uint32_t spec[7] = {uint32_t(tf.kind),
+                              uint32_t(s.gradient),
+                              uint32_t(tf.shading.model),
                               tf.usesGradient() ? 1u : 0u,
                               filter == TextureFilter::Shader ? 1u : 0u,
-                              uint32_t(m.brickSize), streamer->slot().packed ? 1u : 0u};
+                              uint32_t(m.brickSize),
+                              streamer->slot().packed ? 1u : 0u};
     VkSpecializationMapEntry entries[7];
     for (uint32_t i = 0; i < 7; ++i) entries[i] = {i, i * 4, 4};
     VkSpecializationInfo spi{7, entries, sizeof spec, spec};
@@ -412,7 +426,8 @@ void VolumeRenderer::Impl::createPipeline() {
     VkDescriptorBufferInfo bCounters{counters->buffer, 0, VK_WHOLE_SIZE};
     VkDescriptorImageInfo iAtlas{R.sampler, atlas->view, VK_IMAGE_LAYOUT_GENERAL};
     VkDescriptorImageInfo iLut{R.sampler, lutImage->view, VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL};
-    VkDescriptorImageInfo iTable{R.sampler, tableImage->view, VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL};
+    VkDescriptorImageInfo iTable{R.sampler, tableImage->view,
+                                 VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL};
     VkDescriptorImageInfo iOut{VK_NULL_HANDLE, output->view, VK_IMAGE_LAYOUT_GENERAL};
     VkDescriptorImageInfo iGrad{R.sampler, gradAtlas->view, VK_IMAGE_LAYOUT_GENERAL};
     VkDescriptorBufferInfo bRays{rays->buffer, 0, VK_WHOLE_SIZE};
@@ -466,12 +481,14 @@ void VolumeRenderer::Impl::uploadTables(const TransferFunction& transfer, bool f
         VkBufferImageCopy l{};
         l.imageSubresource = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 0, 1};
         l.imageExtent = {LUT_SIZE, 3, 1};
-        vkCmdCopyBufferToImage(cmd, stagingBuffer->buffer, lutImage->image, VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, 1, &l);
+        vkCmdCopyBufferToImage(cmd, stagingBuffer->buffer, lutImage->image,
+                               VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, 1, &l);
         VkBufferImageCopy t{};
         t.bufferOffset = lutBytes;
         t.imageSubresource = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 0, 1};
         t.imageExtent = {baked.table.sizeValue, baked.table.sizeGradient, 1};
-        vkCmdCopyBufferToImage(cmd, stagingBuffer->buffer, tableImage->image, VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, 1, &t);
+        vkCmdCopyBufferToImage(cmd, stagingBuffer->buffer, tableImage->image,
+                               VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, 1, &t);
         for (GpuImage* img : {lutImage, tableImage})
             transition(cmd, img->image, VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL,
                        VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL);
@@ -510,7 +527,8 @@ void VolumeRenderer::Impl::setLevel(int level) {
                  shadingEpsilon(info.gradientMagnitudeRange[1],
                                 std::max(std::fabs(m.valueRange[0]), std::fabs(m.valueRange[1])),
                                 std::min({info.spacingMm[0], info.spacingMm[1], info.spacingMm[2]})));
-    p->sampling = v4(s.sphereRadius, sampling.exponent, streamer->slot().encodeLo, streamer->slot().encodeScale);
+    p->sampling = v4(s.sphereRadius, sampling.exponent, streamer->slot().encodeLo,
+                     streamer->slot().encodeScale);
     p->curvatureFlat = v4(tf.curvature.flatBelow.value_or(info.gradientMagnitudeMedian()), 0, 0, 0);
     p->stream.x = int32_t(streamer->plan(level).offset);
     p->stream.w = int32_t(streamer->pageCount());
@@ -568,8 +586,8 @@ void VolumeRenderer::Impl::setCamera(const Camera& c, int level) {
     });
 }
 
-void VolumeRenderer::Impl::upload(std::span<const int64_t> slots, std::span<const stream::PageRun> runs,
-                                  const uint32_t* pages) {
+void VolumeRenderer::Impl::upload(std::span<const int64_t> slots,
+                                  std::span<const stream::PageRun> runs, const uint32_t* pages) {
     const stream::SlotFormat& f = streamer->slot();
     const stream::AtlasShape& shape = streamer->shape();
     std::vector<VkBufferImageCopy> dRegions, gRegions;
@@ -596,11 +614,13 @@ void VolumeRenderer::Impl::upload(std::span<const int64_t> slots, std::span<cons
     ctx.submitAndWait([&](VkCommandBuffer cmd) {
         memoryBarrier(cmd);  // the previous pass has finished reading the slots
         if (!dRegions.empty() && !f.packed)
-            vkCmdCopyBufferToImage(cmd, stagingBuffer->buffer, atlas->image, VK_IMAGE_LAYOUT_GENERAL,
-                                   uint32_t(dRegions.size()), dRegions.data());
+            vkCmdCopyBufferToImage(cmd, stagingBuffer->buffer, atlas->image,
+                                   VK_IMAGE_LAYOUT_GENERAL, uint32_t(dRegions.size()),
+                                   dRegions.data());
         if (!gRegions.empty() && f.gradient)
-            vkCmdCopyBufferToImage(cmd, stagingBuffer->buffer, gradAtlas->image, VK_IMAGE_LAYOUT_GENERAL,
-                                   uint32_t(gRegions.size()), gRegions.data());
+            vkCmdCopyBufferToImage(cmd, stagingBuffer->buffer, gradAtlas->image,
+                                   VK_IMAGE_LAYOUT_GENERAL, uint32_t(gRegions.size()),
+                                   gRegions.data());
         if (!pageRegions.empty())
             vkCmdCopyBuffer(cmd, pageHost->buffer, pageTable->buffer, uint32_t(pageRegions.size()),
                             pageRegions.data());
@@ -623,12 +643,14 @@ void VolumeRenderer::Impl::dispatch(int level) {
             r.imageSubresource = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 0, 1};
             r.imageExtent = {uint32_t(cd[0]), uint32_t(cd[1]), uint32_t(cd[2])};
             memoryBarrier(cmd);  // the previous pass has finished reading it
-            vkCmdCopyBufferToImage(cmd, skipHost->buffer, skipImage->image, VK_IMAGE_LAYOUT_GENERAL, 1, &r);
+            vkCmdCopyBufferToImage(cmd, skipHost->buffer, skipImage->image, VK_IMAGE_LAYOUT_GENERAL,
+                                   1, &r);
             memoryBarrier(cmd);
         }
         vkCmdResetQueryPool(cmd, R.queries, 0, 2);
         vkCmdBindPipeline(cmd, VK_PIPELINE_BIND_POINT_COMPUTE, R.pipeline);
-        vkCmdBindDescriptorSets(cmd, VK_PIPELINE_BIND_POINT_COMPUTE, R.pipelineLayout, 0, 1, &set, 0, nullptr);
+        vkCmdBindDescriptorSets(cmd, VK_PIPELINE_BIND_POINT_COMPUTE, R.pipelineLayout, 0, 1, &set,
+                                0, nullptr);
         vkCmdWriteTimestamp(cmd, VK_PIPELINE_STAGE_TOP_OF_PIPE_BIT, R.queries, 0);
         vkCmdDispatch(cmd, (uint32_t(s.width) + gpu::WORKGROUP_SIZE_X - 1) / gpu::WORKGROUP_SIZE_X,
                       (uint32_t(s.height) + gpu::WORKGROUP_SIZE_Y - 1) / gpu::WORKGROUP_SIZE_Y, 1);
@@ -640,7 +662,6 @@ void VolumeRenderer::Impl::dispatch(int level) {
     if (newSkipMap) streamer->skipMapSent(level);
 }
 
-
 Image VolumeRenderer::Impl::render(const Camera& camera, GpuStats& st, bool restart,
                                    int maxPasses, bool& done) {
     const auto start = std::chrono::steady_clock::now();
@@ -650,8 +671,9 @@ Image VolumeRenderer::Impl::render(const Camera& camera, GpuStats& st, bool rest
         frame = Frame{};
         frame.active = true;
         frame.camera = camera;
-        frame.level = std::min(stream::chooseLevel(camera, s.width, s.height, geometry, s.lod) + previewLevels,
-                               int(m.levels.size()) - 1);
+        frame.level = std::min(
+            stream::chooseLevel(camera, s.width, s.height, geometry, s.lod) + previewLevels,
+            int(m.levels.size()) - 1);
         setLevel(frame.level);
         setCamera(camera, frame.level);
         // Once per frame, not per step.
@@ -772,7 +794,8 @@ bool sameStructure(const TransferFunction& a, const TransferFunction& b, const R
         return std::make_tuple(t.kind, t.shading.model, t.usesGradientMagnitude(), t.usesShading(),
                                t.usesCurvature());
     };
-    if (needs(a) != needs(b) || stream::stencilApron(a, s) != stream::stencilApron(b, s)) return false;
+    if (needs(a) != needs(b) || stream::stencilApron(a, s) != stream::stencilApron(b, s))
+        return false;
     const BakedTransferFunction ba = a.bake(16), bb = b.bake(16);
     return ba.table.sizeValue == bb.table.sizeValue && ba.table.sizeGradient == bb.table.sizeGradient;
 }

@@ -1,7 +1,7 @@
 #pragma once
 /// @file Manifest.h
 /// The store's manifest.json: everything about a store except its voxels. Documented field by
-/// field in the README ("Brick store format"); FORMAT_VERSION changes when it does.
+/// field in docs/store-format.md; FORMAT_VERSION changes when it does.
 
 #include "volume/StoreSchema.h"
 

@@ -25,7 +25,9 @@ namespace {
 class FakeBackend : public AtlasBackend {
 public:
     explicit FakeBackend(const BrickStreamer& s)
-        : slots(size_t(s.shape().capacity)), pages(s.pages()), mStreamer(s),
+        : slots(size_t(s.shape().capacity)),
+          pages(s.pages()),
+          mStreamer(s),
           mStaging(size_t(s.batchSlots() * s.slot().bytes())) {}
 
     uint8_t* staging() override { return mStaging.data(); }
@@ -64,9 +66,13 @@ private:
 };
 
 /// Every voxel's value tells where it is.
-double voxel(int64_t i, int64_t j, int64_t k) { return double(i + 100 * j + 10000 * k); }
+double voxel(int64_t i, int64_t j, int64_t k) {
+    return double(i + 100 * j + 10000 * k);
+}
 /// The value is x alone: a TF cuts the volume along x.
-double alongX(int64_t i, int64_t, int64_t) { return double(i); }
+double alongX(int64_t i, int64_t, int64_t) {
+    return double(i);
+}
 
 /// A dense float32 store of @p f in 8^3 bricks, one brick per chunk file, no pyramid.
 std::filesystem::path rampStore(const std::filesystem::path& path, std::array<int64_t, 3> dims,
@@ -83,11 +89,11 @@ std::filesystem::path rampStore(const std::filesystem::path& path, std::array<in
 
 /// Unshaded, white, opacity @p a0 at @p x0 and @p a1 at @p x1 (constant beyond).
 TransferFunction ramp(double x0, double a0, double x1, double a1) {
-    return parseTransferFunction(str(R"({"type": "data", "data": {"points": [{"x": )", x0,
-                                     R"(, "rgba": [1, 1, 1, )", a0, R"(]}, {"x": )", x1,
-                                     R"(, "rgba": [1, 1, 1, )", a1,
-                                     R"(]}]}, "shading": {"model": "none"}})"),
-                                 "ramp");
+    return parseTransferFunction(
+        str(R"({"type": "data", "data": {"points": [{"x": )", x0, R"(, "rgba": [1, 1, 1, )", a0,
+            R"(]}, {"x": )", x1, R"(, "rgba": [1, 1, 1, )", a1,
+            R"(]}]}, "shading": {"model": "none"}})"),
+        "ramp");
 }
 
 /// Opaque over the whole ramp: every brick is visible.
@@ -104,7 +110,8 @@ StreamBudget budget(int64_t slots, const BrickStreamer* like = nullptr) {
 
 std::vector<int64_t> allPages(const BrickStreamer& s, int level) {
     std::vector<int64_t> p;
-    for (int64_t i = 0; i < s.plan(level).layout.brickCount(); ++i) p.push_back(s.plan(level).offset + i);
+    for (int64_t i = 0; i < s.plan(level).layout.brickCount(); ++i)
+        p.push_back(s.plan(level).offset + i);
     return p;
 }
 
@@ -300,11 +307,12 @@ TEST(AtlasLayout, TheApronCoversTheStencilAndPrecomputedGradientsNeedTheirChanne
     test::TempDir dir;
     store::StoreReader reader(rampStore(dir / "ramp.volcast", {16, 8, 8}));
     const TransferFunction shaded = parseTransferFunction(R"({"type": "data", "data": {"points": [
-        {"x": 0, "rgba": [1, 1, 1, 1]}, {"x": 200000, "rgba": [1, 1, 1, 1]}]}})", "shaded");
+        {"x": 0, "rgba": [1, 1, 1, 1]}, {"x": 200000, "rgba": [1, 1, 1, 1]}]}})",
+                                                          "shaded");
     RenderSettings s;
     s.gradient = GradientMode::DynamicCd6;
     s.gradientDistance = 1.5;
-    EXPECT_EQ(stencilApron(shaded, s), 3);  // ceil(1.5) + 1
+    EXPECT_EQ(stencilApron(shaded, s), 3);    // ceil(1.5) + 1
     EXPECT_EQ(stencilApron(opaque(), s), 1);  // no gradient read: trilinear only
     const SlotFormat f = slotFormat(shaded, s, reader.manifest(), "ramp");
     EXPECT_EQ(f.edge, 8 + 2 * 3);

@@ -146,8 +146,8 @@ TEST(Gradient, MarschnerLobbAccuracyReproducesTheReferenceFigures) {
 }
 
 TEST(Gradient, AdaptiveBeatsEveryEstimatorOfThePaperInBothRegimes) {
-    // The claim of the README's table: at 64^3, clean and with 1% and 3% noise, at grid
-    // points and along rays, no estimator of the paper has a smaller mean angular error
+    // The claim of docs/benchmarks/estimators.md's table: at 64^3, clean and with 1% and 3% noise,
+    // at grid points and along rays, no estimator of the paper has a smaller mean angular error
     // than the adaptive one (whose noise level is estimated from the data).
     for (double noise : {0.0, 0.01, 0.03})
         for (const char* where : {"grid", "rays"}) {

@@ -1,20 +1,22 @@
 #include "Bench.h"
+#include "bench/Resources.h"
 
+#include "converters/Convert.h"
 #include "converters/dicom/DicomReader.h"
 #include "converters/raw/RawReader.h"
 #include "core/Error.h"
 #include "core/Log.h"
+#include "core/OutputPath.h"
 #include "core/System.h"
-#include "converters/Convert.h"
 #include "reference/ReferenceRenderer.h"
 #include "render/Geometry.h"
+#include "render/Image.h"
+#include "render/StoreTransferFunction.h"
 #include "study/EstimatorAccuracy.h"
 #include "study/Sweep.h"
 #include "synth/Phantom.h"
 #include "vk/VkContext.h"
 #include "vk/VkRenderer.h"
-#include "render/Image.h"
-#include "render/StoreTransferFunction.h"
 #include "volume/StoreReader.h"
 
 #include <algorithm>
@@ -129,6 +131,16 @@ fs::path scratchDir(const Args& a) {
     return dir;
 }
 
+/// Writes the embedded file @p name (bench/Resources.h) to @p path; returns @p path.
+fs::path writeEmbedded(const std::string& name, const fs::path& path) {
+    for (const bench::Embedded& e : bench::EMBEDDED)
+        if (e.name == name) {
+            writeTextFile(path, e.text, /*force=*/true);
+            return path;
+        }
+    fail(ErrorCategory::Internal, "no embedded file '", name, "'");
+}
+
 }  // namespace
 
 /// volcast bench stream: the scale demonstration. Sparse nested shells of a fixed
@@ -138,7 +150,7 @@ int benchStream(const Args& a) {
     const std::vector<int64_t> extents = parseSizes(a.getOr("extents", "256,512,1024,2048"), "--extents");
     const fs::path dir = scratchDir(a);
     const std::string size = a.getOr("width", "1024");
-    const std::string tf = (fs::path(VOLCAST_SOURCE_DIR) / "tools" / "tf" / "shells.json").string();
+    const std::string tf = writeEmbedded("shells", dir / "shells.json").string();
     std::printf("%-6s %12s %9s %6s %9s %9s %12s %10s %10s %10s %10s\n", "extent", "dense", "convert s",
                 "level", "in view", "uploaded", "bytes read", "peak RSS", "frame ms", "gpu ms", "passes");
     nlohmann::json results = nlohmann::json::array();
@@ -348,7 +360,7 @@ std::optional<PeerResult> runVtkPeer(const fs::path& dir, store::StoreReader& re
     else
         scene["shading"] = nullptr;
     std::ofstream(dir / "scene.json") << scene.dump();
-    const std::string script = (fs::path(VOLCAST_SOURCE_DIR) / "tools/bench/vtk_peer.py").string();
+    const std::string script = writeEmbedded("vtk_peer", dir / "vtk_peer.py").string();
     const std::string cmd =
         "xvfb-run -a -s '-screen 0 2048x2048x24 +extension GLX -noreset' env "
         "LIBGL_ALWAYS_SOFTWARE=1 GALLIUM_DRIVER=llvmpipe LP_NUM_THREADS=2 VTK_SMP_MAX_THREADS=2 "

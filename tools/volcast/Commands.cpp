@@ -7,11 +7,11 @@
 #include "core/Log.h"
 #include "core/OutputPath.h"
 #include "core/System.h"
-#include "synth/Phantom.h"
 #include "reference/ReferenceRenderer.h"
 #include "render/Geometry.h"
-#include "vk/VkContext.h"
+#include "synth/Phantom.h"
 #include "view/Viewer.h"
+#include "vk/VkContext.h"
 #include "vk/VkRenderer.h"
 #include "volume/StoreReader.h"
 
@@ -573,7 +573,8 @@ std::vector<OptionSpec> withScene(std::vector<OptionSpec> o) {
 
 const std::vector<CommandSpec>& commands() {
     static const std::vector<CommandSpec> table = {
-        {"convert", "Convert a volume into a volcast brick store (OpenVDB chunks + manifest).",
+        {"convert",
+         "Convert a volume into a volcast brick store (OpenVDB chunks + manifest).",
          "volcast convert INPUT... -o STORE [options]\n"
          "  INPUT: a DICOM folder (scanned recursively) or files, raw (.raw, .raw.gz, Open\n"
          "         SciVis names like skull_256x256x256_uint8.raw),\n"
@@ -592,7 +593,8 @@ const std::vector<CommandSpec>& commands() {
              {"series", 0, "UID|N", "DICOM: the volume to convert when several are found"},
              {"skip-bad-slices", 0, "", "DICOM: leave out corrupt slices (reported)"},
              {"fill-missing-slices", 0, "", "DICOM: fill missing slices with the background"},
-             {"gradient", 0, "cd6|cd27|adaptive", "gradient estimator (default cd6; adaptive: noise-adaptive, one extra read pass)"},
+             {"gradient", 0, "cd6|cd27|adaptive",
+              "gradient estimator (default cd6; adaptive: noise-adaptive, one extra read pass)"},
              {"store-gradient", 0, "", "also store gradient vectors (Vec3f channel)"},
              {"brick-size", 0, "N", "brick edge in voxels, multiple of 8 (default 32)"},
              {"chunk-bricks", 0, "X,Y,Z", "bricks per chunk file (default 4,4,1)"},
@@ -609,83 +611,120 @@ const std::vector<CommandSpec>& commands() {
           "volcast convert 'headsq/quarter.%d' --dims 64x64 --dtype uint16 --spacing 3.2,3.2,1.5 "
           "-o headsq.volcast"},
          runConvert},
-        {"info", "Describe a brick store, or list the volumes of a DICOM folder.",
+        {"info",
+         "Describe a brick store, or list the volumes of a DICOM folder.",
          "volcast info STORE|DICOM_DIR [--json]",
-         withCommon({{"json", 0, "", "machine-readable output (the manifest, without chunk lists)"}}),
-         {"volcast info scan.volcast", "volcast info scan.volcast --json"}, runInfo},
-        {"export", "Write one level of a store as one ordinary .vdb (for scans that fit in RAM).",
+         withCommon(
+             {{"json", 0, "", "machine-readable output (the manifest, without chunk lists)"}}),
+         {"volcast info scan.volcast", "volcast info scan.volcast --json"},
+         runInfo},
+        {"export",
+         "Write one level of a store as one ordinary .vdb (for scans that fit in RAM).",
          "volcast export STORE -o FILE.vdb [--level N]",
          withCommon({{"output", 'o', "FILE.vdb", "the file to write"},
                      {"level", 0, "N", "pyramid level (default 0)"},
                      {"force", 0, "", "replace an existing FILE"}}),
-         {"volcast export scan.volcast -o scan.vdb && vdb_print -l scan.vdb"}, runExport},
-        {"render", "Render a store to an image (PNG or EXR).",
+         {"volcast export scan.volcast -o scan.vdb && vdb_print -l scan.vdb"},
+         runExport},
+        {"render",
+         "Render a store to an image (PNG or EXR).",
          "volcast render STORE -o IMAGE.png|IMAGE.exr [options]",
          withScene({
              {"output", 'o', "IMAGE", "the image to write (.png: 8-bit sRGB + alpha, .exr: float)"},
              {"force", 0, "", "replace an existing IMAGE"},
-             {"backend", 0, "NAME", "vulkan (default) or reference (the double-precision CPU oracle)"},
+             {"backend", 0, "NAME",
+              "vulkan (default) or reference (the double-precision CPU oracle)"},
              {"lod-error", 0, "", "with --stats: also render level 0 and report the difference"},
              {"stats", 0, "FILE.json", "write bricks, bytes, passes and timings"},
          }),
          {"volcast render head.volcast -o head.png --tf tools/tf/ct-bone.json",
           "volcast render head.volcast -o head.exr --azimuth 90 --gradient spherical"},
-         runRender, SCENE_UNITS},
-        {"view", "Interactive viewer: orbit, stream progressively, edit the transfer function.",
+         runRender,
+         SCENE_UNITS},
+        {"view",
+         "Interactive viewer: orbit, stream progressively, edit the transfer function.",
          "volcast view STORE [render's scene options] [--script FILE.json]",
          withScene({
-             {"script", 0, "FILE.json", "timed actions (camera, tf, waitConverged, screenshot, quit; see README)"},
+             {"script", 0, "FILE.json",
+              "timed actions (camera, tf, waitConverged, screenshot, quit; see docs/viewer.md)"},
              {"passes", 0, "N", "renderer passes per displayed frame (default 2)"},
-             {"uploads-per-pass", 0, "N", "bricks uploaded per pass at most, so frames stay short (default 64)"},
+             {"uploads-per-pass", 0, "N",
+              "bricks uploaded per pass at most, so frames stay short (default 64)"},
              {"screenshot-dir", 0, "DIR", "where the s key writes screenshots (default .)"},
          }),
          {"volcast view head.volcast --tf tools/tf/ct-bone.json",
-          "xvfb-run -a volcast view head.volcast --script tests/view-script.json"},
-         runView, SCENE_UNITS},
-        {"compare", "Compare two images in linear float (RMSE, max abs error, PSNR, SSIM).",
+          "xvfb-run -a volcast view head.volcast --script script.json"},
+         runView,
+         SCENE_UNITS},
+        {"compare",
+         "Compare two images in linear float (RMSE, max abs error, PSNR, SSIM).",
          "volcast compare A.exr B.exr [--diff DIFF.png] [--max-abs E] [--json]",
-         withCommon({{"diff", 0, "FILE", "write |A - B| (max over channels) scaled by --diff-scale"},
-                     {"diff-scale", 0, "F", "diff image gain (default 10)"},
-                     {"max-abs", 0, "E", "exit 1 when the max abs difference exceeds E"},
-                     {"json", 0, "", "machine-readable output"}}),
-         {"volcast compare gpu.exr reference.exr --diff diff.png"}, runCompare},
-        {"demo", "Convert the built-in Shepp-Logan phantom, describe it and render it.",
+         withCommon(
+             {{"diff", 0, "FILE", "write |A - B| (max over channels) scaled by --diff-scale"},
+              {"diff-scale", 0, "F", "diff image gain (default 10)"},
+              {"max-abs", 0, "E", "exit 1 when the max abs difference exceeds E"},
+              {"json", 0, "", "machine-readable output"}}),
+         {"volcast compare gpu.exr reference.exr --diff diff.png"},
+         runCompare},
+        {"demo",
+         "Convert the built-in Shepp-Logan phantom, describe it and render it.",
          "volcast demo [-o DIR] [--size N]",
          withCommon({{"output", 'o', "DIR", "output folder (default volcast-demo)"},
                      {"size", 0, "N", "phantom edge in voxels (default 128)"}}),
-         {"volcast demo"}, runDemo},
-        {"bench", "Benchmarks (see README): bench convert, dicom, render, stream, estimators, sweep.",
+         {"volcast demo"},
+         runDemo},
+        {"bench",
+         "Benchmarks (see docs/benchmarks/): bench convert, dicom, render, stream, estimators, "
+         "sweep.",
          "volcast bench convert [--sizes 512,1024] [--dir DIR] [--gradient cd6|cd27]\n"
          "       volcast bench dicom DICOM_DIR [--dir DIR]   (against dcm2niix)\n"
          "       volcast bench render [--quick] [--device N]  (Vulkan against the reference)\n"
          "       volcast bench stream [--extents 256,512,1024,2048] [--dir DIR]  (out of core)\n"
-         "       volcast bench estimators [--sizes 41,64,128] [--noise 0,0.01,0.03]  (gradient accuracy)\n"
-         "       volcast bench sweep [STORE] [--quick] [-o DIR] [--tf TF]  (run time against error, Pareto plots)",
-         withCommon({{"sizes", 0, "N,N", "convert: cube edges of the generated uint16 volumes; estimators: Marschner-Lobb sizes (default 41,64,128)"},
-                     {"noise", 0, "S,S", "estimators: noise sigmas as fractions of the range (default 0,0.01,0.03)"},
-                     {"extents", 0, "N,N", "stream: cube edges of the generated sparse shells"},
-                     {"width", 0, "N", "stream: image size (default 1024)"},
-                     {"dir", 0, "DIR", "scratch folder (default: the system temp folder)"},
-                     {"gradient", 0, "cd6|cd27|adaptive", "convert: gradient estimator (default cd6)"},
-                     {"quick", 0, "", "render, sweep: a small sweep (64^3, 128^2) that runs in about a minute"},
-                     {"output", 'o', "DIR", "sweep: output folder (default volcast-sweep)"},
-                     {"force", 0, "", "sweep: replace an existing output folder"},
-                     {"tf", 0, "TF.json", "sweep: transfer function for STORE (default: a shaded ramp over its range)"},
-                     {"repeat", 0, "N", "convert: runs per size (default 3); render: timed frames per case (default 5); sweep: timed frames per setting (default 7, --quick 3)"},
-                     {"keep", 0, "", "render: keep the scratch folder (stores, peer images)"},
-                     {"vtk", 0, "", "render: also time VTK's fixed-point and GPU mappers (python3-vtk9, xvfb)"},
-                     {"device", 0, "N|NAME", "render: Vulkan device"},
-                     {"brick-size", 0, "N", "render: brick size of the stores (default 32)"},
-                     {"image-sizes", 0, "N,N", "render: image edges (default 512; --quick 128); sweep: the first (default 256; --quick 128)"},
-                     {"volume-sizes", 0, "N,N", "render: volume edges (default 256; --quick 64); sweep: the first (default 128; --quick 64)"},
-                     {"filter", 0, "auto|shader|hardware", "render: GPU trilinear filtering (default auto)"},
-                     {"step", 0, "VOXELS", "render: sample spacing (default 0.5)"},
-                     {"atlas-format", 0, "r32f|r16f|r16|r8", "render: GPU density texels (default r32f)"},
-                     {"only", 0, "TEXT", "render: only cases whose 'volume tf estimator' contains TEXT"},
-                     {"no-cell-skipping", 0, "", "render: no empty-space skipping inside bricks (to measure it)"},
-                     {"json", 0, "", "print results as JSON"}}),
+         "       volcast bench estimators [--sizes 41,64,128] [--noise 0,0.01,0.03]  (gradient "
+         "accuracy)\n"
+         "       volcast bench sweep [STORE] [--quick] [-o DIR] [--tf TF]  (run time against "
+         "error, Pareto plots)",
+         withCommon(
+             {{"sizes", 0, "N,N",
+               "convert: cube edges of the generated uint16 volumes; estimators: Marschner-Lobb "
+               "sizes (default 41,64,128)"},
+              {"noise", 0, "S,S",
+               "estimators: noise sigmas as fractions of the range (default 0,0.01,0.03)"},
+              {"extents", 0, "N,N", "stream: cube edges of the generated sparse shells"},
+              {"width", 0, "N", "stream: image size (default 1024)"},
+              {"dir", 0, "DIR", "scratch folder (default: the system temp folder)"},
+              {"gradient", 0, "cd6|cd27|adaptive", "convert: gradient estimator (default cd6)"},
+              {"quick", 0, "",
+               "render, sweep: a small sweep (64^3, 128^2) that runs in about a minute"},
+              {"output", 'o', "DIR", "sweep: output folder (default volcast-sweep)"},
+              {"force", 0, "", "sweep: replace an existing output folder"},
+              {"tf", 0, "TF.json",
+               "sweep: transfer function for STORE (default: a shaded ramp over its range)"},
+              {"repeat", 0, "N",
+               "convert: runs per size (default 3); render: timed frames per case (default 5); "
+               "sweep: timed frames per setting (default 7, --quick 3)"},
+              {"keep", 0, "", "render: keep the scratch folder (stores, peer images)"},
+              {"vtk", 0, "",
+               "render: also time VTK's fixed-point and GPU mappers (python3-vtk9, xvfb)"},
+              {"device", 0, "N|NAME", "render: Vulkan device"},
+              {"brick-size", 0, "N", "render: brick size of the stores (default 32)"},
+              {"image-sizes", 0, "N,N",
+               "render: image edges (default 512; --quick 128); sweep: the first (default 256; "
+               "--quick 128)"},
+              {"volume-sizes", 0, "N,N",
+               "render: volume edges (default 256; --quick 64); sweep: the first (default 128; "
+               "--quick 64)"},
+              {"filter", 0, "auto|shader|hardware",
+               "render: GPU trilinear filtering (default auto)"},
+              {"step", 0, "VOXELS", "render: sample spacing (default 0.5)"},
+              {"atlas-format", 0, "r32f|r16f|r16|r8", "render: GPU density texels (default r32f)"},
+              {"only", 0, "TEXT", "render: only cases whose 'volume tf estimator' contains TEXT"},
+              {"no-cell-skipping", 0, "",
+               "render: no empty-space skipping inside bricks (to measure it)"},
+              {"json", 0, "", "print results as JSON"}}),
          {"volcast bench convert --sizes 512,1024",
-          "volcast bench dicom ../shared/data/ct_atcm_phantom_ge"}, runBench},
+          "volcast bench dicom ../shared/data/ct_atcm_phantom_ge"},
+         runBench},
     };
     return table;
 }

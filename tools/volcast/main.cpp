@@ -1,6 +1,7 @@
 // volcast <command>: the one command-line front end. Each command lives in Commands.cpp.
 #include "Commands.h"
 #include "core/Error.h"
+#include "core/Version.h"
 
 #include <cstdio>
 #include <iostream>
@@ -8,7 +9,7 @@
 using namespace volcast;
 
 static void printOverview() {
-    std::cout << "volcast " << VOLCAST_VERSION
+    std::cout << "volcast " << version()
               << ": sparse, out-of-core volume rendering of scans\n\nusage: volcast <command> "
                  "[options]\n\ncommands:\n";
     for (const auto& c : cli::commands())
@@ -24,7 +25,7 @@ int main(int argc, char** argv) {
     }
     const std::string command = args[0];
     if (command == "--version" || command == "version") {
-        std::cout << "volcast " << VOLCAST_VERSION << "\n";
+        std::cout << "volcast " << version() << "\n";
         return 0;
     }
     if (command == "help" || command == "--help" || command == "-h") {
