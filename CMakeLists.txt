@@ -203,6 +203,9 @@ volcast_module(study
 # The viewer's one-click transfer-function presets, from tools/tf/.
 volcast_embed(view/Presets.h volcast::view tools/tf/ct-bone.json tools/tf/ct-skin-bone-thresholded.json
     tools/tf/ct-brain-2d.json tools/tf/mr-brain-curvature.json)
+# The demo's transfer functions, one per classification of the paper.
+volcast_embed(demo/Tfs.h volcast::demo tools/tf/demo/1-data.json tools/tf/demo/2-gradient.json
+    tools/tf/demo/3-thresholded.json tools/tf/demo/4-2d-weighted.json tools/tf/demo/5-curvature.json)
 # What the benchmarks run beside the binary: the stream benchmark's TF, the VTK peer.
 volcast_embed(bench/Resources.h volcast::bench tools/tf/shells.json tools/bench/vtk_peer.py)
 
@@ -230,7 +233,7 @@ set_target_properties(volcast_library PROPERTIES OUTPUT_NAME volcast EXPORT_NAME
 
 # The interactive viewer: a window around the same VolumeRenderer.
 volcast_module(view
-    SOURCES src/view/Viewer.cpp
+    SOURCES src/view/Viewer.cpp src/view/ContactSheet.cpp
     PUBLIC volcast::volcast
     PRIVATE PkgConfig::GLFW3 PkgConfig::IMGUI nlohmann_json::nlohmann_json)
 # Vulkan's idiom `VkXCreateInfo info{VK_STRUCTURE_TYPE_...}` value-initialises the rest.

@@ -6,5 +6,6 @@
 #include "render/Camera.h"
 #include "render/Image.h"
 #include "render/RenderSettings.h"
+#include "render/Renderer.h"
 #include "vk/VkContext.h"
 #include "vk/VkRenderer.h"

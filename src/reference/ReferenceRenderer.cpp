@@ -61,10 +61,10 @@ struct Volume {
     double value(const Vec3d& p) const { return trilinear<1>(density, p)[0]; }
 };
 
-class Renderer {
+class RayCaster {
 public:
-    Renderer(const Volume& v, const TransferFunction& tf, const RenderSettings& s,
-             const RaySampling& sampling, const WorldGradient& exact)
+    RayCaster(const Volume& v, const TransferFunction& tf, const RenderSettings& s,
+              const RaySampling& sampling, const WorldGradient& exact)
         : mV(v), mTf(tf), mS(s), mSampling(sampling), mExact(exact) {
         if (s.gradient == GradientMode::Spherical)
             mSphere = makeSphericalStencil(s.sphereSamples, s.sphereRadius);
@@ -159,11 +159,12 @@ public:
         const Vec3d lo{-0.5, -0.5, -0.5};
         const Vec3d hi{double(mV.dims[0]) - 0.5, double(mV.dims[1]) - 0.5,
                        double(mV.dims[2]) - 0.5};
-        if (intersectBox(o, d, lo, hi, s0, s1) && s1 >= 0) {
+        if (intersectBox(o, d, lo, hi, s0, s1)) {
             const double step = mSampling.stepMm;
             const double j = mS.jitter ? jitterOffset(px, py) : 0.0;
-            for (double k = std::ceil(std::max(s0, 0.0) / step - j); (k + j) * step <= s1; k += 1) {
-                const double s = (k + j) * step;
+            const SampleSpan span = sampleSpan(s0, s1, step, j);
+            for (int64_t i = 0; i < span.count; ++i) {
+                const double s = (span.first + double(i) + j) * step;
                 const Vec3d w{ray.origin[0] + s * ray.direction[0], ray.origin[1] + s * ray.direction[1],
                               ray.origin[2] + s * ray.direction[2]};
                 const Vec3d p = transformPoint(mV.worldToIndex, w);
@@ -197,7 +198,7 @@ private:
 }  // namespace
 
 Image renderReference(store::StoreReader& store, const TransferFunction& transfer,
-                      const RenderSettings& settings, ReferenceStats* stats,
+                      const RenderSettings& settings, RenderStats* stats,
                       const WorldGradient& exactGradient) {
     const auto start = std::chrono::steady_clock::now();
     const store::StoreManifest& m = store.manifest();
@@ -243,7 +244,7 @@ Image renderReference(store::StoreReader& store, const TransferFunction& transfe
     sampling.exponent = settings.opacityCorrection
                             ? sampling.stepMm / tf.unitDistanceMm.value_or(shortestEdgeMm)
                             : 1.0;
-    Renderer r(v, tf, settings, sampling, exactGradient);
+    RayCaster r(v, tf, settings, sampling, exactGradient);
     Image image;
     image.width = settings.width;
     image.height = settings.height;
@@ -258,12 +259,26 @@ Image renderReference(store::StoreReader& store, const TransferFunction& transfe
         samples += rowSamples;
     });
     if (stats) {
+        *stats = RenderStats{};
+        stats->backend = "reference";
+        stats->device = "cpu";
         stats->samples = samples;
         stats->level = level;
-        stats->seconds =
-            std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+        stats->totalMs =
+            std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
+                .count();
     }
     return image;
+}
+
+ReferenceRenderer::ReferenceRenderer(store::StoreReader& store, const TransferFunction& tf,
+                                     const RenderSettings& settings, WorldGradient exactGradient)
+    : mStore(store), mTf(tf), mSettings(settings), mExact(std::move(exactGradient)) {}
+
+Image ReferenceRenderer::render(const Camera& camera, RenderStats* stats) {
+    RenderSettings s = mSettings;
+    s.camera = camera;
+    return renderReference(mStore, mTf, s, stats, mExact);
 }
 
 }  // namespace volcast

@@ -10,18 +10,13 @@
 #include "classify/TransferFunction.h"
 #include "render/Image.h"
 #include "render/RenderSettings.h"
+#include "render/Renderer.h"
 #include "volume/StoreReader.h"
 
 #include <array>
 #include <functional>
 
 namespace volcast {
-
-struct ReferenceStats {
-    int64_t samples = 0;  ///< samples classified (inside the volume, before termination)
-    int level = 0;        ///< pyramid level rendered (settings.lod, or stream/Lod.h's rule)
-    double seconds = 0;
-};
 
 /// A known gradient field (units per mm) at a world position (mm).
 using WorldGradient = std::function<std::array<double, 3>(const std::array<double, 3>& worldMm)>;
@@ -32,7 +27,21 @@ using WorldGradient = std::function<std::array<double, 3>(const std::array<doubl
 /// from it instead of any estimator: the ground truth of an analytic test volume, so that a
 /// benchmark measures every estimator against the truth and not against one of them.
 Image renderReference(store::StoreReader& store, const TransferFunction& tf,
-                      const RenderSettings& settings, ReferenceStats* stats = nullptr,
+                      const RenderSettings& settings, RenderStats* stats = nullptr,
                       const WorldGradient& exactGradient = {});
+
+/// The reference as a Renderer: each frame reads the level it needs again (small volumes).
+class ReferenceRenderer : public Renderer {
+public:
+    ReferenceRenderer(store::StoreReader& store, const TransferFunction& tf,
+                      const RenderSettings& settings, WorldGradient exactGradient = {});
+    Image render(const Camera& camera, RenderStats* stats = nullptr) override;
+
+private:
+    store::StoreReader& mStore;
+    TransferFunction mTf;
+    RenderSettings mSettings;
+    WorldGradient mExact;
+};
 
 }  // namespace volcast

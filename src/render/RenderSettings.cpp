@@ -92,6 +92,14 @@ RaySampling raySampling(const RenderSettings& s, double baseMm, int level,
     return r;
 }
 
+SampleSpan sampleSpan(double t0, double t1, double stepMm, double jitter) {
+    SampleSpan span;
+    if (!(t1 >= 0) || !(t1 >= t0)) return span;
+    span.first = std::ceil(std::max(t0, 0.0) / stepMm - jitter);
+    span.count = int64_t(std::max(0.0, std::floor(t1 / stepMm - jitter) - span.first + 1));
+    return span;
+}
+
 double shadingEpsilon(double gradientMagnitudeMax, double valueMagnitude, double minSpacingMm) {
     const double floor = 1e-3 * valueMagnitude / std::max(minSpacingMm, 1e-30);
     return 1e-4 * std::max({gradientMagnitudeMax, floor, 1e-30});

@@ -127,6 +127,15 @@ struct RaySampling {
 RaySampling raySampling(const RenderSettings& s, double baseMm, int level,
                         std::optional<double> unitMm);
 
+/// Where a ray's samples lie: at s = (first + i + j) stepMm for i = 0 .. count - 1, the
+/// samples of the contract above with max(t0, 0) <= s <= t1 for a ray inside the box over
+/// [t0, t1] (mm along it; t0 < 0 when the eye is inside). count is 0 when it misses.
+struct SampleSpan {
+    double first = 0;  ///< k of the first sample (an integer)
+    int64_t count = 0;
+};
+SampleSpan sampleSpan(double t0, double t1, double stepMm, double jitter);
+
 /// The deterministic jitter of pixel (px, py), in [0, 1): a PCG hash of the pixel index.
 inline double jitterOffset(int px, int py) {
     uint32_t h = uint32_t(px) * 0x9E3779B1u ^ uint32_t(py) * 0x85EBCA77u;

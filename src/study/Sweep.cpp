@@ -300,7 +300,7 @@ SweepResult runSweep(const SweepOptions& o, vk::Context* givenContext) {
             v.apply(s);
             store::StoreReader& r = reader(v.store.empty() ? "base" : v.store);
             vk::VolumeRenderer renderer(context, r, tf, s);
-            vk::GpuStats stats;
+            RenderStats stats;
             renderer.render(s.camera, &stats);  // warm-up: every needed brick becomes resident
             std::vector<double> ms, gpu;
             Image image;

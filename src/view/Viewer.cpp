@@ -512,7 +512,7 @@ int runViewer(const ViewerOptions& o) {
         bool showPanel = true;
         int forcedPreview = -1;  // -1: one coarser level while the user moves the camera
         auto lastMove = std::chrono::steady_clock::now() - std::chrono::seconds(1);
-        vk::GpuStats stats;
+        RenderStats stats;
         double frameMs = 0;
         Image image;
         auto screenshot = [&](const fs::path& path) {

@@ -127,7 +127,7 @@ struct VolumeRenderer::Impl : stream::AtlasBackend {
     std::vector<stream::LevelGeometry> geometry;
     double baseMm = 1;  ///< baseVoxelMm of the store (RenderSettings.h)
     RaySampling sampling;  ///< of the frame's level: setLevel sets it, setCamera's rays use it
-    GpuStats setup;  ///< budgets and what setting up cost
+    RenderStats setup;     ///< budgets and what setting up cost
     Buffer *params = nullptr, *pageTable = nullptr, *pageHost = nullptr, *marks = nullptr,
            *rays = nullptr, *states = nullptr, *counters = nullptr, *stagingBuffer = nullptr,
            *readback = nullptr, *skipHost = nullptr;
@@ -160,7 +160,7 @@ struct VolumeRenderer::Impl : stream::AtlasBackend {
     void setCamera(const Camera& c, int level);
     /// Passes of a frame for @p camera: a new frame when @p restart or the camera changed,
     /// else the current one goes on; at most @p maxPasses (0: until no ray waits).
-    Image render(const Camera& camera, GpuStats& st, bool restart, int maxPasses, bool& done);
+    Image render(const Camera& camera, RenderStats& st, bool restart, int maxPasses, bool& done);
     /// One dispatch of the frame's rays (with the skip map first when it changed).
     void dispatch(int level);
     /// The output image, read back.
@@ -235,6 +235,7 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
     initParams();
     uploadTables(tf, /*first=*/true);
     createPipeline();
+    setup.backend = "vulkan";
     setup.device = ctx.deviceName();
     setup.filter = toString(filter);
     setup.atlasSlots = capacity;
@@ -569,18 +570,16 @@ void VolumeRenderer::Impl::setCamera(const Camera& c, int level) {
             const Vec3d d = transformVector(w2i, ray.direction);
             // Samples at t = (k + j) * step, k integer, t in [max(t0, 0), t1].
             const double j = s.jitter ? jitterOffset(x, y) : 0.0;
-            double t0, t1, kFirst = 0, count = 0;
-            if (intersectBox(o, d, lo, hi, t0, t1) && t1 >= 0) {
-                kFirst = std::ceil(std::max(t0, 0.0) / stepMm - j);
-                count = std::max(0.0, std::floor(t1 / stepMm - j) - kFirst + 1);
-            }
+            double t0, t1;
+            const SampleSpan span =
+                intersectBox(o, d, lo, hi, t0, t1) ? sampleSpan(t0, t1, stepMm, j) : SampleSpan{};
             float* rr = out + 8 * (size_t(y) * size_t(s.width) + size_t(x));
-            const double t = (kFirst + j) * stepMm;
+            const double t = (span.first + j) * stepMm;
             for (int a = 0; a < 3; ++a) {
                 rr[a] = float(o[size_t(a)] + t * d[size_t(a)]);
                 rr[4 + a] = float(stepMm * d[size_t(a)]);
             }
-            rr[3] = float(count);
+            rr[3] = float(span.count);
             rr[7] = 0;
         }
     });
@@ -662,7 +661,7 @@ void VolumeRenderer::Impl::dispatch(int level) {
     if (newSkipMap) streamer->skipMapSent(level);
 }
 
-Image VolumeRenderer::Impl::render(const Camera& camera, GpuStats& st, bool restart,
+Image VolumeRenderer::Impl::render(const Camera& camera, RenderStats& st, bool restart,
                                    int maxPasses, bool& done) {
     const auto start = std::chrono::steady_clock::now();
     const int64_t read0 = processBytesRead();
@@ -822,8 +821,8 @@ void VolumeRenderer::setTransferFunction(const TransferFunction& transfer) {
     I.frame = Impl::Frame{};  // the next step starts a new frame
 }
 
-Image VolumeRenderer::render(const Camera& camera, GpuStats* stats) {
-    GpuStats st = mImpl->setup;
+Image VolumeRenderer::render(const Camera& camera, RenderStats* stats) {
+    RenderStats st = mImpl->setup;
     // Setting up is paid once: the first frame reports it, later ones only their own work.
     if (mImpl->framesRendered++ > 0) st.totalMs = 0, st.uploadBytes = 0;
     const double setupMs = st.totalMs;
@@ -834,8 +833,9 @@ Image VolumeRenderer::render(const Camera& camera, GpuStats* stats) {
     return image;
 }
 
-Image VolumeRenderer::renderStep(const Camera& camera, int maxPasses, bool& done, GpuStats* stats) {
-    GpuStats st = mImpl->setup;
+Image VolumeRenderer::renderStep(const Camera& camera, int maxPasses, bool& done,
+                                 RenderStats* stats) {
+    RenderStats st = mImpl->setup;
     if (mImpl->framesRendered++ > 0) st.totalMs = 0, st.uploadBytes = 0;
     const double setupMs = st.totalMs;
     Image image = mImpl->render(camera, st, /*restart=*/false, std::max(maxPasses, 1), done);
@@ -845,7 +845,7 @@ Image VolumeRenderer::renderStep(const Camera& camera, int maxPasses, bool& done
 }
 
 Image renderVulkan(Context& context, store::StoreReader& store, const TransferFunction& tf,
-                   const RenderSettings& settings, GpuStats* stats,
+                   const RenderSettings& settings, RenderStats* stats,
                    const StreamingOptions& streaming) {
     VolumeRenderer renderer(context, store, tf, settings, streaming);
     return renderer.render(settings.camera, stats);

@@ -19,6 +19,7 @@
 #include "classify/TransferFunction.h"
 #include "render/Image.h"
 #include "render/RenderSettings.h"
+#include "render/Renderer.h"
 #include "volume/StoreReader.h"
 
 #include <memory>
@@ -40,33 +41,10 @@ struct StreamingOptions {
     int64_t maxUploadsPerPass = 0;
 };
 
-/// One frame's account (the first frame includes setting up).
-struct GpuStats {
-    std::string device;
-    std::string filter;             ///< the trilinear filter used ("shader" or "hardware")
-    int level = 0;                  ///< pyramid level rendered
-    int64_t samples = 0;            ///< samples classified on the GPU
-    int64_t bricks = 0;             ///< bricks of the level
-    int64_t bricksInFrustum = 0;    ///< bricks whose box meets the view frustum
-    int64_t bricksVisible = 0;      ///< neither constant nor transparent under the TF
-    int64_t bricksConstant = 0;     ///< background only: never read or uploaded
-    int64_t bricksTransparent = 0;  ///< invisible under the TF: never requested
-    int64_t bricksRequested = 0;    ///< distinct bricks that rays asked for
-    int64_t bricksUploaded = 0;     ///< brick uploads into the atlas (a brick may come twice)
-    int64_t bricksEvicted = 0;      ///< atlas slots given up for another brick
-    int64_t bricksLoaded = 0;       ///< bricks decoded from the store (with apron neighbours)
-    int64_t bricksResident = 0;     ///< of this level, in the atlas at the end of the frame
-    int64_t bytesRead = 0;          ///< read by the process during the frame (/proc/self/io)
-    int64_t uploadBytes = 0;        ///< bricks, page-table entries and tables sent to the GPU
-    int passes = 0;                 ///< dispatches until no ray waited
-    double ioMs = 0, uploadMs = 0, gpuMs = 0, totalMs = 0;
-    int64_t atlasSlots = 0, atlasBytes = 0, gpuBudget = 0, hostBudget = 0;
-};
-
 /// A prepared scene: pages planned for every level, atlas and pipeline built once; then any
 /// number of frames from different cameras (each frame picks its level, see stream/Lod.h).
 /// Bricks stay resident across frames, evicted least recently used first.
-class VolumeRenderer {
+class VolumeRenderer : public Renderer {
 public:
     VolumeRenderer(Context& context, store::StoreReader& store, const TransferFunction& tf,
                    const RenderSettings& settings, const StreamingOptions& streaming = {});
@@ -75,14 +53,14 @@ public:
     VolumeRenderer& operator=(const VolumeRenderer&) = delete;
 
     /// One whole frame: passes until no ray waits (the exact image).
-    Image render(const Camera& camera, GpuStats* stats = nullptr);
+    Image render(const Camera& camera, RenderStats* stats = nullptr) override;
 
     /// Progressive display: at most @p maxPasses passes (at least one) of the frame for
     /// @p camera, resuming the current frame when the camera is unchanged and starting a new
     /// one otherwise. The image shows rays that still wait for bricks as their composite so
     /// far over the background; @p done turns true when no ray waits, and the image is then
     /// the one render() gives. @p stats covers this call only.
-    Image renderStep(const Camera& camera, int maxPasses, bool& done, GpuStats* stats = nullptr);
+    Image renderStep(const Camera& camera, int maxPasses, bool& done, RenderStats* stats = nullptr);
 
     /// Changes the transfer function between frames (an interactive editor's path). Resident
     /// bricks stay: the atlas holds voxels, not colours. Tables and page flags are redone;
@@ -103,7 +81,7 @@ private:
 
 /// Renders @p store with @p tf and @p settings (its camera, its lod) on @p context's device.
 Image renderVulkan(Context& context, store::StoreReader& store, const TransferFunction& tf,
-                   const RenderSettings& settings, GpuStats* stats = nullptr,
+                   const RenderSettings& settings, RenderStats* stats = nullptr,
                    const StreamingOptions& streaming = {});
 
 }  // namespace volcast::vk

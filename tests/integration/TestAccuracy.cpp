@@ -123,7 +123,7 @@ void agree(const Scan& scan, store::StoreReader& reader, const std::string& tfNa
     for (TextureFilter f : {TextureFilter::Auto, TextureFilter::Shader, TextureFilter::Hardware}) {
         if (toString(f) == autoPicks) continue;  // the same render as the default's
         s.filter = f;
-        vk::GpuStats st;
+        RenderStats st;
         const Image gpu = vk::renderVulkan(test::vulkanContext(), reader, tf, s, &st);
         if (f == TextureFilter::Auto) autoPicks = st.filter;
         const ImageDifference d = compareImages(gpu, ref);

@@ -1,9 +1,11 @@
-// The run-time against error sweep (study/Sweep.h): its Pareto front and a small real sweep
-// on lavapipe whose measurements must order the settings the way their errors are known to go.
+// The command-line jobs that measure and show: the run-time against error sweep (study/Sweep.h),
+// its Pareto front and a small real sweep on lavapipe whose measurements must order the settings
+// the way their errors are known to go; the benchmarks' scratch folders; the demo's sheet.
 #include "TestSupport.h"
 #include "VulkanSupport.h"
 
 #include "core/Error.h"
+#include "render/Image.h"
 #include "study/Sweep.h"
 
 #include <gtest/gtest.h>
@@ -111,4 +113,51 @@ TEST(Bench, ConvertCreatesItsScratchFolder) {
     EXPECT_EQ(r.exitCode, 0) << r.output;
     EXPECT_TRUE(fs::is_directory(scratch));
     EXPECT_NE(r.output.find("\n16 "), std::string::npos) << r.output;  // the 16^3 row
+}
+
+namespace {
+/// Mean absolute difference of two panels of a contact sheet (all four channels).
+double panelDifference(const Image& sheet, int panelWidth, int a, int b) {
+    double sum = 0;
+    for (int y = 0; y < sheet.height; ++y)
+        for (int x = 0; x < panelWidth; ++x)
+            for (int c = 0; c < 4; ++c) {
+                const size_t row = size_t(y) * size_t(sheet.width);
+                sum += std::fabs(sheet.rgba[(row + size_t(a * panelWidth + x)) * 4 + size_t(c)] -
+                                 sheet.rgba[(row + size_t(b * panelWidth + x)) * 4 + size_t(c)]);
+            }
+    return sum / (double(panelWidth) * sheet.height * 4);
+}
+}  // namespace
+
+TEST(Demo, ShowsThePhantomUnderEachClassificationInOneCaptionedSheet) {
+    test::TempDir dir;
+    const test::CommandResult r =
+        test::volcastCommand("demo -q --size 48 -o " + test::q(dir / "demo"));
+    ASSERT_EQ(r.exitCode, 0) << r.output;
+    const Image sheet = readImage(dir / "demo" / "shepp-logan.png");
+    ASSERT_EQ(sheet.width, 5 * 256);
+    ASSERT_EQ(sheet.height, 256);
+    for (int p = 0; p < 5; ++p) {
+        SCOPED_TRACE(p);
+        // The phantom covers the middle of each panel; the corners are the background.
+        int lit = 0, white = 0;
+        for (int y = 64; y < 192; ++y)
+            for (int x = 64; x < 192; ++x) {
+                const float* px =
+                    &sheet.rgba[(size_t(y) * size_t(sheet.width) + size_t(p * 256 + x)) * 4];
+                lit += px[0] + px[1] + px[2] > 0.15f ? 1 : 0;
+            }
+        EXPECT_GT(lit, 128 * 128 / 10);
+        // The caption: white text in the top left corner.
+        for (int y = 4; y < 20; ++y)
+            for (int x = 4; x < 120; ++x) {
+                const float* px =
+                    &sheet.rgba[(size_t(y) * size_t(sheet.width) + size_t(p * 256 + x)) * 4];
+                white += px[0] > 0.9f && px[1] > 0.9f && px[2] > 0.9f ? 1 : 0;
+            }
+        EXPECT_GT(white, 30);
+        // Each classification shows the phantom differently.
+        for (int q = 0; q < p; ++q) EXPECT_GT(panelDifference(sheet, 256, p, q), 0.01) << q;
+    }
 }

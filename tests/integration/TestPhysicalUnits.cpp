@@ -285,8 +285,8 @@ TEST(PhysicalUnits, EveryRayIsSampledAtTheSameWorldStep) {
             const RenderSettings s = viewSettings(v.camera);
             const double stepMm = s.stepVoxels * base;
             const double perRay = std::floor(128 / stepMm), pixels = double(s.width) * s.height;
-            vk::GpuStats gpuStats;
-            ReferenceStats refStats;
+            RenderStats gpuStats;
+            RenderStats refStats;
             const Image gpu = vk::renderVulkan(test::vulkanContext(), reader, tf, s, &gpuStats);
             const Image ref = renderReference(reader, tf, s, &refStats);
             for (double samples : {double(gpuStats.samples), double(refStats.samples)}) {

@@ -104,7 +104,7 @@ void run(const Case& c, bool storeGradient = false) {
     s.gradient = c.gradient;
     s.stepVoxels = c.step;
     if (c.adjust) c.adjust(s);
-    vk::GpuStats st;
+    RenderStats st;
     const Image gpu = vk::renderVulkan(context(), reader, tf, s, &st);
     const Image ref = renderReference(reader, tf, s);
     EXPECT_NO_THROW(checkFinite(gpu, c.name + " (vulkan)"));

@@ -72,7 +72,9 @@ const Scene SCENES[] = {
      GradientMode::DynamicCd6},
 };
 
-int64_t slotBytes(const vk::GpuStats& s) { return s.atlasBytes / s.atlasSlots; }
+int64_t slotBytes(const RenderStats& s) {
+    return s.atlasBytes / s.atlasSlots;
+}
 
 // Faint everywhere, so that rays cross the whole phantom (and need its inner chunks).
 const char* FAINT = R"({"type": "data", "data": {"points": [{"x": -900, "rgba": [1, 1, 1, 0]},
@@ -87,7 +89,7 @@ TEST(Streaming, ImageDoesNotDependOnTheAtlasBudget) {
         SCOPED_TRACE(scene.name);
         const TransferFunction tf = parseTransferFunction(scene.tf, scene.name);
         const RenderSettings s = view(scene.gradient);
-        vk::GpuStats all;
+        RenderStats all;
         const Image full = vk::renderVulkan(context(), reader, tf, s, &all);
         // Everything fitted: every requested brick uploaded once, nothing evicted. Rays stop
         // at each missing brick, so a cold frame takes as many passes as a ray crosses
@@ -105,7 +107,7 @@ TEST(Streaming, ImageDoesNotDependOnTheAtlasBudget) {
             SCOPED_TRACE(slots);
             vk::StreamingOptions budget;
             budget.gpuBudget = slots * slotBytes(all);
-            vk::GpuStats st;
+            RenderStats st;
             const Image img = vk::renderVulkan(context(), reader, tf, s, &st, budget);
             EXPECT_EQ(st.atlasSlots, slots);
             EXPECT_GE(st.passes, all.passes);
@@ -130,7 +132,7 @@ TEST(Streaming, ASingleSlotStillGivesTheExactImage) {
     const Scene& scene = SCENES[2];  // curvature: the widest stencil
     const TransferFunction tf = parseTransferFunction(scene.tf, scene.name);
     const RenderSettings s = view(scene.gradient, 32);
-    vk::GpuStats all, one;
+    RenderStats all, one;
     const Image full = vk::renderVulkan(context(), reader, tf, s, &all);
     vk::StreamingOptions budget;
     budget.gpuBudget = slotBytes(all);
@@ -174,7 +176,7 @@ TEST(Streaming, RaysLongerThanALoopOfTheDriverFinish) {
     s.camera.up = {0, 1, 0};
     s.camera.orthographicWidth = 4;
     vk::VolumeRenderer renderer(context(), reader, tf, s);
-    vk::GpuStats first, second;
+    RenderStats first, second;
     renderer.render(s.camera, &first);
     const Image img = renderer.render(s.camera, &second);
     EXPECT_EQ(second.bricksUploaded, 0);
@@ -191,7 +193,7 @@ TEST(Streaming, CappedUploadsPerPassGiveTheSameImage) {
     const Scene& scene = SCENES[1];
     const TransferFunction tf = parseTransferFunction(scene.tf, scene.name);
     const RenderSettings s = view(scene.gradient, 32);
-    vk::GpuStats all, capped;
+    RenderStats all, capped;
     const Image full = vk::renderVulkan(context(), reader, tf, s, &all);
     vk::StreamingOptions o;
     o.maxUploadsPerPass = 3;
@@ -211,7 +213,7 @@ TEST(Streaming, TransparentCellsInsideBricksAreSkippedWithoutChangingTheImage) {
     for (const Scene& scene : SCENES) {
         const TransferFunction tf = parseTransferFunction(scene.tf, scene.name);
         RenderSettings s = view(scene.gradient, 64);
-        vk::GpuStats on, off;
+        RenderStats on, off;
         const Image skipped = vk::renderVulkan(context(), reader, tf, s, &on);
         s.cellSkipping = false;
         const Image full = vk::renderVulkan(context(), reader, tf, s, &off);
@@ -231,7 +233,7 @@ TEST(Streaming, TransparentCellsInsideBricksAreSkippedWithoutChangingTheImage) {
         R"({"type": "data", "data": {"points": [{"x": 300, "rgba": [1, 1, 1, 0]}, {"x": 1000, "rgba": [1, 1, 0.9, 0.9]}]}})",
         "bone");
     RenderSettings s = view(GradientMode::DynamicCd6, 64);
-    vk::GpuStats on, off;
+    RenderStats on, off;
     const Image skipped = vk::renderVulkan(context(), reader, bone, s, &on);
     s.cellSkipping = false;
     const Image full = vk::renderVulkan(context(), reader, bone, s, &off);
@@ -298,7 +300,7 @@ TEST(Streaming, LoadsOnlyBricksWhoseRangeReachesTheTf) {
     RenderSettings s;
     s.width = s.height = 64;
     s.camera = orbitCamera({23.5, 23.5, 23.5}, 83, 20, 10, 1.0);
-    vk::GpuStats st;
+    RenderStats st;
     const Image img = vk::renderVulkan(context(), reader, bone, s, &st);
     // From the store: bricks whose samples can reach bone, i.e. whose own range or a
     // neighbour's (the one-voxel rim they interpolate into) goes above the TF's 300 HU.
@@ -335,7 +337,7 @@ TEST(Streaming, ZoomedInLoadsOnlyFrustumBricks) {
     store::StoreReader reader(phantomStore(dir.path()));
     const TransferFunction tf = parseTransferFunction(SCENES[0].tf, "data");
     RenderSettings s = view(GradientMode::DynamicCd6);
-    vk::GpuStats whole, zoomed;
+    RenderStats whole, zoomed;
     vk::renderVulkan(context(), reader, tf, s, &whole);
     s.camera = orbitCamera({0, 0, 0}, 346, 30, 20, 5.0);  // close up on the centre
     const Image img = vk::renderVulkan(context(), reader, tf, s, &zoomed);
@@ -368,7 +370,7 @@ TEST(Streaming, BricksBehindAnOpaqueSlabAreNotLoaded) {
     s.camera.target = {31.5, 0, 31.5};
     s.camera.up = {0, 0, 1};
     s.camera.orthographicWidth = 64;
-    vk::GpuStats st;
+    RenderStats st;
     const Image img = vk::renderVulkan(context(), reader, bone, s, &st);
     // Visible under the TF: the slab's bricks (y 0..1, neighbours to y 2) and the ball's.
     EXPECT_GT(st.bricksVisible, 8 * 8 * 3);
@@ -385,11 +387,11 @@ TEST(Streaming, FarCameraUsesACoarseLevel) {
     RenderSettings s = view(GradientMode::DynamicCd6, 64);
     s.camera = orbitCamera({0, 0, 0}, 346, 30, 20, 0.25);  // four times farther away
     s.lod = LOD_AUTO;
-    vk::GpuStats st, fine;
+    RenderStats st, fine;
     const Image coarse = vk::renderVulkan(context(), reader, tf, s, &st);
     EXPECT_GE(st.level, 1);
     // The oracle renders the same level (it applies the same rule).
-    ReferenceStats rs;
+    RenderStats rs;
     const Image ref = renderReference(reader, tf, s, &rs);
     EXPECT_EQ(rs.level, st.level);
     EXPECT_LT(compareImages(coarse, ref).rmse, 1e-4);
@@ -409,7 +411,7 @@ TEST(Streaming, FarCameraUsesACoarseLevel) {
     s.lod = LOD_AUTO;
     s.camera = orbitCamera({0, 0, 0}, 346, 30, 20, 1.0);
     s.width = s.height = 256;
-    vk::GpuStats near;
+    RenderStats near;
     vk::renderVulkan(context(), reader, tf, s, &near);
     EXPECT_EQ(near.level, 0);
 }
@@ -423,7 +425,7 @@ TEST(Streaming, BytesReadFollowTheWorkingSetNotTheStoreSize) {
     s.width = s.height = 64;
     // The same view of the ball (at the same place in both stores).
     s.camera = orbitCamera({20.5, 20.5, 20.5}, 40, 20, 10, 1.0);
-    vk::GpuStats a, b;
+    RenderStats a, b;
     {
         store::StoreReader r(small);
         vk::renderVulkan(context(), r, bone, s, &a);
@@ -477,7 +479,7 @@ TEST(Streaming, LaterFramesReuseResidentBricks) {
     const TransferFunction tf = parseTransferFunction(SCENES[0].tf, "data");
     const RenderSettings s = view(GradientMode::DynamicCd6);
     vk::VolumeRenderer renderer(context(), reader, tf, s);
-    vk::GpuStats first, second, turned;
+    RenderStats first, second, turned;
     const Image a = renderer.render(s.camera, &first);
     const Image b = renderer.render(s.camera, &second);
     EXPECT_GT(first.bricksUploaded, 0);
@@ -498,7 +500,7 @@ TEST(Streaming, ARendererGoesOnCorrectlyAfterAFaultyChunk) {
     const auto chunk = path / "L0" / "c_2_2_2.vdb";
     const auto saved = dir / "saved.vdb";
     std::filesystem::copy_file(chunk, saved);
-    vk::GpuStats full;
+    RenderStats full;
     Image expected;
     {
         store::StoreReader reader(path);
@@ -532,7 +534,7 @@ TEST(Streaming, ChangingTheTfKeepsResidentBricksAndMatchesAFreshRenderer) {
             "gradient": {"points": [{"x": 0, "rgba": [0.9, 0.6, 0.5, 0]}, {"x": 400, "rgba": [0.9, 0.6, 0.5, 0.3]}]}})",
         "thresholded");
     vk::VolumeRenderer renderer(context(), reader, soft, s);
-    vk::GpuStats first, changed, fresh;
+    RenderStats first, changed, fresh;
     renderer.render(s.camera, &first);
     renderer.setTransferFunction(bone);
     const Image img = renderer.render(s.camera, &changed);
@@ -559,7 +561,7 @@ TEST(Streaming, ProgressiveStepsConvergeToTheExactFrame) {
     store::StoreReader reader(phantomStore(dir.path()));
     const TransferFunction tf = parseTransferFunction(SCENES[2].tf, "curvature");
     const RenderSettings s = view(SCENES[2].gradient, 48);
-    vk::GpuStats whole;
+    RenderStats whole;
     const Image expected = vk::renderVulkan(context(), reader, tf, s, &whole);
     vk::VolumeRenderer renderer(context(), reader, tf, s);
     bool done = false;
@@ -575,7 +577,7 @@ TEST(Streaming, ProgressiveStepsConvergeToTheExactFrame) {
     EXPECT_EQ(compareImages(img, expected).maxAbs, 0.0);
     EXPECT_GT(compareImages(first, expected).maxAbs, 0.0);  // the first step was a preview
     // Converged: another step with the same camera does nothing and keeps the image.
-    vk::GpuStats idle;
+    RenderStats idle;
     EXPECT_EQ(compareImages(renderer.renderStep(s.camera, 1, done, &idle), expected).maxAbs, 0.0);
     EXPECT_TRUE(done);
     EXPECT_EQ(idle.passes, 0);

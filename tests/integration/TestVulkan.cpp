@@ -60,7 +60,7 @@ TEST(Vulkan, MatchesTheReferenceForEveryEstimator) {
     for (GradientMode g : {GradientMode::PrecomputedCd6, GradientMode::DynamicCd6,
                            GradientMode::Spherical}) {
         const RenderSettings s = settings(reader.manifest(), g);
-        vk::GpuStats stats;
+        RenderStats stats;
         const Image gpu = vk::renderVulkan(context(), reader, tf, s, &stats);
         const Image ref = renderReference(reader, tf, s);
         const ImageDifference d = compareImages(gpu, ref);
@@ -89,7 +89,7 @@ TEST(Vulkan, DensityPackedWithTheGradientIsTheSameImage) {
             ramp + "}",
         "thresholded");
     const RenderSettings s = settings(reader.manifest(), GradientMode::PrecomputedCd6);
-    vk::GpuStats packed, separate;
+    RenderStats packed, separate;
     const Image a = vk::renderVulkan(context(), reader, data, s, &packed);
     const Image b = vk::renderVulkan(context(), reader, thresholded, s, &separate);
     EXPECT_EQ(compareImages(a, b).maxAbs, 0.0);
@@ -150,7 +150,7 @@ TEST(Vulkan, InvisibleAndConstantBricksAreNeverUploaded) {
     RenderSettings s;
     s.width = s.height = 64;
     s.camera = orbitCamera({47.5, 47.5, 47.5}, 166, 20, 10, 1.0);
-    vk::GpuStats stats;
+    RenderStats stats;
     const Image gpu = vk::renderVulkan(context(), reader, bone, s, &stats);
     EXPECT_EQ(stats.bricks, 12 * 12 * 12);
     // Air fills bricks bx = 0..2, but bx = 2 holds the gradient at the tissue's face (not
@@ -317,7 +317,7 @@ TEST(Vulkan, RealChestCtBoneCoverage) {
     const Vec3d centre = transformPoint(m.levels[0].indexToWorld,
                                         {(m.dims[0] - 1) / 2.0, (m.dims[1] - 1) / 2.0, (m.dims[2] - 1) / 2.0});
     s.camera = orbitCamera(centre, 560, 0, 0, 1.0);
-    vk::GpuStats stats;
+    RenderStats stats;
     const Image img = vk::renderVulkan(context(), reader, bone, s, &stats);
     checkFinite(img, "chest CT");
     int opaque = 0;
@@ -344,7 +344,7 @@ TEST(Vulkan, AutoFilterTakesTheTextureUnitOnlyWhereItFiltersInFloat) {
         s.atlasFormat = f;
         const Image exact = vk::renderVulkan(context(), reader, tf, s);
         s.filter = TextureFilter::Auto;
-        vk::GpuStats st;
+        RenderStats st;
         const Image automatic = vk::renderVulkan(context(), reader, tf, s, &st);
         const bool texture = context().lavapipe() && (f == AtlasFormat::Float32 || f == AtlasFormat::Unorm16);
         EXPECT_EQ(st.filter, texture ? "hardware" : "shader") << toString(f);
@@ -380,7 +380,7 @@ TEST(Vulkan, NarrowAtlasFormatsStayWithinTheirQuantisation) {
                           Case{AtlasFormat::Float16, 2.5e-4, 0.017},  // 1.6e-4 0.011
                           Case{AtlasFormat::Unorm8, 5.5e-4, 0.022}}) {  // 3.6e-4 0.0145
         s.atlasFormat = c.format;
-        vk::GpuStats st;
+        RenderStats st;
         const Image img = vk::renderVulkan(context(), reader, tf, s, &st);
         const ImageDifference d = compareImages(img, ref);
         std::printf("atlas %-5s rmse %.3g max %.3g, atlas %lld bytes\n", toString(c.format), d.rmse,

@@ -393,7 +393,7 @@ struct Timed {
 Timed timeVolcast(vk::Context& context, store::StoreReader& reader, const RenderSettings& s,
                   const TransferFunction& tf, int frames) {
     vk::VolumeRenderer renderer(context, reader, tf, s);
-    vk::GpuStats stats;
+    RenderStats stats;
     renderer.render(s.camera, &stats);
     std::vector<double> ms, wall;
     Timed t;

@@ -7,9 +7,11 @@
 #include "core/Log.h"
 #include "core/OutputPath.h"
 #include "core/System.h"
+#include "demo/Tfs.h"
 #include "reference/ReferenceRenderer.h"
 #include "render/Geometry.h"
 #include "synth/Phantom.h"
+#include "view/ContactSheet.h"
 #include "view/Viewer.h"
 #include "vk/VkContext.h"
 #include "vk/VkRenderer.h"
@@ -347,78 +349,98 @@ RenderSettings renderSettings(const Args& a, const store::StoreManifest& m) {
     return s;
 }
 
+/// Whether to enable Vulkan validation: --validation, else VOLCAST_VALIDATION=1|0, else the
+/// build's default (on in Debug builds).
+bool validationWanted(const Args& a) {
+    const char* env = std::getenv("VOLCAST_VALIDATION");
+    return a.has("validation") || (env ? std::string(env) == "1" : VOLCAST_VALIDATION_DEFAULT != 0);
+}
+
+vk::StreamingOptions streamingOptions(const Args& a) {
+    vk::StreamingOptions o;
+    if (a.has("gpu-budget")) o.gpuBudget = parseBytes(a.get("gpu-budget"), "--gpu-budget");
+    if (a.has("host-budget")) o.hostBudget = parseBytes(a.get("host-budget"), "--host-budget");
+    return o;
+}
+
+/// What `render --stats` writes of a frame's account.
+nlohmann::json statsJson(const RenderStats& st, const RenderSettings& s) {
+    nlohmann::json j = {{"backend", st.backend},
+                        {"device", st.device},
+                        {"width", s.width},
+                        {"height", s.height},
+                        {"gradient", toString(s.gradient)},
+                        {"stepVoxels", s.stepVoxels},
+                        {"level", st.level},
+                        {"lod", s.lod == LOD_AUTO ? "auto" : std::to_string(s.lod)}};
+    if (st.backend != "vulkan") return j;
+    j["filter"] = st.filter;
+    j["bricks"] = {{"volume", st.bricks},
+                   {"inFrustum", st.bricksInFrustum},
+                   {"visibleUnderTf", st.bricksVisible},
+                   {"constant", st.bricksConstant},
+                   {"transparent", st.bricksTransparent},
+                   {"requested", st.bricksRequested},
+                   {"loadedFromDisk", st.bricksLoaded},
+                   {"uploaded", st.bricksUploaded},
+                   {"evicted", st.bricksEvicted},
+                   {"residentAtEnd", st.bricksResident}};
+    j["bytesRead"] = st.bytesRead;
+    j["bytesUploaded"] = st.uploadBytes;
+    j["passes"] = st.passes;
+    j["coarserFallback"] = false;  // every frame is exact at its level (no preview mode here)
+    j["atlas"] = {{"format", toString(s.atlasFormat)},
+                  {"slots", st.atlasSlots},
+                  {"bytes", st.atlasBytes},
+                  {"gpuBudget", st.gpuBudget},
+                  {"hostBudget", st.hostBudget}};
+    j["ms"] = {{"io", st.ioMs}, {"upload", st.uploadMs}, {"gpu", st.gpuMs}, {"total", st.totalMs}};
+    return j;
+}
+
 int renderToFile(const std::string& storePath, const Args& a, const TransferFunction& tf) {
     store::StoreReader reader(storePath);
     const RenderSettings s = renderSettings(a, reader.manifest());
     const std::string backend = a.getOr("backend", "vulkan");
-    Image image;
-    nlohmann::json j = {{"backend", backend}, {"width", s.width}, {"height", s.height},
-                        {"gradient", toString(s.gradient)}, {"stepVoxels", s.stepVoxels}};
-    int64_t samples = 0;
-    double seconds = 0;
+    std::unique_ptr<vk::Context> context;
+    std::unique_ptr<Renderer> renderer;
     if (backend == "reference") {
-        ReferenceStats stats;
-        image = renderReference(reader, tf, s, &stats);
-        j["level"] = stats.level;
-        samples = stats.samples;
-        seconds = stats.seconds;
+        renderer = std::make_unique<ReferenceRenderer>(reader, tf, s);
     } else if (backend == "vulkan") {
-        const char* env = std::getenv("VOLCAST_VALIDATION");
-        // Debug builds validate by default (VOLCAST_VALIDATION=0 turns it off).
-        const bool validation = a.has("validation") ||
-                                (env ? std::string(env) == "1" : VOLCAST_VALIDATION_DEFAULT != 0);
-        vk::Context context(vk::DeviceChoice{a.getOr("device", "")}, validation);
-        logInfo(str("rendering on ", context.deviceName()));
-        vk::StreamingOptions streaming;
-        if (a.has("gpu-budget")) streaming.gpuBudget = parseBytes(a.get("gpu-budget"), "--gpu-budget");
-        if (a.has("host-budget")) streaming.hostBudget = parseBytes(a.get("host-budget"), "--host-budget");
-        vk::VolumeRenderer renderer(context, reader, tf, s, streaming);
-        vk::GpuStats stats;
-        image = renderer.render(s.camera, &stats);
-        if (a.has("lod-error") && stats.level > 0) {
-            // The price of the level of detail: the same view at full resolution.
-            RenderSettings full = s;
-            full.lod = 0;
-            vk::VolumeRenderer fine(context, reader, tf, full, streaming);
-            const ImageDifference d = compareImages(image, fine.render(s.camera));
-            j["lodErrorVsLevel0"] = {{"rmse", d.rmse}, {"maxAbs", d.maxAbs}};
-        }
-        if (context.validationErrors() > 0)
-            fail(ErrorCategory::Vulkan, context.validationErrors(),
-                 " Vulkan validation errors; the last: ", context.lastValidationMessage());
-        samples = stats.samples;
-        seconds = stats.totalMs / 1e3;
-        j["device"] = stats.device;
-        j["filter"] = stats.filter;
-        j["level"] = stats.level;
-        j["lod"] = s.lod == LOD_AUTO ? "auto" : std::to_string(s.lod);
-        j["bricks"] = {{"volume", stats.bricks}, {"inFrustum", stats.bricksInFrustum},
-                       {"visibleUnderTf", stats.bricksVisible}, {"constant", stats.bricksConstant},
-                       {"transparent", stats.bricksTransparent}, {"requested", stats.bricksRequested},
-                       {"loadedFromDisk", stats.bricksLoaded}, {"uploaded", stats.bricksUploaded},
-                       {"evicted", stats.bricksEvicted}, {"residentAtEnd", stats.bricksResident}};
-        j["bytesRead"] = stats.bytesRead;
-        j["bytesUploaded"] = stats.uploadBytes;
-        j["passes"] = stats.passes;
-        j["coarserFallback"] = false;  // every frame is exact at its level (no preview mode here)
-        j["atlas"] = {{"format", toString(s.atlasFormat)}, {"slots", stats.atlasSlots}, {"bytes", stats.atlasBytes},
-                      {"gpuBudget", stats.gpuBudget}, {"hostBudget", stats.hostBudget}};
-        j["ms"] = {{"io", stats.ioMs}, {"upload", stats.uploadMs}, {"gpu", stats.gpuMs},
-                   {"total", stats.totalMs}};
+        context = std::make_unique<vk::Context>(vk::DeviceChoice{a.getOr("device", "")},
+                                                validationWanted(a));
+        logInfo(str("rendering on ", context->deviceName()));
+        renderer =
+            std::make_unique<vk::VolumeRenderer>(*context, reader, tf, s, streamingOptions(a));
     } else {
         fail(ErrorCategory::Usage, "--backend: '", backend, "' (vulkan or reference)");
     }
+    RenderStats stats;
+    const Image image = renderer->render(s.camera, &stats);
+    nlohmann::json j = statsJson(stats, s);
+    if (context && a.has("lod-error") && stats.level > 0) {
+        // The price of the level of detail: the same view at full resolution.
+        RenderSettings full = s;
+        full.lod = 0;
+        vk::VolumeRenderer fine(*context, reader, tf, full, streamingOptions(a));
+        const ImageDifference d = compareImages(image, fine.render(s.camera));
+        j["lodErrorVsLevel0"] = {{"rmse", d.rmse}, {"maxAbs", d.maxAbs}};
+    }
+    if (context && context->validationErrors() > 0)
+        fail(ErrorCategory::Vulkan, context->validationErrors(),
+             " Vulkan validation errors; the last: ", context->lastValidationMessage());
     writeImage(image, a.get("output"), a.has("force"));
     // The world lengths behind the image (the sampling contract), for the level rendered.
     const double base = baseVoxelMm(reader.manifest().levels[0].indexToWorld);
-    j["stepMm"] = raySampling(s, base, j.value("level", 0), tf.unitDistanceMm).stepMm;
+    const double seconds = stats.totalMs / 1e3;
+    j["stepMm"] = raySampling(s, base, stats.level, tf.unitDistanceMm).stepMm;
     j["opacityUnitMm"] = tf.unitDistanceMm.value_or(base);
-    j["samples"] = samples;
+    j["samples"] = stats.samples;
     j["seconds"] = seconds;
-    j["samplesPerSecond"] = double(samples) / std::max(seconds, 1e-9);
+    j["samplesPerSecond"] = double(stats.samples) / std::max(seconds, 1e-9);
     if (a.has("stats")) writeTextFile(a.get("stats"), j.dump(2) + "\n", true);
-    logInfo(str("wrote ", a.get("output"), " (", s.width, "x", s.height, ", level ",
-                j.value("level", 0), ", ", samples, " samples in ", seconds, " s, ", backend, ")"));
+    logInfo(str("wrote ", a.get("output"), " (", s.width, "x", s.height, ", level ", stats.level,
+                ", ", stats.samples, " samples in ", seconds, " s, ", backend, ")"));
     return 0;
 }
 
@@ -442,14 +464,12 @@ int runView(const Args& a) {
         store::StoreReader reader(o.store);
         o.settings = renderSettings(a, reader.manifest());
     }
-    if (a.has("gpu-budget")) o.streaming.gpuBudget = parseBytes(a.get("gpu-budget"), "--gpu-budget");
-    if (a.has("host-budget")) o.streaming.hostBudget = parseBytes(a.get("host-budget"), "--host-budget");
+    o.streaming = streamingOptions(a);
     o.streaming.maxUploadsPerPass = parseInteger(a.getOr("uploads-per-pass", "64"), "--uploads-per-pass");
     if (o.streaming.maxUploadsPerPass < 1)
         fail(ErrorCategory::Usage, "--uploads-per-pass must be at least 1");
     o.device = a.getOr("device", "");
-    const char* env = std::getenv("VOLCAST_VALIDATION");
-    o.validation = a.has("validation") || (env ? std::string(env) == "1" : VOLCAST_VALIDATION_DEFAULT != 0);
+    o.validation = validationWanted(a);
     if (a.has("script")) o.script = a.get("script");
     o.screenshotDir = a.getOr("screenshot-dir", ".");
     o.passesPerFrame = int(parseInteger(a.getOr("passes", "2"), "--passes"));
@@ -490,6 +510,41 @@ int runCompare(const Args& a) {
     return d.maxAbs <= tolerance ? 0 : 1;
 }
 
+/// The demo's contact sheet: the phantom under each of the paper's classifications
+/// (tools/tf/demo/*.json, embedded), jittered, captioned, side by side in one PNG.
+void renderDemoSheet(const fs::path& storePath, const fs::path& output) {
+    static const std::pair<const char*, const char*> CAPTIONS[] = {
+        {"1-data", "data (Fig. 3a)"},
+        {"2-gradient", "gradient (Fig. 3b)"},
+        {"3-thresholded", "thresholded (Fig. 4b)"},
+        {"4-2d-weighted", "2D weighted (Fig. 5)"},
+        {"5-curvature", "curvature (Fig. 6)"}};
+    store::StoreReader reader(storePath);
+    Args view;
+    for (const auto& [key, value] : {std::pair{"width", "256"},
+                                     {"azimuth", "30"},
+                                     {"elevation", "15"},
+                                     {"zoom", "1.5"},
+                                     {"jitter", "1"}})
+        view.set(key, value);
+    const RenderSettings s = renderSettings(view, reader.manifest());
+    vk::Context context(vk::DeviceChoice{}, validationWanted(Args{}));
+    std::vector<view::Panel> panels;
+    for (const auto& [name, caption] : CAPTIONS)
+        for (const demo::Embedded& e : demo::EMBEDDED)
+            if (std::string(e.name) == name) {
+                const TransferFunction tf =
+                    parseTransferFunction(e.text, str("tools/tf/demo/", name, ".json"));
+                panels.push_back({caption, vk::renderVulkan(context, reader, tf, s)});
+            }
+    CHECK_EQ(panels.size(), std::size(CAPTIONS));
+    const Image sheet = view::contactSheet(panels, int(panels.size()));
+    checkFinite(sheet, output.string());
+    writeImage(sheet, output, /*force=*/true);
+    logInfo(str("wrote ", output.string(), ": the phantom under each classification, on ",
+                context.deviceName()));
+}
+
 int runDemo(const Args& a) {
     applyVerbosity(a);
     const fs::path dir = a.getOr("output", "volcast-demo");
@@ -505,13 +560,8 @@ int runDemo(const Args& a) {
     Args info;
     info.positional.push_back(storePath.string());
     runInfo(info);
-    Args render;
-    render.set("output", (dir / "shepp-logan.png").string());
-    render.set("width", "256");
-    render.set("force", "1");
-    render.set("azimuth", "30");
-    render.set("elevation", "15");
-    return renderToFile(storePath.string(), render, parseTransferFunction(DEMO_TF, "built-in CT TF"));
+    renderDemoSheet(storePath, dir / "shepp-logan.png");
+    return 0;
 }
 
 const std::vector<OptionSpec> COMMON = {
@@ -667,7 +717,9 @@ const std::vector<CommandSpec>& commands() {
          {"volcast compare gpu.exr reference.exr --diff diff.png"},
          runCompare},
         {"demo",
-         "Convert the built-in Shepp-Logan phantom, describe it and render it.",
+         "Convert the built-in Shepp-Logan phantom, describe it and render it under each "
+         "classification of the paper (data, gradient, thresholded, 2D weighted, curvature) into "
+         "one captioned PNG.",
          "volcast demo [-o DIR] [--size N]",
          withCommon({{"output", 'o', "DIR", "output folder (default volcast-demo)"},
                      {"size", 0, "N", "phantom edge in voxels (default 128)"}}),
