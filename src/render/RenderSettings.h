@@ -84,8 +84,12 @@ AtlasFormat parseAtlasFormat(const std::string& name);
 /// shader filter.
 TextureFilter resolveFilter(TextureFilter f, AtlasFormat atlas, bool lavapipe);
 
+/// lod: the level rule of stream/Lod.h (voxels no larger than a pixel) instead of a level.
+constexpr int LOD_AUTO = -1;
+
+/// The defaults are those of `volcast render` (the CLI takes them from here).
 struct RenderSettings {
-    int width = 256, height = 256;
+    int width = 512, height = 512;
     Camera camera;
     double stepVoxels = 0.5;         ///< in baseVoxelMm * 2^level (see the contract above)
     GradientMode gradient = GradientMode::DynamicCd6;
@@ -96,7 +100,7 @@ struct RenderSettings {
     std::array<double, 4> background{0, 0, 0, 0};  ///< straight RGBA under the volume
     TextureFilter filter = TextureFilter::Auto;
     bool jitter = false;             ///< per-pixel sample offset (see jitterOffset)
-    int lod = 0;                     ///< pyramid level, or LOD_AUTO (stream/Lod.h's rule)
+    int lod = LOD_AUTO;              ///< pyramid level, or LOD_AUTO (stream/Lod.h's rule)
     AtlasFormat atlasFormat = AtlasFormat::Float32;  ///< GPU only
     /// Off: TF opacities are taken per sample, whatever the step (what a renderer without
     /// opacity correction does; for benchmarks that measure what the correction buys).
@@ -106,8 +110,6 @@ struct RenderSettings {
     /// Off, the skip map still holds the bricks the TF hides.
     bool cellSkipping = true;
 };
-
-constexpr int LOD_AUTO = -1;
 
 /// The world length (mm) that steps are counted in, and the default opacity unit: the
 /// shortest edge of a level-0 voxel, i.e. the smallest norm of the columns of the linear part

@@ -279,6 +279,7 @@ SweepResult runSweep(const SweepOptions& o, vk::Context* givenContext) {
         for (int a = 0; a < 3; ++a) diagonal += std::pow(double(m.dims[size_t(a)]) * m.spacingMm[size_t(a)], 2);
         RenderSettings baseline;
         baseline.width = baseline.height = imageSize;
+        baseline.lod = 0;                         // full resolution; "lod" is a factor
         baseline.filter = TextureFilter::Shader;  // the exact filter; "filter hardware" is a factor
         baseline.camera = orbitCamera(centre, std::sqrt(diagonal), 30, 20, 1.0);
 

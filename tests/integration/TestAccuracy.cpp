@@ -263,6 +263,7 @@ TEST(RelativeTransferFunctions, OnePresetLooksTheSameOn8BitAnd12BitScans) {
         for (size_t i = 0; i < b8.gradient.points().size(); ++i)
             EXPECT_DOUBLE_EQ(b12.gradient.points()[i].x, 16 * b8.gradient.points()[i].x) << name;
         RenderSettings s;
+        s.lod = 0;  // full resolution
         s.width = s.height = 64;
         s.camera = orbitCamera(transformPoint(r8.manifest().levels[0].indexToWorld, {23.5, 30.5, 20.5}),
                                330, 30, 15, 1.2);

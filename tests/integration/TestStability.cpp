@@ -99,6 +99,7 @@ void run(const Case& c, bool storeGradient = false) {
     store::StoreReader reader(dir / "v.volcast");
     const TransferFunction tf = parseTransferFunction(c.tf, c.name);
     RenderSettings s;
+    s.lod = 0;  // full resolution
     s.width = s.height = c.size;
     s.camera = frame(c.info, 30, 20, c.zoom);
     s.gradient = c.gradient;

@@ -34,6 +34,7 @@ std::filesystem::path phantomStore(const std::filesystem::path& dir, int brickSi
 
 RenderSettings view(GradientMode g, int size = 64) {
     RenderSettings s;
+    s.lod = 0;  // full resolution
     s.width = s.height = size;
     s.camera = orbitCamera({0, 0, 0}, 346, 30, 20, 1.0);
     s.gradient = g;
@@ -298,6 +299,7 @@ TEST(Streaming, LoadsOnlyBricksWhoseRangeReachesTheTf) {
     store::StoreReader reader(ballStore(dir.path(), 48, "ball48"));
     const TransferFunction bone = parseTransferFunction(BONE, "bone");
     RenderSettings s;
+    s.lod = 0;  // full resolution
     s.width = s.height = 64;
     s.camera = orbitCamera({23.5, 23.5, 23.5}, 83, 20, 10, 1.0);
     RenderStats st;
@@ -364,6 +366,7 @@ TEST(Streaming, BricksBehindAnOpaqueSlabAreNotLoaded) {
     store::StoreReader reader(dir / "slab.volcast");
     const TransferFunction bone = parseTransferFunction(BONE, "bone");
     RenderSettings s;
+    s.lod = 0;  // full resolution
     s.width = s.height = 64;
     // Orthographic, looking along +y: every ray enters through the front and meets the slab.
     s.camera.eye = {31.5, -100, 31.5};
@@ -422,6 +425,7 @@ TEST(Streaming, BytesReadFollowTheWorkingSetNotTheStoreSize) {
     const auto large = ballStore(dir.path(), 128, "ball128");
     const TransferFunction bone = parseTransferFunction(BONE, "bone");
     RenderSettings s;
+    s.lod = 0;  // full resolution
     s.width = s.height = 64;
     // The same view of the ball (at the same place in both stores).
     s.camera = orbitCamera({20.5, 20.5, 20.5}, 40, 20, 10, 1.0);

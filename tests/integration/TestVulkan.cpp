@@ -34,6 +34,7 @@ std::filesystem::path sheppLoganStore(const std::filesystem::path& dir, int bric
 
 RenderSettings settings(const store::StoreManifest&, GradientMode g) {
     RenderSettings s;
+    s.lod = 0;  // full resolution
     s.width = s.height = 96;
     s.camera = orbitCamera({0, 0, 0}, 346, 30, 20, 1.0);
     s.gradient = g;
@@ -149,6 +150,7 @@ TEST(Vulkan, InvisibleAndConstantBricksAreNeverUploaded) {
         "bone");
     RenderSettings s;
     s.width = s.height = 64;
+    s.lod = 0;  // the counts below are of the 12^3 bricks of level 0
     s.camera = orbitCamera({47.5, 47.5, 47.5}, 166, 20, 10, 1.0);
     RenderStats stats;
     const Image gpu = vk::renderVulkan(context(), reader, bone, s, &stats);
@@ -279,6 +281,7 @@ TEST(Vulkan, CameraEdgeCasesStayFiniteAndMatch) {
     cases.push_back({"jittered", orbitCamera(c, 120, -50, 30, 1.2)});
     for (const Case& cs : cases) {
         RenderSettings s;
+        s.lod = 0;  // full resolution
         s.width = s.height = 48;
         s.camera = cs.camera;
         s.jitter = std::string(cs.name) == "jittered";
@@ -312,6 +315,7 @@ TEST(Vulkan, RealChestCtBoneCoverage) {
         R"({"type": "data", "data": {"points": [{"x": 150, "rgba": [1, 1, 1, 0]}, {"x": 200, "rgba": [1, 0.95, 0.85, 1]}]}})",
         "bone (8-bit CT)");
     RenderSettings s;
+    s.lod = 0;  // full resolution
     s.width = s.height = 128;
     const auto& m = reader.manifest();
     const Vec3d centre = transformPoint(m.levels[0].indexToWorld,

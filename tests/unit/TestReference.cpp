@@ -56,6 +56,7 @@ TEST(ReferenceRenderer, CompositingAndOpacityCorrectionMatchTheClosedForm) {
     const double alpha = 0.05;
     for (double step : {1.0, 0.5, 0.3}) {
         RenderSettings s;
+        s.lod = 0;  // full resolution
         s.width = s.height = 8;
         s.camera = frontal(dims);
         s.stepVoxels = step;
@@ -81,6 +82,7 @@ TEST(ReferenceRenderer, FlatRegionsShadeWithoutNaN) {
     store::StoreReader reader(store);
     for (GradientMode g : {GradientMode::DynamicCd6, GradientMode::Spherical}) {
         RenderSettings s;
+        s.lod = 0;  // full resolution
         s.width = s.height = 16;
         s.camera = frontal(dims);
         s.gradient = g;
@@ -102,6 +104,7 @@ TEST(ReferenceRenderer, HeadOnSurfaceGetsFullDiffuseAndSpecular) {
                                  [](int64_t, int64_t j, int64_t) { return 10.0 - double(j); });
     store::StoreReader reader(store);
     RenderSettings s;
+    s.lod = 0;  // full resolution
     s.width = s.height = 8;
     s.camera = frontal(dims);
     s.ertThreshold = 0.5;
@@ -153,6 +156,7 @@ TEST(ReferenceRenderer, JitterIsDeterministicAndKeepsTheClosedForm) {
     const auto store = makeStore(dir, "uniform", dims, [](int64_t, int64_t, int64_t) { return 1.0; });
     store::StoreReader reader(store);
     RenderSettings s;
+    s.lod = 0;  // full resolution
     s.width = s.height = 8;
     s.camera = frontal(dims);
     s.stepVoxels = 0.7;

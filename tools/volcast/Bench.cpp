@@ -529,7 +529,8 @@ int benchRender(const Args& a) {
     const int brickSize = int(parseSizes(a.getOr("brick-size", "32"), "--brick-size")[0]);
     const std::string only = a.getOr("only", "");
     const TextureFilter filter = parseTextureFilter(a.getOr("filter", "auto"));
-    const double step = parseNumbers(a.getOr("step", "0.5"), "--step")[0];
+    const double step =
+        parseNumbers(a.getOr("step", str(RenderSettings{}.stepVoxels)), "--step")[0];
     if (!(step >= 1.0 / 64 && step <= 8)) fail(ErrorCategory::Usage, "--step must be in [1/64, 8] voxels");
     for (Volume& v : volumes) {
         ConvertOptions o;
@@ -557,6 +558,7 @@ int benchRender(const Args& a) {
                         continue;
                     RenderSettings s;
                     s.width = s.height = size;
+                    s.lod = 0;  // full resolution, as the reference
                     s.stepVoxels = step;
                     s.gradient = g;
                     s.filter = filter;

@@ -300,9 +300,15 @@ std::pair<Vec3d, double> worldBounds(const store::StoreManifest& m) {
     return {centre, diagonal};
 }
 
+/// A number as the help text and the parser's default show it ("0.5", "16").
+std::string number(double v) {
+    return str(v);
+}
+
 RenderSettings renderSettings(const Args& a, const store::StoreManifest& m) {
+    const RenderSettings d;  // the defaults
     RenderSettings s;
-    s.width = int(parseInteger(a.getOr("width", "512"), "--width"));
+    s.width = int(parseInteger(a.getOr("width", number(d.width)), "--width"));
     s.height = int(parseInteger(a.getOr("height", std::to_string(s.width)), "--height"));
     if (s.width < 1 || s.height < 1 || s.width > 16384 || s.height > 16384)
         fail(ErrorCategory::Usage, "--width/--height must be in 1..16384");
@@ -315,24 +321,27 @@ RenderSettings renderSettings(const Args& a, const store::StoreManifest& m) {
         s.camera = orbitCamera(centre, diagonal, parseNumber(a.getOr("azimuth", "0"), "--azimuth"),
                                parseNumber(a.getOr("elevation", "0"), "--elevation"), zoom);
     }
-    s.stepVoxels = parseNumber(a.getOr("step", "0.5"), "--step");
+    s.stepVoxels = parseNumber(a.getOr("step", number(d.stepVoxels)), "--step");
     if (!(s.stepVoxels >= 1e-3 && s.stepVoxels <= 64))
         fail(ErrorCategory::Usage, "--step must be in [0.001, 64] voxels");
-    s.gradient = parseGradientMode(a.getOr("gradient", "dynamic-cd6"));
-    s.gradientDistance = parseNumber(a.getOr("gradient-distance", "1"), "--gradient-distance");
+    s.gradient = parseGradientMode(a.getOr("gradient", toString(d.gradient)));
+    s.gradientDistance = parseNumber(a.getOr("gradient-distance", number(d.gradientDistance)),
+                                     "--gradient-distance");
     // Below ~1e-3 voxel the central difference of float data is cancellation noise.
     if (!(s.gradientDistance >= 1e-3 && s.gradientDistance <= 8))
         fail(ErrorCategory::Usage, "--gradient-distance must be in [0.001, 8] voxels");
-    s.sphereSamples = int(parseInteger(a.getOr("sphere-samples", "16"), "--sphere-samples"));
-    s.sphereRadius = parseNumber(a.getOr("sphere-radius", "1"), "--sphere-radius");
+    s.sphereSamples =
+        int(parseInteger(a.getOr("sphere-samples", number(d.sphereSamples)), "--sphere-samples"));
+    s.sphereRadius =
+        parseNumber(a.getOr("sphere-radius", number(d.sphereRadius)), "--sphere-radius");
     s.jitter = a.has("jitter");
     s.opacityCorrection = !a.has("no-opacity-correction");
-    s.filter = parseTextureFilter(a.getOr("filter", "auto"));
-    s.ertThreshold = parseNumber(a.getOr("ert", "0.99"), "--ert");
+    s.filter = parseTextureFilter(a.getOr("filter", toString(d.filter)));
+    s.ertThreshold = parseNumber(a.getOr("ert", number(d.ertThreshold)), "--ert");
     if (!(s.ertThreshold > 0 && s.ertThreshold <= 1))
         fail(ErrorCategory::Usage, "--ert must be in (0, 1]");
-    s.atlasFormat = parseAtlasFormat(a.getOr("atlas-format", "r32f"));
-    const std::string lod = a.getOr("lod", "auto");
+    s.atlasFormat = parseAtlasFormat(a.getOr("atlas-format", toString(d.atlasFormat)));
+    const std::string lod = a.getOr("lod", d.lod == LOD_AUTO ? "auto" : number(d.lod));
     s.lod = lod == "auto" ? LOD_AUTO : int(parseInteger(lod, "--lod"));
     if (s.lod != LOD_AUTO && (s.lod < 0 || size_t(s.lod) >= m.levels.size()))
         fail(ErrorCategory::Usage, "--lod ", lod, ": 'auto' or a level of this store (0..",
@@ -590,30 +599,44 @@ const char* const SCENE_UNITS =
 /// The scene options `render` and `view` share (renderSettings reads them): the same
 /// options give the same image in both.
 std::vector<OptionSpec> withScene(std::vector<OptionSpec> o) {
+    static const RenderSettings D;  // the defaults the help states
     static const std::vector<OptionSpec> SCENE = {
-        {"width", 0, "N", "image width (default 512)"},
+        {"width", 0, "N", str("image width (default ", D.width, ")")},
         {"height", 0, "N", "image height (default: the width)"},
         {"camera", 0, "FILE.json", "camera (eye, target, up, fovYDeg | orthographicWidth)"},
         {"azimuth", 0, "DEG", "orbit camera: turn about the up axis (default 0: anterior)"},
         {"elevation", 0, "DEG", "orbit camera: raise the eye (default 0)"},
         {"zoom", 0, "F", "orbit camera: > 1 moves closer (default 1)"},
         {"tf", 0, "FILE.json", "transfer function (default: a thresholded CT bone/skin TF)"},
-        {"step", 0, "VOXELS", "sample spacing along rays, in shortest voxel edges (default 0.5; see units)"},
-        {"gradient", 0, "MODE", "precomputed-cd6|precomputed-cd27|precomputed-adaptive|dynamic-cd6 (default)|spherical"},
-        {"gradient-distance", 0, "D", "dynamic-cd6: d of eq. 2 in voxels of the rendered level (default 1)"},
-        {"sphere-samples", 0, "N", "spherical: n of eq. 3 (default 16)"},
-        {"sphere-radius", 0, "R", "spherical: r of eq. 3 in voxels of the rendered level (default 1)"},
-        {"ert", 0, "A", "early ray termination opacity (default 0.99)"},
-        {"filter", 0, "auto|shader|hardware", "GPU trilinear: auto (default: the texture unit where it filters in float: lavapipe with r32f/r16), exact in-shader, or texture unit"},
+        {"step", 0, "VOXELS",
+         str("sample spacing along rays, in shortest voxel edges (default ", D.stepVoxels,
+             "; see units)")},
+        {"gradient", 0, "MODE",
+         "precomputed-cd6|precomputed-cd27|precomputed-adaptive|dynamic-cd6 (default)|spherical"},
+        {"gradient-distance", 0, "D",
+         str("dynamic-cd6: d of eq. 2 in voxels of the rendered level (default ",
+             D.gradientDistance, ")")},
+        {"sphere-samples", 0, "N", str("spherical: n of eq. 3 (default ", D.sphereSamples, ")")},
+        {"sphere-radius", 0, "R",
+         str("spherical: r of eq. 3 in voxels of the rendered level (default ", D.sphereRadius,
+             ")")},
+        {"ert", 0, "A", str("early ray termination opacity (default ", D.ertThreshold, ")")},
+        {"filter", 0, "auto|shader|hardware",
+         "GPU trilinear: auto (default: the texture unit where it filters in float: lavapipe with "
+         "r32f/r16), exact in-shader, or texture unit"},
         {"jitter", 0, "", "deterministic per-pixel sample offset (no wood-grain rings)"},
-        {"no-opacity-correction", 0, "", "take TF opacities per sample, whatever the step (for comparison)"},
+        {"no-opacity-correction", 0, "",
+         "take TF opacities per sample, whatever the step (for comparison)"},
         {"background", 0, "R,G,B,A", "background colour (default 0,0,0,0)"},
         {"device", 0, "N|NAME", "Vulkan device (default: the first discrete GPU, else the first)"},
         {"validation", 0, "", "enable Vulkan validation layers (also VOLCAST_VALIDATION=1)"},
         {"lod", 0, "auto|N", "pyramid level: auto (default: voxels no larger than a pixel) or N"},
-        {"atlas-format", 0, "r32f|r16f|r16|r8", "GPU density texels (default r32f; narrower: less memory, quantised)"},
-        {"gpu-budget", 0, "BYTES", "atlas memory, e.g. 256MiB (default: half the device, <= 2 GiB)"},
-        {"host-budget", 0, "BYTES", "decoded-brick cache in RAM, e.g. 1GiB (default: RAM/4, <= 4 GiB)"},
+        {"atlas-format", 0, "r32f|r16f|r16|r8",
+         "GPU density texels (default r32f; narrower: less memory, quantised)"},
+        {"gpu-budget", 0, "BYTES",
+         "atlas memory, e.g. 256MiB (default: half the device, <= 2 GiB)"},
+        {"host-budget", 0, "BYTES",
+         "decoded-brick cache in RAM, e.g. 1GiB (default: RAM/4, <= 4 GiB)"},
     };
     o.insert(o.end(), SCENE.begin(), SCENE.end());
     return withCommon(o);
