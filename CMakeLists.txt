@@ -180,6 +180,7 @@ add_dependencies(volcast_vk volcast_shaders)
 volcast_module(converters
     SOURCES converters/DType.cpp converters/raw/RawReader.cpp converters/raw/MetaImage.cpp
             converters/raw/Nrrd.cpp converters/raw/RawNaming.cpp
+            converters/raw/HeaderFields.cpp converters/raw/RawDetail.cpp converters/OpenInput.cpp
             converters/Pipeline.cpp converters/Convert.cpp
             converters/dicom/DicomReader.cpp converters/dicom/DicomFile.cpp
     PUBLIC volcast::volume volcast::classify

@@ -1,7 +1,8 @@
 // MetaImage (.mhd/.mha) headers, after the MetaIO documentation and ITK's MetaIO reader.
 
-#include "converters/raw/RawReader.h"
+#include "converters/raw/HeaderFields.h"
 #include "converters/raw/RawDetail.h"
+#include "converters/raw/RawReader.h"
 
 #include "core/Error.h"
 
@@ -23,98 +24,14 @@ namespace {
 
 constexpr size_t MAX_HEADER_LINES = 100000;
 
-std::string trim(const std::string& s) {
-    const size_t begin = s.find_first_not_of(" \t\r\n");
-    if (begin == std::string::npos) return "";
-    const size_t end = s.find_last_not_of(" \t\r\n");
-    return s.substr(begin, end - begin + 1);
+using MetaHeader = rawdetail::HeaderFields;
+using rawdetail::trim;
+using rawdetail::words;
+
+/// A single integer: exactly one word (MetaIO's scalar keys).
+int64_t oneInteger(const MetaHeader& header, const std::string& key, const std::string& value) {
+    return header.integers(key, value, 1)[0];
 }
-
-std::vector<std::string> words(const std::string& s) {
-    std::istringstream in(s);
-    std::vector<std::string> out;
-    for (std::string w; in >> w;) out.push_back(w);
-    return out;
-}
-
-/// One header: its keys (case-sensitive, as MetaIO has them) and where they were found.
-class MetaHeader {
-public:
-    explicit MetaHeader(std::string path) : mPath(std::move(path)) {}
-
-    const std::string& path() const { return mPath; }
-    void set(const std::string& key, const std::string& value) { mFields[key] = value; }
-    const std::string* find(const std::string& key) const {
-        const auto it = mFields.find(key);
-        return it == mFields.end() ? nullptr : &it->second;
-    }
-    /// The first of @p keys present, or nullptr; @p found names it.
-    const std::string* findAny(std::initializer_list<const char*> keys, std::string& found) const {
-        for (const char* key : keys) {
-            if (const std::string* v = find(key)) {
-                found = key;
-                return v;
-            }
-        }
-        return nullptr;
-    }
-    const std::string& require(const std::string& key) const {
-        const std::string* v = find(key);
-        if (!v) fail(ErrorCategory::Input, mPath, ": required key ", key, " is missing");
-        return *v;
-    }
-
-    [[noreturn]] void bad(const std::string& key, const std::string& value,
-                          const std::string& problem) const {
-        fail(ErrorCategory::Input, mPath, ": ", key, " = ", value, ": ", problem);
-    }
-
-    std::vector<double> numbers(const std::string& key, const std::string& value,
-                                size_t count) const {
-        std::vector<double> out;
-        for (const std::string& w : words(value)) {
-            char* end = nullptr;
-            const double d = std::strtod(w.c_str(), &end);
-            if (end == w.c_str() || *end != '\0' || !std::isfinite(d))
-                bad(key, value, str("'", w, "' is not a number"));
-            out.push_back(d);
-        }
-        if (out.size() != count) bad(key, value, str("expected ", count, " numbers"));
-        return out;
-    }
-
-    std::vector<int64_t> integers(const std::string& key, const std::string& value,
-                                  size_t count) const {
-        std::vector<int64_t> out;
-        for (const std::string& w : words(value)) {
-            char* end = nullptr;
-            errno = 0;
-            const long long v = std::strtoll(w.c_str(), &end, 10);
-            if (end == w.c_str() || *end != '\0' || errno == ERANGE)
-                bad(key, value, str("'", w, "' is not an integer"));
-            out.push_back(v);
-        }
-        if (out.size() != count) bad(key, value, str("expected ", count, " integers"));
-        return out;
-    }
-
-    int64_t integer(const std::string& key, const std::string& value) const {
-        return integers(key, value, 1)[0];
-    }
-
-    bool boolean(const std::string& key, const std::string& value) const {
-        std::string v = value;
-        for (char& c : v) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-        if (v == "true" || v == "1" || v == "yes") return true;
-        if (v == "false" || v == "0" || v == "no") return false;
-        bad(key, value, "expected True or False");
-    }
-
-private:
-    std::string mPath;
-    std::map<std::string, std::string> mFields;
-};
-
 
 // Per-file header bytes: HeaderSize > 0 is an absolute offset (MetaIO seeks there from the start
 // of each data file), -1 puts the data at the end of the file.
@@ -139,7 +56,7 @@ RawLayout parseMetaImage(const std::string& path) {
     }
 
     // Keys up to ElementDataFile, the last key; what follows it is data (LOCAL) or file names.
-    MetaHeader header(path);
+    MetaHeader header(path, rawdetail::META_STYLE);
     std::string line, dataFile;
     uint64_t position = 0;
     bool haveDataFile = false;
@@ -167,7 +84,7 @@ RawLayout parseMetaImage(const std::string& path) {
     }
 
     const std::string& ndimsText = header.require("NDims");
-    const int64_t ndims = header.integer("NDims", ndimsText);
+    const int64_t ndims = oneInteger(header, "NDims", ndimsText);
     if (ndims != 2 && ndims != 3) {
         header.bad("NDims", ndimsText, "only 3-D images (or 2-D, read as one slice) are supported");
     }
@@ -189,7 +106,7 @@ RawLayout parseMetaImage(const std::string& path) {
     }
 
     if (const std::string* v = header.find("ElementNumberOfChannels")) {
-        const int64_t channels = header.integer("ElementNumberOfChannels", *v);
+        const int64_t channels = oneInteger(header, "ElementNumberOfChannels", *v);
         if (channels != 1) {
             header.bad("ElementNumberOfChannels", *v,
                        str(channels, " channels are not supported (only single-channel images)"));
@@ -199,16 +116,16 @@ RawLayout parseMetaImage(const std::string& path) {
         header.bad("BinaryData", *v, "ASCII element data is not supported");
 
     std::string key;
-    if (const std::string* v = header.findAny({"ElementSpacing", "ElementSize"}, key)) {
+    if (const std::string* v = header.findAny({"ElementSpacing", "ElementSize"}, &key)) {
         const std::vector<double> s = header.numbers(key, *v, n);
         info.spacingMm = {s[0], s[1], n == 3 ? s[2] : 1.0};
     }
-    if (const std::string* v = header.findAny({"Offset", "Position", "Origin"}, key)) {
+    if (const std::string* v = header.findAny({"Offset", "Position", "Origin"}, &key)) {
         const std::vector<double> o = header.numbers(key, *v, n);
         info.originMm = {o[0], o[1], n == 3 ? o[2] : 0.0};
     }
     if (const std::string* v =
-            header.findAny({"TransformMatrix", "Rotation", "Orientation"}, key)) {
+            header.findAny({"TransformMatrix", "Rotation", "Orientation"}, &key)) {
         // MetaIO writes the direction of index axis i as the i-th run of NDims numbers (ITK's
         // MetaImageIO: direction axis ii = matrix[ii * NDims + jj]), so each run is a column of
         // VolumeInfo::direction.
@@ -219,7 +136,7 @@ RawLayout parseMetaImage(const std::string& path) {
         }
     }
     if (const std::string* v =
-            header.findAny({"ElementByteOrderMSB", "BinaryDataByteOrderMSB"}, key)) {
+            header.findAny({"ElementByteOrderMSB", "BinaryDataByteOrderMSB"}, &key)) {
         layout.bigEndian = header.boolean(key, *v);
     }
     bool compressed = false;
@@ -227,7 +144,7 @@ RawLayout parseMetaImage(const std::string& path) {
         compressed = header.boolean("CompressedData", *v);
     int64_t headerSize = 0;
     if (const std::string* v = header.find("HeaderSize")) {
-        headerSize = header.integer("HeaderSize", *v);
+        headerSize = oneInteger(header, "HeaderSize", *v);
         if (headerSize < -1) header.bad("HeaderSize", *v, "must be -1 (data at the end) or >= 0");
         if (compressed && headerSize != 0) {
             header.bad("HeaderSize", *v,
@@ -292,11 +209,11 @@ RawLayout parseMetaImage(const std::string& path) {
             for (size_t i = 1; i + 3 < dataWords.size(); ++i) pattern += " " + dataWords[i];
             numbers.assign(dataWords.end() - 3, dataWords.end());
         }
-        const int64_t first = header.integer("ElementDataFile", numbers[0]);
+        const int64_t first = oneInteger(header, "ElementDataFile", numbers[0]);
         int64_t step = 1;
         int64_t last = first + depth - 1;
-        if (numbers.size() >= 2) last = header.integer("ElementDataFile", numbers[1]);
-        if (numbers.size() >= 3) step = header.integer("ElementDataFile", numbers[2]);
+        if (numbers.size() >= 2) last = oneInteger(header, "ElementDataFile", numbers[1]);
+        if (numbers.size() >= 3) step = oneInteger(header, "ElementDataFile", numbers[2]);
         if (step <= 0 || last < first)
             header.bad("ElementDataFile", dataFile, "needs min <= max and a step above 0");
         const int64_t files = (last - first) / step + 1;

@@ -1,7 +1,8 @@
 // NRRD (.nrrd/.nhdr) headers, after the NRRD0005 format definition (teem.sourceforge.net).
 
-#include "converters/raw/RawReader.h"
+#include "converters/raw/HeaderFields.h"
 #include "converters/raw/RawDetail.h"
+#include "converters/raw/RawReader.h"
 
 #include "core/Error.h"
 
@@ -22,109 +23,41 @@ namespace {
 
 constexpr size_t MAX_HEADER_LINES = 1000000;
 
-std::string trim(const std::string& s) {
-    const size_t begin = s.find_first_not_of(" \t\r\n");
-    if (begin == std::string::npos) return "";
-    const size_t end = s.find_last_not_of(" \t\r\n");
-    return s.substr(begin, end - begin + 1);
-}
-
-std::string lower(std::string s) {
-    for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-    return s;
-}
-
-std::vector<std::string> words(const std::string& s) {
-    std::istringstream in(s);
-    std::vector<std::string> out;
-    for (std::string w; in >> w;) out.push_back(w);
-    return out;
-}
-
-
+using NrrdHeader = rawdetail::HeaderFields;
+using rawdetail::lower;
+using rawdetail::trim;
+using rawdetail::words;
 using Vec3 = std::array<double, 3>;
 
-/// The parsed fields of one header, with the helpers that turn them into numbers.
-class NrrdHeader {
-public:
-    explicit NrrdHeader(std::string path) : mPath(std::move(path)) {}
-
-    const std::string& path() const { return mPath; }
-    void set(const std::string& field, const std::string& value) { mFields[field] = value; }
-    const std::string* find(const std::string& field) const {
-        const auto it = mFields.find(field);
-        return it == mFields.end() ? nullptr : &it->second;
-    }
-    const std::string* findAny(std::initializer_list<const char*> fields) const {
-        for (const char* field : fields) {
-            if (const std::string* v = find(field)) return v;
+/// "(x,y,z)" vectors and "none" entries: an empty vector for "none".
+std::vector<std::vector<double>> vectors(const NrrdHeader& header, const std::string& field,
+                                         const std::string& value) {
+    std::vector<std::vector<double>> out;
+    size_t i = 0;
+    while (true) {
+        i = value.find_first_not_of(" \t", i);
+        if (i == std::string::npos) break;
+        if (value[i] == '(') {
+            const size_t close = value.find(')', i);
+            if (close == std::string::npos) header.bad(field, value, "a '(' has no matching ')'");
+            std::vector<double> v;
+            std::istringstream parts(value.substr(i + 1, close - i - 1));
+            for (std::string part; std::getline(parts, part, ',');)
+                v.push_back(header.number(field, value, trim(part), /*allowNan=*/true));
+            if (v.empty()) header.bad(field, value, "an empty vector");
+            out.push_back(std::move(v));
+            i = close + 1;
+        } else {
+            const size_t end = value.find_first_of(" \t", i);
+            const std::string word = value.substr(i, end == std::string::npos ? end : end - i);
+            if (lower(word) != "none")
+                header.bad(field, value, str("'", word, "' is neither a (x,y,z) vector nor none"));
+            out.emplace_back();
+            i = end;
         }
-        return nullptr;
     }
-    const std::string& require(const std::string& field) const {
-        const std::string* v = find(field);
-        if (!v) fail(ErrorCategory::Input, mPath, ": required field '", field, "' is missing");
-        return *v;
-    }
-
-    [[noreturn]] void bad(const std::string& field, const std::string& value,
-                          const std::string& problem) const {
-        fail(ErrorCategory::Input, mPath, ": ", field, ": ", value, ": ", problem);
-    }
-
-    int64_t integer(const std::string& field, const std::string& text) const {
-        char* end = nullptr;
-        errno = 0;
-        const long long v = std::strtoll(text.c_str(), &end, 10);
-        if (end == text.c_str() || *end != '\0' || errno == ERANGE)
-            bad(field, text, str("'", text, "' is not an integer"));
-        return v;
-    }
-
-    /// A number; "nan" (any case) gives NaN, as NRRD writes it for non-spatial axes.
-    double number(const std::string& field, const std::string& value,
-                  const std::string& text) const {
-        char* end = nullptr;
-        const double d = std::strtod(text.c_str(), &end);
-        if (end == text.c_str() || *end != '\0' || std::isinf(d))
-            bad(field, value, str("'", text, "' is not a number"));
-        return d;
-    }
-
-    /// "(x,y,z)" vectors and "none" entries: an empty vector for "none".
-    std::vector<std::vector<double>> vectors(const std::string& field,
-                                             const std::string& value) const {
-        std::vector<std::vector<double>> out;
-        size_t i = 0;
-        while (true) {
-            i = value.find_first_not_of(" \t", i);
-            if (i == std::string::npos) break;
-            if (value[i] == '(') {
-                const size_t close = value.find(')', i);
-                if (close == std::string::npos) bad(field, value, "a '(' has no matching ')'");
-                std::vector<double> v;
-                std::istringstream parts(value.substr(i + 1, close - i - 1));
-                for (std::string part; std::getline(parts, part, ',');)
-                    v.push_back(number(field, value, trim(part)));
-                if (v.empty()) bad(field, value, "an empty vector");
-                out.push_back(std::move(v));
-                i = close + 1;
-            } else {
-                const size_t end = value.find_first_of(" \t", i);
-                const std::string word = value.substr(i, end == std::string::npos ? end : end - i);
-                if (lower(word) != "none")
-                    bad(field, value, str("'", word, "' is neither a (x,y,z) vector nor none"));
-                out.emplace_back();
-                i = end;
-            }
-        }
-        return out;
-    }
-
-private:
-    std::string mPath;
-    std::map<std::string, std::string> mFields;
-};
+    return out;
+}
 
 double norm(const Vec3& v) { return std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]); }
 
@@ -172,7 +105,7 @@ RawLayout parseNrrd(const std::string& path) {
     }
 
     // Fields up to the blank line that ends an attached header (or the end of a detached one).
-    NrrdHeader header(path);
+    NrrdHeader header(path, rawdetail::NRRD_STYLE);
     std::vector<std::string> listedFiles;
     bool blankLine = false;
     for (size_t lineNo = 2; lineNo <= MAX_HEADER_LINES && nextLine(); ++lineNo) {
@@ -240,12 +173,12 @@ RawLayout parseNrrd(const std::string& path) {
         if (int64_t(w.size()) != dimension)
             header.bad("spacings", *v, str("expected ", dimension, " spacings (the dimension)"));
         for (size_t axis = 0; axis < spatial; ++axis) {
-            const double s = header.number("spacings", *v, w[first + axis]);
+            const double s = header.number("spacings", *v, w[first + axis], /*allowNan=*/true);
             if (!std::isnan(s)) info.spacingMm[axis] = std::fabs(s);
         }
     }
     if (const std::string* v = header.find("space directions")) {
-        const auto dirs = header.vectors("space directions", *v);
+        const auto dirs = vectors(header, "space directions", *v);
         if (int64_t(dirs.size()) != dimension) {
             header.bad("space directions", *v,
                        str("expected ", dimension, " entries (the dimension)"));
@@ -282,7 +215,7 @@ RawLayout parseNrrd(const std::string& path) {
         }
     }
     if (const std::string* v = header.find("space origin")) {
-        const auto origin = header.vectors("space origin", *v);
+        const auto origin = vectors(header, "space origin", *v);
         if (origin.size() != 1 || origin[0].empty() || origin[0].size() > 3)
             header.bad("space origin", *v, "expected one (x,y,z) vector");
         for (size_t c = 0; c < origin[0].size(); ++c) info.originMm[c] = origin[0][c];

@@ -1,6 +1,6 @@
 #pragma once
 /// @file RawDetail.h
-/// Helpers shared by the raw-family parsers (RawReader.cpp defines them). Private to
+/// Helpers shared by the raw-family parsers (defined in RawDetail.cpp). Private to
 /// converters/raw.
 
 #include <cstdint>

@@ -2,6 +2,7 @@
 
 #include "Bench.h"
 #include "converters/Convert.h"
+#include "converters/OpenInput.h"
 #include "converters/dicom/DicomReader.h"
 #include "converters/raw/RawReader.h"
 #include "core/Log.h"
@@ -97,21 +98,8 @@ DicomOptions dicomOptions(const Args& a) {
     return o;
 }
 
-/// "synthetic:shepp-logan[:N]" or "synthetic:marschner-lobb[:N]", DICOM (folders, .dcm/.ima
-/// files, files with the DICM preamble; several may be given), else a raw-family path.
-std::unique_ptr<VolumeSource> openInput(const std::vector<std::string>& inputs, const Args& a) {
-    bool dicom = inputs.size() > 1;
-    for (const auto& i : inputs) dicom = dicom || looksLikeDicom(i);
-    if (dicom) return openDicom(inputs, dicomOptions(a));
-    const std::string& input = inputs[0];
-    if (input.rfind("synthetic:", 0) == 0) {
-        auto parts = splitList(input, ':');
-        const int64_t n = parts.size() > 2 ? parseInteger(parts[2], input) : 128;
-        if (parts[1] == "shepp-logan") return synth::makeSheppLogan(n);
-        if (parts[1] == "marschner-lobb") return synth::makeMarschnerLobb(n);
-        fail(ErrorCategory::Usage, input,
-             ": unknown synthetic volume (shepp-logan[:N] or marschner-lobb[:N])");
-    }
+/// What the convert options say about a raw-family input (all optional).
+RawOptions rawOptions(const Args& a) {
     RawOptions o;
     if (a.has("dims")) o.dims = parseDims(a.get("dims"), "--dims", true);
     if (a.has("dtype")) o.dtype = parseDType(a.get("dtype"), "--dtype");
@@ -134,7 +122,22 @@ std::unique_ptr<VolumeSource> openInput(const std::vector<std::string>& inputs, 
                         parseInteger(parts[1], "--slice-range")};
     }
     o.modality = a.getOr("modality", "");
-    return openRawFamily(input, o);
+    return o;
+}
+
+/// "synthetic:shepp-logan[:N]" or "synthetic:marschner-lobb[:N]", else a scan that
+/// converters/OpenInput.h opens.
+std::unique_ptr<VolumeSource> openScan(const std::vector<std::string>& inputs, const Args& a) {
+    const std::string& input = inputs[0];
+    if (inputs.size() == 1 && input.rfind("synthetic:", 0) == 0) {
+        auto parts = splitList(input, ':');
+        const int64_t n = parts.size() > 2 ? parseInteger(parts[2], input) : 128;
+        if (parts[1] == "shepp-logan") return synth::makeSheppLogan(n);
+        if (parts[1] == "marschner-lobb") return synth::makeMarschnerLobb(n);
+        fail(ErrorCategory::Usage, input,
+             ": unknown synthetic volume (shepp-logan[:N] or marschner-lobb[:N])");
+    }
+    return openInput(inputs, InputOptions{rawOptions(a), dicomOptions(a)});
 }
 
 int runConvert(const Args& a) {
@@ -142,7 +145,7 @@ int runConvert(const Args& a) {
     if (a.positional.empty())
         fail(ErrorCategory::Usage, "volcast convert: expected an INPUT (see 'volcast help convert')");
     if (!a.has("output")) fail(ErrorCategory::Usage, "volcast convert: -o STORE is required");
-    auto source = openInput(a.positional, a);
+    auto source = openScan(a.positional, a);
     ConvertOptions o;
     o.estimator = parseGradientEstimator(a.getOr("gradient", "cd6"), "--gradient");
     o.storeGradient = a.has("store-gradient");
