@@ -17,7 +17,6 @@ namespace {
 
 using store::Channel;
 
-double dot(const Vec3d& a, const Vec3d& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
 double norm(const Vec3d& a) { return std::sqrt(dot(a, a)); }
 
 /// One level of a store, dense, with the maps between index and world space.

@@ -12,15 +12,6 @@
 namespace volcast {
 namespace {
 
-Vec3d sub(const Vec3d& a, const Vec3d& b) { return {a[0] - b[0], a[1] - b[1], a[2] - b[2]}; }
-Vec3d add(const Vec3d& a, const Vec3d& b) { return {a[0] + b[0], a[1] + b[1], a[2] + b[2]}; }
-Vec3d mul(const Vec3d& a, double s) { return {a[0] * s, a[1] * s, a[2] * s}; }
-Vec3d cross(const Vec3d& a, const Vec3d& b) {
-    return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
-}
-double length(const Vec3d& a) { return std::sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]); }
-Vec3d normalize(const Vec3d& a) { return mul(a, 1.0 / length(a)); }
-
 void checkFinite(const Vec3d& v, const std::string& where) {
     for (double x : v)
         if (!std::isfinite(x)) fail(ErrorCategory::Usage, where, ": not a finite vector");
@@ -28,10 +19,24 @@ void checkFinite(const Vec3d& v, const std::string& where) {
 
 }  // namespace
 
+CameraFrame cameraFrame(const Camera& c) {
+    CameraFrame f;
+    f.forward = normalize(sub(c.target, c.eye));
+    f.right = normalize(cross(f.forward, c.up));
+    f.up = cross(f.right, f.forward);
+    return f;
+}
+
 CameraRays::CameraRays(const Camera& c, int width, int height)
-    : mEye(c.eye), mF(normalize(sub(c.target, c.eye))), mR(normalize(cross(mF, c.up))),
-      mU(cross(mR, mF)), mWidth(width), mHeight(height), mAspect(double(width) / double(height)),
-      mHalfWidth(c.orthographicWidth / 2), mTan(std::tan(c.fovYDeg * std::numbers::pi / 360)),
+    : mEye(c.eye),
+      mF(cameraFrame(c).forward),
+      mR(cameraFrame(c).right),
+      mU(cameraFrame(c).up),
+      mWidth(width),
+      mHeight(height),
+      mAspect(double(width) / double(height)),
+      mHalfWidth(c.orthographicWidth / 2),
+      mTan(std::tan(c.fovYDeg * std::numbers::pi / 360)),
       mOrthographic(c.orthographic()) {}
 
 Ray CameraRays::operator()(double px, double py) const {

@@ -13,13 +13,13 @@
 /// JSON: {"eye": [x, y, z], "target": [x, y, z], "up": [x, y, z], "fovYDeg": 30}
 ///   or  {"eye": ..., "target": ..., "up": ..., "orthographicWidth": 250}   (mm)
 
+#include "render/Vec3.h"
+
 #include <array>
 #include <filesystem>
 #include <string>
 
 namespace volcast {
-
-using Vec3d = std::array<double, 3>;
 
 struct Camera {
     Vec3d eye{0, -500, 0};
@@ -31,6 +31,12 @@ struct Camera {
     bool orthographic() const { return orthographicWidth > 0; }
     bool operator==(const Camera&) const = default;
 };
+
+/// The camera's orthonormal basis of the file comment: forward f, right r and up' (world).
+struct CameraFrame {
+    Vec3d forward, right, up;
+};
+CameraFrame cameraFrame(const Camera& c);
 
 /// A ray in world space (direction unit length).
 struct Ray {
@@ -44,6 +50,7 @@ public:
     CameraRays(const Camera& c, int width, int height);
     /// The ray through the centre of pixel (px, py); see the file comment.
     Ray operator()(double px, double py) const;
+    CameraFrame frame() const { return {mF, mR, mU}; }
 
 private:
     Vec3d mEye, mF, mR, mU;

@@ -42,7 +42,6 @@ SphericalStencil makeSphericalStencil(int n, double radius);
 /// (units per mm). Plain eq. 7 for eps = 0, where a vanishing gradient counts as flat (1).
 template <typename Gradient>
 double curvatureEq7(const Gradient& gradient, const Vec3d& p, double d, double eps) {
-    auto dot = [](const Vec3d& a, const Vec3d& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; };
     const double e2 = eps * eps;
     Vec3d k{};
     for (size_t a = 0; a < 3; ++a) {

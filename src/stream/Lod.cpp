@@ -9,42 +9,17 @@
 namespace volcast::stream {
 namespace {
 
-/// The camera's orthonormal frame (forward, right, up), as in Camera.h.
-struct Frame {
-    Vec3d f, r, u;
-};
-
-Frame frameOf(const Camera& c) {
-    auto normalise = [](Vec3d v) {
-        const double l = std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
-        return Vec3d{v[0] / l, v[1] / l, v[2] / l};
-    };
-    auto cross = [](const Vec3d& a, const Vec3d& b) {
-        return Vec3d{a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                     a[0] * b[1] - a[1] * b[0]};
-    };
-    Frame fr;
-    fr.f = normalise({c.target[0] - c.eye[0], c.target[1] - c.eye[1], c.target[2] - c.eye[2]});
-    fr.r = normalise(cross(fr.f, c.up));
-    fr.u = cross(fr.r, fr.f);
-    return fr;
-}
-
-double dot(const Vec3d& a, const Vec3d& b) {
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-}
-
 /// The eight corners of [lo, hi] in world space, relative to the eye, in camera coordinates
 /// (x right, y up, z forward).
 std::array<Vec3d, 8> cameraCorners(const Camera& c, const Affine& indexToWorld, const Vec3d& lo,
                                    const Vec3d& hi) {
-    const Frame fr = frameOf(c);
+    const CameraFrame fr = cameraFrame(c);
     std::array<Vec3d, 8> out;
     for (int i = 0; i < 8; ++i) {
         const Vec3d p{(i & 1) ? hi[0] : lo[0], (i & 2) ? hi[1] : lo[1], (i & 4) ? hi[2] : lo[2]};
         const Vec3d w = transformPoint(indexToWorld, p);
         const Vec3d q{w[0] - c.eye[0], w[1] - c.eye[1], w[2] - c.eye[2]};
-        out[size_t(i)] = {dot(q, fr.r), dot(q, fr.u), dot(q, fr.f)};
+        out[size_t(i)] = {dot(q, fr.right), dot(q, fr.up), dot(q, fr.forward)};
     }
     return out;
 }

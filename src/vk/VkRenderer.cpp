@@ -539,14 +539,8 @@ void VolumeRenderer::Impl::setCamera(const Camera& c, int level) {
     const store::LevelInfo& info = m.levels[size_t(level)];
     const LevelLayout& L = info.layout;
     auto* p = static_cast<gpu::RenderParams*>(params->mapped);
-    const Vec3d f0{c.target[0] - c.eye[0], c.target[1] - c.eye[1], c.target[2] - c.eye[2]};
-    const double fl = std::sqrt(f0[0] * f0[0] + f0[1] * f0[1] + f0[2] * f0[2]);
-    const Vec3d f{f0[0] / fl, f0[1] / fl, f0[2] / fl};
-    Vec3d r{f[1] * c.up[2] - f[2] * c.up[1], f[2] * c.up[0] - f[0] * c.up[2],
-            f[0] * c.up[1] - f[1] * c.up[0]};
-    const double rl = std::sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2]);
-    r = {r[0] / rl, r[1] / rl, r[2] / rl};
-    const Vec3d u{r[1] * f[2] - r[2] * f[1], r[2] * f[0] - r[0] * f[2], r[0] * f[1] - r[1] * f[0]};
+    const CameraRays cameraRays(c, s.width, s.height);
+    const auto [f, r, u] = cameraRays.frame();  // the rays' own basis
     const double aspect = double(s.width) / double(s.height);
     // Only the orthographic flag of eye is used by the shader: positions come with the rays.
     p->eye = v4(c.eye[0], c.eye[1], c.eye[2], c.orthographic() ? c.orthographicWidth / 2 : 0.0);
@@ -562,7 +556,6 @@ void VolumeRenderer::Impl::setCamera(const Camera& c, int level) {
     const Vec3d lo{-0.5, -0.5, -0.5};
     const Vec3d hi{double(L.dims[0]) - 0.5, double(L.dims[1]) - 0.5, double(L.dims[2]) - 0.5};
     auto* out = static_cast<float*>(rays->mapped);
-    const CameraRays cameraRays(c, s.width, s.height);
     tbb::parallel_for(0, s.height, [&](int y) {
         for (int x = 0; x < s.width; ++x) {
             const Ray ray = cameraRays(x, y);
