@@ -805,7 +805,9 @@ void VolumeRenderer::setTransferFunction(const TransferFunction& transfer) {
     const TransferFunction tf = bindToStore(transfer, I.m);
     if (!sameStructure(I.tf, tf, I.s)) {
         // Another shader or apron: start over (bricks are read again as rays ask for them).
+        const int preview = I.previewLevels;
         mImpl = std::make_unique<Impl>(I.ctx, I.reader, transfer, I.s, I.streaming);
+        mImpl->previewLevels = preview;
         return;
     }
     I.uploadTables(tf, /*first=*/false);

@@ -589,3 +589,18 @@ TEST(Streaming, ProgressiveStepsConvergeToTheExactFrame) {
     renderer.renderStep(orbitCamera({0, 0, 0}, 346, 80, 20, 1.0), 1, done);
     EXPECT_FALSE(done);
 }
+
+TEST(Streaming, ThePreviewLevelSurvivesATfThatRebuildsTheRenderer) {
+    test::TempDir dir;
+    store::StoreReader reader(phantomStore(dir.path()));
+    const RenderSettings s = view(GradientMode::DynamicCd6);
+    vk::VolumeRenderer renderer(context(), reader, parseTransferFunction(SCENES[0].tf, "data"), s);
+    renderer.setPreviewLevels(1);
+    RenderStats before, after;
+    renderer.render(s.camera, &before);
+    EXPECT_EQ(before.level, 1);
+    // A curvature TF needs another shader and a wider apron: the renderer is set up again.
+    renderer.setTransferFunction(parseTransferFunction(SCENES[2].tf, "curvature"));
+    renderer.render(s.camera, &after);
+    EXPECT_EQ(after.level, 1);
+}

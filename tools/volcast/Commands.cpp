@@ -128,6 +128,7 @@ RawOptions rawOptions(const Args& a) {
 /// "synthetic:shepp-logan[:N]" or "synthetic:marschner-lobb[:N]", else a scan that
 /// converters/OpenInput.h opens.
 std::unique_ptr<VolumeSource> openScan(const std::vector<std::string>& inputs, const Args& a) {
+    if (inputs.empty()) fail(ErrorCategory::Usage, "expected an INPUT to convert");
     const std::string& input = inputs[0];
     if (inputs.size() == 1 && input.rfind("synthetic:", 0) == 0) {
         auto parts = splitList(input, ':');
