@@ -115,11 +115,12 @@ const study::AccuracyRow& studyRow(int64_t n, double noise, const std::string& m
 }  // namespace
 
 TEST(Gradient, MarschnerLobbAccuracyReproducesTheReferenceFigures) {
-    // Issue 7's orientation figures at the grid points within 0.05 of the 0.5 isosurface on
-    // 64^3 (cd6 7.0, Sobel 8.7, uniform 11.6, 4th order 2.8 deg; 1% noise: 12.0, 9.6, -, 11.5;
-    // 3%: 27.4, 15.0, -, 29.5). Ours keep three voxels from the faces, hence small
-    // differences. Bounds: measured 2026-12-12 (in comments) plus ~3%: the computation is
-    // deterministic, so a change beyond that is a change of an estimator or of the study.
+    // The reference figures (docs/benchmarks/estimators.md) at the grid points within 0.05 of
+    // the 0.5 isosurface on 64^3 (cd6 7.0, Sobel 8.7, uniform 11.6, 4th order 2.8 deg; 1%
+    // noise: 12.0, 9.6, -, 11.5; 3%: 27.4, 15.0, -, 29.5). Ours keep three voxels from the
+    // faces, hence small differences. Bounds: the measured values (in comments) plus ~3%: the
+    // computation is deterministic, so a change beyond that is a change of an estimator or of the
+    // study.
     struct Case {
         double noise;
         const char* method;
