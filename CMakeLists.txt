@@ -102,22 +102,22 @@ volcast_module(classify
     PUBLIC volcast::core nlohmann_json::nlohmann_json)
 
 # The only module that includes OpenVDB (a TU with openvdb.h costs ~10 s and 0.6 GB to compile).
-volcast_module(volume
-    SOURCES src/volume/StoreSchema.cpp src/volume/Manifest.cpp src/volume/StoreWriter.cpp
-            src/volume/StoreReader.cpp src/volume/BrickStats.cpp
-            src/volume/VdbFile.cpp
-            src/volume/Histogram2D.cpp src/volume/MagnitudeHistogram.cpp
+volcast_module(store
+    SOURCES src/store/StoreSchema.cpp src/store/Manifest.cpp src/store/StoreWriter.cpp
+            src/store/StoreReader.cpp src/store/BrickStats.cpp
+            src/store/VdbFile.cpp
+            src/store/Histogram2D.cpp src/store/MagnitudeHistogram.cpp
     PUBLIC volcast::core nlohmann_json::nlohmann_json
     PRIVATE OpenVDB::openvdb TBB::tbb)
-target_precompile_headers(volcast_volume PRIVATE src/volume/OpenVdbPch.h)
-set_source_files_properties(src/volume/BrickStats.cpp PROPERTIES
+target_precompile_headers(volcast_store PRIVATE src/store/OpenVdbPch.h)
+set_source_files_properties(src/store/BrickStats.cpp PROPERTIES
     COMPILE_OPTIONS "-ffinite-math-only;-fno-signed-zeros" SKIP_PRECOMPILE_HEADERS ON)
 
 # Camera, render settings, geometry and images: shared by the Vulkan path and the reference.
 volcast_module(render
     SOURCES src/render/Camera.cpp src/render/RenderSettings.cpp src/render/Geometry.cpp
             src/render/Image.cpp src/render/StoreTransferFunction.cpp
-    PUBLIC volcast::core volcast::classify volcast::volume nlohmann_json::nlohmann_json
+    PUBLIC volcast::core volcast::classify volcast::store nlohmann_json::nlohmann_json
     PRIVATE ${CMAKE_DL_LIBS})
 # Image files go through OpenImageIO in a module loaded on first use (src/render/ImageCodec.h):
 # linked into every binary, its ~260 shared libraries cost each process ~0.2 s at start-up.
@@ -135,14 +135,14 @@ volcast_module(stream
     SOURCES src/stream/Lod.cpp src/stream/PagePlan.cpp src/stream/AtlasLayout.cpp
             src/stream/AtlasSlots.cpp src/stream/BrickCache.cpp src/stream/SlotFill.cpp
             src/stream/SkipMap.cpp src/stream/BrickStreamer.cpp
-    PUBLIC volcast::volume volcast::classify volcast::render
+    PUBLIC volcast::store volcast::classify volcast::render
     PRIVATE TBB::tbb)
 target_include_directories(volcast_stream PRIVATE ${PROJECT_SOURCE_DIR}/shaders)
 
 # The oracle: an independent double-precision CPU ray caster over the original voxels.
 volcast_module(reference
     SOURCES src/reference/ReferenceRenderer.cpp
-    PUBLIC volcast::volume volcast::classify volcast::render volcast::stream
+    PUBLIC volcast::store volcast::classify volcast::render volcast::stream
     PRIVATE TBB::tbb)
 
 # Shaders compile at build time into SPIR-V arrays in a header: nothing is read at run time.
@@ -170,7 +170,7 @@ add_custom_target(volcast_shaders DEPENDS ${VOLCAST_SHADER_DIR}/raycast.spv.h
 # The only module that includes Vulkan.
 volcast_module(vk
     SOURCES src/vk/VkContext.cpp src/vk/VkRenderer.cpp
-    PUBLIC volcast::volume volcast::classify volcast::render volcast::stream Vulkan::Vulkan
+    PUBLIC volcast::store volcast::classify volcast::render volcast::stream Vulkan::Vulkan
     PRIVATE TBB::tbb)
 target_include_directories(volcast_vk PRIVATE ${VOLCAST_SHADER_DIR} ${PROJECT_SOURCE_DIR}/shaders)
 # Vulkan's idiom `VkXCreateInfo info{VK_STRUCTURE_TYPE_...}` value-initialises the rest.
@@ -183,7 +183,7 @@ volcast_module(converters
             converters/raw/HeaderFields.cpp converters/raw/RawDetail.cpp converters/OpenInput.cpp
             converters/Pipeline.cpp converters/Convert.cpp
             converters/dicom/DicomReader.cpp converters/dicom/DicomFile.cpp
-    PUBLIC volcast::volume volcast::classify
+    PUBLIC volcast::store volcast::classify
     PRIVATE ZLIB::ZLIB TBB::tbb gdcmMSFF)
 target_include_directories(volcast_converters PRIVATE ${GDCM_INCLUDE_DIRS})
 # The bricking loops call sqrt on non-negative values and never read errno: without errno
@@ -234,7 +234,8 @@ set_target_properties(volcast_library PROPERTIES OUTPUT_NAME volcast EXPORT_NAME
 
 # The interactive viewer: a window around the same VolumeRenderer.
 volcast_module(view
-    SOURCES src/view/Viewer.cpp src/view/ContactSheet.cpp
+    SOURCES src/view/Viewer.cpp src/view/Display.cpp src/view/CameraControl.cpp src/view/ControlPanel.cpp
+        src/view/Script.cpp src/view/ContactSheet.cpp
     PUBLIC volcast::volcast
     PRIVATE PkgConfig::GLFW3 PkgConfig::IMGUI nlohmann_json::nlohmann_json)
 # Vulkan's idiom `VkXCreateInfo info{VK_STRUCTURE_TYPE_...}` value-initialises the rest.
@@ -255,7 +256,7 @@ install(TARGETS volcast_library EXPORT volcastTargets
     LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(TARGETS volcast_imageio LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}/volcast)
 install(DIRECTORY include/volcast DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
-# The module headers, as they include each other ("volume/StoreReader.h"); not those that
+# The module headers, as they include each other ("store/StoreReader.h"); not those that
 # include OpenVDB, GDCM or OpenImageIO, nor the viewer's.
 install(DIRECTORY src/ converters DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/volcast
     FILES_MATCHING PATTERN "*.h"

@@ -4,7 +4,7 @@
 #include "core/Log.h"
 #include "core/OutputPath.h"
 #include "core/System.h"
-#include "volume/StoreWriter.h"
+#include "store/StoreWriter.h"
 
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_reduce.h>
@@ -133,7 +133,7 @@ public:
                          int64_t(i) / nx, ", ", z, ") is ", v, " as float32",
                          mInfo.dtype == DType::Float64 ? " (non-finite or out of float32 range)"
                                                        : "",
-                         "; use --nan background to replace non-finite values");
+                         "; ", optionName("nan"), " background replaces non-finite values");
                 v = mReplacement;
                 ++mNanReplaced;
             }
@@ -218,7 +218,7 @@ ConvertSummary convertToStore(VolumeSource& source, const std::filesystem::path&
         m.gradientBoundary = "cd27 within three voxels of a face, one-sided differences at the faces";
     if (options.compression != "blosc" && options.compression != "zip" &&
         options.compression != "none")
-        fail(ErrorCategory::Usage, "--compression: '", options.compression,
+        fail(ErrorCategory::Usage, optionName("compression"), ": '", options.compression,
              "' (expected blosc, zip or none)");
     m.compression = options.compression;
     m.background = options.background;

@@ -4,7 +4,7 @@
 
 #include "classify/Gradient.h"
 #include "converters/VolumeSource.h"
-#include "volume/StoreSchema.h"
+#include "store/StoreSchema.h"
 
 #include <filesystem>
 #include <optional>

@@ -9,7 +9,7 @@
 
 #include "classify/Gradient.h"
 #include "core/Progress.h"
-#include "volume/StoreWriter.h"
+#include "store/StoreWriter.h"
 
 #include <deque>
 

@@ -151,26 +151,29 @@ std::string label(const ScanData& sd, const SliceRef& s) {
     return h.frames > 1 ? str(h.path, " frame ", s.frame + 1) : h.path;
 }
 
-/// The geometry of @p g (DICOM PS3.3 C.7.6.2); throws Error(Input) naming the files.
-Geometry computeGeometry(const ScanData& sd, const VolumeGroup& g, bool fillMissing) {
-    Geometry geo;
-    struct Entry {
-        SliceRef ref;
-        const FrameInfo* info;
-        double s = 0.0;  // position along the normal
-    };
-    std::vector<Entry> entries;
+/// One image of a volume: a frame of a file, with its position along the slice normal.
+struct SliceEntry {
+    SliceRef ref;
+    const FrameInfo* info;
+    double s = 0.0;  // position along the normal
+};
+
+std::vector<SliceEntry> sliceEntries(const ScanData& sd, const VolumeGroup& g) {
+    std::vector<SliceEntry> entries;
     for (size_t hi : g.headers) {
         const DicomFileHeader& h = sd.headers[hi];
         for (int64_t f = 0; f < h.frames; ++f)
-            entries.push_back({SliceRef{int64_t(hi), f}, &h.frameInfo[size_t(f)]});
+            entries.push_back({SliceRef{int64_t(hi), f}, &h.frameInfo[size_t(f)], 0.0});
     }
-    CHECK(!entries.empty());
-    const DicomFileHeader& first = sd.headers[size_t(entries[0].ref.file)];
+    return entries;
+}
 
-    // In-plane spacing: PixelSpacing is row spacing \ column spacing (PS3.3 10.7.1.3).
+/// In-plane spacing: PixelSpacing is row spacing \ column spacing (PS3.3 10.7.1.3), one for
+/// the volume.
+void setPixelSpacing(const ScanData& sd, const std::vector<SliceEntry>& entries,
+                     const DicomFileHeader& first, Geometry& geo) {
     const auto& ps0 = entries[0].info->pixelSpacingMm;
-    for (const Entry& e : entries) {
+    for (const SliceEntry& e : entries) {
         const auto& ps = e.info->pixelSpacingMm;
         bool same = bool(ps) == bool(ps0);
         for (int i = 0; same && ps && i < 2; ++i)
@@ -189,10 +192,21 @@ Geometry computeGeometry(const ScanData& sd, const VolumeGroup& g, bool fillMiss
     } else {
         geo.warnings.push_back(str(first.path, ": no PixelSpacing; assuming 1 x 1 mm"));
     }
+}
 
-    // Orientation: one for the volume (frames of a multi-frame file must agree).
+/// The unit row and column vectors of the slices and their normal.
+struct SliceFrame {
+    Vec3 row;
+    Vec3 col;
+    Vec3 normal;
+};
+
+/// Orientation: one for the volume (frames of a multi-frame file must agree); sets
+/// geo.orientation.
+SliceFrame sliceFrame(const ScanData& sd, const std::vector<SliceEntry>& entries,
+                      const DicomFileHeader& first, Geometry& geo) {
     const auto& iop0 = entries[0].info->orientation;
-    for (const Entry& e : entries)
+    for (const SliceEntry& e : entries)
         if (!sameOrientation(e.info->orientation, iop0))
             fail(ErrorCategory::Input, label(sd, e.ref),
                  ": mixed orientations: ImageOrientationPatient ",
@@ -214,105 +228,168 @@ Geometry computeGeometry(const ScanData& sd, const VolumeGroup& g, bool fillMiss
     row = scale(row, 1.0 / norm(row));
     col = scale(col, 1.0 / norm(col));
     const Vec3 normal = scale(cross(row, col), 1.0 / norm(cross(row, col)));
+    return {row, col, normal};
+}
 
-    Vec3 step = normal;  // slice step vector (mm)
-    Vec3 origin{0, 0, 0};
+/// The slice axis: the step vector between slices (mm) and the first slice's position.
+struct SliceAxis {
+    Vec3 step;
+    Vec3 origin;
+};
+
+/// No positions to measure the step from: the header's slice spacing, along the normal, with
+/// the slices in file order.
+SliceAxis axisFromHeader(const std::vector<SliceEntry>& entries, const DicomFileHeader& first,
+                         const Vec3& normal, Geometry& geo) {
+    double dz = 1.0;
+    if (first.spacingBetweenSlicesMm && *first.spacingBetweenSlicesMm > 0)
+        dz = *first.spacingBetweenSlicesMm;
+    else if (first.sliceThicknessMm && *first.sliceThicknessMm > 0)
+        dz = *first.sliceThicknessMm;
+    if (entries.size() > 1)
+        geo.warnings.push_back(str(first.path, ": the frames have no positions; assuming ", dz,
+                                   " mm between frames along the normal, in file order"));
+    SliceAxis axis{scale(normal, dz), Vec3{0, 0, 0}};
+    if (entries[0].info->positionMm) axis.origin = *entries[0].info->positionMm;
+    for (const SliceEntry& e : entries) geo.slices.push_back(e.ref);
+    return axis;
+}
+
+// Orders the slices along the normal; each needs a position.
+void sortAlongNormal(const ScanData& sd, std::vector<SliceEntry>& entries, const Vec3& normal) {
     bool positions = true;
-    for (const Entry& e : entries) positions &= bool(e.info->positionMm);
-    const bool multiFrameWithoutPositions = g.multiFrame && !first.framePositionsKnown;
+    for (const SliceEntry& e : entries) positions &= bool(e.info->positionMm);
+    if (!positions)
+        for (const SliceEntry& e : entries)
+            if (!e.info->positionMm)
+                fail(ErrorCategory::Input, label(sd, e.ref),
+                     ": no ImagePositionPatient; the slices cannot be ordered");
+    for (SliceEntry& e : entries) e.s = dot(*e.info->positionMm, normal);
+    std::stable_sort(entries.begin(), entries.end(),
+                     [&](const SliceEntry& a, const SliceEntry& b) { return a.s < b.s; });
+}
 
-    if (entries.size() == 1 || multiFrameWithoutPositions) {
-        // No positions to measure the step from: the header's slice spacing, along the normal.
-        double dz = 1.0;
-        if (first.spacingBetweenSlicesMm && *first.spacingBetweenSlicesMm > 0)
-            dz = *first.spacingBetweenSlicesMm;
-        else if (first.sliceThicknessMm && *first.sliceThicknessMm > 0)
-            dz = *first.sliceThicknessMm;
-        if (entries.size() > 1)
-            geo.warnings.push_back(str(first.path, ": the frames have no positions; assuming ", dz,
-                                       " mm between frames along the normal, in file order"));
-        step = scale(normal, dz);
-        if (entries[0].info->positionMm) origin = *entries[0].info->positionMm;
-        for (const Entry& e : entries) geo.slices.push_back(e.ref);
-    } else {
-        if (!positions)
-            for (const Entry& e : entries)
-                if (!e.info->positionMm)
-                    fail(ErrorCategory::Input, label(sd, e.ref),
-                         ": no ImagePositionPatient; the slices cannot be ordered");
-        for (Entry& e : entries) e.s = dot(*e.info->positionMm, normal);
-        std::stable_sort(entries.begin(), entries.end(),
-                         [&](const Entry& a, const Entry& b) { return a.s < b.s; });
-        std::vector<double> ds;
-        for (size_t k = 0; k + 1 < entries.size(); ++k) {
-            const double d = entries[k + 1].s - entries[k].s;
-            if (d < SPACING_ABSOLUTE_TOLERANCE_MM)
-                fail(ErrorCategory::Input, label(sd, entries[k + 1].ref),
-                     ": duplicate position: same slice position as ", label(sd, entries[k].ref),
-                     " ", fmt(*entries[k].info->positionMm),
-                     " (several acquisitions, echoes or phases in one series?)");
-            ds.push_back(d);
-        }
-        std::vector<double> sorted = ds;
-        std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
-        const double h = sorted[sorted.size() / 2];
-        const double tol = std::max(SPACING_RELATIVE_TOLERANCE * h, SPACING_ABSOLUTE_TOLERANCE_MM);
-        std::vector<int64_t> index(entries.size(), 0);
-        for (size_t k = 0; k < ds.size(); ++k) {
-            const double m = std::round(ds[k] / h);
-            const auto& a = entries[k];
-            const auto& b = entries[k + 1];
-            if (m >= 2 && std::abs(ds[k] - m * h) <= tol * m) {
-                if (!fillMissing)
-                    fail(ErrorCategory::Input, label(sd, b.ref), ": missing slice",
-                         m > 2 ? "s" : "", ": ", int64_t(m) - 1, " between ", label(sd, a.ref),
-                         " and this one (step ", ds[k], " mm where the spacing is ", h,
-                         " mm; --fill-missing-slices fills the gap)");
-                geo.filled += int64_t(m) - 1;
-            } else if (m != 1 || std::abs(ds[k] - h) > tol) {
-                fail(ErrorCategory::Input, label(sd, b.ref), ": non-uniform spacing: ", ds[k],
-                     " mm from ", label(sd, a.ref), " where the spacing is ", h, " mm (tolerance ",
-                     tol, " mm)");
-            }
-            index[k + 1] = index[k] + int64_t(std::max(m, 1.0));
-        }
-        // The step vector from the end positions; every slice must lie on that line.
-        const Vec3 p0 = *entries.front().info->positionMm;
-        const Vec3 pn = *entries.back().info->positionMm;
-        step = scale(sub(pn, p0), 1.0 / double(index.back()));
-        for (size_t k = 0; k < entries.size(); ++k) {
-            const Vec3 expect = add(p0, scale(step, double(index[k])));
-            const double off = norm(sub(*entries[k].info->positionMm, expect));
-            if (off > tol)
-                fail(ErrorCategory::Input, label(sd, entries[k].ref),
-                     ": non-uniform spacing: position ", fmt(*entries[k].info->positionMm), " is ",
-                     off, " mm off the regular slice grid from ", label(sd, entries.front().ref),
-                     " to ", label(sd, entries.back().ref), " (step ", fmt(step), ", tolerance ",
-                     tol, " mm)");
-        }
-        origin = p0;
-        for (size_t k = 0; k < entries.size(); ++k) {
-            if (k > 0)
-                for (int64_t gap = index[k - 1] + 1; gap < index[k]; ++gap)
-                    geo.slices.push_back(SliceRef{-1, 0});
-            geo.slices.push_back(entries[k].ref);
-        }
+/// The steps along the normal between successive (sorted) slices; none may be 0.
+std::vector<double> normalSteps(const ScanData& sd, const std::vector<SliceEntry>& entries) {
+    std::vector<double> ds;
+    for (size_t k = 0; k + 1 < entries.size(); ++k) {
+        const double d = entries[k + 1].s - entries[k].s;
+        if (d < SPACING_ABSOLUTE_TOLERANCE_MM)
+            fail(ErrorCategory::Input, label(sd, entries[k + 1].ref),
+                 ": duplicate position: same slice position as ", label(sd, entries[k].ref), " ",
+                 fmt(*entries[k].info->positionMm),
+                 " (several acquisitions, echoes or phases in one series?)");
+        ds.push_back(d);
     }
+    return ds;
+}
 
-    const double stepLength = norm(step);
-    const Vec3 k = scale(step, 1.0 / stepLength);
+/// The regular grid of slice positions: the tolerance of its spacing (the median step) and
+/// the grid index k of each slice (gaps of missing slices included).
+struct SliceGrid {
+    double tolerance = 0.0;
+    std::vector<int64_t> index;
+};
+
+/// Checks each step is the spacing or, a missing-slice gap, a whole multiple of it; counts
+/// the missing slices in geo.filled (an error unless @p fillMissing).
+SliceGrid sliceGrid(const ScanData& sd, const std::vector<SliceEntry>& entries,
+                    const std::vector<double>& ds, bool fillMissing, Geometry& geo) {
+    std::vector<double> sorted = ds;
+    std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+    const double h = sorted[sorted.size() / 2];
+    const double tol = std::max(SPACING_RELATIVE_TOLERANCE * h, SPACING_ABSOLUTE_TOLERANCE_MM);
+    std::vector<int64_t> index(entries.size(), 0);
+    for (size_t k = 0; k < ds.size(); ++k) {
+        const double m = std::round(ds[k] / h);
+        const auto& a = entries[k];
+        const auto& b = entries[k + 1];
+        if (m >= 2 && std::abs(ds[k] - m * h) <= tol * m) {
+            if (!fillMissing)
+                fail(ErrorCategory::Input, label(sd, b.ref), ": missing slice", m > 2 ? "s" : "",
+                     ": ", int64_t(m) - 1, " between ", label(sd, a.ref), " and this one (step ",
+                     ds[k], " mm where the spacing is ", h, " mm; ",
+                     optionName("fill-missing-slices"), " fills the gap)");
+            geo.filled += int64_t(m) - 1;
+        } else if (m != 1 || std::abs(ds[k] - h) > tol) {
+            fail(ErrorCategory::Input, label(sd, b.ref), ": non-uniform spacing: ", ds[k],
+                 " mm from ", label(sd, a.ref), " where the spacing is ", h, " mm (tolerance ", tol,
+                 " mm)");
+        }
+        index[k + 1] = index[k] + int64_t(std::max(m, 1.0));
+    }
+    return {tol, std::move(index)};
+}
+
+/// The step vector from the end positions; every slice must lie on that line.
+Vec3 stepAlongLine(const ScanData& sd, const std::vector<SliceEntry>& entries,
+                   const SliceGrid& grid) {
+    const Vec3 p0 = *entries.front().info->positionMm;
+    const Vec3 pn = *entries.back().info->positionMm;
+    const Vec3 step = scale(sub(pn, p0), 1.0 / double(grid.index.back()));
+    const double tol = grid.tolerance;
+    for (size_t k = 0; k < entries.size(); ++k) {
+        const Vec3 expect = add(p0, scale(step, double(grid.index[k])));
+        const double off = norm(sub(*entries[k].info->positionMm, expect));
+        if (off > tol)
+            fail(ErrorCategory::Input, label(sd, entries[k].ref),
+                 ": non-uniform spacing: position ", fmt(*entries[k].info->positionMm), " is ", off,
+                 " mm off the regular slice grid from ", label(sd, entries.front().ref), " to ",
+                 label(sd, entries.back().ref), " (step ", fmt(step), ", tolerance ", tol, " mm)");
+    }
+    return step;
+}
+
+/// The slice axis from the slices' positions: sorts @p entries along the normal and puts
+/// them in geo.slices, gaps (file -1) where slices are missing.
+SliceAxis axisFromPositions(const ScanData& sd, std::vector<SliceEntry>& entries,
+                            const Vec3& normal, bool fillMissing, Geometry& geo) {
+    sortAlongNormal(sd, entries, normal);
+    const std::vector<double> ds = normalSteps(sd, entries);
+    const SliceGrid grid = sliceGrid(sd, entries, ds, fillMissing, geo);
+    const Vec3 step = stepAlongLine(sd, entries, grid);
+    for (size_t k = 0; k < entries.size(); ++k) {
+        if (k > 0)
+            for (int64_t gap = grid.index[k - 1] + 1; gap < grid.index[k]; ++gap)
+                geo.slices.push_back(SliceRef{-1, 0});
+        geo.slices.push_back(entries[k].ref);
+    }
+    return {step, *entries.front().info->positionMm};
+}
+
+/// Sets the spacing along k, the origin, the dims, the direction and the tilt of the slice
+/// axis off the normal.
+void placeVolume(const VolumeGroup& g, const SliceFrame& frame, const SliceAxis& axis,
+                 Geometry& geo) {
+    const double stepLength = norm(axis.step);
+    const Vec3 k = scale(axis.step, 1.0 / stepLength);
     geo.spacingMm[2] = stepLength;
-    geo.originMm = origin;
+    geo.originMm = axis.origin;
     geo.dims = {g.columns, g.rows, int64_t(geo.slices.size())};
     // Columns of the row-major direction matrix: i (row vector), j (column vector), k (step).
     for (int r = 0; r < 3; ++r) {
-        geo.direction[size_t(r * 3 + 0)] = row[size_t(r)];
-        geo.direction[size_t(r * 3 + 1)] = col[size_t(r)];
+        geo.direction[size_t(r * 3 + 0)] = frame.row[size_t(r)];
+        geo.direction[size_t(r * 3 + 1)] = frame.col[size_t(r)];
         geo.direction[size_t(r * 3 + 2)] = k[size_t(r)];
     }
-    const double cosTilt = std::clamp(dot(k, normal), -1.0, 1.0);
+    const double cosTilt = std::clamp(dot(k, frame.normal), -1.0, 1.0);
     geo.tiltDeg = std::acos(cosTilt) * 180.0 / std::numbers::pi;
     if (geo.tiltDeg < 1e-4) geo.tiltDeg = 0.0;
+}
+
+/// The geometry of @p g (DICOM PS3.3 C.7.6.2); throws Error(Input) naming the files.
+Geometry computeGeometry(const ScanData& sd, const VolumeGroup& g, bool fillMissing) {
+    Geometry geo;
+    std::vector<SliceEntry> entries = sliceEntries(sd, g);
+    CHECK(!entries.empty());
+    const DicomFileHeader& first = sd.headers[size_t(entries[0].ref.file)];
+    setPixelSpacing(sd, entries, first, geo);
+    const SliceFrame frame = sliceFrame(sd, entries, first, geo);
+    const bool multiFrameWithoutPositions = g.multiFrame && !first.framePositionsKnown;
+    const SliceAxis axis = (entries.size() == 1 || multiFrameWithoutPositions)
+                               ? axisFromHeader(entries, first, frame.normal, geo)
+                               : axisFromPositions(sd, entries, frame.normal, fillMissing, geo);
+    placeVolume(g, frame, axis, geo);
     return geo;
 }
 
@@ -548,8 +625,8 @@ private:
             const DicomFileHeader& h = mHeaders[size_t(task.file)];
             if (!task.error.empty()) {
                 if (!mSkipBad)
-                    fail(ErrorCategory::Input, task.error,
-                         " (--skip-bad-slices converts without it)");
+                    fail(ErrorCategory::Input, task.error, " (", optionName("skip-bad-slices"),
+                         " converts without it)");
                 if (!mDecodeWarned[size_t(task.file)])
                     logWarning(str(task.error, "; skipped: its plane(s) are filled with ", mFill));
                 mDecodeWarned[size_t(task.file)] = true;
@@ -659,203 +736,235 @@ std::string describeDicomScan(const DicomScanResult& scan) {
     return os.str();
 }
 
-std::unique_ptr<VolumeSource> openDicom(const std::vector<std::string>& paths,
-                                        const DicomOptions& options) {
-    if (paths.empty()) fail(ErrorCategory::Usage, "DICOM input: no paths given");
-    ScanData sd = scanInternal(paths);
-    const DicomScanResult& r = sd.result;
-    if (r.volumes.empty()) failNoImages(paths, sd);
+namespace {
 
-    // Choose the volume.
-    size_t chosen = 0;
-    if (options.series.empty()) {
+// --- opening one volume --------------------------------------------------------------------------
+
+/// The volumes --series names: the one at that index, else those of that series UID.
+std::vector<size_t> matchingVolumes(const DicomScanResult& r, const std::string& want) {
+    const bool isIndex = std::all_of(want.begin(), want.end(), [](char c) {
+        return std::isdigit(static_cast<unsigned char>(c));
+    });
+    std::vector<size_t> matches;
+    if (isIndex) {
+        const size_t i = size_t(std::strtoull(want.c_str(), nullptr, 10));
+        if (i < r.volumes.size()) matches.push_back(i);
+    }
+    for (size_t i = 0; matches.empty() && i < r.volumes.size(); ++i)
+        if (r.volumes[i].seriesUid == want) matches.push_back(i);
+    if (!isIndex)
+        for (size_t i = matches.empty() ? r.volumes.size() : matches[0] + 1; i < r.volumes.size();
+             ++i)
+            if (r.volumes[i].seriesUid == want) matches.push_back(i);
+    return matches;
+}
+
+/// The index of the volume to open: the only one, or the one --series names.
+size_t chooseVolume(const std::vector<std::string>& paths, const DicomScanResult& r,
+                    const std::string& series) {
+    if (series.empty()) {
         if (r.volumes.size() > 1) {
             const bool oneSeries =
                 std::all_of(r.volumes.begin(), r.volumes.end(),
                             [&](const auto& v) { return v.seriesUid == r.volumes[0].seriesUid; });
             fail(ErrorCategory::Input, joinPaths(paths), ": ", r.volumes.size(), " volumes found",
                  oneSeries ? " in one series (mixed orientations or matrix sizes)" : "",
-                 "; choose one with --series (UID or #):\n", describeDicomScan(r));
-        }
-    } else {
-        const std::string& want = options.series;
-        const bool isIndex = std::all_of(want.begin(), want.end(), [](char c) {
-            return std::isdigit(static_cast<unsigned char>(c));
-        });
-        std::vector<size_t> matches;
-        if (isIndex) {
-            const size_t i = size_t(std::strtoull(want.c_str(), nullptr, 10));
-            if (i < r.volumes.size()) matches.push_back(i);
-        }
-        for (size_t i = 0; matches.empty() && i < r.volumes.size(); ++i)
-            if (r.volumes[i].seriesUid == want) matches.push_back(i);
-        if (!isIndex)
-            for (size_t i = matches.empty() ? r.volumes.size() : matches[0] + 1;
-                 i < r.volumes.size(); ++i)
-                if (r.volumes[i].seriesUid == want) matches.push_back(i);
-        if (matches.empty())
-            fail(ErrorCategory::Input, joinPaths(paths), ": no volume '", want, "'; found:\n",
+                 "; choose one with ", optionName("series"), " (UID or #):\n",
                  describeDicomScan(r));
-        if (matches.size() > 1)
-            fail(ErrorCategory::Input, joinPaths(paths), ": series ", want, " holds ",
-                 matches.size(),
-                 " volumes (mixed orientations or matrix sizes); choose one by #:\n",
-                 describeDicomScan(r));
-        chosen = matches[0];
-    }
-    const DicomSeriesSummary& summary = r.volumes[chosen];
-    const VolumeGroup& group = sd.groups[chosen];
-    {
-        // What the scan left out, so that a folder read whole says so (broken files whose
-        // series is unknown are reported below, as bad slices).
-        std::vector<std::string> ignored;
-        auto count = [](size_t n, const char* one, const char* many) {
-            return str(n, " ", n == 1 ? one : many);
-        };
-        if (r.nonDicomFiles > 0)
-            ignored.push_back(count(size_t(r.nonDicomFiles), "file not DICOM", "files not DICOM"));
-        if (r.nonImageObjects > 0)
-            ignored.push_back(count(size_t(r.nonImageObjects), "DICOM object", "DICOM objects") +
-                              " without pixel data (SR, RTSTRUCT, ...)");
-        if (!r.skipped.empty())
-            ignored.push_back(count(r.skipped.size(), "unsupported image", "unsupported images") +
-                              " (" + r.skipped[0] + (r.skipped.size() > 1 ? "; ..." : "") + ")");
-        if (r.volumes.size() > 1)
-            ignored.push_back(count(r.volumes.size() - 1, "other volume", "other volumes") +
-                              " ('volcast info' lists them)");
-        if (!ignored.empty()) {
-            std::string msg = str(joinPaths(paths), ": ", r.files, " files scanned; ignored ");
-            for (size_t i = 0; i < ignored.size(); ++i) msg += (i ? ", " : "") + ignored[i];
-            logInfo(msg);
         }
+        return 0;
     }
+    const std::vector<size_t> matches = matchingVolumes(r, series);
+    if (matches.empty())
+        fail(ErrorCategory::Input, joinPaths(paths), ": no volume '", series, "'; found:\n",
+             describeDicomScan(r));
+    if (matches.size() > 1)
+        fail(ErrorCategory::Input, joinPaths(paths), ": series ", series, " holds ", matches.size(),
+             " volumes (mixed orientations or matrix sizes); choose one by #:\n",
+             describeDicomScan(r));
+    return matches[0];
+}
 
-    // Bad slices: the series' own, and broken files whose series is unknown.
+std::string countOf(size_t n, const char* one, const char* many) {
+    return str(n, " ", n == 1 ? one : many);
+}
+
+/// Logs what the scan left out, so that a folder read whole says so (broken files whose
+/// series is unknown are reported as bad slices).
+void logIgnored(const std::vector<std::string>& paths, const DicomScanResult& r) {
+    std::vector<std::string> ignored;
+    if (r.nonDicomFiles > 0)
+        ignored.push_back(countOf(size_t(r.nonDicomFiles), "file not DICOM", "files not DICOM"));
+    if (r.nonImageObjects > 0)
+        ignored.push_back(countOf(size_t(r.nonImageObjects), "DICOM object", "DICOM objects") +
+                          " without pixel data (SR, RTSTRUCT, ...)");
+    if (!r.skipped.empty())
+        ignored.push_back(countOf(r.skipped.size(), "unsupported image", "unsupported images") +
+                          " (" + r.skipped[0] + (r.skipped.size() > 1 ? "; ..." : "") + ")");
+    if (r.volumes.size() > 1)
+        ignored.push_back(countOf(r.volumes.size() - 1, "other volume", "other volumes") +
+                          " ('volcast info' lists them)");
+    if (!ignored.empty()) {
+        std::string msg = str(joinPaths(paths), ": ", r.files, " files scanned; ignored ");
+        for (size_t i = 0; i < ignored.size(); ++i) msg += (i ? ", " : "") + ignored[i];
+        logInfo(msg);
+    }
+}
+
+/// Bad slices: the series' own, and broken files whose series is unknown. An error unless
+/// @p skipBadSlices, else a warning for each.
+void checkBadSlices(const ScanData& sd, const DicomSeriesSummary& summary, bool skipBadSlices) {
     std::vector<std::string> bad = summary.badFiles;
     bad.insert(bad.end(), sd.unknownSeriesBad.begin(), sd.unknownSeriesBad.end());
-    if (!bad.empty()) {
-        if (!options.skipBadSlices)
-            fail(ErrorCategory::Input, bad[0],
-                 bad.size() > 1 ? str(" (and ", bad.size() - 1, " more bad files)") : "",
-                 "; --skip-bad-slices converts without ", bad.size() > 1 ? "them" : "it");
-        for (const auto& b : bad) logWarning(str(b, "; skipped"));
-    }
+    if (bad.empty()) return;
+    if (!skipBadSlices)
+        fail(ErrorCategory::Input, bad[0],
+             bad.size() > 1 ? str(" (and ", bad.size() - 1, " more bad files)") : "", "; ",
+             optionName("skip-bad-slices"), " converts without ", bad.size() > 1 ? "them" : "it");
+    for (const auto& b : bad) logWarning(str(b, "; skipped"));
+}
 
-    const Geometry geo = computeGeometry(sd, group, options.fillMissingSlices);
-    for (const auto& w : geo.warnings) logWarning(w);
-    if (geo.filled > 0)
-        logWarning(str(summary.files.front(), ": ", geo.filled,
-                       " missing slice(s) filled with the fill value"));
-
-    // Values: one output mapping for the whole volume.
-    std::vector<const DicomFileHeader*> used;
+/// What the values of a volume's slices need: the image whose tags describe the volume, the
+/// files read, the range of rescaled values, and the padding and fill values.
+struct SliceValues {
+    std::vector<const DicomFileHeader*> used;  // each file once, in slice order
     const DicomFileHeader* firstImage = nullptr;
     const FrameInfo* firstFrame = nullptr;
-    bool integral = true, uniformStored = true, anyPadding = false;
-    double lo = std::numeric_limits<double>::infinity(), hi = -lo;
-    double padOut = 0.0;
+    bool integral = true;       // every slope 1 and every intercept an integer
+    bool uniformStored = true;  // one BitsAllocated and PixelRepresentation
+    bool anyPadding = false;
+    double lo = std::numeric_limits<double>::infinity();
+    double hi = -std::numeric_limits<double>::infinity();
+    double padOut = 0.0;     // the padding value, rescaled
+    double fillValue = 0.0;  // the value of filled (missing) slices
+};
+
+/// The values of the volume's slices, gathered for the one output mapping of the volume.
+SliceValues sliceValues(const ScanData& sd, const Geometry& geo) {
+    SliceValues v;
     for (const SliceRef& s : geo.slices) {
         if (s.file < 0) continue;
         const DicomFileHeader& h = sd.headers[size_t(s.file)];
         const FrameInfo& fi = h.frameInfo[size_t(s.frame)];
-        if (!firstImage) {
-            firstImage = &h;
-            firstFrame = &fi;
+        if (!v.firstImage) {
+            v.firstImage = &h;
+            v.firstFrame = &fi;
         }
-        if (used.empty() || used.back() != &h) used.push_back(&h);
-        integral &= fi.slope == 1.0 && fi.intercept == std::round(fi.intercept);
-        uniformStored &= h.bitsAllocated == firstImage->bitsAllocated &&
-                         h.pixelRepresentation == firstImage->pixelRepresentation;
+        if (v.used.empty() || v.used.back() != &h) v.used.push_back(&h);
+        v.integral &= fi.slope == 1.0 && fi.intercept == std::round(fi.intercept);
+        v.uniformStored &= h.bitsAllocated == v.firstImage->bitsAllocated &&
+                           h.pixelRepresentation == v.firstImage->pixelRepresentation;
         const double a = fi.slope * double(h.storedMin()) + fi.intercept;
         const double b = fi.slope * double(h.storedMax()) + fi.intercept;
-        lo = std::min({lo, a, b});
-        hi = std::max({hi, a, b});
-        if (h.paddingValue && !anyPadding) {
-            anyPadding = true;
-            const int64_t v =
+        v.lo = std::min({v.lo, a, b});
+        v.hi = std::max({v.hi, a, b});
+        if (h.paddingValue && !v.anyPadding) {
+            v.anyPadding = true;
+            const int64_t p =
                 h.monochrome1 ? h.storedMin() + h.storedMax() - *h.paddingValue : *h.paddingValue;
-            padOut = fi.slope * double(v) + fi.intercept;
+            v.padOut = fi.slope * double(p) + fi.intercept;
         }
     }
-    CHECK(firstImage != nullptr);
+    CHECK(v.firstImage != nullptr);
+    const DicomFileHeader& first = *v.firstImage;
     const double zeroOut =
-        firstFrame->slope * double(firstImage->monochrome1
-                                       ? firstImage->storedMin() + firstImage->storedMax()
-                                       : 0) +
-        firstFrame->intercept;
-    double fillValue = anyPadding ? padOut : zeroOut;
-    lo = std::min(lo, fillValue);
-    hi = std::max(hi, fillValue);
+        v.firstFrame->slope *
+            double(first.monochrome1 ? first.storedMin() + first.storedMax() : 0) +
+        v.firstFrame->intercept;
+    v.fillValue = v.anyPadding ? v.padOut : zeroOut;
+    v.lo = std::min(v.lo, v.fillValue);
+    v.hi = std::max(v.hi, v.fillValue);
+    return v;
+}
 
-    VolumeInfo info;
+bool fitsRange(DType t, const SliceValues& v) {
+    const auto [a, b] = dtypeRange(t);
+    return v.lo >= a && v.hi <= b;
+}
+
+/// The output type (see DicomReader.h): the stored type where the rescaled values fit it.
+DType outputDType(const SliceValues& v) {
+    if (!v.integral) return DType::Float32;
+    if (v.uniformStored && fitsRange(storedDType(*v.firstImage), v))
+        return storedDType(*v.firstImage);
+    if (fitsRange(DType::Int16, v)) return DType::Int16;
+    // Saturates the extremes (see DicomReader.h).
+    if (v.firstImage->bitsAllocated <= 16) return DType::Int16;
+    if (fitsRange(DType::Int32, v)) return DType::Int32;
+    return DType::Float32;
+}
+
+/// The mapping to @p dtype; integer types clamp, and so do the padding and fill values.
+OutputMapping outputMapping(DType dtype, SliceValues& v) {
     OutputMapping mapping;
-    auto fits = [&](DType t) {
-        const auto [a, b] = dtypeRange(t);
-        return lo >= a && hi <= b;
-    };
-    if (!integral) {
-        info.dtype = DType::Float32;
-    } else if (uniformStored && fits(storedDType(*firstImage))) {
-        info.dtype = storedDType(*firstImage);
-    } else if (fits(DType::Int16)) {
-        info.dtype = DType::Int16;
-    } else if (firstImage->bitsAllocated <= 16) {
-        info.dtype = DType::Int16;  // saturates the extremes (see DicomReader.h)
-    } else if (fits(DType::Int32)) {
-        info.dtype = DType::Int32;
-    } else {
-        info.dtype = DType::Float32;
-    }
-    if (info.dtype != DType::Float32) {
-        const auto [a, b] = dtypeRange(info.dtype);
+    if (dtype != DType::Float32) {
+        const auto [a, b] = dtypeRange(dtype);
         mapping.clamp = true;
         mapping.clampMin = a;
         mapping.clampMax = b;
-        padOut = std::clamp(padOut, a, b);
-        fillValue = std::clamp(fillValue, a, b);
+        v.padOut = std::clamp(v.padOut, a, b);
+        v.fillValue = std::clamp(v.fillValue, a, b);
     }
-    mapping.paddingValue = padOut;
+    mapping.paddingValue = v.padOut;
+    return mapping;
+}
 
+void putIfSet(std::map<std::string, std::string>& m, const char* key, const std::string& value) {
+    if (!value.empty()) m[key] = value;
+}
+
+/// The volume's metadata (see DicomReader.h); logs a tilted slice axis.
+void putMetadata(const VolumeGroup& group, const Geometry& geo, const SliceValues& v,
+                 VolumeInfo& info) {
+    auto& m = info.metadata;
+    const DicomFileHeader& first = *v.firstImage;
+    putIfSet(m, "modality", first.modality);
+    putIfSet(m, "manufacturer", first.manufacturer);
+    putIfSet(m, "manufacturerModel", first.manufacturerModel);
+    putIfSet(m, "seriesUid", group.seriesUid);
+    putIfSet(m, "seriesNumber", first.seriesNumber);
+    putIfSet(m, "seriesDescription", first.seriesDescription);
+    putIfSet(m, "windowCenter", v.firstFrame->windowCenter);
+    putIfSet(m, "windowWidth", v.firstFrame->windowWidth);
+    putIfSet(m, "units", first.units);
+    putIfSet(m, "orientation", joinValues(geo.orientation.data(), 6));
+    putIfSet(m, "frame", "LPS");
+    putIfSet(m, "transferSyntax", first.transferSyntaxUid);
+    putIfSet(m, "fileCount", std::to_string(v.used.size()));
+    putIfSet(m, "fileListDigest", fileListDigest(v.used));
+    if (geo.tiltDeg > 0) {
+        std::ostringstream os;
+        os << std::setprecision(6) << geo.tiltDeg;
+        putIfSet(m, "sliceAxisTiltDeg", os.str());
+        logInfo(str(info.source, ": the slice axis is ", os.str(),
+                    " degrees off the slice normal (gantry tilt or sheared stack); kept exactly "
+                    "in the direction matrix, not resampled"));
+    }
+}
+
+VolumeInfo volumeInfo(const std::vector<std::string>& paths, const VolumeGroup& group,
+                      const Geometry& geo, const SliceValues& v, DType dtype) {
+    VolumeInfo info;
+    info.dtype = dtype;
     info.dims = geo.dims;
     info.spacingMm = geo.spacingMm;
     info.originMm = geo.originMm;
     info.direction = geo.direction;
     info.source = joinPaths(paths);
     info.format = "dicom";
-    info.modality = firstImage->modality;
-    info.units = firstImage->units;
-    if (anyPadding) info.backgroundHint = padOut;
-
-    auto& m = info.metadata;
-    auto put = [&](const char* key, const std::string& value) {
-        if (!value.empty()) m[key] = value;
-    };
-    put("modality", firstImage->modality);
-    put("manufacturer", firstImage->manufacturer);
-    put("manufacturerModel", firstImage->manufacturerModel);
-    put("seriesUid", group.seriesUid);
-    put("seriesNumber", firstImage->seriesNumber);
-    put("seriesDescription", firstImage->seriesDescription);
-    put("windowCenter", firstFrame->windowCenter);
-    put("windowWidth", firstFrame->windowWidth);
-    put("units", firstImage->units);
-    put("orientation", joinValues(geo.orientation.data(), 6));
-    put("frame", "LPS");
-    put("transferSyntax", firstImage->transferSyntaxUid);
-    put("fileCount", std::to_string(used.size()));
-    put("fileListDigest", fileListDigest(used));
-    if (geo.tiltDeg > 0) {
-        std::ostringstream os;
-        os << std::setprecision(6) << geo.tiltDeg;
-        put("sliceAxisTiltDeg", os.str());
-        logInfo(str(info.source, ": the slice axis is ", os.str(),
-                    " degrees off the slice normal (gantry tilt or sheared stack); kept exactly "
-                    "in the direction matrix, not resampled"));
-    }
+    info.modality = v.firstImage->modality;
+    info.units = v.firstImage->units;
+    if (v.anyPadding) info.backgroundHint = v.padOut;
+    putMetadata(group, geo, v, info);
     logVerbose(str(info.source, ": DICOM series ", group.seriesUid, ", ", geo.dims[0], " x ",
                    geo.dims[1], " x ", geo.dims[2], ", ", toString(info.dtype)));
+    return info;
+}
 
-    // The source keeps only the headers of its own files.
+/// The streaming source; it keeps only the headers of its own files.
+std::unique_ptr<VolumeSource> makeSource(const ScanData& sd, const Geometry& geo, VolumeInfo info,
+                                         const OutputMapping& mapping, double fillValue,
+                                         const DicomOptions& options) {
     std::vector<DicomFileHeader> headers;
     std::map<int64_t, int64_t> remap;
     std::vector<SliceRef> slices = geo.slices;
@@ -868,6 +977,34 @@ std::unique_ptr<VolumeSource> openDicom(const std::vector<std::string>& paths,
     return std::make_unique<DicomVolumeSource>(std::move(info), std::move(headers),
                                                std::move(slices), mapping, float(fillValue),
                                                options.skipBadSlices, options.lookAheadPlanes);
+}
+
+}  // namespace
+
+std::unique_ptr<VolumeSource> openDicom(const std::vector<std::string>& paths,
+                                        const DicomOptions& options) {
+    if (paths.empty()) fail(ErrorCategory::Usage, "DICOM input: no paths given");
+    ScanData sd = scanInternal(paths);
+    const DicomScanResult& r = sd.result;
+    if (r.volumes.empty()) failNoImages(paths, sd);
+
+    const size_t chosen = chooseVolume(paths, r, options.series);
+    const DicomSeriesSummary& summary = r.volumes[chosen];
+    const VolumeGroup& group = sd.groups[chosen];
+    logIgnored(paths, r);
+    checkBadSlices(sd, summary, options.skipBadSlices);
+
+    const Geometry geo = computeGeometry(sd, group, options.fillMissingSlices);
+    for (const auto& w : geo.warnings) logWarning(w);
+    if (geo.filled > 0)
+        logWarning(str(summary.files.front(), ": ", geo.filled,
+                       " missing slice(s) filled with the fill value"));
+
+    SliceValues values = sliceValues(sd, geo);
+    const DType dtype = outputDType(values);
+    const OutputMapping mapping = outputMapping(dtype, values);
+    VolumeInfo info = volumeInfo(paths, group, geo, values, dtype);
+    return makeSource(sd, geo, std::move(info), mapping, values.fillValue, options);
 }
 
 }  // namespace volcast

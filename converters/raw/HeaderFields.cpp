@@ -6,6 +6,7 @@
 #include <cerrno>
 #include <cmath>
 #include <cstdlib>
+#include <filesystem>
 #include <sstream>
 
 namespace volcast::rawdetail {
@@ -85,6 +86,26 @@ bool HeaderFields::boolean(const std::string& key, const std::string& value) con
     if (v == "true" || v == "1" || v == "yes") return true;
     if (v == "false" || v == "0" || v == "no") return false;
     bad(key, value, "expected True or False");
+}
+
+DType HeaderFields::dtype(const std::string& key, const std::string& value) const {
+    // parseDType reports a usage error (it also parses --dtype); in a header it is bad input.
+    try {
+        return parseDType(value, str(mPath, ": ", key));
+    } catch (const Error& e) {
+        throw Error(ErrorCategory::Input, e.message());
+    }
+}
+
+std::ifstream openHeaderFile(const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) {
+        std::error_code ec;
+        if (!std::filesystem::exists(path, ec))
+            fail(ErrorCategory::Input, path, ": file not found");
+        fail(ErrorCategory::Input, path, ": cannot open the file");
+    }
+    return in;
 }
 
 std::string trim(const std::string& s) {

@@ -4,7 +4,10 @@
 /// the typed reads both formats make of them, with errors that name the file, the key and the
 /// value. Private to converters/raw.
 
+#include "converters/VolumeSource.h"
+
 #include <cstdint>
+#include <fstream>
 #include <initializer_list>
 #include <map>
 #include <string>
@@ -53,12 +56,18 @@ public:
                                   size_t count) const;
     /// True/False, 1/0, yes/no (any case).
     bool boolean(const std::string& key, const std::string& value) const;
+    /// @p value (of @p key) as a voxel type; throws Error(Input) "<path>: <key>: ...".
+    DType dtype(const std::string& key, const std::string& value) const;
 
 private:
     std::string mPath;
     HeaderStyle mStyle;
     std::map<std::string, std::string> mFields;
 };
+
+/// The header file @p path opened for reading (binary); throws Error(Input) "<path>: file not
+/// found" or "<path>: cannot open the file".
+std::ifstream openHeaderFile(const std::string& path);
 
 /// @p s without leading and trailing white space.
 std::string trim(const std::string& s);

@@ -80,43 +80,42 @@ uint64_t lineSkipBytes(const NrrdHeader& header, const std::string& file, uint64
     return bytes;
 }
 
-}  // namespace
+// Header lines with the bytes they take, so that attached data can be found after them.
+struct LineReader {
+    explicit LineReader(std::istream& input) : in(input) {}
 
-RawLayout parseNrrd(const std::string& path) {
-    std::ifstream in(path, std::ios::binary);
-    if (!in) {
-        std::error_code ec;
-        if (!fs::exists(path, ec)) fail(ErrorCategory::Input, path, ": file not found");
-        fail(ErrorCategory::Input, path, ": cannot open the file");
-    }
-
+    std::istream& in;
     std::string line;
-    uint64_t position = 0;
-    auto nextLine = [&]() {
+    uint64_t position = 0;  ///< bytes read so far
+
+    bool next() {
         if (!std::getline(in, line)) return false;
         position += line.size() + (in.eof() ? 0 : 1);
         if (!line.empty() && line.back() == '\r') line.pop_back();
         return true;
-    };
-    if (!nextLine() || line.size() != 8 || line.compare(0, 7, "NRRD000") != 0 ||
+    }
+};
+
+void checkMagic(LineReader& lines, const std::string& path) {
+    const std::string& line = lines.line;
+    if (!lines.next() || line.size() != 8 || line.compare(0, 7, "NRRD000") != 0 ||
         !std::isdigit(static_cast<unsigned char>(line[7]))) {
         fail(ErrorCategory::Input, path, ": not a NRRD file (the first line must be the magic "
              "NRRD000N)");
     }
+}
 
-    // Fields up to the blank line that ends an attached header (or the end of a detached one).
-    NrrdHeader header(path, rawdetail::NRRD_STYLE);
-    std::vector<std::string> listedFiles;
-    bool blankLine = false;
-    for (size_t lineNo = 2; lineNo <= MAX_HEADER_LINES && nextLine(); ++lineNo) {
-        if (line.empty()) {
-            blankLine = true;
-            break;
-        }
+/// Reads the fields up to the blank line that ends an attached header (or the end of a
+/// detached one) into @p header, and the names that follow "data file: LIST" into
+/// @p listedFiles. True when a blank line ended the header.
+bool readFields(LineReader& lines, NrrdHeader& header, std::vector<std::string>& listedFiles) {
+    const std::string& line = lines.line;
+    for (size_t lineNo = 2; lineNo <= MAX_HEADER_LINES && lines.next(); ++lineNo) {
+        if (line.empty()) return true;
         if (line[0] == '#') continue;
         const size_t colon = line.find(':');
         if (colon == std::string::npos)
-            fail(ErrorCategory::Input, path, ": line ", lineNo, " '", line,
+            fail(ErrorCategory::Input, header.path(), ": line ", lineNo, " '", line,
                  "' is not 'field: value'");
         if (colon + 1 < line.size() && line[colon + 1] == '=') continue;  // key:=value
         std::string field = lower(trim(line.substr(0, colon)));
@@ -127,25 +126,24 @@ RawLayout parseNrrd(const std::string& path) {
         header.set(field, value);
         if (field == "data file" && !words(value).empty() && words(value)[0] == "LIST") {
             // The rest of the header names the data files, one a line.
-            while (nextLine()) {
+            while (lines.next()) {
                 if (!trim(line).empty()) listedFiles.push_back(trim(line));
             }
-            break;
+            return false;
         }
     }
+    return false;
+}
 
-    RawLayout layout;
-    VolumeInfo& info = layout.info;
-    info.source = path;
-    info.format = "nrrd";
+/// The axes of the image: NRRD's dimension, and which of its axes are spatial.
+struct NrrdAxes {
+    int64_t dimension = 0;
+    size_t first = 0;    ///< the first spatial axis: 4-D images drop their leading axis of size 1
+    size_t spatial = 0;  ///< 2 or 3
+};
 
-    const std::string& typeText = header.require("type");
-    try {
-        info.dtype = parseDType(typeText, str(path, ": type"));
-    } catch (const Error& e) {
-        throw Error(ErrorCategory::Input, e.message());
-    }
-
+/// Checks "dimension" and "sizes" and sets info.dims.
+NrrdAxes readDims(const NrrdHeader& header, VolumeInfo& info) {
     const std::string& dimensionText = header.require("dimension");
     const int64_t dimension = header.integer("dimension", dimensionText);
     const std::string& sizesText = header.require("sizes");
@@ -163,178 +161,257 @@ RawLayout parseNrrd(const std::string& path) {
                    "only 3-D images (2-D as one slice, 4-D with a first axis of size 1) are "
                    "supported");
     }
-    // Index of the first spatial axis: 4-D images drop their leading axis of size 1.
-    const size_t first = dimension == 4 ? 1 : 0;
-    const size_t spatial = size_t(dimension) - first;
-    info.dims = {sizes[first], sizes[first + 1], spatial == 3 ? sizes[first + 2] : 1};
+    NrrdAxes axes;
+    axes.dimension = dimension;
+    axes.first = dimension == 4 ? 1 : 0;
+    axes.spatial = size_t(dimension) - axes.first;
+    const size_t first = axes.first;
+    info.dims = {sizes[first], sizes[first + 1], axes.spatial == 3 ? sizes[first + 2] : 1};
+    return axes;
+}
 
-    if (const std::string* v = header.find("spacings")) {
-        const std::vector<std::string> w = words(*v);
-        if (int64_t(w.size()) != dimension)
-            header.bad("spacings", *v, str("expected ", dimension, " spacings (the dimension)"));
-        for (size_t axis = 0; axis < spatial; ++axis) {
-            const double s = header.number("spacings", *v, w[first + axis], /*allowNan=*/true);
-            if (!std::isnan(s)) info.spacingMm[axis] = std::fabs(s);
-        }
+void readSpacings(const NrrdHeader& header, const NrrdAxes& axes, VolumeInfo& info) {
+    const std::string* v = header.find("spacings");
+    if (!v) return;
+    const std::vector<std::string> w = words(*v);
+    if (int64_t(w.size()) != axes.dimension)
+        header.bad("spacings", *v, str("expected ", axes.dimension, " spacings (the dimension)"));
+    for (size_t axis = 0; axis < axes.spatial; ++axis) {
+        const double s = header.number("spacings", *v, w[axes.first + axis], /*allowNan=*/true);
+        if (!std::isnan(s)) info.spacingMm[axis] = std::fabs(s);
     }
-    if (const std::string* v = header.find("space directions")) {
-        const auto dirs = vectors(header, "space directions", *v);
-        if (int64_t(dirs.size()) != dimension) {
+}
+
+// One slice: its normal completes the frame ((0, 0, 1) for parallel axes).
+Vec3 sliceNormal(const Vec3& a, const Vec3& b) {
+    const Vec3 n{a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
+    const double length = norm(n);
+    return length > 0 ? Vec3{n[0] / length, n[1] / length, n[2] / length} : Vec3{0, 0, 1};
+}
+
+/// "space directions": the spacing (vector lengths) and info.direction (their unit vectors).
+void readSpaceDirections(const NrrdHeader& header, const NrrdAxes& axes, VolumeInfo& info) {
+    const std::string* v = header.find("space directions");
+    if (!v) return;
+    const auto dirs = vectors(header, "space directions", *v);
+    if (int64_t(dirs.size()) != axes.dimension) {
+        header.bad("space directions", *v,
+                   str("expected ", axes.dimension, " entries (the dimension)"));
+    }
+    std::array<Vec3, 3> unit{Vec3{1, 0, 0}, Vec3{0, 1, 0}, Vec3{0, 0, 1}};
+    for (size_t axis = 0; axis < axes.spatial; ++axis) {
+        const size_t index = axes.first + axis;
+        const std::vector<double>& d = dirs[index];
+        if (d.empty()) {
             header.bad("space directions", *v,
-                       str("expected ", dimension, " entries (the dimension)"));
+                       str("axis ", index, " is 'none': a non-spatial axis is not supported"));
         }
-        std::array<Vec3, 3> unit{Vec3{1, 0, 0}, Vec3{0, 1, 0}, Vec3{0, 0, 1}};
-        for (size_t axis = 0; axis < spatial; ++axis) {
-            const std::vector<double>& d = dirs[first + axis];
-            if (d.empty()) {
-                header.bad("space directions", *v,
-                           str("axis ", first + axis, " is 'none': a non-spatial axis is not "
-                               "supported"));
-            }
-            if (d.size() > 3) header.bad("space directions", *v, "vectors of more than 3 numbers");
-            Vec3 vec{0, 0, 0};
-            for (size_t c = 0; c < d.size(); ++c) vec[c] = d[c];
-            const double length = norm(vec);
-            if (!(length > 0) || !std::isfinite(length))
-                header.bad("space directions", *v, str("axis ", first + axis, " has length 0"));
-            info.spacingMm[axis] = length;
-            for (size_t c = 0; c < 3; ++c) unit[axis][c] = vec[c] / length;
-        }
-        if (spatial == 2) {
-            // One slice: its normal completes the frame.
-            const Vec3& a = unit[0];
-            const Vec3& b = unit[1];
-            const Vec3 n{a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                         a[0] * b[1] - a[1] * b[0]};
-            const double length = norm(n);
-            unit[2] = length > 0 ? Vec3{n[0] / length, n[1] / length, n[2] / length}
-                                 : Vec3{0, 0, 1};
-        }
-        for (size_t axis = 0; axis < 3; ++axis) {
-            for (size_t row = 0; row < 3; ++row) info.direction[row * 3 + axis] = unit[axis][row];
-        }
+        if (d.size() > 3) header.bad("space directions", *v, "vectors of more than 3 numbers");
+        Vec3 vec{0, 0, 0};
+        for (size_t c = 0; c < d.size(); ++c) vec[c] = d[c];
+        const double length = norm(vec);
+        if (!(length > 0) || !std::isfinite(length))
+            header.bad("space directions", *v, str("axis ", index, " has length 0"));
+        info.spacingMm[axis] = length;
+        for (size_t c = 0; c < 3; ++c) unit[axis][c] = vec[c] / length;
     }
-    if (const std::string* v = header.find("space origin")) {
-        const auto origin = vectors(header, "space origin", *v);
-        if (origin.size() != 1 || origin[0].empty() || origin[0].size() > 3)
-            header.bad("space origin", *v, "expected one (x,y,z) vector");
-        for (size_t c = 0; c < origin[0].size(); ++c) info.originMm[c] = origin[0][c];
+    if (axes.spatial == 2) unit[2] = sliceNormal(unit[0], unit[1]);
+    for (size_t axis = 0; axis < 3; ++axis) {
+        for (size_t row = 0; row < 3; ++row) info.direction[row * 3 + axis] = unit[axis][row];
     }
+}
 
+void readSpaceOrigin(const NrrdHeader& header, VolumeInfo& info) {
+    const std::string* v = header.find("space origin");
+    if (!v) return;
+    const auto origin = vectors(header, "space origin", *v);
+    if (origin.size() != 1 || origin[0].empty() || origin[0].size() > 3)
+        header.bad("space origin", *v, "expected one (x,y,z) vector");
+    for (size_t c = 0; c < origin[0].size(); ++c) info.originMm[c] = origin[0][c];
+}
+
+/// True for big-endian data; "endian" may only be left out for single-byte types.
+bool readBigEndian(const NrrdHeader& header, DType dtype, const std::string& typeText) {
     if (const std::string* v = header.find("endian")) {
         const std::string e = lower(*v);
         if (e != "little" && e != "big") header.bad("endian", *v, "expected little or big");
-        layout.bigEndian = e == "big";
-    } else if (dtypeSize(info.dtype) > 1) {
-        fail(ErrorCategory::Input, path, ": field 'endian' is missing (required for type ",
+        return e == "big";
+    }
+    if (dtypeSize(dtype) > 1) {
+        fail(ErrorCategory::Input, header.path(), ": field 'endian' is missing (required for type ",
              typeText, ")");
     }
+    return false;
+}
 
+/// How the data is stored in each data file: its encoding and what precedes it.
+struct NrrdEncoding {
+    RawCompression compression = RawCompression::None;
+    int64_t lineSkip = 0;
+    int64_t byteSkip = 0;  ///< -1: the data ends the file
+};
+
+NrrdEncoding readEncoding(const NrrdHeader& header) {
+    NrrdEncoding out;
     const std::string& encodingText = header.require("encoding");
     const std::string encoding = lower(encodingText);
-    RawCompression compression = RawCompression::None;
     if (encoding == "gzip" || encoding == "gz") {
-        compression = RawCompression::Gzip;
+        out.compression = RawCompression::Gzip;
     } else if (encoding != "raw") {
         header.bad("encoding", encodingText,
                    "unsupported encoding (only raw and gzip are supported)");
     }
-
-    int64_t lineSkip = 0, byteSkip = 0;
     if (const std::string* v = header.find("line skip")) {
-        lineSkip = header.integer("line skip", *v);
-        if (lineSkip < 0) header.bad("line skip", *v, "must be >= 0");
-        if (lineSkip > 0 && compression != RawCompression::None)
+        out.lineSkip = header.integer("line skip", *v);
+        if (out.lineSkip < 0) header.bad("line skip", *v, "must be >= 0");
+        if (out.lineSkip > 0 && out.compression != RawCompression::None)
             header.bad("line skip", *v, "line skip with gzip encoding is not supported");
     }
     if (const std::string* v = header.find("byte skip")) {
-        byteSkip = header.integer("byte skip", *v);
-        if (byteSkip < -1) header.bad("byte skip", *v, "must be -1 (data at the end) or >= 0");
-        if (byteSkip == -1 && compression != RawCompression::None)
+        out.byteSkip = header.integer("byte skip", *v);
+        if (out.byteSkip < -1) header.bad("byte skip", *v, "must be -1 (data at the end) or >= 0");
+        if (out.byteSkip == -1 && out.compression != RawCompression::None)
             header.bad("byte skip", *v, "-1 is only valid with raw encoding");
     }
+    return out;
+}
 
-    checkedVoxelCount(info.dims, path);
-    const uint64_t planeBytes =
-        uint64_t(info.dims[0]) * uint64_t(info.dims[1]) * uint64_t(dtypeSize(info.dtype));
+/// Appends to a layout the segment of each data file, placed by the encoding and the skips.
+struct SegmentWriter {
+    const NrrdHeader& header;
+    const NrrdEncoding& encoding;
+    uint64_t planeBytes;
+    RawLayout& layout;
+
     // For gzip, byte skip counts decompressed bytes and the reader finds an attached stream.
-    auto addSegment = [&](const std::string& file, int64_t planes, uint64_t dataStart) {
+    void add(const std::string& file, int64_t planes, uint64_t dataStart) {
         RawSegment segment;
         segment.path = file;
         segment.planes = planes;
-        segment.compression = compression;
-        if (compression != RawCompression::None) {
-            segment.offsetBytes = uint64_t(byteSkip);
-        } else if (byteSkip == -1) {
+        segment.compression = encoding.compression;
+        if (encoding.compression != RawCompression::None) {
+            segment.offsetBytes = uint64_t(encoding.byteSkip);
+        } else if (encoding.byteSkip == -1) {
             std::error_code ec;
             const uint64_t size = fs::file_size(file, ec);
             const uint64_t bytes = uint64_t(planes) * planeBytes;
             segment.offsetBytes = ec || size < bytes ? 0 : size - bytes;  // else: size check fails
         } else {
-            segment.offsetBytes =
-                dataStart + lineSkipBytes(header, file, dataStart, lineSkip) + uint64_t(byteSkip);
+            segment.offsetBytes = dataStart +
+                                  lineSkipBytes(header, file, dataStart, encoding.lineSkip) +
+                                  uint64_t(encoding.byteSkip);
         }
         layout.segments.push_back(std::move(segment));
-    };
+    }
+};
 
+// subdim counts the axes in each data file; only one z-plane per file is supported.
+void checkSubdim(const NrrdHeader& header, const NrrdAxes& axes, const std::string& dataFile,
+                 const std::string& text) {
+    const int64_t subdim = header.integer("data file", text);
+    const int64_t perSlice = axes.spatial == 3 ? axes.dimension - 1 : axes.dimension;
+    if (subdim != perSlice) {
+        header.bad(
+            "data file", dataFile,
+            str("subdim ", subdim, " is not supported (only one slice per file: ", perSlice, ")"));
+    }
+}
+
+/// "data file: LIST [subdim]": the files named after the header, one slice each.
+void addListedFiles(SegmentWriter& segments, const NrrdAxes& axes, const std::string& dataFile,
+                    const std::vector<std::string>& listedFiles, int64_t depth) {
+    const NrrdHeader& header = segments.header;
+    const std::vector<std::string> w = words(dataFile);
+    if (w.size() > 2) header.bad("data file", dataFile, "expected LIST [<subdim>]");
+    if (w.size() == 2) checkSubdim(header, axes, dataFile, w[1]);
+    if (axes.spatial == 2 && w.size() == 1)
+        header.bad("data file", dataFile, "a LIST for a 2-D image needs subdim 2");
+    if (int64_t(listedFiles.size()) != depth) {
+        header.bad("data file", dataFile,
+                   str("the list names ", listedFiles.size(), " files but sizes need ", depth));
+    }
+    for (const std::string& name : listedFiles)
+        segments.add(rawdetail::existingDataFile(header.path(), name), 1, 0);
+}
+
+/// "data file: <format> <min> <max> <step> [subdim]": numbered files, one slice each.
+void addPatternFiles(SegmentWriter& segments, const NrrdAxes& axes, const std::string& dataFile,
+                     int64_t depth) {
+    const NrrdHeader& header = segments.header;
+    const std::vector<std::string> w = words(dataFile);
+    if (w.size() > 5)
+        header.bad("data file", dataFile, "expected <format> <min> <max> <step> [<subdim>]");
+    if (w.size() == 5) checkSubdim(header, axes, dataFile, w[4]);
+    if (axes.spatial == 2 && w.size() == 4)
+        header.bad("data file", dataFile, "a file pattern for a 2-D image needs subdim 2");
+    const int64_t min = header.integer("data file", w[1]);
+    const int64_t max = header.integer("data file", w[2]);
+    const int64_t step = header.integer("data file", w[3]);
+    if (step == 0 || (max - min) / step < 0)
+        header.bad("data file", dataFile, "the step must lead from min to max");
+    const int64_t files = (max - min) / step + 1;
+    if (files != depth) {
+        header.bad("data file", dataFile,
+                   str("the pattern names ", files, " files but sizes need ", depth));
+    }
+    for (int64_t i = 0; i < files; ++i) {
+        const std::string name = rawdetail::formatSliceName(w[0], min + i * step, header.path());
+        segments.add(rawdetail::existingDataFile(header.path(), name), 1, 0);
+    }
+}
+
+/// The segments of a detached header's "data file": a LIST, a file pattern or one file.
+void addDataFiles(SegmentWriter& segments, const NrrdAxes& axes, const std::string& dataFile,
+                  const std::vector<std::string>& listedFiles, int64_t depth) {
+    const std::vector<std::string> w = words(dataFile);
+    if (!w.empty() && w[0] == "LIST") {
+        addListedFiles(segments, axes, dataFile, listedFiles, depth);
+    } else if (w.size() >= 4 && rawdetail::hasIntegerConversion(w[0])) {
+        addPatternFiles(segments, axes, dataFile, depth);
+    } else {
+        const NrrdHeader& header = segments.header;
+        if (dataFile.empty()) header.bad("data file", dataFile, "names no file");
+        segments.add(rawdetail::resolveDataFile(header.path(), dataFile), depth, 0);
+    }
+}
+
+}  // namespace
+
+RawLayout parseNrrd(const std::string& path) {
+    std::ifstream in = rawdetail::openHeaderFile(path);
+    LineReader lines(in);
+    checkMagic(lines, path);
+    NrrdHeader header(path, rawdetail::NRRD_STYLE);
+    std::vector<std::string> listedFiles;
+    const bool blankLine = readFields(lines, header, listedFiles);
+
+    RawLayout layout;
+    VolumeInfo& info = layout.info;
+    info.source = path;
+    info.format = "nrrd";
+    const std::string& typeText = header.require("type");
+    info.dtype = header.dtype("type", typeText);
+    const NrrdAxes axes = readDims(header, info);
+    readSpacings(header, axes, info);
+    readSpaceDirections(header, axes, info);
+    readSpaceOrigin(header, info);
+    layout.bigEndian = readBigEndian(header, info.dtype, typeText);
+    const NrrdEncoding encoding = readEncoding(header);
+
+    checkedVoxelCount(info.dims, path);
+    const uint64_t planeBytes =
+        uint64_t(info.dims[0]) * uint64_t(info.dims[1]) * uint64_t(dtypeSize(info.dtype));
+    SegmentWriter segments{header, encoding, planeBytes, layout};
     const std::string* dataFile = header.find("data file");
-    const int64_t depth = info.dims[2];
     if (!dataFile) {
         if (!blankLine) {
             fail(ErrorCategory::Input, path, ": no 'data file' field and no blank line ending "
                  "the header before attached data");
         }
-        addSegment(path, depth, position);
+        segments.add(path, info.dims[2], lines.position);
         return layout;
     }
-
-    // Multi-file forms: "LIST [subdim]" and "<format> <min> <max> <step> [subdim]"; subdim
-    // counts the axes in each file, and only one z-plane per file is supported.
-    const std::vector<std::string> w = words(*dataFile);
-    auto checkSubdim = [&](const std::string& text) {
-        const int64_t subdim = header.integer("data file", text);
-        const int64_t perSlice = spatial == 3 ? dimension - 1 : dimension;
-        if (subdim != perSlice) {
-            header.bad("data file", *dataFile,
-                       str("subdim ", subdim, " is not supported (only one slice per file: ",
-                           perSlice, ")"));
-        }
-    };
-    if (!w.empty() && w[0] == "LIST") {
-        if (w.size() > 2) header.bad("data file", *dataFile, "expected LIST [<subdim>]");
-        if (w.size() == 2) checkSubdim(w[1]);
-        if (spatial == 2 && w.size() == 1)
-            header.bad("data file", *dataFile, "a LIST for a 2-D image needs subdim 2");
-        if (int64_t(listedFiles.size()) != depth) {
-            header.bad("data file", *dataFile,
-                       str("the list names ", listedFiles.size(), " files but sizes need ",
-                           depth));
-        }
-        for (const std::string& name : listedFiles) addSegment(rawdetail::existingDataFile(path, name), 1, 0);
-    } else if (w.size() >= 4 && rawdetail::hasIntegerConversion(w[0])) {
-        if (w.size() > 5)
-            header.bad("data file", *dataFile, "expected <format> <min> <max> <step> [<subdim>]");
-        if (w.size() == 5) checkSubdim(w[4]);
-        if (spatial == 2 && w.size() == 4)
-            header.bad("data file", *dataFile, "a file pattern for a 2-D image needs subdim 2");
-        const int64_t min = header.integer("data file", w[1]);
-        const int64_t max = header.integer("data file", w[2]);
-        const int64_t step = header.integer("data file", w[3]);
-        if (step == 0 || (max - min) / step < 0)
-            header.bad("data file", *dataFile, "the step must lead from min to max");
-        const int64_t files = (max - min) / step + 1;
-        if (files != depth) {
-            header.bad("data file", *dataFile,
-                       str("the pattern names ", files, " files but sizes need ", depth));
-        }
-        for (int64_t i = 0; i < files; ++i) {
-            const std::string name = rawdetail::formatSliceName(w[0], min + i * step, path);
-            addSegment(rawdetail::existingDataFile(path, name), 1, 0);
-        }
-    } else {
-        if (dataFile->empty()) header.bad("data file", *dataFile, "names no file");
-        addSegment(rawdetail::resolveDataFile(path, *dataFile), depth, 0);
-    }
+    addDataFiles(segments, axes, *dataFile, listedFiles, info.dims[2]);
     return layout;
 }
 

@@ -416,8 +416,8 @@ private:
 std::string trailingHint(const std::string& format, uint64_t trailing) {
     if (format == "metaimage") return "check DimSize, ElementType and HeaderSize in the header";
     if (format == "nrrd") return "check sizes, type and byte skip in the header";
-    return str("if they are a header, pass --offset ", trailing,
-               "; otherwise check --dims and --dtype");
+    return str("if they are a header, pass ", optionName("offset"), " ", trailing,
+               "; otherwise check ", optionName("dims"), " and ", optionName("dtype"));
 }
 
 void validateSegment(const RawLayout& layout, const RawSegment& segment, uint64_t planeBytes) {
@@ -478,18 +478,20 @@ RawLayout headerlessLayout(const std::string& path, const RawOptions& options) {
     RawLayout layout;
     VolumeInfo& info = layout.info;
     if (options.dims && (*options.dims)[2] == 0) {
-        fail(ErrorCategory::Usage, path,
-             ": --dims needs WxHxD for a raw file (WxH is for slice stacks)");
+        fail(ErrorCategory::Usage, path, ": ", optionName("dims"),
+             " needs WxHxD for a raw file (WxH is for slice stacks)");
     }
     if (options.dims) info.dims = *options.dims;
     else if (named) info.dims = named->first;
     else
-        fail(ErrorCategory::Usage, path, ": dims unknown: pass --dims WxHxD (or name the file "
+        fail(ErrorCategory::Usage, path, ": dims unknown: pass ", optionName("dims"),
+             " WxHxD (or name the file "
              "like name_256x256x128_uint8.raw)");
     if (options.dtype) info.dtype = *options.dtype;
     else if (named) info.dtype = named->second;
     else
-        fail(ErrorCategory::Usage, path, ": dtype unknown: pass --dtype (uint8, int16, float32, "
+        fail(ErrorCategory::Usage, path, ": dtype unknown: pass ", optionName("dtype"),
+             " (uint8, int16, float32, "
              "...) or name the file like name_256x256x128_uint8.raw");
     if (options.spacingMm) info.spacingMm = *options.spacingMm;
     info.source = path;
@@ -511,10 +513,12 @@ RawLayout headerlessLayout(const std::string& path, const RawOptions& options) {
 // Slice stacks: one file per z-plane, the files named by a printf integer pattern.
 RawLayout sliceStackLayout(const std::string& pattern, const RawOptions& options) {
     if (!options.dims) {
-        fail(ErrorCategory::Usage, pattern, ": a slice stack needs --dims WxH (or WxHxD, D the "
+        fail(ErrorCategory::Usage, pattern, ": a slice stack needs ", optionName("dims"),
+             " WxH (or WxHxD, D the "
              "number of slices)");
     }
-    if (!options.dtype) fail(ErrorCategory::Usage, pattern, ": a slice stack needs --dtype");
+    if (!options.dtype)
+        fail(ErrorCategory::Usage, pattern, ": a slice stack needs ", optionName("dtype"));
     auto name = [&](int64_t i) { return rawdetail::formatSliceName(pattern, i, pattern); };
     auto exists = [](const std::string& p) {
         std::error_code ec;
@@ -527,13 +531,14 @@ RawLayout sliceStackLayout(const std::string& pattern, const RawOptions& options
         first = options.sliceRange->first;
         const int64_t last = options.sliceRange->second;
         if (first < 0 || last < first) {
-            fail(ErrorCategory::Usage, pattern, ": --slice-range ", first, ":", last,
-                 " must be FIRST:LAST with 0 <= FIRST <= LAST");
+            fail(ErrorCategory::Usage, pattern, ": ", optionName("slice-range"), " ", first, ":",
+                 last, " must be FIRST:LAST with 0 <= FIRST <= LAST");
         }
         count = last - first + 1;
         if (wantSlices > 0 && wantSlices != count) {
-            fail(ErrorCategory::Usage, pattern, ": --dims says ", wantSlices,
-                 " slices but --slice-range ", first, ":", last, " names ", count);
+            fail(ErrorCategory::Usage, pattern, ": ", optionName("dims"), " says ", wantSlices,
+                 " slices but ", optionName("slice-range"), " ", first, ":", last, " names ",
+                 count);
         }
     } else {
         if (exists(name(0))) first = 0;

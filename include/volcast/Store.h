@@ -2,7 +2,7 @@
 /// @file volcast/Store.h
 /// The brick store: its schema and manifest, reading bricks and summaries, writing chunks.
 /// Stores are folders of OpenVDB chunk files that `io::File` and `vdb_print` read as they are.
-#include "volume/Manifest.h"
-#include "volume/StoreReader.h"
-#include "volume/StoreSchema.h"
-#include "volume/StoreWriter.h"
+#include "store/Manifest.h"
+#include "store/StoreReader.h"
+#include "store/StoreSchema.h"
+#include "store/StoreWriter.h"

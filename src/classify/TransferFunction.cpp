@@ -896,12 +896,8 @@ std::string toJson(const TransferFunction& tf) {
     if (!tf.description.empty()) j["description"] = tf.description;
     if (tf.unitDistanceMm) j["unitDistanceMm"] = *tf.unitDistanceMm;
     const TfKind k = tf.kind;
-    if (k == TfKind::Data1D || k == TfKind::Thresholded || k == TfKind::Weighted2D ||
-        k == TfKind::CurvatureWeighted2D)
-        j["data"] = toJson(tf.data, tf.dataDomain);
-    if (k == TfKind::Gradient1D || k == TfKind::Thresholded || k == TfKind::Weighted2D ||
-        k == TfKind::CurvatureWeighted2D)
-        j["gradient"] = toJson(tf.gradient, tf.gradientDomain);
+    if (tf.hasDataFunction()) j["data"] = toJson(tf.data, tf.dataDomain);
+    if (tf.hasGradientFunction()) j["gradient"] = toJson(tf.gradient, tf.gradientDomain);
     if (k == TfKind::Thresholded) j["threshold"] = tf.threshold;
     if (k == TfKind::Weighted2D || k == TfKind::CurvatureWeighted2D) {
         OrderedJson w = OrderedJson::object();

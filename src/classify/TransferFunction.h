@@ -315,6 +315,10 @@ public:
         return dataDomain == FunctionDomain::Absolute && gradientDomain == FunctionDomain::Absolute;
     }
 
+    /// Whether the kind has a data function T_d (Data1D, Thresholded and the weighted 2D kinds).
+    bool hasDataFunction() const { return kind != TfKind::Gradient1D && kind != TfKind::Table2D; }
+    /// Whether the kind has a gradient function T_g (all but Data1D and Table2D).
+    bool hasGradientFunction() const { return kind != TfKind::Data1D && kind != TfKind::Table2D; }
     /// Whether classify depends on the gradient magnitude (not for Data1D, nor for Weighted2D
     /// and CurvatureWeighted2D with wGradient == 0).
     bool usesGradientMagnitude() const;

@@ -18,6 +18,20 @@ const char* toString(ErrorCategory c) {
     return "unknown";
 }
 
+namespace {
+std::string keySpelling(std::string_view key) {
+    return str("option '", key, "'");
+}
+std::string (*gSpelling)(std::string_view) = keySpelling;
+}  // namespace
+
+std::string optionName(std::string_view key) {
+    return gSpelling(key);
+}
+void setOptionSpelling(std::string (*spell)(std::string_view key)) {
+    gSpelling = spell ? spell : keySpelling;
+}
+
 namespace detail {
 void checkFailed(const char* file, int line, const std::string& what) {
     std::fprintf(stderr, "volcast: internal check failed at %s:%d: %s\n", file, line, what.c_str());

@@ -10,6 +10,7 @@
 #include <exception>
 #include <sstream>
 #include <string>
+#include <string_view>
 #include <utility>
 
 namespace volcast {
@@ -60,6 +61,13 @@ std::string str(const Args&... args) {
     detail::appendAll(os, args...);
     return os.str();
 }
+
+/// How a message names an option of the library (the settings and conversion options that
+/// every front end exposes): by its key, e.g. "skip-bad-slices", spelt the way the front end in
+/// use spells it. The default is "option 'skip-bad-slices'"; the command line sets
+/// "--skip-bad-slices" once at start-up, so that library messages never hard-code a flag.
+std::string optionName(std::string_view key);
+void setOptionSpelling(std::string (*spell)(std::string_view key));
 
 /// Throw an Error of the given category with a message built from the arguments.
 template <typename... Args>

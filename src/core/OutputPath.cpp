@@ -15,8 +15,8 @@ OutputPath::OutputPath(fs::path finalPath, bool force) : mFinal(std::move(finalP
     while (!mFinal.empty() && !mFinal.has_filename()) mFinal = mFinal.parent_path();  // "a/"
     std::error_code ec;
     if (fs::exists(mFinal, ec) && !force)
-        fail(ErrorCategory::Usage, mFinal.string(),
-             ": already exists (use --force to replace it)");
+        fail(ErrorCategory::Usage, mFinal.string(), ": already exists (", optionName("force"),
+             " replaces it)");
     fs::path dir = mFinal.parent_path().empty() ? fs::path(".") : mFinal.parent_path();
     if (!fs::is_directory(dir, ec))
         fail(ErrorCategory::Io, mFinal.string(), ": output folder ", dir.string(),

@@ -214,15 +214,7 @@ Image renderReference(store::StoreReader& store, const TransferFunction& transfe
     const bool precomputed = precomputedEstimator(settings.gradient) != nullptr && !exactGradient;
     const bool needGradient = tf.usesGradient();
     if (precomputed && needGradient) {
-        const std::string want = precomputedEstimator(settings.gradient);
-        if (m.gradientEstimator != want)
-            fail(ErrorCategory::Usage, store.folder().string(), ": --gradient ",
-                 toString(settings.gradient), " needs a store converted with --gradient ", want,
-                 " (this one used ", m.gradientEstimator, ")");
-        if (!m.hasChannel(Channel::Gradient))
-            fail(ErrorCategory::Usage, store.folder().string(), ": --gradient ",
-                 toString(settings.gradient),
-                 " needs the gradient channel (convert with --store-gradient)");
+        requireStoredGradient(settings.gradient, tf, m, store.folder().string());
         v.gradient = store.readLevel(level, Channel::Gradient);
         v.gradientMagnitude = store.readLevel(level, Channel::GradientMagnitude);
     }

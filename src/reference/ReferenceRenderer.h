@@ -11,7 +11,7 @@
 #include "render/Image.h"
 #include "render/RenderSettings.h"
 #include "render/Renderer.h"
-#include "volume/StoreReader.h"
+#include "store/StoreReader.h"
 
 #include <array>
 #include <functional>

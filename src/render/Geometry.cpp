@@ -68,8 +68,9 @@ bool intersectBox(const Vec3d& o, const Vec3d& d, const Vec3d& lo, const Vec3d& 
 
 SphericalStencil makeSphericalStencil(int n, double radius) {
     if (n < 2 || n % 2 != 0)
-        fail(ErrorCategory::Usage, "--sphere-samples ", n, ": must be an even number >= 2");
-    if (!(radius > 0)) fail(ErrorCategory::Usage, "--sphere-radius must be positive");
+        fail(ErrorCategory::Usage, optionName("sphere-samples"), " ", n,
+             ": must be an even number >= 2");
+    if (!(radius > 0)) fail(ErrorCategory::Usage, optionName("sphere-radius"), " must be positive");
     SphericalStencil s;
     const double pi = std::numbers::pi, q = std::sqrt(2.0 / n);
     double m[9] = {0};

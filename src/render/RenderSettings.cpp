@@ -1,6 +1,8 @@
 #include "render/RenderSettings.h"
 
+#include "classify/TransferFunction.h"
 #include "core/Error.h"
+#include "store/Manifest.h"
 
 #include <algorithm>
 #include <cmath>
@@ -23,7 +25,7 @@ GradientMode parseGradientMode(const std::string& name) {
                            GradientMode::PrecomputedAdaptive, GradientMode::DynamicCd6,
                            GradientMode::Spherical})
         if (name == toString(m)) return m;
-    fail(ErrorCategory::Usage, "--gradient: unknown estimator '", name,
+    fail(ErrorCategory::Usage, optionName("gradient"), ": unknown estimator '", name,
          "' (precomputed-cd6, precomputed-cd27, precomputed-adaptive, dynamic-cd6, spherical)");
 }
 
@@ -34,6 +36,19 @@ const char* precomputedEstimator(GradientMode m) {
     case GradientMode::PrecomputedAdaptive: return "adaptive";
     default: return nullptr;
     }
+}
+
+void requireStoredGradient(GradientMode mode, const TransferFunction& tf,
+                           const store::StoreManifest& manifest, const std::string& storeName) {
+    const char* want = precomputedEstimator(mode);
+    if (!want || !tf.usesGradient()) return;
+    if (manifest.gradientEstimator != want || !manifest.hasChannel(store::Channel::Gradient))
+        fail(ErrorCategory::Usage, storeName, ": gradient mode ", toString(mode),
+             " needs a store converted with the ", want, " estimator and stored gradients (",
+             optionName("gradient"), " ", want, " and ", optionName("store-gradient"),
+             "; this one: the ", manifest.gradientEstimator, " estimator, ",
+             manifest.hasChannel(store::Channel::Gradient) ? "gradients stored)"
+                                                           : "no stored gradients)");
 }
 
 const char* toString(AtlasFormat f) {
@@ -50,7 +65,8 @@ AtlasFormat parseAtlasFormat(const std::string& name) {
     for (AtlasFormat f : {AtlasFormat::Float32, AtlasFormat::Float16, AtlasFormat::Unorm16,
                           AtlasFormat::Unorm8})
         if (name == toString(f)) return f;
-    fail(ErrorCategory::Usage, "--atlas-format: unknown format '", name, "' (r32f, r16f, r16, r8)");
+    fail(ErrorCategory::Usage, optionName("atlas-format"), ": unknown format '", name,
+         "' (r32f, r16f, r16, r8)");
 }
 
 const char* toString(TextureFilter f) {
@@ -65,7 +81,8 @@ const char* toString(TextureFilter f) {
 TextureFilter parseTextureFilter(const std::string& name) {
     for (TextureFilter f : {TextureFilter::Auto, TextureFilter::Shader, TextureFilter::Hardware})
         if (name == toString(f)) return f;
-    fail(ErrorCategory::Usage, "--filter: unknown filter '", name, "' (auto, shader, hardware)");
+    fail(ErrorCategory::Usage, optionName("filter"), ": unknown filter '", name,
+         "' (auto, shader, hardware)");
 }
 
 TextureFilter resolveFilter(TextureFilter f, AtlasFormat atlas, bool lavapipe) {

@@ -39,6 +39,11 @@
 
 namespace volcast {
 
+struct TransferFunction;
+namespace store {
+struct StoreManifest;
+}
+
 enum class GradientMode {
     PrecomputedCd6,   ///< the store's gradient channel (converted with --gradient cd6)
     PrecomputedCd27,  ///< the store's gradient channel (converted with --gradient cd27)
@@ -54,6 +59,11 @@ GradientMode parseGradientMode(const std::string& name);
 /// The converter's estimator a precomputed mode reads ("cd6", "cd27", "adaptive"), or null
 /// for the on-the-fly modes.
 const char* precomputedEstimator(GradientMode m);
+/// Throws Error(Usage) naming @p storeName when rendering @p tf with gradient mode @p mode
+/// reads the store's gradient channel (a precomputed mode and a TF that uses the gradient) and
+/// @p manifest holds none from that mode's estimator.
+void requireStoredGradient(GradientMode mode, const TransferFunction& tf,
+                           const store::StoreManifest& manifest, const std::string& storeName);
 
 /// How the GPU reconstructs between voxels (the reference always interpolates in double).
 enum class TextureFilter {

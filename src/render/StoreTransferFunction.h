@@ -6,7 +6,7 @@
 /// with the bound function, so a relative preset means the same on either.
 
 #include "classify/TransferFunction.h"
-#include "volume/Manifest.h"
+#include "store/Manifest.h"
 
 namespace volcast {
 

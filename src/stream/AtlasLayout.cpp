@@ -28,12 +28,7 @@ SlotFormat slotFormat(const TransferFunction& tf, const RenderSettings& s,
     f.brickSize = m.brickSize;
     f.gradient = precomputedEstimator(s.gradient) != nullptr && tf.usesGradient();
     f.packed = f.gradient && !tf.usesGradientMagnitude() && s.atlasFormat == AtlasFormat::Float32;
-    if (f.gradient) {
-        const std::string want = precomputedEstimator(s.gradient);
-        if (m.gradientEstimator != want || !m.hasChannel(store::Channel::Gradient))
-            fail(ErrorCategory::Usage, storeName, ": gradient mode ", toString(s.gradient),
-                 " needs a store converted with the ", want, " estimator and stored gradients");
-    }
+    requireStoredGradient(s.gradient, tf, m, storeName);
     f.apron = stencilApron(tf, s);
     if (f.apron > m.brickSize)
         fail(ErrorCategory::Usage, "the gradient and curvature stencils reach ", f.apron - 1,

@@ -6,7 +6,7 @@
 
 #include "classify/TransferFunction.h"
 #include "render/RenderSettings.h"
-#include "volume/Manifest.h"
+#include "store/Manifest.h"
 
 #include <cstdint>
 #include <string>

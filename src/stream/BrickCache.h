@@ -6,7 +6,7 @@
 /// worker threads decode misses in parallel; a brick being used stays valid after eviction
 /// (shared ownership), so the budget bounds the cache, not bricks in flight.
 
-#include "volume/StoreReader.h"
+#include "store/StoreReader.h"
 
 #include <list>
 #include <map>

@@ -13,11 +13,11 @@
 
 #include "classify/TransferFunction.h"
 #include "render/RenderSettings.h"
+#include "store/StoreReader.h"
 #include "stream/AtlasLayout.h"
 #include "stream/AtlasSlots.h"
 #include "stream/BrickCache.h"
 #include "stream/PagePlan.h"
-#include "volume/StoreReader.h"
 
 #include <cstdint>
 #include <memory>

@@ -45,7 +45,7 @@ int chooseLevel(const Camera& c, int width, int height, const std::vector<LevelG
     if (levels.empty()) fail(ErrorCategory::Usage, "the store has no levels");
     if (lod != LOD_AUTO) {
         if (lod < 0 || size_t(lod) >= levels.size())
-            fail(ErrorCategory::Usage, "--lod ", lod, ": the store has levels 0..",
+            fail(ErrorCategory::Usage, optionName("lod"), " ", lod, ": the store has levels 0..",
                  levels.size() - 1);
         return lod;
     }

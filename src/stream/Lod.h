@@ -13,7 +13,7 @@
 
 #include "render/Camera.h"
 #include "render/Geometry.h"
-#include "volume/Manifest.h"
+#include "store/Manifest.h"
 
 #include <cstdint>
 #include <vector>

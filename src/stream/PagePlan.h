@@ -6,7 +6,7 @@
 /// other brick is visible and streamed when a ray asks for it.
 
 #include "classify/TransferFunction.h"
-#include "volume/StoreReader.h"
+#include "store/StoreReader.h"
 
 #include <cstdint>
 #include <vector>

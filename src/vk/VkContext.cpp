@@ -154,7 +154,8 @@ Context::Context(const DeviceChoice& choice, bool validation, const Presentation
         if (pick < 0) {
             std::string list;
             for (const auto& d : listDevices()) list += "\n  " + d;
-            fail(ErrorCategory::Usage, "--device ", choice.spec, ": no such device; found:", list);
+            fail(ErrorCategory::Usage, optionName("device"), " ", choice.spec,
+                 ": no such device; found:", list);
         }
         mPhysical = all[size_t(pick)];
         vkGetPhysicalDeviceProperties(mPhysical, &mProperties);

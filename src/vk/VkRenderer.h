@@ -20,7 +20,7 @@
 #include "render/Image.h"
 #include "render/RenderSettings.h"
 #include "render/Renderer.h"
-#include "volume/StoreReader.h"
+#include "store/StoreReader.h"
 
 #include <memory>
 #include <string>

@@ -2,7 +2,7 @@
 foreach(target FuzzRawHeaders FuzzJson)
     add_executable(${target} ${target}.cpp)
     target_link_libraries(${target} PRIVATE volcast::converters volcast::classify volcast::render
-        volcast::volume volcast::warnings)
+        volcast::store volcast::warnings)
     target_compile_options(${target} PRIVATE -fsanitize=fuzzer)
     target_link_options(${target} PRIVATE -fsanitize=fuzzer)
 endforeach()

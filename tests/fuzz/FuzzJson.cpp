@@ -6,7 +6,7 @@
 #include "classify/TransferFunction.h"
 #include "core/Error.h"
 #include "render/Camera.h"
-#include "volume/Manifest.h"
+#include "store/Manifest.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     using namespace volcast;

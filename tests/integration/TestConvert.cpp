@@ -1,7 +1,7 @@
 // volcast convert/info/export end to end through the binary: real data, bad input, memory.
 #include "TestSupport.h"
 
-#include "volume/StoreReader.h"
+#include "store/StoreReader.h"
 
 #include <gmock/gmock.h>
 

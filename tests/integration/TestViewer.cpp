@@ -105,40 +105,55 @@ TEST_F(Viewer, BadScriptIsAClearError) {
     EXPECT_NE(r2.output.find("expected {\"actions\""), std::string::npos) << r2.output;
 }
 
-TEST_F(Viewer, WindowShowsTheRenderedImageUnderTheOverlay) {
-    // What is on screen, read back from the swapchain: with the panel hidden, the renderer's
-    // image over black (clamped to [0, 1]: Phong highlights may exceed the opacity) to within
-    // 8-bit sRGB rounding; with it shown, the panel is drawn on the left and the rest of the
-    // window is unchanged. The screenshot is EXR: exact premultiplied values.
-    script(R"({"actions": [{"waitConverged": true}, {"screenshot": ")" + (dir / "shot.exr").string() +
-           R"("}, {"panel": false}, {"frames": 1}, {"windowShot": ")" + (dir / "bare.png").string() +
-           R"("}, {"panel": true}, {"frames": 1}, {"windowShot": ")" + (dir / "panel.png").string() +
-           R"("}, {"frames": 1}, {"quit": true}]})");
-    const auto r = view(q(dir / "head.volcast") + " --width 640 --height 300 --tf " + q(tf) +
-                        " --script " + q(dir / "script.json"));
-    ASSERT_EQ(r.exitCode, 0) << r.output;
-    const Image shot = readImage(dir / "shot.exr"), bare = readImage(dir / "bare.png"),
-                panel = readImage(dir / "panel.png");
-    ASSERT_EQ(bare.width, 640);
-    ASSERT_EQ(bare.height, 300);
+namespace {
+
+/// The largest difference between the window's pixels from column @p x0 on and the renderer's
+/// image over black (clamped to [0, 1]: Phong highlights may exceed the opacity).
+double windowError(const Image& window, const Image& render, int x0) {
     double maxRgb = 0;
-    size_t covered = 0;
-    for (int y = 0; y < 300; ++y)
-        for (int x = 0; x < 640; ++x) {
-            double panelDiff = 0;
+    for (int y = 0; y < render.height; ++y)
+        for (int x = 0; x < render.width; ++x)
             for (int c = 0; c < 3; ++c) {
                 // Premultiplied over black is the colour itself.
-                const double expected = std::clamp(double(shot.pixel(x, y)[c]), 0.0, 1.0);
-                maxRgb = std::max(maxRgb, std::fabs(double(bare.pixel(x, y)[c]) - expected));
-                panelDiff = std::max(panelDiff, std::fabs(double(panel.pixel(x, y)[c]) - double(bare.pixel(x, y)[c])));
+                const double expected = std::clamp(double(render.pixel(x, y)[c]), 0.0, 1.0);
+                maxRgb = std::max(maxRgb, std::fabs(double(window.pixel(x0 + x, y)[c]) - expected));
             }
-            if (panelDiff > 0.02) {
-                ++covered;
-                EXPECT_LT(x, 520) << "overlay pixel right of the panel at " << x << ", " << y;
-            }
-        }
-    EXPECT_LT(maxRgb, 0.01);     // one 8-bit sRGB step near white is 0.009 in linear
-    EXPECT_GT(covered, 10000u);  // the panel is drawn
+    return maxRgb;
+}
+
+}  // namespace
+
+TEST_F(Viewer, WindowShowsTheImageWithThePanelDockedBesideIt) {
+    // What is on screen, read back from the swapchain. With the panel, the window is the
+    // requested image plus the panel's column: the image is uncovered (the renderer's image to
+    // within 8-bit sRGB rounding) and the panel draws its column. Hidden, the image takes the
+    // whole window. The screenshots are EXR: exact premultiplied values.
+    script(R"({"actions": [{"waitConverged": true}, {"screenshot": ")" +
+           (dir / "shot.exr").string() + R"("}, {"windowShot": ")" + (dir / "panel.png").string() +
+           R"("}, {"panel": false}, {"frames": 1},
+           {"waitConverged": true}, {"screenshot": ")" +
+           (dir / "wide.exr").string() + R"("}, {"windowShot": ")" + (dir / "bare.png").string() +
+           R"("}, {"frames": 1}, {"quit": true}]})");
+    const auto r = view(q(dir / "head.volcast") + " --width 400 --height 300 --tf " + q(tf) +
+                        " --script " + q(dir / "script.json"));
+    ASSERT_EQ(r.exitCode, 0) << r.output;
+    const Image shot = readImage(dir / "shot.exr"), panel = readImage(dir / "panel.png"),
+                wide = readImage(dir / "wide.exr"), bare = readImage(dir / "bare.png");
+    ASSERT_EQ(shot.width, 400);
+    ASSERT_EQ(shot.height, 300);
+    ASSERT_GT(panel.width, 400 + 200);  // room for the panel's widgets
+    ASSERT_EQ(panel.height, 300);
+    EXPECT_LT(windowError(panel, shot, 0),
+              0.01);  // one 8-bit sRGB step near white is 0.009 in linear
+    // The panel's text and widgets: bright pixels in its column, which is black without it.
+    size_t bright = 0;
+    for (int y = 0; y < panel.height; ++y)
+        for (int x = 400; x < panel.width; ++x)
+            bright += panel.pixel(x, y)[0] + panel.pixel(x, y)[1] > 0.2;
+    EXPECT_GT(bright, 2000u);
+    ASSERT_EQ(wide.width, panel.width);
+    ASSERT_EQ(bare.width, panel.width);
+    EXPECT_LT(windowError(bare, wide, 0), 0.01);
 }
 
 TEST_F(Viewer, MovingPreviewIsOneLevelCoarserAndStillFramesAreExact) {

@@ -44,7 +44,7 @@ TEST(OutputPath, AppearsOnlyOnCommit) {
         FAIL() << "an existing output was not refused";
     } catch (const Error& e) {
         EXPECT_THAT(e.message(), testing::HasSubstr("out.txt"));
-        EXPECT_THAT(e.message(), testing::HasSubstr("--force"));
+        EXPECT_THAT(e.message(), testing::HasSubstr(optionName("force")));
     }
     {
         OutputPath replace(target, true);
@@ -82,6 +82,14 @@ TEST(OutputPath, TextFileIsWholeOrAbsent) {
     EXPECT_EQ(error->category(), ErrorCategory::Io);
     EXPECT_THAT(error->message(), testing::HasSubstr("stats.json: cannot write"));
     EXPECT_TRUE(std::filesystem::is_empty(dir.path()));
+}
+
+TEST(Error, OptionsAreNamedByKeyAndSpeltByTheFrontEnd) {
+    EXPECT_EQ(optionName("skip-bad-slices"), "option 'skip-bad-slices'");
+    setOptionSpelling([](std::string_view key) { return "--" + std::string(key); });
+    EXPECT_EQ(optionName("skip-bad-slices"), "--skip-bad-slices");
+    setOptionSpelling(nullptr);  // back to the library's own spelling
+    EXPECT_EQ(optionName("skip-bad-slices"), "option 'skip-bad-slices'");
 }
 
 TEST(Error, CarriesCategoryAndMessage) {

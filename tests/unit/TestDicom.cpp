@@ -6,7 +6,7 @@
 
 #include "TestSupport.h"
 #include "core/Error.h"
-#include "volume/StoreReader.h"
+#include "store/StoreReader.h"
 
 #include <gdcmDataSet.h>
 #include <gdcmFile.h>
@@ -645,7 +645,7 @@ TEST_F(Dicom, FolderWithSeveralSeriesAndOtherFiles) {
 
     const std::string err = errorOf([&] { openDicom({dir.path().string()}); });
     EXPECT_THAT(err, HasSubstr("2 volumes found"));
-    EXPECT_THAT(err, HasSubstr("--series"));
+    EXPECT_THAT(err, HasSubstr("option 'series'"));
     EXPECT_THAT(err, HasSubstr(b.uid));
     DicomOptions o;
     o.series = b.uid;

@@ -367,8 +367,8 @@ TEST(RawReader, RejectsTrailingBytes) {
     writeFile(dir / "scan.raw", Bytes(1016));
     EXPECT_VOLCAST_ERROR(
         openRawFamily((dir / "scan.raw").string(), rawOptions({10, 10, 10}, DType::UInt8)),
-        ErrorCategory::Input, "scan.raw", "has 16 trailing bytes", "--offset 16", "--dims",
-        "--dtype");
+        ErrorCategory::Input, "scan.raw", "has 16 trailing bytes", "option 'offset' 16",
+        "option 'dims'", "option 'dtype'");
     RawOptions withOffset = rawOptions({10, 10, 10}, DType::UInt8);
     withOffset.offsetBytes = 32;
     EXPECT_VOLCAST_ERROR(openRawFamily((dir / "scan.raw").string(), withOffset),
@@ -412,11 +412,11 @@ TEST(RawReader, RejectsMissingOrUnknownInput) {
         ErrorCategory::Input, "none.raw", "not found");
     writeFile(dir / "scan.raw", Bytes(8));
     EXPECT_VOLCAST_ERROR(openRawFamily((dir / "scan.raw").string(), {}), ErrorCategory::Usage,
-                         "scan.raw", "--dims");
+                         "scan.raw", "option 'dims'");
     RawOptions dimsOnly;
     dimsOnly.dims = std::array<int64_t, 3>{2, 2, 2};
     EXPECT_VOLCAST_ERROR(openRawFamily((dir / "scan.raw").string(), dimsOnly), ErrorCategory::Usage,
-                         "scan.raw", "--dtype");
+                         "scan.raw", "option 'dtype'");
     EXPECT_VOLCAST_ERROR(
         openRawFamily((dir / "scan.raw").string(), rawOptions({2, 2, 0}, DType::UInt8)),
         ErrorCategory::Usage, "scan.raw", "WxHxD");
@@ -885,11 +885,11 @@ TEST(SliceStack, RejectsBadSlices) {
     EXPECT_VOLCAST_ERROR(openRawFamily((dir / "t%d").string(), rawOptions({2, 2, 0}, DType::UInt8)),
                          ErrorCategory::Input, "t%d", "no slice files", "t0", "t1");
     EXPECT_VOLCAST_ERROR(openRawFamily((dir / "s%d").string(), {}), ErrorCategory::Usage, "s%d",
-                         "--dims");
+                         "option 'dims'");
     RawOptions bad = rawOptions({2, 2, 0}, DType::UInt8);
     bad.sliceRange = std::pair<int64_t, int64_t>{2, 1};
     EXPECT_VOLCAST_ERROR(openRawFamily((dir / "s%d").string(), bad), ErrorCategory::Usage,
-                         "--slice-range");
+                         "option 'slice-range'");
     EXPECT_VOLCAST_ERROR(
         openRawFamily((dir / "s%d_%d").string(), rawOptions({2, 2, 0}, DType::UInt8)),
         ErrorCategory::Input, "exactly one integer conversion");

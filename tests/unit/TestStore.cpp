@@ -5,9 +5,9 @@
 #include "converters/raw/RawReader.h"
 #include "core/Error.h"
 #include "core/System.h"
+#include "store/MagnitudeHistogram.h"
+#include "store/StoreReader.h"
 #include "synth/Phantom.h"
-#include "volume/MagnitudeHistogram.h"
-#include "volume/StoreReader.h"
 
 #include <gmock/gmock.h>
 

@@ -5,12 +5,12 @@
 #include "converters/Convert.h"
 #include "core/Error.h"
 #include "render/RenderSettings.h"
+#include "store/Histogram2D.h"
 #include "stream/AtlasSlots.h"
 #include "stream/BrickCache.h"
 #include "stream/Lod.h"
 #include "stream/SkipMap.h"
 #include "synth/Phantom.h"
-#include "volume/Histogram2D.h"
 
 #include <cmath>
 #include <random>

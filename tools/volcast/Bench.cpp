@@ -12,12 +12,12 @@
 #include "render/Geometry.h"
 #include "render/Image.h"
 #include "render/StoreTransferFunction.h"
+#include "store/StoreReader.h"
 #include "study/EstimatorAccuracy.h"
 #include "study/Sweep.h"
 #include "synth/Phantom.h"
 #include "vk/VkContext.h"
 #include "vk/VkRenderer.h"
-#include "volume/StoreReader.h"
 
 #include <algorithm>
 #include <optional>

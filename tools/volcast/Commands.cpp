@@ -11,12 +11,12 @@
 #include "demo/Tfs.h"
 #include "reference/ReferenceRenderer.h"
 #include "render/Geometry.h"
+#include "store/StoreReader.h"
 #include "synth/Phantom.h"
 #include "view/ContactSheet.h"
 #include "view/Viewer.h"
 #include "vk/VkContext.h"
 #include "vk/VkRenderer.h"
-#include "volume/StoreReader.h"
 
 #include <nlohmann/json.hpp>
 

@@ -18,6 +18,8 @@ static void printOverview() {
 }
 
 int main(int argc, char** argv) {
+    // Library messages name options by key; on the command line they are flags.
+    setOptionSpelling([](std::string_view key) { return "--" + std::string(key); });
     std::vector<std::string> args(argv + 1, argv + argc);
     if (args.empty()) {
         printOverview();

@@ -3,7 +3,7 @@
 /// Reads a brick store: the manifest and brick summaries up front (small), then any brick of
 /// any level and channel on demand, reading only that brick's grid from its chunk file.
 
-#include "volume/Manifest.h"
+#include "store/Manifest.h"
 
 #include <memory>
 

@@ -48,9 +48,9 @@ using Index3 = std::array<int64_t, 3>;
 /// The voxel, brick and chunk grid of one level.
 struct LevelLayout {
     int level = 0;
-    Index3 dims{};         ///< voxels
-    Index3 bricks{};       ///< bricks per axis (ceil(dims / brickSize))
-    Index3 chunks{};       ///< chunks per axis (ceil(bricks / chunkBricks))
+    Index3 dims{};    ///< voxels
+    Index3 bricks{};  ///< bricks per axis (ceil(dims / brickSize))
+    Index3 chunks{};  ///< chunks per axis (ceil(bricks / chunkBricks))
     int64_t brickCount() const { return bricks[0] * bricks[1] * bricks[2]; }
     int64_t chunkCount() const { return chunks[0] * chunks[1] * chunks[2]; }
     int64_t voxelCount() const { return dims[0] * dims[1] * dims[2]; }

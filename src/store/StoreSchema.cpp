@@ -1,4 +1,4 @@
-#include "volume/StoreSchema.h"
+#include "store/StoreSchema.h"
 
 #include "core/Error.h"
 
@@ -8,9 +8,12 @@ namespace volcast::store {
 
 const char* channelName(Channel c) {
     switch (c) {
-    case Channel::Density: return "density";
-    case Channel::GradientMagnitude: return "gradient_magnitude";
-    case Channel::Gradient: return "gradient";
+        case Channel::Density:
+            return "density";
+        case Channel::GradientMagnitude:
+            return "gradient_magnitude";
+        case Channel::Gradient:
+            return "gradient";
     }
     return "?";
 }
@@ -21,14 +24,18 @@ Channel parseChannel(const std::string& name) {
     fail(ErrorCategory::Format, "unknown channel '", name, "'");
 }
 
-int channelComponents(Channel c) { return c == Channel::Gradient ? 3 : 1; }
+int channelComponents(Channel c) {
+    return c == Channel::Gradient ? 3 : 1;
+}
 
 std::string channelUnits(Channel c, const std::string& densityUnits) {
     const std::string u = densityUnits.empty() ? "1" : densityUnits;
     return c == Channel::Density ? u : u + "/mm";
 }
 
-static int64_t ceilDiv(int64_t a, int64_t b) { return (a + b - 1) / b; }
+static int64_t ceilDiv(int64_t a, int64_t b) {
+    return (a + b - 1) / b;
+}
 
 std::vector<LevelLayout> makeLevels(const Index3& dims0, int brickSize, const Index3& chunkBricks,
                                     bool pyramid) {
@@ -71,11 +78,12 @@ std::string summaryGridName(int level, Channel c, bool max) {
 
 void validateLayout(int brickSize, const Index3& chunkBricks) {
     if (brickSize < 8 || brickSize > 256 || brickSize % 8 != 0)
-        fail(ErrorCategory::Usage, "--brick-size ", brickSize,
+        fail(ErrorCategory::Usage, optionName("brick-size"), " ", brickSize,
              ": must be a multiple of 8 between 8 and 256");
     for (int64_t c : chunkBricks)
         if (c < 1 || c > 64)
-            fail(ErrorCategory::Usage, "--chunk-bricks: each count must be in 1..64, got ", c);
+            fail(ErrorCategory::Usage, optionName("chunk-bricks"),
+                 ": each count must be in 1..64, got ", c);
 }
 
 }  // namespace volcast::store

@@ -2,7 +2,7 @@
 /// @file VdbUtil.h
 /// OpenVDB helpers private to src/volume (nothing outside this module includes OpenVDB).
 
-#include "volume/Manifest.h"
+#include "store/Manifest.h"
 
 #include <openvdb/openvdb.h>
 

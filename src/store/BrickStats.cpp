@@ -1,7 +1,7 @@
 // Compiled with -ffinite-math-only -fno-signed-zeros (CMakeLists.txt): float min/max
 // reductions vectorise only when the compiler may ignore NaN and the sign of zero, which holds
 // here (inputs are finite; min/max of +0 and -0 may pick either, both compare equal).
-#include "volume/BrickStats.h"
+#include "store/BrickStats.h"
 
 #include <algorithm>
 

@@ -1,5 +1,5 @@
 // Precompiled header of volcast_volume: OpenVDB costs ~10 s per translation unit otherwise.
 #pragma once
-#include <openvdb/openvdb.h>
 #include <openvdb/io/File.h>
+#include <openvdb/openvdb.h>
 #include <openvdb/tools/Dense.h>

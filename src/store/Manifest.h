@@ -3,7 +3,7 @@
 /// The store's manifest.json: everything about a store except its voxels. Documented field by
 /// field in docs/store-format.md; FORMAT_VERSION changes when it does.
 
-#include "volume/StoreSchema.h"
+#include "store/StoreSchema.h"
 
 #include <filesystem>
 #include <map>
@@ -12,8 +12,8 @@
 namespace volcast::store {
 
 struct Histogram {
-    double min = 0, max = 0;       ///< range covered by the bins (the density value range)
-    std::vector<int64_t> counts;   ///< equal-width bins over [min, max], all voxels counted
+    double min = 0, max = 0;      ///< range covered by the bins (the density value range)
+    std::vector<int64_t> counts;  ///< equal-width bins over [min, max], all voxels counted
 };
 
 struct LevelInfo {
@@ -22,7 +22,7 @@ struct LevelInfo {
     std::array<double, 16> indexToWorld{};  ///< row-major 4x4 affine, voxel centres
     int64_t activeVoxels = 0;               ///< density voxels that are not background
     int64_t nonEmptyBricks = 0;
-    std::vector<Index3> chunkFiles;         ///< chunks that exist (others hold no brick)
+    std::vector<Index3> chunkFiles;  ///< chunks that exist (others hold no brick)
     std::array<double, 2> gradientMagnitudeRange{0, 0};
     /// Percentiles 0, 1, ..., 100 of the gradient magnitude of the voxels that are not
     /// background (within 9%, MagnitudeHistogram.h); empty in stores written without them.
@@ -38,18 +38,18 @@ struct StoreManifest {
     int formatVersion = FORMAT_VERSION;
     int brickSize = 32;
     Index3 chunkBricks{4, 4, 1};
-    std::vector<Channel> channels;           ///< density, gradient_magnitude[, gradient]
-    std::string gradientEstimator;           ///< "cd6" | "cd27" | "adaptive"
+    std::vector<Channel> channels;  ///< density, gradient_magnitude[, gradient]
+    std::string gradientEstimator;  ///< "cd6" | "cd27" | "adaptive"
     /// The level-0 noise standard deviation the adaptive estimator used (0 otherwise); level l
     /// used sigma / sqrt(8)^l, white noise averaged by the 2x2x2 pyramid filter.
     double gradientNoiseSigma = 0;
     std::string gradientBoundary = "one-sided differences at the faces";
     std::string downsampling = "2x2x2 box, edge replicated";
-    std::string compression = "blosc";      ///< chunk files: "blosc" | "zip" | "none"
-    std::optional<double> background;        ///< density of inactive voxels; none = dense
-    std::string nanPolicy;                   ///< "error" | "background"
+    std::string compression = "blosc";  ///< chunk files: "blosc" | "zip" | "none"
+    std::optional<double> background;   ///< density of inactive voxels; none = dense
+    std::string nanPolicy;              ///< "error" | "background"
     int64_t nanVoxelsReplaced = 0;
-    bool densityExactInFloat = true;         ///< false: source values were rounded to float32
+    bool densityExactInFloat = true;  ///< false: source values were rounded to float32
     // Geometry of level 0.
     Index3 dims{};
     std::array<double, 3> spacingMm{1, 1, 1};

@@ -2,7 +2,7 @@
 /// @file VdbFile.h
 /// Writing .vdb files (private to src/volume, like all OpenVDB code).
 
-#include "volume/VdbUtil.h"
+#include "store/VdbUtil.h"
 
 #include <filesystem>
 

@@ -1,10 +1,10 @@
-#include "volume/StoreWriter.h"
+#include "store/StoreWriter.h"
 
 #include "core/Error.h"
-#include "volume/BrickStats.h"
-#include "volume/MagnitudeHistogram.h"
-#include "volume/VdbFile.h"
-#include "volume/VdbUtil.h"
+#include "store/BrickStats.h"
+#include "store/MagnitudeHistogram.h"
+#include "store/VdbFile.h"
+#include "store/VdbUtil.h"
 
 #include <tbb/task_arena.h>
 
@@ -84,9 +84,8 @@ void tagGrid(openvdb::GridBase& grid, Channel c, int level, const Index3& brick,
     grid.setName(brickGridName(c, brick));
     grid.setGridClass(openvdb::GRID_UNKNOWN);
     grid.insertMeta(key::LEVEL, openvdb::Int32Metadata(level));
-    grid.insertMeta(key::BRICK,
-                    openvdb::Vec3IMetadata(openvdb::Vec3i(int(brick[0]), int(brick[1]),
-                                                          int(brick[2]))));
+    grid.insertMeta(key::BRICK, openvdb::Vec3IMetadata(
+                                    openvdb::Vec3i(int(brick[0]), int(brick[1]), int(brick[2]))));
     grid.insertMeta(key::UNITS, openvdb::StringMetadata(units));
     grid.insertMeta(key::VALUE_MIN, openvdb::FloatMetadata(r.min));
     grid.insertMeta(key::VALUE_MAX, openvdb::FloatMetadata(r.max));
@@ -134,7 +133,9 @@ StoreWriter::StoreWriter(fs::path folder, const StoreManifest& layout)
 
 StoreWriter::~StoreWriter() = default;
 
-int64_t StoreWriter::bytesWritten() const { return mImpl->bytesWritten; }
+int64_t StoreWriter::bytesWritten() const {
+    return mImpl->bytesWritten;
+}
 
 double StoreWriter::fileWriteCpuSeconds() const {
     return double(mImpl->fileWriteCpuNanos) * 1e-9;
@@ -227,8 +228,7 @@ void StoreWriter::writeChunk(int level, const Index3& chunk,
         meta.insertMeta("volcast_source", openvdb::StringMetadata(m.source));
         meta.insertMeta("volcast_modality", openvdb::StringMetadata(m.modality));
         meta.insertMeta(key::UNITS, openvdb::StringMetadata(m.units));
-        meta.insertMeta("volcast_gradient_estimator",
-                        openvdb::StringMetadata(m.gradientEstimator));
+        meta.insertMeta("volcast_gradient_estimator", openvdb::StringMetadata(m.gradientEstimator));
         meta.insertMeta("volcast_background",
                         openvdb::StringMetadata(m.background ? str(*m.background) : "none"));
         meta.insertMeta(key::LEVEL, openvdb::Int32Metadata(level));
@@ -275,16 +275,16 @@ void StoreWriter::finish(StoreManifest& manifest) {
         info.nonEmptyBricks = state.nonEmptyBricks;
         std::sort(state.chunkFiles.begin(), state.chunkFiles.end());
         info.chunkFiles = state.chunkFiles;
-        info.gradientMagnitudeRange = state.nonEmptyBricks
-                                          ? std::array<double, 2>{state.gradientMagnitude.min,
-                                                                  state.gradientMagnitude.max}
-                                          : std::array<double, 2>{0, 0};
+        info.gradientMagnitudeRange =
+            state.nonEmptyBricks
+                ? std::array<double, 2>{state.gradientMagnitude.min, state.gradientMagnitude.max}
+                : std::array<double, 2>{0, 0};
         info.gradientMagnitudePercentiles = state.gradientMagnitudes.percentiles();
         // Brick b of the summary sits at the world position of the brick's first voxel.
         auto transform = vdb::levelTransform(info.indexToWorld);
         transform->preScale(double(manifest.brickSize));
-        const Channel channels[4] = {Channel::Density, Channel::Density,
-                                     Channel::GradientMagnitude, Channel::GradientMagnitude};
+        const Channel channels[4] = {Channel::Density, Channel::Density, Channel::GradientMagnitude,
+                                     Channel::GradientMagnitude};
         for (int g = 0; g < 4; ++g) {
             state.summary[g]->setName(summaryGridName(int(l), channels[g], g % 2 == 1));
             state.summary[g]->setTransform(transform->copy());
@@ -295,7 +295,7 @@ void StoreWriter::finish(StoreManifest& manifest) {
     const fs::path summaryPath = mImpl->folder / SUMMARY_FILE;
     mImpl->bytesWritten +=
         vdb::writeFile(summaryPath, grids, openvdb::MetaMap(),
-                     openvdb::io::COMPRESS_ZIP | openvdb::io::COMPRESS_ACTIVE_MASK);
+                       openvdb::io::COMPRESS_ZIP | openvdb::io::COMPRESS_ACTIVE_MASK);
     writeManifest(manifest, mImpl->folder / MANIFEST_FILE);
     std::error_code ec;
     mImpl->bytesWritten += int64_t(fs::file_size(mImpl->folder / MANIFEST_FILE, ec));

@@ -1,4 +1,4 @@
-#include "volume/Histogram2D.h"
+#include "store/Histogram2D.h"
 
 #include "core/Error.h"
 
@@ -10,7 +10,8 @@ namespace volcast::store {
 Histogram2D histogram2D(StoreReader& reader, int level, int binsValue, int binsGradient) {
     const StoreManifest& m = reader.manifest();
     if (level < 0 || size_t(level) >= m.levels.size())
-        fail(ErrorCategory::Usage, "histogram: level ", level, " (the store has 0..", m.levels.size() - 1, ")");
+        fail(ErrorCategory::Usage, "histogram: level ", level, " (the store has 0..",
+             m.levels.size() - 1, ")");
     if (binsValue < 1 || binsValue > 4096 || binsGradient < 1 || binsGradient > 4096)
         fail(ErrorCategory::Usage, "histogram: bins must be in 1..4096");
     const LevelInfo& info = m.levels[size_t(level)];
@@ -41,7 +42,8 @@ Histogram2D histogram2D(StoreReader& reader, int level, int binsValue, int binsG
                 reader.readBrick(level, Channel::Density, b, density);
                 reader.readBrick(level, Channel::GradientMagnitude, b, magnitude);
                 for (size_t i = 0; i < density.size(); ++i)
-                    ++h.counts[size_t(bin(magnitude[i], h.gradientRange, binsGradient)) * size_t(binsValue) +
+                    ++h.counts[size_t(bin(magnitude[i], h.gradientRange, binsGradient)) *
+                                   size_t(binsValue) +
                                size_t(bin(density[i], h.valueRange, binsValue))];
             }
     return h;

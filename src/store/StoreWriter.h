@@ -4,7 +4,7 @@
 /// size of the scan, and chunks may be written from several threads at once.
 
 #include "core/Buffer.h"
-#include "volume/Manifest.h"
+#include "store/Manifest.h"
 
 #include <memory>
 #include <mutex>

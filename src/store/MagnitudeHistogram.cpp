@@ -1,4 +1,4 @@
-#include "volume/MagnitudeHistogram.h"
+#include "store/MagnitudeHistogram.h"
 
 #include <algorithm>
 #include <limits>
@@ -36,7 +36,8 @@ double MagnitudeHistogram::percentile(double p) const {
         if (rank < double(before + c)) {
             const double f = (rank - double(before)) / double(c);  // in [0, 1)
             const double lo = binStart(b, SHIFT);
-            const double hi = std::min(binStart(b + 1, SHIFT), double(std::numeric_limits<float>::max()));
+            const double hi =
+                std::min(binStart(b + 1, SHIFT), double(std::numeric_limits<float>::max()));
             return b == 0 ? 0.0 : lo + f * (hi - lo);  // bin 0 is zeros and denormals
         }
         before += c;

@@ -4,7 +4,7 @@
 /// function editor draws under its widgets (Kniss et al.), and what the viewer's 2D TF panel
 /// shows. Reads one brick at a time, so memory does not grow with the store.
 
-#include "volume/StoreReader.h"
+#include "store/StoreReader.h"
 
 namespace volcast::store {
 

@@ -1,7 +1,7 @@
-#include "volume/StoreReader.h"
+#include "store/StoreReader.h"
 
 #include "core/Error.h"
-#include "volume/VdbUtil.h"
+#include "store/VdbUtil.h"
 
 #include <openvdb/io/File.h>
 #include <openvdb/tools/Dense.h>
@@ -100,8 +100,12 @@ StoreReader::StoreReader(const fs::path& folder) : mImpl(std::make_unique<Impl>(
 
 StoreReader::~StoreReader() = default;
 
-const StoreManifest& StoreReader::manifest() const { return mImpl->manifest; }
-const fs::path& StoreReader::folder() const { return mImpl->folder; }
+const StoreManifest& StoreReader::manifest() const {
+    return mImpl->manifest;
+}
+const fs::path& StoreReader::folder() const {
+    return mImpl->folder;
+}
 
 BrickSummary StoreReader::brickSummary(int level, const Index3& brick) const {
     CHECK_LT(size_t(level), mImpl->summaries.size());
@@ -133,8 +137,7 @@ void StoreReader::readBrick(int level, Channel channel, const Index3& brick,
     const Index3 extent = brickExtent(layout, m.brickSize, brick);
     const int comps = channelComponents(channel);
     const size_t n = size_t(extent[0] * extent[1] * extent[2]);
-    const float background =
-        channel == Channel::Density ? float(m.background.value_or(0.0)) : 0.0f;
+    const float background = channel == Channel::Density ? float(m.background.value_or(0.0)) : 0.0f;
     out.assign(n * size_t(comps), background);
     if (brickSummary(level, brick).empty) return;
 
@@ -184,9 +187,9 @@ std::vector<float> StoreReader::readLevel(int level, Channel channel) {
                         const int64_t gx = bx * m.brickSize, gy = by * m.brickSize + y,
                                       gz = bz * m.brickSize + z;
                         const float* src = brick.data() + size_t((y + e[1] * z) * e[0] * comps);
-                        float* dst = all.data() +
-                                     size_t((gx + layout.dims[0] * (gy + layout.dims[1] * gz)) *
-                                            comps);
+                        float* dst =
+                            all.data() +
+                            size_t((gx + layout.dims[0] * (gy + layout.dims[1] * gz)) * comps);
                         std::copy(src, src + e[0] * comps, dst);
                     }
             }
@@ -205,8 +208,8 @@ void StoreReader::exportVdb(int level, const fs::path& path) {
             g->setVectorType(openvdb::VEC_COVARIANT);
             merged = g;
         } else {
-            merged = FloatGrid::create(
-                c == Channel::Density ? float(m.background.value_or(0.0)) : 0.0f);
+            merged =
+                FloatGrid::create(c == Channel::Density ? float(m.background.value_or(0.0)) : 0.0f);
         }
         merged->setName(channelName(c));
         merged->setTransform(transform->copy());

@@ -1,4 +1,4 @@
-#include "volume/VdbFile.h"
+#include "store/VdbFile.h"
 
 #include "core/Error.h"
 
@@ -12,10 +12,10 @@
 #include <cerrno>
 #include <cstring>
 #include <ios>
-#include <system_error>
 #include <memory>
 #include <ostream>
 #include <streambuf>
+#include <system_error>
 #include <utility>
 
 namespace fs = std::filesystem;
@@ -24,7 +24,9 @@ namespace volcast::store::vdb {
 namespace {
 
 /// strerror() is not thread-safe, and chunks are written from several threads.
-std::string errorText(int err) { return std::generic_category().message(err); }
+std::string errorText(int err) {
+    return std::generic_category().message(err);
+}
 
 /// A seekable output stream on a file descriptor with a 1 MiB buffer: std::filebuf hands every
 /// write of 1 KiB or more straight to writev(), so io::File's own stream made one system call
@@ -116,7 +118,7 @@ private:
 }  // namespace
 
 int64_t writeFile(const fs::path& path, const openvdb::GridPtrVec& grids,
-                     const openvdb::MetaMap& meta, uint32_t compression) {
+                  const openvdb::MetaMap& meta, uint32_t compression) {
     struct Writer : openvdb::io::Archive {
         void writeTo(std::ostream& os, const openvdb::GridPtrVec& g,
                      const openvdb::MetaMap& m) const {

@@ -1,4 +1,4 @@
-#include "volume/Manifest.h"
+#include "store/Manifest.h"
 
 #include "core/Error.h"
 
@@ -81,8 +81,8 @@ static json toJson(const StoreManifest& m, bool withChunks) {
         {"units", m.units},
         {"valueRange", m.valueRange},
         {"metadata", m.metadata},
-        {"histogram", {{"min", m.histogram.min}, {"max", m.histogram.max},
-                       {"counts", m.histogram.counts}}},
+        {"histogram",
+         {{"min", m.histogram.min}, {"max", m.histogram.max}, {"counts", m.histogram.counts}}},
         {"levels", levels},
     };
     return j;
@@ -102,8 +102,10 @@ std::vector<double> percentiles(const Histogram& h) {
     int64_t before = 0;
     for (int p = 0; p <= 100; ++p) {
         const double rank = p / 100.0 * double(n - 1);
-        while (bin + 1 < h.counts.size() && rank >= double(before + h.counts[bin])) before += h.counts[bin++];
-        const double f = h.counts[bin] ? std::min((rank - double(before)) / double(h.counts[bin]), 1.0) : 0.0;
+        while (bin + 1 < h.counts.size() && rank >= double(before + h.counts[bin]))
+            before += h.counts[bin++];
+        const double f =
+            h.counts[bin] ? std::min((rank - double(before)) / double(h.counts[bin]), 1.0) : 0.0;
         out[size_t(p)] = h.min + (double(bin) + f) * width;
     }
     return out;
