@@ -227,7 +227,7 @@ ConvertSummary convertToStore(VolumeSource& source, const std::filesystem::path&
     m.spacingMm = info.spacingMm;
     m.originMm = info.originMm;
     m.direction = info.direction;
-    m.source = info.source;
+    m.source = info.name.empty() ? sourceName({info.source}) : info.name;
     m.sourceFormat = info.format;
     m.sourceDType = toString(info.dtype);
     m.modality = info.modality;

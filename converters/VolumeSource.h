@@ -5,6 +5,7 @@
 
 #include <array>
 #include <cstdint>
+#include <filesystem>
 #include <map>
 #include <memory>
 #include <optional>
@@ -37,7 +38,10 @@ struct VolumeInfo {
     std::array<double, 3> originMm{0, 0, 0};
     std::array<double, 9> direction{1, 0, 0, 0, 1, 0, 0, 0, 1};
     DType dtype = DType::UInt8;
-    std::string source;    ///< the path (or description) the user gave
+    std::string source;  ///< the path (or description) the user gave, for messages
+    /// What the store records of the source: the file or folder names without their
+    /// directories (paths carry user and project names). Empty: sourceName({source}).
+    std::string name;
     std::string format;    ///< "raw", "raw+gzip", "metaimage", "nrrd", "slices", "dicom", ...
     std::string modality;  ///< "CT", "MR", ... or "" when unknown
     std::string units;     ///< "HU" for CT, "" when unknown
@@ -48,6 +52,17 @@ struct VolumeInfo {
     /// "windowCenter", ...): string keys and values.
     std::map<std::string, std::string> metadata;
 };
+
+/// The names of @p paths without their directories ("scans/head/" is "head"), comma-separated.
+inline std::string sourceName(const std::vector<std::string>& paths) {
+    std::string out;
+    for (std::filesystem::path p : paths) {
+        while (!p.empty() && !p.has_filename() && p.has_parent_path() && p != p.root_path())
+            p = p.parent_path();
+        out += (out.empty() ? "" : ", ") + p.filename().string();
+    }
+    return out;
+}
 
 /// A reader of one volume. planes are x-fastest, then y: value(i, j) = plane[j * dims[0] + i].
 class VolumeSource {

@@ -673,24 +673,165 @@ std::string transferSyntaxName(const std::string& uid) {
     return "";
 }
 
-DicomFileHeader readDicomHeader(const std::string& path) {
-    DicomFileHeader h;
-    h.path = path;
+namespace {
+
+/// Whether @p path can be sized and opened; otherwise @p h says why (kind Bad).
+bool fileReadable(const std::string& path, DicomFileHeader& h) {
     std::error_code ec;
     h.fileSize = fs::file_size(path, ec);
     if (ec) {
         h.kind = FileKind::Bad;
         h.reason = str("cannot read (", ec.message(), ")");
-        return h;
+        return false;
     }
-    {
-        std::ifstream probe(path, std::ios::binary);
-        if (!probe) {
-            h.kind = FileKind::Bad;
-            h.reason = str("cannot open (", std::strerror(errno), ")");
-            return h;
-        }
+    std::ifstream probe(path, std::ios::binary);
+    if (!probe) {
+        h.kind = FileKind::Bad;
+        h.reason = str("cannot open (", std::strerror(errno), ")");
+        return false;
     }
+    return true;
+}
+
+/// What GDCM made of a file read up to its pixel data.
+struct ParseResult {
+    bool aborted = false;       ///< GDCM stopped on an internal assertion
+    bool ok = false;            ///< GDCM read the header
+    std::string exceptionText;  ///< GDCM's last message when it threw ("" otherwise)
+};
+
+ParseResult readUpToPixelData(gdcm::Reader& reader) {
+    ParseResult r;
+    try {
+        const std::set<gdcm::Tag> skip{gdcm::Tag(0x7FE0, 0x0010)};
+        if (!abortGuarded([&] { r.ok = reader.ReadUpToTag(gdcm::Tag(0x7FE0, 0x0010), skip); }))
+            r.aborted = true;
+    } catch (const std::exception& e) {
+        r.exceptionText = splitTrace(e.what()).empty() ? e.what() : splitTrace(e.what()).back();
+    }
+    return r;
+}
+
+/// Whether @p ds has a SOPClassUID, Modality, SeriesInstanceUID or Rows.
+bool recognisable(const gdcm::DataSet& ds) {
+    return findElement(ds, 0x0008, 0x0016) || findElement(ds, 0x0008, 0x0060) ||
+           findElement(ds, 0x0020, 0x000E) || findElement(ds, 0x0028, 0x0010);
+}
+
+/// Classifies a file GDCM did not read as a recognisable data set: NotDicom when neither its
+/// preamble nor its name claims DICOM, else Bad with GDCM's reason.
+void classifyUnreadable(DicomFileHeader& h, const ParseResult& parsed, const gdcm::DataSet& ds,
+                        bool preamble, bool dicomName, const GdcmScope& scope) {
+    if (!preamble && !dicomName && (!parsed.ok || !recognisable(ds))) {
+        h.kind = FileKind::NotDicom;
+        return;
+    }
+    h.kind = FileKind::Bad;
+    std::string why = parsed.exceptionText;
+    if (why.empty()) why = scope.joined();
+    h.reason = str("not readable as DICOM: ",
+                   preamble ? "the File Meta Information or the data set is broken"
+                            : "no DICM preamble, and GDCM cannot parse it as a bare data set",
+                   why.empty() ? "" : str(" (GDCM: ", why, ")"));
+}
+
+/// The transfer syntax, SOP class, modality, series and equipment.
+void readIdentification(DicomFileHeader& h, const gdcm::Reader& reader) {
+    const gdcm::TransferSyntax ts = reader.GetFile().GetHeader().GetDataSetTransferSyntax();
+    h.transferSyntaxUid = ts.GetString() ? ts.GetString() : "";
+    h.encapsulated = ts.IsEncapsulated();
+    h.bigEndian = ts.GetSwapCode() == gdcm::SwapCode::BigEndian;
+    h.deflated = ts == gdcm::TransferSyntax::DeflatedExplicitVRLittleEndian;
+
+    const gdcm::DataSet& ds = reader.GetFile().GetDataSet();
+    h.sopClassUid = text(ds, 0x0008, 0x0016);
+    if (h.sopClassUid.empty()) h.sopClassUid = text(reader.GetFile().GetHeader(), 0x0002, 0x0002);
+    h.modality = text(ds, 0x0008, 0x0060);
+    h.seriesUid = text(ds, 0x0020, 0x000E);
+    h.seriesNumber = text(ds, 0x0020, 0x0011);
+    h.seriesDescription = text(ds, 0x0008, 0x103E);
+    h.manufacturer = text(ds, 0x0008, 0x0070);
+    h.manufacturerModel = text(ds, 0x0008, 0x1090);
+}
+
+/// The pixel data of a deflated file: offsets are in the inflated stream, so the whole file
+/// is read and looked at. valueLength 0xFFFFFFFF when unknown.
+PixelDataHeader inflatedPixelData(const std::string& path) {
+    PixelDataHeader out{false, 0xFFFFFFFF};
+    gdcm::Reader full;
+    full.SetFileName(path.c_str());
+    bool fullOk = false;
+    if (!abortGuarded([&] { fullOk = full.Read(); })) problem(FileKind::Bad, GDCM_ABORTED);
+    if (fullOk && full.GetFile().GetDataSet().FindDataElement(gdcm::Tag(0x7FE0, 0x10))) {
+        const auto& pd = full.GetFile().GetDataSet().GetDataElement(gdcm::Tag(0x7FE0, 0x10));
+        out.found = !pd.IsEmpty();
+        if (pd.GetByteValue()) out.valueLength = pd.GetByteValue()->GetLength();
+    }
+    return out;
+}
+
+/// The pixel data element whose value starts at @p pos, where GDCM stopped (npos when the file
+/// has none); Bad when the file ends before the value does. valueLength 0xFFFFFFFF when
+/// unknown.
+PixelDataHeader pixelDataAt(const DicomFileHeader& h, size_t pos) {
+    if (pos == size_t(-1) || pos > h.fileSize) return PixelDataHeader{false, 0xFFFFFFFF};
+    const PixelDataHeader pd = peekPixelData(h.path, pos, h.bigEndian);
+    if (pd.found && pd.valueLength != 0xFFFFFFFF) {
+        const uint64_t available = h.fileSize - pos;
+        if (available < pd.valueLength)
+            problem(FileKind::Bad, str("pixel data truncated: the file holds ", available, " of ",
+                                       pd.valueLength, " bytes"));
+    }
+    return pd;
+}
+
+/// Throws why a data set without pixel data is not an image.
+[[noreturn]] void noPixelData(const DicomFileHeader& h, const gdcm::DataSet& ds) {
+    // An image header without pixels is stripped on purpose or cut short at an element
+    // boundary: a bad slice of its series (never dropped silently), unlike SR or
+    // RTSTRUCT objects.
+    if (findElement(ds, 0x0028, 0x0010) && findElement(ds, 0x0028, 0x0100))
+        problem(FileKind::Bad,
+                "image attributes but no PixelData (a header-only file, "
+                "or truncated before the pixel data)");
+    const std::string what =
+        !h.modality.empty() ? h.modality + " object" : sopClassName(h.sopClassUid);
+    problem(FileKind::NonImage, str(what.empty() ? "DICOM object" : what, " without PixelData"));
+}
+
+/// Bad when native (not encapsulated) pixel data of a known length is shorter than the
+/// header promises.
+void checkPixelDataLength(const DicomFileHeader& h, uint32_t valueLength, int samplesPerPixel) {
+    if (valueLength == 0xFFFFFFFF || h.encapsulated) return;
+    const uint64_t expected = expectedPixelBytes(h, samplesPerPixel);
+    if (valueLength < expected)
+        problem(FileKind::Bad, str("pixel data too short: ", valueLength, " bytes for ", h.columns,
+                                   " x ", h.rows, " x ", h.frames, " voxels of ", h.bitsAllocated,
+                                   " bits (", expected, " bytes)"));
+}
+
+/// Interprets a header GDCM has read; throws HeaderProblem when it is not a readable image.
+void interpretHeader(DicomFileHeader& h, const gdcm::Reader& reader) {
+    readIdentification(h, reader);
+    // Where the pixel data value starts: GDCM stops there (npos when the file has none).
+    const PixelDataHeader pd =
+        h.deflated ? inflatedPixelData(h.path) : pixelDataAt(h, reader.GetStreamCurrentPosition());
+    const gdcm::DataSet& ds = reader.GetFile().GetDataSet();
+    if (!pd.found) noPixelData(h, ds);
+    int samplesPerPixel = 1;
+    readImageHeader(h, ds, samplesPerPixel);
+    checkPixelDataLength(h, pd.valueLength, samplesPerPixel);
+    unpackMosaic(h, ds);
+    if (h.seriesUid.empty()) h.seriesUid = "(no SeriesInstanceUID)";
+    h.kind = FileKind::Image;
+}
+
+}  // namespace
+
+DicomFileHeader readDicomHeader(const std::string& path) {
+    DicomFileHeader h;
+    h.path = path;
+    if (!fileReadable(path, h)) return h;
     const bool preamble = hasDicmPreamble(path);
     const bool dicomName = dicomExtension(path);
     if (!preamble && !dicomName && !plausibleDataSetStart(path)) {
@@ -701,109 +842,20 @@ DicomFileHeader readDicomHeader(const std::string& path) {
     GdcmScope scope(path);
     gdcm::Reader reader;
     reader.SetFileName(path.c_str());
-    bool ok = false;
-    std::string exceptionText;
-    try {
-        const std::set<gdcm::Tag> skip{gdcm::Tag(0x7FE0, 0x0010)};
-        if (!abortGuarded([&] { ok = reader.ReadUpToTag(gdcm::Tag(0x7FE0, 0x0010), skip); })) {
-            h.kind = FileKind::Bad;
-            h.reason = GDCM_ABORTED;
-            return h;
-        }
-    } catch (const std::exception& e) {
-        exceptionText = splitTrace(e.what()).empty() ? e.what() : splitTrace(e.what()).back();
+    const ParseResult parsed = readUpToPixelData(reader);
+    if (parsed.aborted) {
+        h.kind = FileKind::Bad;
+        h.reason = GDCM_ABORTED;
+        return h;
     }
     const gdcm::DataSet& ds = reader.GetFile().GetDataSet();
-    auto recognisable = [&] {
-        return findElement(ds, 0x0008, 0x0016) || findElement(ds, 0x0008, 0x0060) ||
-               findElement(ds, 0x0020, 0x000E) || findElement(ds, 0x0028, 0x0010);
-    };
-    if (!ok || ds.IsEmpty() || !recognisable()) {
-        if (!preamble && !dicomName && (!ok || !recognisable())) {
-            h.kind = FileKind::NotDicom;
-            return h;
-        }
-        h.kind = FileKind::Bad;
-        std::string why = exceptionText;
-        if (why.empty()) why = scope.joined();
-        h.reason = str("not readable as DICOM: ",
-                       preamble ? "the File Meta Information or the data set is broken"
-                                : "no DICM preamble, and GDCM cannot parse it as a bare data set",
-                       why.empty() ? "" : str(" (GDCM: ", why, ")"));
+    if (!parsed.ok || ds.IsEmpty() || !recognisable(ds)) {
+        classifyUnreadable(h, parsed, ds, preamble, dicomName, scope);
         return h;
     }
 
     try {
-        const gdcm::TransferSyntax ts = reader.GetFile().GetHeader().GetDataSetTransferSyntax();
-        h.transferSyntaxUid = ts.GetString() ? ts.GetString() : "";
-        h.encapsulated = ts.IsEncapsulated();
-        h.bigEndian = ts.GetSwapCode() == gdcm::SwapCode::BigEndian;
-        h.deflated = ts == gdcm::TransferSyntax::DeflatedExplicitVRLittleEndian;
-
-        h.sopClassUid = text(ds, 0x0008, 0x0016);
-        if (h.sopClassUid.empty())
-            h.sopClassUid = text(reader.GetFile().GetHeader(), 0x0002, 0x0002);
-        h.modality = text(ds, 0x0008, 0x0060);
-        h.seriesUid = text(ds, 0x0020, 0x000E);
-        h.seriesNumber = text(ds, 0x0020, 0x0011);
-        h.seriesDescription = text(ds, 0x0008, 0x103E);
-        h.manufacturer = text(ds, 0x0008, 0x0070);
-        h.manufacturerModel = text(ds, 0x0008, 0x1090);
-
-        // Where the pixel data value starts: GDCM stops there (npos when the file has none).
-        bool hasPixelData = false;
-        uint32_t valueLength = 0xFFFFFFFF;
-        if (h.deflated) {
-            // Offsets are in the inflated stream: read it all and look.
-            gdcm::Reader full;
-            full.SetFileName(path.c_str());
-            bool fullOk = false;
-            if (!abortGuarded([&] { fullOk = full.Read(); })) problem(FileKind::Bad, GDCM_ABORTED);
-            if (fullOk && full.GetFile().GetDataSet().FindDataElement(gdcm::Tag(0x7FE0, 0x10))) {
-                const auto& pd =
-                    full.GetFile().GetDataSet().GetDataElement(gdcm::Tag(0x7FE0, 0x10));
-                hasPixelData = !pd.IsEmpty();
-                if (pd.GetByteValue()) valueLength = pd.GetByteValue()->GetLength();
-            }
-        } else {
-            const size_t pos = reader.GetStreamCurrentPosition();
-            if (pos != size_t(-1) && pos <= h.fileSize) {
-                const PixelDataHeader pd = peekPixelData(path, pos, h.bigEndian);
-                hasPixelData = pd.found;
-                valueLength = pd.valueLength;
-                if (pd.found && pd.valueLength != 0xFFFFFFFF) {
-                    const uint64_t available = h.fileSize - pos;
-                    if (available < pd.valueLength)
-                        problem(FileKind::Bad, str("pixel data truncated: the file holds ",
-                                                   available, " of ", pd.valueLength, " bytes"));
-                }
-            }
-        }
-        if (!hasPixelData) {
-            // An image header without pixels is stripped on purpose or cut short at an element
-            // boundary: a bad slice of its series (never dropped silently), unlike SR or
-            // RTSTRUCT objects.
-            if (findElement(ds, 0x0028, 0x0010) && findElement(ds, 0x0028, 0x0100))
-                problem(FileKind::Bad,
-                        "image attributes but no PixelData (a header-only file, "
-                        "or truncated before the pixel data)");
-            const std::string what =
-                !h.modality.empty() ? h.modality + " object" : sopClassName(h.sopClassUid);
-            problem(FileKind::NonImage,
-                    str(what.empty() ? "DICOM object" : what, " without PixelData"));
-        }
-        int samplesPerPixel = 1;
-        readImageHeader(h, ds, samplesPerPixel);
-        if (valueLength != 0xFFFFFFFF && !h.encapsulated) {
-            const uint64_t expected = expectedPixelBytes(h, samplesPerPixel);
-            if (valueLength < expected)
-                problem(FileKind::Bad, str("pixel data too short: ", valueLength, " bytes for ",
-                                           h.columns, " x ", h.rows, " x ", h.frames, " voxels of ",
-                                           h.bitsAllocated, " bits (", expected, " bytes)"));
-        }
-        unpackMosaic(h, ds);
-        if (h.seriesUid.empty()) h.seriesUid = "(no SeriesInstanceUID)";
-        h.kind = FileKind::Image;
+        interpretHeader(h, reader);
     } catch (const HeaderProblem& p) {
         h.kind = p.kind;
         h.reason = p.reason;

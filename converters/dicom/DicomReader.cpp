@@ -951,6 +951,7 @@ VolumeInfo volumeInfo(const std::vector<std::string>& paths, const VolumeGroup& 
     info.originMm = geo.originMm;
     info.direction = geo.direction;
     info.source = joinPaths(paths);
+    info.name = sourceName(paths);
     info.format = "dicom";
     info.modality = v.firstImage->modality;
     info.units = v.firstImage->units;

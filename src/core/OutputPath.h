@@ -1,7 +1,9 @@
 #pragma once
 /// @file OutputPath.h
 /// Outputs appear whole or not at all: work goes to a temporary sibling of the final path,
-/// which is renamed over it on commit() and removed otherwise (exceptions, interrupts).
+/// which is renamed over it on commit() and removed otherwise (exceptions, interrupts). A
+/// process killed outright (SIGKILL, the OOM killer, a power cut) cannot remove its own: the
+/// next OutputPath for the same final path removes those whose process no longer runs.
 
 #include <filesystem>
 #include <string>
@@ -18,7 +20,9 @@ public:
     OutputPath(const OutputPath&) = delete;
     OutputPath& operator=(const OutputPath&) = delete;
 
-    /// Where to write: "<dir>/.<name>.partial-<pid>" (a file or a folder, as the caller wants).
+    /// Where to write: "<dir>/.<name>.partial-<host>-<pid>" (a file or a folder, as the caller
+    /// wants). Constructing one removes the partial outputs of the same final path left by
+    /// processes of this host that no longer run, and logs each.
     const std::filesystem::path& temp() const { return mTemp; }
     const std::filesystem::path& final() const { return mFinal; }
     /// Renames temp() to final(), replacing an existing final() (only possible with force).

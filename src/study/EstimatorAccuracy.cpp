@@ -170,6 +170,157 @@ double percentile(std::vector<double> v, double q) {
     return *at;
 }
 
+/// The clean Marschner-Lobb signal on an n^3 grid.
+Grid marschnerLobbGrid(int64_t n) {
+    Grid clean;
+    clean.n = n;
+    clean.h = 2.0 / double(n - 1);
+    clean.v.resize(size_t(n * n * n));
+    for (int64_t k = 0; k < n; ++k)
+        for (int64_t j = 0; j < n; ++j)
+            for (int64_t i = 0; i < n; ++i)
+                clean.v[size_t(i + n * (j + n * k))] = float(synth::marschnerLobb(
+                    -1 + clean.h * double(i), -1 + clean.h * double(j), -1 + clean.h * double(k)));
+    return clean;
+}
+
+/// Whether index position @p p is at least 3 voxels from every face of an n^3 grid.
+bool awayFromFaces(const G3& p, int64_t n) {
+    for (double c : p)
+        if (c < 3 || c > double(n - 4)) return false;
+    return true;
+}
+
+/// Whether the clean analytic signal at index position @p p is within @p band of 0.5.
+bool inBand(const Grid& clean, const G3& p, double band) {
+    const double v =
+        synth::marschnerLobb(-1 + clean.h * p[0], -1 + clean.h * p[1], -1 + clean.h * p[2]);
+    return std::fabs(v - 0.5) <= band;
+}
+
+/// The grid points 3 voxels from every face in the band.
+std::vector<G3> bandGridPoints(const Grid& clean, double band) {
+    const int64_t n = clean.n;
+    std::vector<G3> points;
+    for (int64_t k = 3; k <= n - 4; ++k)
+        for (int64_t j = 3; j <= n - 4; ++j)
+            for (int64_t i = 3; i <= n - 4; ++i)
+                if (const G3 p{double(i), double(j), double(k)}; inBand(clean, p, band))
+                    points.push_back(p);
+    return points;
+}
+
+/// Samples at 0.5-voxel steps with a random phase along n^2 / 2 random rays, kept when 3
+/// voxels from every face and in the band.
+std::vector<G3> bandRayPoints(const Grid& clean, double band, uint32_t seed) {
+    const int64_t n = clean.n;
+    std::vector<G3> points;
+    std::mt19937 rng(seed);
+    std::normal_distribution<double> gauss;
+    std::uniform_real_distribution<double> uni(0, 1);
+    const double c = 0.5 * double(n - 1), reach = 0.5 * double(n) * std::sqrt(3.0);
+    for (int64_t r = 0; r < n * n / 2; ++r) {
+        G3 dir{gauss(rng), gauss(rng), gauss(rng)};
+        const double len = norm(dir);
+        for (double& x : dir) x /= len;
+        // An origin in the plane through the centre perpendicular to the ray.
+        G3 q{gauss(rng), gauss(rng), gauss(rng)};
+        const double along = q[0] * dir[0] + q[1] * dir[1] + q[2] * dir[2];
+        for (int a = 0; a < 3; ++a) q[size_t(a)] -= along * dir[size_t(a)];
+        const double qn = norm(q), rad = reach * std::sqrt(uni(rng));
+        const double phase = uni(rng);
+        for (double t = -reach + 0.5 * phase; t < reach; t += 0.5) {
+            G3 p;
+            for (int a = 0; a < 3; ++a)
+                p[size_t(a)] = c + rad * q[size_t(a)] / qn + t * dir[size_t(a)];
+            if (awayFromFaces(p, n) && inBand(clean, p, band)) points.push_back(p);
+        }
+    }
+    return points;
+}
+
+/// @p clean with N(0, noise) added to every voxel (unchanged for noise 0).
+Grid withNoise(const Grid& clean, double noise, uint32_t seed) {
+    Grid g = clean;
+    if (noise > 0) {
+        std::mt19937 rng(seed);
+        std::normal_distribution<double> gauss(0.0, noise);
+        for (float& v : g.v) v = float(double(v) + gauss(rng));
+    }
+    return g;
+}
+
+/// The noise level NoiseEstimator finds in @p g (what the adaptive estimator is given).
+double estimatedSigma(const Grid& g) {
+    const int64_t n = g.n;
+    NoiseEstimator estimator({n, n, n});
+    for (int64_t k = 0; k < n; ++k) estimator.push(g.v.data() + k * n * n);
+    return estimator.sigma();
+}
+
+/// Precomputes the gradients or builds the stencil @p eval's method needs; the cost of the
+/// precomputation per voxel (ns), 0 for on-the-fly methods.
+double prepare(Evaluator& eval, double sigma) {
+    const MethodSpec& m = eval.m;
+    double precomputeNs = 0;
+    if (m.precomputed()) {
+        const double t0 = seconds();
+        eval.pre = precompute(eval.grid, m, sigma);
+        precomputeNs = (seconds() - t0) * 1e9 / double(eval.grid.v.size());
+    } else if (m.method == Method::Spherical) {
+        eval.sphere = makeSphericalStencil(m.samples, m.radius);
+    }
+    return precomputeNs;
+}
+
+/// The angle, magnitude and curvature errors of @p estimates at @p points into @p row.
+void measureErrors(AccuracyRow& row, const Evaluator& eval, const std::vector<G3>& points,
+                   const std::vector<G3>& estimates, double curvatureDistance) {
+    const Grid& g = eval.grid;
+    std::vector<double> angles, rel, curv;
+    for (size_t i = 0; i < points.size(); ++i) {
+        const G3 a = analyticGradient(g, points[i]), d = estimates[i];
+        const double na = norm(a), nd = norm(d);
+        if (na < 1e-9 || nd < 1e-12) continue;
+        const double c = (a[0] * d[0] + a[1] * d[1] + a[2] * d[2]) / (na * nd);
+        angles.push_back(std::acos(std::clamp(c, -1.0, 1.0)) * 180 / std::numbers::pi);
+        rel.push_back(std::fabs(nd - na) / na);
+        // Plain eq. 7 (eps 0): the estimators' own curvature error.
+        const double kt = curvatureEq7([&](const G3& p) { return analyticGradient(g, p); },
+                                       points[i], curvatureDistance, 0.0);
+        const double ke = curvatureEq7(eval, points[i], curvatureDistance, 0.0);
+        curv.push_back(std::fabs(ke - kt));
+    }
+    row.meanDeg = mean(angles);
+    row.p95Deg = percentile(angles, 0.95);
+    row.maxDeg = angles.empty() ? 0 : *std::max_element(angles.begin(), angles.end());
+    row.meanRel = mean(rel);
+    row.p95Rel = percentile(rel, 0.95);
+    row.curvatureMeanAbs = mean(curv);
+    row.curvatureP95Abs = percentile(curv, 0.95);
+}
+
+/// The row of @p eval's method at @p points (noise, estimatedNoise and where left to the
+/// caller).
+AccuracyRow measure(const Evaluator& eval, const std::vector<G3>& points, double precomputeNs,
+                    double curvatureDistance) {
+    const MethodSpec& m = eval.m;
+    AccuracyRow row;
+    row.method = m.name;
+    row.origin = m.origin;
+    row.size = eval.grid.n;
+    row.count = points.size();
+    row.fetchesPerSample = m.fetchesPerSample();
+    std::vector<G3> estimates(points.size());
+    const double t0 = seconds();
+    for (size_t i = 0; i < points.size(); ++i) estimates[i] = eval(points[i]);
+    row.nsPerEstimate = m.precomputed()
+                            ? precomputeNs
+                            : (seconds() - t0) * 1e9 / double(std::max<size_t>(points.size(), 1));
+    measureErrors(row, eval, points, estimates, curvatureDistance);
+    return row;
+}
+
 }  // namespace
 
 int MethodSpec::fetchesPerSample() const {
@@ -200,112 +351,22 @@ std::vector<AccuracyRow> runEstimatorStudy(const StudyOptions& o,
     std::vector<AccuracyRow> rows;
     for (int64_t n : o.sizes) {
         if (n < 8) fail(ErrorCategory::Usage, "estimator study: size ", n, " is below 8");
-        Grid clean;
-        clean.n = n;
-        clean.h = 2.0 / double(n - 1);
-        clean.v.resize(size_t(n * n * n));
-        for (int64_t k = 0; k < n; ++k)
-            for (int64_t j = 0; j < n; ++j)
-                for (int64_t i = 0; i < n; ++i)
-                    clean.v[size_t(i + n * (j + n * k))] = float(
-                        synth::marschnerLobb(-1 + clean.h * double(i), -1 + clean.h * double(j),
-                                             -1 + clean.h * double(k)));
+        const Grid clean = marschnerLobbGrid(n);
         // The points, chosen on the clean analytic signal; 3 voxels from every face.
-        auto inside = [&](const G3& p) {
-            for (double c : p)
-                if (c < 3 || c > double(n - 4)) return false;
-            return true;
-        };
-        auto inBand = [&](const G3& p) {
-            return std::fabs(synth::marschnerLobb(-1 + clean.h * p[0], -1 + clean.h * p[1],
-                                                  -1 + clean.h * p[2]) - 0.5) <= o.band;
-        };
-        std::vector<G3> gridPoints, rayPoints;
-        for (int64_t k = 3; k <= n - 4; ++k)
-            for (int64_t j = 3; j <= n - 4; ++j)
-                for (int64_t i = 3; i <= n - 4; ++i)
-                    if (const G3 p{double(i), double(j), double(k)}; inBand(p)) gridPoints.push_back(p);
-        {
-            std::mt19937 rng(o.seed + uint32_t(n));
-            std::normal_distribution<double> gauss;
-            std::uniform_real_distribution<double> uni(0, 1);
-            const double c = 0.5 * double(n - 1), reach = 0.5 * double(n) * std::sqrt(3.0);
-            for (int64_t r = 0; r < n * n / 2; ++r) {
-                G3 dir{gauss(rng), gauss(rng), gauss(rng)};
-                const double len = norm(dir);
-                for (double& x : dir) x /= len;
-                // An origin in the plane through the centre perpendicular to the ray.
-                G3 q{gauss(rng), gauss(rng), gauss(rng)};
-                const double along = q[0] * dir[0] + q[1] * dir[1] + q[2] * dir[2];
-                for (int a = 0; a < 3; ++a) q[size_t(a)] -= along * dir[size_t(a)];
-                const double qn = norm(q), rad = reach * std::sqrt(uni(rng));
-                const double phase = uni(rng);
-                for (double t = -reach + 0.5 * phase; t < reach; t += 0.5) {
-                    G3 p;
-                    for (int a = 0; a < 3; ++a)
-                        p[size_t(a)] = c + rad * q[size_t(a)] / qn + t * dir[size_t(a)];
-                    if (inside(p) && inBand(p)) rayPoints.push_back(p);
-                }
-            }
-        }
+        const std::vector<G3> gridPoints = bandGridPoints(clean, o.band);
+        const std::vector<G3> rayPoints = bandRayPoints(clean, o.band, o.seed + uint32_t(n));
         for (double noise : o.noise) {
-            Grid g = clean;
-            if (noise > 0) {
-                std::mt19937 rng(o.seed);
-                std::normal_distribution<double> gauss(0.0, noise);
-                for (float& v : g.v) v = float(double(v) + gauss(rng));
-            }
-            NoiseEstimator estimator({n, n, n});
-            for (int64_t k = 0; k < n; ++k) estimator.push(g.v.data() + k * n * n);
-            const double sigma = estimator.sigma();
+            const Grid g = withNoise(clean, noise, o.seed);
+            const double sigma = estimatedSigma(g);
             for (const MethodSpec& m : methods) {
                 Evaluator eval{g, m, {}, {}};
-                double precomputeNs = 0;
-                if (m.precomputed()) {
-                    const double t0 = seconds();
-                    eval.pre = precompute(g, m, sigma);
-                    precomputeNs = (seconds() - t0) * 1e9 / double(g.v.size());
-                } else if (m.method == Method::Spherical) {
-                    eval.sphere = makeSphericalStencil(m.samples, m.radius);
-                }
+                const double precomputeNs = prepare(eval, sigma);
                 for (const bool onRays : {false, true}) {
-                    const std::vector<G3>& points = onRays ? rayPoints : gridPoints;
-                    AccuracyRow row;
-                    row.method = m.name;
-                    row.origin = m.origin;
-                    row.size = n;
+                    AccuracyRow row = measure(eval, onRays ? rayPoints : gridPoints, precomputeNs,
+                                              o.curvatureDistance);
                     row.noise = noise;
                     row.estimatedNoise = sigma;
                     row.where = onRays ? "rays" : "grid";
-                    row.count = points.size();
-                    row.fetchesPerSample = m.fetchesPerSample();
-                    std::vector<G3> estimates(points.size());
-                    const double t0 = seconds();
-                    for (size_t i = 0; i < points.size(); ++i) estimates[i] = eval(points[i]);
-                    row.nsPerEstimate = m.precomputed()
-                                            ? precomputeNs
-                                            : (seconds() - t0) * 1e9 / double(std::max<size_t>(points.size(), 1));
-                    std::vector<double> angles, rel, curv;
-                    for (size_t i = 0; i < points.size(); ++i) {
-                        const G3 a = analyticGradient(g, points[i]), d = estimates[i];
-                        const double na = norm(a), nd = norm(d);
-                        if (na < 1e-9 || nd < 1e-12) continue;
-                        const double c = (a[0] * d[0] + a[1] * d[1] + a[2] * d[2]) / (na * nd);
-                        angles.push_back(std::acos(std::clamp(c, -1.0, 1.0)) * 180 / std::numbers::pi);
-                        rel.push_back(std::fabs(nd - na) / na);
-                        // Plain eq. 7 (eps 0): the estimators' own curvature error.
-                        const double kt = curvatureEq7([&](const G3& p) { return analyticGradient(g, p); },
-                                                    points[i], o.curvatureDistance, 0.0);
-                        const double ke = curvatureEq7(eval, points[i], o.curvatureDistance, 0.0);
-                        curv.push_back(std::fabs(ke - kt));
-                    }
-                    row.meanDeg = mean(angles);
-                    row.p95Deg = percentile(angles, 0.95);
-                    row.maxDeg = angles.empty() ? 0 : *std::max_element(angles.begin(), angles.end());
-                    row.meanRel = mean(rel);
-                    row.p95Rel = percentile(rel, 0.95);
-                    row.curvatureMeanAbs = mean(curv);
-                    row.curvatureP95Abs = percentile(curv, 0.95);
                     rows.push_back(row);
                 }
             }

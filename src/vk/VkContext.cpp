@@ -92,6 +92,44 @@ std::vector<VkPhysicalDevice> devices(VkInstance instance) {
     return d;
 }
 
+/// Under AddressSanitizer, keeps lavapipe mapped for the life of the process. The Vulkan
+/// loader dlcloses lavapipe when an instance is destroyed; LeakSanitizer then cannot see the
+/// pointers held in the unmapped driver's data and reports what they own (240 bytes) as
+/// leaked. Keeping the driver mapped (RTLD_NODELETE) removes that false report, in the tests
+/// and in the viewer alike.
+void keepLavapipeMapped() {
+#if defined(__SANITIZE_ADDRESS__)
+    static const bool kept = [] {
+        dlopen("libvulkan_lvp.so", RTLD_NOW | RTLD_NODELETE);
+        return true;
+    }();
+    (void)kept;
+#endif
+}
+
+/// The index in @p all of the device @p choice names (first discrete GPU, else the first
+/// device, when it names none); Error(Usage) listing the devices when none matches.
+size_t pickDevice(const std::vector<VkPhysicalDevice>& all, const DeviceChoice& choice) {
+    int pick = -1;
+    for (size_t i = 0; i < all.size() && pick < 0; ++i) {
+        VkPhysicalDeviceProperties p;
+        vkGetPhysicalDeviceProperties(all[i], &p);
+        const std::string name = p.deviceName;
+        if (choice.spec.empty()
+                ? p.deviceType == VK_PHYSICAL_DEVICE_TYPE_DISCRETE_GPU
+                : (choice.spec == std::to_string(i) || name.find(choice.spec) != std::string::npos))
+            pick = int(i);
+    }
+    if (pick < 0 && choice.spec.empty()) pick = 0;  // no discrete GPU: e.g. lavapipe
+    if (pick < 0) {
+        std::string list;
+        for (const auto& d : Context::listDevices()) list += "\n  " + d;
+        fail(ErrorCategory::Usage, optionName("device"), " ", choice.spec,
+             ": no such device; found:", list);
+    }
+    return size_t(pick);
+}
+
 }  // namespace
 
 std::vector<std::string> Context::listDevices() {
@@ -109,107 +147,92 @@ std::vector<std::string> Context::listDevices() {
 }
 
 Context::Context(const DeviceChoice& choice, bool validation, const Presentation* presentation) {
-#if defined(__SANITIZE_ADDRESS__)
-    // The Vulkan loader dlcloses lavapipe when an instance is destroyed; LeakSanitizer then
-    // cannot see the pointers held in the unmapped driver's data and reports what they own
-    // (240 bytes) as leaked. Keeping the driver mapped (RTLD_NODELETE) removes that false
-    // report, in the tests and in the viewer alike.
-    static const bool keepLavapipeMapped = [] {
-        dlopen("libvulkan_lvp.so", RTLD_NOW | RTLD_NODELETE);
-        return true;
-    }();
-    (void)keepLavapipeMapped;
-#endif
+    keepLavapipeMapped();
     bool validationOn = false;
     mInstance = makeInstance(validation, validationOn,
                              presentation ? presentation->instanceExtensions : std::vector<const char*>{});
     try {
         if (presentation) mSurface = presentation->createSurface(mInstance);
-        if (validationOn) {
-            auto create = reinterpret_cast<PFN_vkCreateDebugUtilsMessengerEXT>(
-                vkGetInstanceProcAddr(mInstance, "vkCreateDebugUtilsMessengerEXT"));
-            VkDebugUtilsMessengerCreateInfoEXT m{
-                VK_STRUCTURE_TYPE_DEBUG_UTILS_MESSENGER_CREATE_INFO_EXT};
-            m.messageSeverity = VK_DEBUG_UTILS_MESSAGE_SEVERITY_WARNING_BIT_EXT |
-                                VK_DEBUG_UTILS_MESSAGE_SEVERITY_ERROR_BIT_EXT;
-            m.messageType = VK_DEBUG_UTILS_MESSAGE_TYPE_VALIDATION_BIT_EXT |
-                            VK_DEBUG_UTILS_MESSAGE_TYPE_GENERAL_BIT_EXT;
-            m.pfnUserCallback = onValidation;
-            m.pUserData = this;
-            if (create) check(create(mInstance, &m, nullptr, &mMessenger), "debug messenger");
-        }
-        const auto all = devices(mInstance);
-        if (all.empty()) fail(ErrorCategory::Vulkan, "no Vulkan device found");
-        int pick = -1;
-        for (size_t i = 0; i < all.size() && pick < 0; ++i) {
-            VkPhysicalDeviceProperties p;
-            vkGetPhysicalDeviceProperties(all[i], &p);
-            const std::string name = p.deviceName;
-            if (choice.spec.empty() ? p.deviceType == VK_PHYSICAL_DEVICE_TYPE_DISCRETE_GPU
-                                    : (choice.spec == std::to_string(i) ||
-                                       name.find(choice.spec) != std::string::npos))
-                pick = int(i);
-        }
-        if (pick < 0 && choice.spec.empty()) pick = 0;  // no discrete GPU: e.g. lavapipe
-        if (pick < 0) {
-            std::string list;
-            for (const auto& d : listDevices()) list += "\n  " + d;
-            fail(ErrorCategory::Usage, optionName("device"), " ", choice.spec,
-                 ": no such device; found:", list);
-        }
-        mPhysical = all[size_t(pick)];
-        vkGetPhysicalDeviceProperties(mPhysical, &mProperties);
-        vkGetPhysicalDeviceMemoryProperties(mPhysical, &mMemory);
-        if (mProperties.apiVersion < VK_API_VERSION_1_2)
-            fail(ErrorCategory::Vulkan, mProperties.deviceName, ": Vulkan 1.2 is required");
-        VkPhysicalDeviceDriverProperties driver{VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_DRIVER_PROPERTIES};
-        VkPhysicalDeviceProperties2 properties2{VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_PROPERTIES_2};
-        properties2.pNext = &driver;
-        vkGetPhysicalDeviceProperties2(mPhysical, &properties2);
-        mDriverId = driver.driverID;
-
-        uint32_t nq = 0;
-        vkGetPhysicalDeviceQueueFamilyProperties(mPhysical, &nq, nullptr);
-        std::vector<VkQueueFamilyProperties> families(nq);
-        vkGetPhysicalDeviceQueueFamilyProperties(mPhysical, &nq, families.data());
-        bool found = false;
-        for (uint32_t i = 0; i < nq && !found; ++i) {
-            if (!(families[i].queueFlags & VK_QUEUE_COMPUTE_BIT)) continue;
-            if (mSurface) {
-                // A window draws its overlay with graphics and presents from the same queue.
-                VkBool32 present = VK_FALSE;
-                vkGetPhysicalDeviceSurfaceSupportKHR(mPhysical, i, mSurface, &present);
-                if (!present || !(families[i].queueFlags & VK_QUEUE_GRAPHICS_BIT)) continue;
-            }
-            mQueueFamily = i, found = true;
-        }
-        if (!found)
-            fail(ErrorCategory::Vulkan, mProperties.deviceName,
-                 mSurface ? ": no queue that computes, draws and presents to the window"
-                          : ": no compute queue");
-        const float priority = 1.0f;
-        VkDeviceQueueCreateInfo q{VK_STRUCTURE_TYPE_DEVICE_QUEUE_CREATE_INFO};
-        q.queueFamilyIndex = mQueueFamily;
-        q.queueCount = 1;
-        q.pQueuePriorities = &priority;
-        VkDeviceCreateInfo d{VK_STRUCTURE_TYPE_DEVICE_CREATE_INFO};
-        d.queueCreateInfoCount = 1;
-        d.pQueueCreateInfos = &q;
-        const char* swapchain = VK_KHR_SWAPCHAIN_EXTENSION_NAME;
-        if (mSurface) {
-            d.enabledExtensionCount = 1;
-            d.ppEnabledExtensionNames = &swapchain;
-        }
-        check(vkCreateDevice(mPhysical, &d, nullptr, &mDevice), "vkCreateDevice");
-        vkGetDeviceQueue(mDevice, mQueueFamily, 0, &mQueue);
-        VkCommandPoolCreateInfo pool{VK_STRUCTURE_TYPE_COMMAND_POOL_CREATE_INFO};
-        pool.queueFamilyIndex = mQueueFamily;
-        pool.flags = VK_COMMAND_POOL_CREATE_RESET_COMMAND_BUFFER_BIT;
-        check(vkCreateCommandPool(mDevice, &pool, nullptr, &mPool), "vkCreateCommandPool");
+        if (validationOn) createMessenger();
+        choosePhysicalDevice(choice);
+        chooseQueueFamily();
+        createDevice();
     } catch (...) {
         destroy();
         throw;
     }
+}
+
+void Context::createMessenger() {
+    auto create = reinterpret_cast<PFN_vkCreateDebugUtilsMessengerEXT>(
+        vkGetInstanceProcAddr(mInstance, "vkCreateDebugUtilsMessengerEXT"));
+    VkDebugUtilsMessengerCreateInfoEXT m{VK_STRUCTURE_TYPE_DEBUG_UTILS_MESSENGER_CREATE_INFO_EXT};
+    m.messageSeverity = VK_DEBUG_UTILS_MESSAGE_SEVERITY_WARNING_BIT_EXT |
+                        VK_DEBUG_UTILS_MESSAGE_SEVERITY_ERROR_BIT_EXT;
+    m.messageType = VK_DEBUG_UTILS_MESSAGE_TYPE_VALIDATION_BIT_EXT |
+                    VK_DEBUG_UTILS_MESSAGE_TYPE_GENERAL_BIT_EXT;
+    m.pfnUserCallback = onValidation;
+    m.pUserData = this;
+    if (create) check(create(mInstance, &m, nullptr, &mMessenger), "debug messenger");
+}
+
+void Context::choosePhysicalDevice(const DeviceChoice& choice) {
+    const auto all = devices(mInstance);
+    if (all.empty()) fail(ErrorCategory::Vulkan, "no Vulkan device found");
+    mPhysical = all[pickDevice(all, choice)];
+    vkGetPhysicalDeviceProperties(mPhysical, &mProperties);
+    vkGetPhysicalDeviceMemoryProperties(mPhysical, &mMemory);
+    if (mProperties.apiVersion < VK_API_VERSION_1_2)
+        fail(ErrorCategory::Vulkan, mProperties.deviceName, ": Vulkan 1.2 is required");
+    VkPhysicalDeviceDriverProperties driver{VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_DRIVER_PROPERTIES};
+    VkPhysicalDeviceProperties2 properties2{VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_PROPERTIES_2};
+    properties2.pNext = &driver;
+    vkGetPhysicalDeviceProperties2(mPhysical, &properties2);
+    mDriverId = driver.driverID;
+}
+
+void Context::chooseQueueFamily() {
+    uint32_t nq = 0;
+    vkGetPhysicalDeviceQueueFamilyProperties(mPhysical, &nq, nullptr);
+    std::vector<VkQueueFamilyProperties> families(nq);
+    vkGetPhysicalDeviceQueueFamilyProperties(mPhysical, &nq, families.data());
+    bool found = false;
+    for (uint32_t i = 0; i < nq && !found; ++i) {
+        if (!(families[i].queueFlags & VK_QUEUE_COMPUTE_BIT)) continue;
+        if (mSurface) {
+            // A window draws its overlay with graphics and presents from the same queue.
+            VkBool32 present = VK_FALSE;
+            vkGetPhysicalDeviceSurfaceSupportKHR(mPhysical, i, mSurface, &present);
+            if (!present || !(families[i].queueFlags & VK_QUEUE_GRAPHICS_BIT)) continue;
+        }
+        mQueueFamily = i, found = true;
+    }
+    if (!found)
+        fail(ErrorCategory::Vulkan, mProperties.deviceName,
+             mSurface ? ": no queue that computes, draws and presents to the window"
+                      : ": no compute queue");
+}
+
+void Context::createDevice() {
+    const float priority = 1.0f;
+    VkDeviceQueueCreateInfo q{VK_STRUCTURE_TYPE_DEVICE_QUEUE_CREATE_INFO};
+    q.queueFamilyIndex = mQueueFamily;
+    q.queueCount = 1;
+    q.pQueuePriorities = &priority;
+    VkDeviceCreateInfo d{VK_STRUCTURE_TYPE_DEVICE_CREATE_INFO};
+    d.queueCreateInfoCount = 1;
+    d.pQueueCreateInfos = &q;
+    const char* swapchain = VK_KHR_SWAPCHAIN_EXTENSION_NAME;
+    if (mSurface) {
+        d.enabledExtensionCount = 1;
+        d.ppEnabledExtensionNames = &swapchain;
+    }
+    check(vkCreateDevice(mPhysical, &d, nullptr, &mDevice), "vkCreateDevice");
+    vkGetDeviceQueue(mDevice, mQueueFamily, 0, &mQueue);
+    VkCommandPoolCreateInfo pool{VK_STRUCTURE_TYPE_COMMAND_POOL_CREATE_INFO};
+    pool.queueFamilyIndex = mQueueFamily;
+    pool.flags = VK_COMMAND_POOL_CREATE_RESET_COMMAND_BUFFER_BIT;
+    check(vkCreateCommandPool(mDevice, &pool, nullptr, &mPool), "vkCreateCommandPool");
 }
 
 Context::~Context() {

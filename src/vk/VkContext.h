@@ -64,6 +64,14 @@ public:
     void reportValidation(const char* message, bool error);
 
 private:
+    /// The debug messenger that reports validation messages to reportValidation.
+    void createMessenger();
+    /// mPhysical as @p choice names it, with its properties and driver id.
+    void choosePhysicalDevice(const DeviceChoice& choice);
+    /// The first family that computes (and draws and presents, with a surface).
+    void chooseQueueFamily();
+    /// The device with one queue of mQueueFamily, the queue and its command pool.
+    void createDevice();
     void destroy();
 
     VkInstance mInstance = VK_NULL_HANDLE;

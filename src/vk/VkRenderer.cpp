@@ -42,6 +42,16 @@ using store::LevelLayout;
 /// The three baked rows (data, gradient, curvature map) of LUT_SIZE rgba32f texels.
 constexpr size_t LUT_BYTES = size_t(LUT_SIZE) * 3 * 4 * sizeof(float);
 
+/// The descriptor type of each of the shader's bindings (BINDING_PARAMS ... BINDING_SKIP_MAP).
+constexpr uint32_t BINDINGS = 12;
+constexpr VkDescriptorType DESCRIPTOR_TYPES[BINDINGS] = {
+    VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER,         VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER,
+    VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER,
+    VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE,
+    VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,         VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER,
+    VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,         VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,
+    VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,         VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER};
+
 gpu::vec4 v4(double x, double y, double z, double w) {
     return {float(x), float(y), float(z), float(w)};
 }
@@ -153,6 +163,16 @@ struct VolumeRenderer::Impl : stream::AtlasBackend {
     void initParams();
     /// Sampler, layouts, the specialised compute pipeline, descriptors, timestamp queries.
     void createPipeline();
+    /// The linear sampler and the nearest one (integer images).
+    void createSamplers();
+    /// The descriptor set layout of the shader's bindings and the pipeline layout.
+    void createLayouts();
+    /// The shader module and the compute pipeline, specialised for this scene.
+    void createComputePipeline();
+    /// The descriptor pool and its one set.
+    void allocateDescriptorSet();
+    /// Points every binding of the set at its buffer or image.
+    void writeDescriptors();
     /// Bakes @p transfer into the LUT and 2D-table images and the parameters that depend on it.
     void uploadTables(const TransferFunction& transfer, bool first);
     void setLevel(int level);
@@ -161,6 +181,12 @@ struct VolumeRenderer::Impl : stream::AtlasBackend {
     /// Passes of a frame for @p camera: a new frame when @p restart or the camera changed,
     /// else the current one goes on; at most @p maxPasses (0: until no ray waits).
     Image render(const Camera& camera, RenderStats& st, bool restart, int maxPasses, bool& done);
+    /// A new frame for @p camera: its level, parameters and rays.
+    void startFrame(const Camera& camera);
+    /// One pass of the frame at @p level: dispatch, then load the bricks its rays requested.
+    void runPass(int level, RenderStats& st);
+    /// dispatch(level) while the bricks left over from the last pass are decoded on the host.
+    void dispatchWithPrefetch(int level);
     /// One dispatch of the frame's rays (with the skip map first when it changed).
     void dispatch(int level);
     /// The output image, read back.
@@ -356,6 +382,18 @@ void VolumeRenderer::Impl::initParams() {
 }
 
 void VolumeRenderer::Impl::createPipeline() {
+    createSamplers();
+    createLayouts();
+    createComputePipeline();
+    allocateDescriptorSet();
+    writeDescriptors();
+    VkQueryPoolCreateInfo qpi{VK_STRUCTURE_TYPE_QUERY_POOL_CREATE_INFO};
+    qpi.queryType = VK_QUERY_TYPE_TIMESTAMP;
+    qpi.queryCount = 2;
+    check(vkCreateQueryPool(ctx.device(), &qpi, nullptr, &R.queries), "query pool");
+}
+
+void VolumeRenderer::Impl::createSamplers() {
     VkSamplerCreateInfo si{VK_STRUCTURE_TYPE_SAMPLER_CREATE_INFO};
     si.magFilter = si.minFilter = VK_FILTER_LINEAR;  // texelFetch ignores it (shader filter)
     si.mipmapMode = VK_SAMPLER_MIPMAP_MODE_NEAREST;
@@ -363,17 +401,12 @@ void VolumeRenderer::Impl::createPipeline() {
     check(vkCreateSampler(ctx.device(), &si, nullptr, &R.sampler), "vkCreateSampler");
     si.magFilter = si.minFilter = VK_FILTER_NEAREST;
     check(vkCreateSampler(ctx.device(), &si, nullptr, &R.nearest), "vkCreateSampler");
-    constexpr uint32_t BINDINGS = 12;
-    const VkDescriptorType types[BINDINGS] = {
-        VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER,         VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER,
-        VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER,
-        VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE,
-        VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,         VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER,
-        VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,         VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,
-        VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,         VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER};
+}
+
+void VolumeRenderer::Impl::createLayouts() {
     std::vector<VkDescriptorSetLayoutBinding> bindings;
     for (uint32_t b = 0; b < BINDINGS; ++b)
-        bindings.push_back({b, types[b], 1, VK_SHADER_STAGE_COMPUTE_BIT, nullptr});
+        bindings.push_back({b, DESCRIPTOR_TYPES[b], 1, VK_SHADER_STAGE_COMPUTE_BIT, nullptr});
     VkDescriptorSetLayoutCreateInfo li{VK_STRUCTURE_TYPE_DESCRIPTOR_SET_LAYOUT_CREATE_INFO};
     li.bindingCount = uint32_t(bindings.size());
     li.pBindings = bindings.data();
@@ -382,6 +415,9 @@ void VolumeRenderer::Impl::createPipeline() {
     pli.setLayoutCount = 1;
     pli.pSetLayouts = &R.setLayout;
     check(vkCreatePipelineLayout(ctx.device(), &pli, nullptr, &R.pipelineLayout), "pipeline layout");
+}
+
+void VolumeRenderer::Impl::createComputePipeline() {
     VkShaderModuleCreateInfo smi{VK_STRUCTURE_TYPE_SHADER_MODULE_CREATE_INFO};
     smi.codeSize = sizeof(spv_raycast);
     smi.pCode = spv_raycast;
@@ -406,7 +442,9 @@ void VolumeRenderer::Impl::createPipeline() {
     cpi.layout = R.pipelineLayout;
     check(vkCreateComputePipelines(ctx.device(), VK_NULL_HANDLE, 1, &cpi, nullptr, &R.pipeline),
           "compute pipeline");
+}
 
+void VolumeRenderer::Impl::allocateDescriptorSet() {
     VkDescriptorPoolSize sizes[5] = {{VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER, 1},
                                      {VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, 4},
                                      {VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER, 1},
@@ -422,6 +460,9 @@ void VolumeRenderer::Impl::createPipeline() {
     dai.descriptorSetCount = 1;
     dai.pSetLayouts = &R.setLayout;
     check(vkAllocateDescriptorSets(ctx.device(), &dai, &set), "descriptor set");
+}
+
+void VolumeRenderer::Impl::writeDescriptors() {
     VkDescriptorBufferInfo bParams{params->buffer, 0, VK_WHOLE_SIZE};
     const VkBufferView vPages = R.texelView(*pageTable, VK_FORMAT_R32_UINT);
     VkDescriptorBufferInfo bCounters{counters->buffer, 0, VK_WHOLE_SIZE};
@@ -440,7 +481,7 @@ void VolumeRenderer::Impl::createPipeline() {
         writes[b].dstSet = set;
         writes[b].dstBinding = b;
         writes[b].descriptorCount = 1;
-        writes[b].descriptorType = types[b];
+        writes[b].descriptorType = DESCRIPTOR_TYPES[b];
     }
     writes[0].pBufferInfo = &bParams;
     writes[1].pTexelBufferView = &vPages;
@@ -455,10 +496,6 @@ void VolumeRenderer::Impl::createPipeline() {
     writes[10].pBufferInfo = &bStates;
     writes[11].pImageInfo = &iSkip;
     vkUpdateDescriptorSets(ctx.device(), BINDINGS, writes.data(), 0, nullptr);
-    VkQueryPoolCreateInfo qpi{VK_STRUCTURE_TYPE_QUERY_POOL_CREATE_INFO};
-    qpi.queryType = VK_QUERY_TYPE_TIMESTAMP;
-    qpi.queryCount = 2;
-    check(vkCreateQueryPool(ctx.device(), &qpi, nullptr, &R.queries), "query pool");
 }
 
 void VolumeRenderer::Impl::uploadTables(const TransferFunction& transfer, bool first) {
@@ -659,18 +696,7 @@ Image VolumeRenderer::Impl::render(const Camera& camera, RenderStats& st, bool r
     const auto start = std::chrono::steady_clock::now();
     const int64_t read0 = processBytesRead();
     const stream::BrickCacheStats cache0 = streamer->cacheStats();
-    if (restart || !frame.active || !(frame.camera == camera)) {
-        frame = Frame{};
-        frame.active = true;
-        frame.camera = camera;
-        frame.level = std::min(
-            stream::chooseLevel(camera, s.width, s.height, geometry, s.lod) + previewLevels,
-            int(m.levels.size()) - 1);
-        setLevel(frame.level);
-        setCamera(camera, frame.level);
-        // Once per frame, not per step.
-        frame.inFrustum = stream::bricksInFrustum(camera, s.width, s.height, m, frame.level);
-    }
+    if (restart || !frame.active || !(frame.camera == camera)) startFrame(camera);
     const int level = frame.level;
     const stream::LevelPlan& plan = streamer->plan(level);
     st.level = level;
@@ -679,69 +705,8 @@ Image VolumeRenderer::Impl::render(const Camera& camera, RenderStats& st, bool r
     st.bricksTransparent = plan.transparent;
     st.bricksVisible = plan.visible;
     st.bricksInFrustum = frame.inFrustum;
-
-    auto* p = static_cast<gpu::RenderParams*>(params->mapped);
-    auto* cnt = static_cast<gpu::Counters*>(counters->mapped);
-    std::vector<int64_t>& leftover = frame.leftover;
-    for (int step = 0; !frame.done && (maxPasses <= 0 || step < maxPasses); ++step) {
-        const int pass = frame.pass++;
-        if (++stamp == 0) {  // the stamp wrapped: old marks could match again
-            std::memset(marks->mapped, 0, size_t(streamer->pageCount()) * 8);
-            stamp = 1;
-        }
-        p->stream.y = int32_t(stamp);
-        p->stream.z = pass == 0 ? 1 : 0;
-        std::memset(cnt, 0, sizeof *cnt);
-        // While the GPU works, decode the bricks that did not fit last time into the host
-        // cache (they are requested again by the rays waiting for them).
-        streamer->trimPrefetch(leftover);
-        std::exception_ptr prefetchError;  // before the task group: it outlives the task
-        tbb::task_group prefetch;
-        if (!leftover.empty())
-            prefetch.run([&] {
-                try {
-                    streamer->decode(level, leftover);
-                } catch (...) {
-                    prefetchError = std::current_exception();
-                }
-            });
-        try {
-            dispatch(level);
-        } catch (...) {
-            prefetch.wait();
-            throw;
-        }
-        prefetch.wait();
-        if (prefetchError) std::rethrow_exception(prefetchError);
-        uint64_t ts[2] = {0, 0};
-        check(vkGetQueryPoolResults(ctx.device(), R.queries, 0, 2, sizeof ts, ts, sizeof(uint64_t),
-                                    VK_QUERY_RESULT_64_BIT | VK_QUERY_RESULT_WAIT_BIT),
-              "timestamps");
-        st.gpuMs += double(ts[1] - ts[0]) * ctx.properties().limits.timestampPeriod * 1e-6;
-        st.samples += int64_t(cnt->counts.x) + (int64_t(cnt->counts.z) << 32);
-        ++st.passes;
-        const std::vector<int64_t> requested =
-            streamer->takeRequests(level, static_cast<const uint32_t*>(marks->mapped), stamp);
-        if (cnt->counts.y == 0) {
-            frame.done = true;
-            break;
-        }
-        // Rays that paused (their trips in the pass ran out) go on in the next pass as they are.
-        if (requested.empty()) {
-            if (cnt->counts.w == 0)
-                fail(ErrorCategory::Internal, cnt->counts.y, " rays wait for bricks but none was requested");
-            leftover.clear();
-            continue;
-        }
-        frame.requested.insert(requested.begin(), requested.end());
-        stream::LoadStats loaded;
-        leftover = streamer->load(level, requested, *this, loaded);
-        st.bricksUploaded += loaded.uploaded;
-        st.bricksEvicted += loaded.evicted;
-        st.uploadBytes += loaded.uploadBytes;
-        st.ioMs += loaded.ioMs;
-        st.uploadMs += loaded.uploadMs;
-    }
+    for (int step = 0; !frame.done && (maxPasses <= 0 || step < maxPasses); ++step)
+        runPass(level, st);
     Image image = readOutput();
     st.bricksRequested = int64_t(frame.requested.size());
     st.bricksLoaded = streamer->cacheStats().misses - cache0.misses;
@@ -751,6 +716,87 @@ Image VolumeRenderer::Impl::render(const Camera& camera, RenderStats& st, bool r
     st.totalMs = 1e3 * seconds(start);
     done = frame.done;
     return image;
+}
+
+void VolumeRenderer::Impl::startFrame(const Camera& camera) {
+    frame = Frame{};
+    frame.active = true;
+    frame.camera = camera;
+    frame.level =
+        std::min(stream::chooseLevel(camera, s.width, s.height, geometry, s.lod) + previewLevels,
+                 int(m.levels.size()) - 1);
+    setLevel(frame.level);
+    setCamera(camera, frame.level);
+    // Once per frame, not per step.
+    frame.inFrustum = stream::bricksInFrustum(camera, s.width, s.height, m, frame.level);
+}
+
+void VolumeRenderer::Impl::runPass(int level, RenderStats& st) {
+    const int pass = frame.pass++;
+    if (++stamp == 0) {  // the stamp wrapped: old marks could match again
+        std::memset(marks->mapped, 0, size_t(streamer->pageCount()) * 8);
+        stamp = 1;
+    }
+    auto* p = static_cast<gpu::RenderParams*>(params->mapped);
+    auto* cnt = static_cast<gpu::Counters*>(counters->mapped);
+    p->stream.y = int32_t(stamp);
+    p->stream.z = pass == 0 ? 1 : 0;
+    std::memset(cnt, 0, sizeof *cnt);
+    dispatchWithPrefetch(level);
+    uint64_t ts[2] = {0, 0};
+    check(vkGetQueryPoolResults(ctx.device(), R.queries, 0, 2, sizeof ts, ts, sizeof(uint64_t),
+                                VK_QUERY_RESULT_64_BIT | VK_QUERY_RESULT_WAIT_BIT),
+          "timestamps");
+    st.gpuMs += double(ts[1] - ts[0]) * ctx.properties().limits.timestampPeriod * 1e-6;
+    st.samples += int64_t(cnt->counts.x) + (int64_t(cnt->counts.z) << 32);
+    ++st.passes;
+    const std::vector<int64_t> requested =
+        streamer->takeRequests(level, static_cast<const uint32_t*>(marks->mapped), stamp);
+    if (cnt->counts.y == 0) {
+        frame.done = true;
+        return;
+    }
+    // Rays that paused (their trips in the pass ran out) go on in the next pass as they are.
+    if (requested.empty()) {
+        if (cnt->counts.w == 0)
+            fail(ErrorCategory::Internal, cnt->counts.y,
+                 " rays wait for bricks but none was requested");
+        frame.leftover.clear();
+        return;
+    }
+    frame.requested.insert(requested.begin(), requested.end());
+    stream::LoadStats loaded;
+    frame.leftover = streamer->load(level, requested, *this, loaded);
+    st.bricksUploaded += loaded.uploaded;
+    st.bricksEvicted += loaded.evicted;
+    st.uploadBytes += loaded.uploadBytes;
+    st.ioMs += loaded.ioMs;
+    st.uploadMs += loaded.uploadMs;
+}
+
+void VolumeRenderer::Impl::dispatchWithPrefetch(int level) {
+    std::vector<int64_t>& leftover = frame.leftover;
+    // While the GPU works, decode the bricks that did not fit last time into the host
+    // cache (they are requested again by the rays waiting for them).
+    streamer->trimPrefetch(leftover);
+    std::exception_ptr prefetchError;  // before the task group: it outlives the task
+    tbb::task_group prefetch;
+    if (!leftover.empty())
+        prefetch.run([&] {
+            try {
+                streamer->decode(level, leftover);
+            } catch (...) {
+                prefetchError = std::current_exception();
+            }
+        });
+    try {
+        dispatch(level);
+    } catch (...) {
+        prefetch.wait();
+        throw;
+    }
+    prefetch.wait();
+    if (prefetchError) std::rethrow_exception(prefetchError);
 }
 
 Image VolumeRenderer::Impl::readOutput() {

@@ -138,6 +138,11 @@ TEST(ConvertCli, RealRawFamilyDataConverts) {
         for (int a = 0; a < 3; ++a) EXPECT_DOUBLE_EQ(m.spacingMm[size_t(a)], c.spacing[size_t(a)]);
         EXPECT_EQ(m.valueRange, c.range) << c.args;
         EXPECT_GT(m.levels.size(), 1u);
+        // The source's file name, not its path (paths carry user and project names).
+        EXPECT_EQ(m.source.find('/'), std::string::npos) << m.source;
+        if (n == 1) {
+            EXPECT_EQ(m.source, "HeadMRVolume.mhd");
+        }
     }
 }
 
@@ -231,4 +236,32 @@ TEST(ConvertCli, InterruptLeavesNoPartialStore) {
     ASSERT_TRUE(WIFEXITED(status));
     EXPECT_NE(WEXITSTATUS(status), 0);
     EXPECT_TRUE(fs::is_empty(dir.path())) << "a partial store was left behind";
+}
+
+TEST(ConvertCli, TheNextConversionRemovesThePartialStoreOfAKilledOne) {
+    // SIGKILL (or the OOM killer, or a power cut) gives a conversion no chance to clean up.
+    test::TempDir dir;
+    const std::string out = (dir / "k.volcast").string();
+    const pid_t pid = fork();
+    if (pid == 0) {
+        execl(VOLCAST_BINARY, VOLCAST_BINARY, "convert", "synthetic:marschner-lobb:320", "-q", "-o",
+              out.c_str(), nullptr);
+        _exit(127);
+    }
+    bool started = false;
+    for (int i = 0; i < 6000 && !started; ++i) {
+        usleep(10000);
+        for (const auto& e : fs::directory_iterator(dir.path()))
+            started =
+                started || e.path().filename().string().find(".partial-") != std::string::npos;
+    }
+    kill(pid, SIGKILL);
+    waitpid(pid, nullptr, 0);
+    ASSERT_TRUE(started) << "the conversion never started";
+    ASSERT_FALSE(fs::is_empty(dir.path()));  // what the killed process left
+    const CommandResult r = volcastCommand("convert synthetic:shepp-logan:32 -o " + q(out));
+    ASSERT_EQ(r.exitCode, 0) << r.output;
+    EXPECT_THAT(r.output, HasSubstr("no longer runs"));
+    ASSERT_EQ(std::distance(fs::directory_iterator(dir.path()), fs::directory_iterator()), 1);
+    EXPECT_TRUE(fs::is_directory(out));
 }

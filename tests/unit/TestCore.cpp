@@ -7,10 +7,14 @@
 
 #include <gmock/gmock.h>
 
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <fstream>
 #include <optional>
 
 using namespace volcast;
+namespace fs = std::filesystem;
 
 TEST(ByteSize, ParsesUnits) {
     EXPECT_EQ(parseBytes("4096", "x"), 4096);
@@ -66,6 +70,35 @@ TEST(OutputPath, RefusesMissingOrReadOnlyFolder) {
                                                      std::filesystem::perms::owner_exec);
         EXPECT_THROW(OutputPath(dir / "ro/out", false), Error);
     }
+}
+
+TEST(OutputPath, RemovesPartialOutputsOfProcessesThatNoLongerRun) {
+    // What a conversion killed outright leaves: its partial folder. The next output to the same
+    // path removes it (and its ".old"), but not one of a live process, another machine's or
+    // another output's.
+    test::TempDir dir;
+    const fs::path target = dir / "out.volcast";
+    std::string prefix =
+        OutputPath(target, false).temp().filename().string();  // ".out.volcast.partial-HOST-PID"
+    prefix.resize(prefix.rfind('-') + 1);
+    const pid_t child = ::fork();
+    if (child == 0) ::_exit(0);
+    ASSERT_GT(child, 0);
+    ::waitpid(child, nullptr, 0);  // a pid that no longer runs
+    const std::string dead = std::to_string(child);
+    for (const std::string& name :
+         {prefix + dead, prefix + dead + ".old", prefix + "1",
+          std::string(".out.volcast.partial-elsewhere-") + dead,
+          ".other.volcast" + prefix.substr(std::string(".out.volcast").size()) + dead}) {
+        fs::create_directory(dir / name);
+        std::ofstream(dir / name / "chunk.vdb") << "partial";
+    }
+    OutputPath next(target, false);
+    EXPECT_FALSE(fs::exists(dir / (prefix + dead)));
+    EXPECT_FALSE(fs::exists(dir / (prefix + dead + ".old")));
+    EXPECT_TRUE(fs::exists(dir / (prefix + "1")));  // init runs
+    EXPECT_TRUE(fs::exists(dir / (".out.volcast.partial-elsewhere-" + dead)));
+    EXPECT_EQ(std::distance(fs::directory_iterator(dir.path()), fs::directory_iterator()), 3);
 }
 
 TEST(OutputPath, TextFileIsWholeOrAbsent) {
