@@ -107,7 +107,7 @@ volcast_module(store
             src/store/StoreReader.cpp src/store/BrickStats.cpp
             src/store/VdbFile.cpp
             src/store/Histogram2D.cpp src/store/MagnitudeHistogram.cpp
-    PUBLIC volcast::core nlohmann_json::nlohmann_json
+    PUBLIC volcast::core volcast::classify nlohmann_json::nlohmann_json
     PRIVATE OpenVDB::openvdb TBB::tbb)
 target_precompile_headers(volcast_store PRIVATE src/store/OpenVdbPch.h)
 set_source_files_properties(src/store/BrickStats.cpp PROPERTIES

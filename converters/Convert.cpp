@@ -211,7 +211,9 @@ ConvertSummary convertToStore(VolumeSource& source, const std::filesystem::path&
     store::StoreManifest m;
     m.brickSize = options.brickSize;
     m.chunkBricks = options.chunkBricks;
-    m.channels = {store::Channel::Density, store::Channel::GradientMagnitude};
+    // The gradient magnitude is derived where it is read (StoreReader): only its per-brick
+    // ranges and percentiles are stored.
+    m.channels = {store::Channel::Density};
     if (options.storeGradient) m.channels.push_back(store::Channel::Gradient);
     m.gradientEstimator = toString(options.estimator);
     if (options.estimator == GradientEstimator::Adaptive)

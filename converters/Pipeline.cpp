@@ -152,7 +152,8 @@ void LevelBuilder::processSlab() {
                         const int64_t x1 = x0 + b.extent[0];
                         const int64_t xa = std::max<int64_t>(x0, 1), xb = std::min(x1, nx - 1);
                         for (int64_t x = x0; x < xa; ++x) generic(v + size_t(x - x0), x, y, z);
-                        // Row-relative pointers: element i is voxel x = x0 + i.
+                        // Row-relative pointers: element i is voxel x = x0 + i. The magnitude
+                        // is gradientMagnitude()'s float expression, written out to vectorise.
                         float* gm = b.gradientMagnitude.data() + v;
                         const float *r = row + x0, *rym = ym + x0, *ryp = yp + x0,
                                     *rzm = zm + x0, *rzp = zp + x0;

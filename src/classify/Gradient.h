@@ -210,8 +210,12 @@ private:
     std::vector<float> mResiduals;
 };
 
-/// |g| in double, saturated to float.
+/// |g|: in float, the expression the converter's vectorised loop evaluates (so that a magnitude
+/// derived from a stored gradient equals the one summarised at conversion), and in double
+/// saturated to float where the float sum overflows (extreme data), so it is always finite.
 inline float gradientMagnitude(const std::array<float, 3>& g) {
+    const float m = std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
+    if (std::isfinite(m)) return m;
     const double x = g[0], y = g[1], z = g[2];
     return saturateToFloat(std::sqrt(x * x + y * y + z * z));
 }

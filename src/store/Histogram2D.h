@@ -2,7 +2,10 @@
 /// @file Histogram2D.h
 /// The joint histogram of density and gradient magnitude of one level: what a 2D transfer
 /// function editor draws under its widgets (Kniss et al.), and what the viewer's 2D TF panel
-/// shows. Reads one brick at a time, so memory does not grow with the store.
+/// shows. With a gradient-magnitude channel (stored, or derived from stored gradients) it reads
+/// one brick at a time; otherwise it reads the level whole and computes the magnitude as the
+/// converter did, so it is meant for levels of a few M voxels (the viewer takes the finest of at
+/// most 4 M).
 
 #include "store/StoreReader.h"
 

@@ -12,10 +12,15 @@ using nlohmann::json;
 
 namespace volcast::store {
 
-bool StoreManifest::hasChannel(Channel c) const {
+bool StoreManifest::storesChannel(Channel c) const {
     for (Channel x : channels)
         if (x == c) return true;
     return false;
+}
+
+bool StoreManifest::hasChannel(Channel c) const {
+    return storesChannel(c) ||
+           (c == Channel::GradientMagnitude && storesChannel(Channel::Gradient));
 }
 
 std::array<double, 16> levelIndexToWorld(const StoreManifest& m, int level) {

@@ -62,6 +62,10 @@ struct StoreManifest {
     Histogram histogram;
     std::vector<LevelInfo> levels;
 
+    /// Whether the store stores @p c.
+    bool storesChannel(Channel c) const;
+    /// Whether StoreReader reads @p c: a stored channel, or the gradient magnitude derived from
+    /// a stored gradient.
     bool hasChannel(Channel c) const;
 };
 

@@ -1,5 +1,6 @@
 #include "store/StoreReader.h"
 
+#include "classify/Gradient.h"
 #include "core/Error.h"
 #include "store/VdbUtil.h"
 
@@ -44,6 +45,9 @@ struct StoreReader::Impl {
     static constexpr size_t MAX_OPEN_CHUNKS = 64;
 
     std::shared_ptr<OpenChunk> chunk(int level, const Index3& chunk, const Index3& brick);
+    /// Reads the stored grid of @p channel of @p brick (extent voxels) into @p out.
+    void readStored(int level, Channel channel, const Index3& brick, const Index3& extent,
+                    std::vector<float>& out);
 };
 
 std::shared_ptr<OpenChunk> StoreReader::Impl::chunk(int level, const Index3& c,
@@ -135,14 +139,25 @@ void StoreReader::readBrick(int level, Channel channel, const Index3& brick,
     const LevelLayout& layout = m.levels[size_t(level)].layout;
     for (int a = 0; a < 3; ++a) CHECK(brick[a] >= 0 && brick[a] < layout.bricks[a]);
     const Index3 extent = brickExtent(layout, m.brickSize, brick);
-    const int comps = channelComponents(channel);
     const size_t n = size_t(extent[0] * extent[1] * extent[2]);
     const float background = channel == Channel::Density ? float(m.background.value_or(0.0)) : 0.0f;
-    out.assign(n * size_t(comps), background);
+    out.assign(n * size_t(channelComponents(channel)), background);
     if (brickSummary(level, brick).empty) return;
+    if (channel == Channel::GradientMagnitude && !m.storesChannel(channel)) {
+        // Derived from the stored gradient, with the converter's own magnitude rule.
+        std::vector<float> g(3 * n, 0.0f);
+        mImpl->readStored(level, Channel::Gradient, brick, extent, g);
+        for (size_t i = 0; i < n; ++i)
+            out[i] = gradientMagnitude({g[3 * i], g[3 * i + 1], g[3 * i + 2]});
+        return;
+    }
+    mImpl->readStored(level, channel, brick, extent, out);
+}
 
-    const Index3 chunk = chunkOf(brick, m.chunkBricks);
-    auto open = mImpl->chunk(level, chunk, brick);
+void StoreReader::Impl::readStored(int level, Channel channel, const Index3& brick,
+                                   const Index3& extent, std::vector<float>& out) {
+    const Index3 c = chunkOf(brick, manifest.chunkBricks);
+    auto open = chunk(level, c, brick);
     const std::string name = brickGridName(channel, brick);
     openvdb::GridBase::Ptr grid;
     {
@@ -150,12 +165,12 @@ void StoreReader::readBrick(int level, Channel channel, const Index3& brick,
         try {
             grid = open->file->readGrid(name);
         } catch (const std::exception& e) {  // OpenVDB, stream and Blosc errors alike
-            fail(ErrorCategory::Format, (mImpl->folder / chunkPath(level, chunk)).string(),
+            fail(ErrorCategory::Format, (folder / chunkPath(level, c)).string(),
                  ": cannot read brick ", brick[0], ",", brick[1], ",", brick[2], " of level ",
                  level, " (grid ", name, ": ", e.what(), ")");
         }
     }
-    const CoordBBox box = brickBox(brick, extent, m.brickSize);
+    const CoordBBox box = brickBox(brick, extent, manifest.brickSize);
     if (channel == Channel::Gradient) {
         auto g = openvdb::gridPtrCast<Vec3SGrid>(grid);
         if (!g) fail(ErrorCategory::Format, name, ": not a Vec3f grid");

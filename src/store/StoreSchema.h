@@ -27,7 +27,10 @@
 namespace volcast::store {
 
 constexpr const char* FORMAT_NAME = "volcast-brick-store";
-constexpr int FORMAT_VERSION = 1;
+/// Version 2 stores no gradient-magnitude grids: it is derived from the gradient channel when
+/// a store has one, and its per-brick ranges and percentiles stay in the summary and manifest.
+/// Version 1 stores (with those grids) are read as before.
+constexpr int FORMAT_VERSION = 2;
 constexpr const char* MANIFEST_FILE = "manifest.json";
 constexpr const char* SUMMARY_FILE = "summary.vdb";
 

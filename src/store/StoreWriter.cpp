@@ -148,7 +148,8 @@ void StoreWriter::writeChunk(int level, const Index3& chunk,
     auto transform = vdb::levelTransform(m.levels[size_t(level)].indexToWorld);
     const bool dense = !m.background.has_value();
     const float background = float(m.background.value_or(0.0));
-    const bool withGradient = m.hasChannel(Channel::Gradient);
+    const bool withGradient = m.storesChannel(Channel::Gradient);
+    const bool withMagnitude = m.storesChannel(Channel::GradientMagnitude);
 
     openvdb::GridPtrVec grids;
     struct Summary {
@@ -185,14 +186,16 @@ void StoreWriter::writeChunk(int level, const Index3& chunk,
         tagGrid(*density, Channel::Density, level, b.brick, m.units, s.density);
         grids.push_back(density);
 
-        auto gmag = FloatGrid::create(0.0f);
-        fillBrick(
-            gmag->tree(), origin, b.extent, [&](size_t i) { return b.gradientMagnitude[i]; },
-            [&](size_t i) { return b.gradientMagnitude[i] != 0.0f; });
-        gmag->setTransform(transform);
-        tagGrid(*gmag, Channel::GradientMagnitude, level, b.brick,
-                channelUnits(Channel::GradientMagnitude, m.units), s.gmag);
-        grids.push_back(gmag);
+        if (withMagnitude) {
+            auto gmag = FloatGrid::create(0.0f);
+            fillBrick(
+                gmag->tree(), origin, b.extent, [&](size_t i) { return b.gradientMagnitude[i]; },
+                [&](size_t i) { return b.gradientMagnitude[i] != 0.0f; });
+            gmag->setTransform(transform);
+            tagGrid(*gmag, Channel::GradientMagnitude, level, b.brick,
+                    channelUnits(Channel::GradientMagnitude, m.units), s.gmag);
+            grids.push_back(gmag);
+        }
 
         if (withGradient) {
             auto grad = Vec3SGrid::create(openvdb::Vec3s(0.0f));

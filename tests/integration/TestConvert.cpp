@@ -187,8 +187,8 @@ TEST(ConvertCli, MemoryIsBoundedByTheChunkSlabNotTheScan) {
 
 TEST(ConvertCli, ExportWritesOneVdbThatOpenVdbToolsRead) {
     test::TempDir dir;
-    const CommandResult c = volcastCommand("convert synthetic:shepp-logan:40 -q -o " +
-                                           q(dir / "p.volcast"));
+    const CommandResult c = volcastCommand(
+        "convert synthetic:shepp-logan:40 --store-gradient -q -o " + q(dir / "p.volcast"));
     ASSERT_EQ(c.exitCode, 0) << c.output;
     const CommandResult e =
         volcastCommand("export " + q(dir / "p.volcast") + " -o " + q(dir / "p.vdb"));
@@ -204,7 +204,7 @@ TEST(ConvertCli, ExportWritesOneVdbThatOpenVdbToolsRead) {
     while ((n = fread(buf, 1, sizeof buf, p)) > 0) out.append(buf, n);
     ASSERT_EQ(pclose(p), 0) << out;
     EXPECT_THAT(out, HasSubstr("density"));
-    EXPECT_THAT(out, HasSubstr("gradient_magnitude"));
+    EXPECT_THAT(out, HasSubstr("Name: gradient"));  // the stored channels
     // vdb_print -l lists "active voxel count" per grid; the density grid's must match.
     EXPECT_THAT(out, HasSubstr(std::to_string(active))) << out;
 }

@@ -11,6 +11,7 @@
 #include "vk/VkContext.h"
 #include "vk/VkRenderer.h"
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 
@@ -422,7 +423,7 @@ TEST(Streaming, FarCameraUsesACoarseLevel) {
 TEST(Streaming, BytesReadFollowTheWorkingSetNotTheStoreSize) {
     test::TempDir dir;
     const auto small = ballStore(dir.path(), 48, "ball48");
-    const auto large = ballStore(dir.path(), 128, "ball128");
+    const auto large = ballStore(dir.path(), 160, "ball160");
     const TransferFunction bone = parseTransferFunction(BONE, "bone");
     RenderSettings s;
     s.lod = 0;  // full resolution
@@ -603,4 +604,42 @@ TEST(Streaming, ThePreviewLevelSurvivesATfThatRebuildsTheRenderer) {
     renderer.setTransferFunction(parseTransferFunction(SCENES[2].tf, "curvature"));
     renderer.render(s.camera, &after);
     EXPECT_EQ(after.level, 1);
+}
+
+TEST(Streaming, FormatOneStoresReadAndRenderAsFormatTwo) {
+    // tests/data holds a format-1 store (its gradient magnitude stored as grids) of
+    // `volcast convert synthetic:shepp-logan:16 --brick-size 16 --store-gradient`; format 2
+    // derives the magnitude from the stored gradient. Both read the same voxels, and render
+    // the same images on the GPU and in the reference.
+    test::TempDir dir;
+    const auto v1 =
+        std::filesystem::path(VOLCAST_SOURCE_DIR) / "tests/data/store-v1-shepp-logan-16.volcast";
+    const auto v2 = dir / "v2.volcast";
+    ASSERT_EQ(test::volcastCommand(
+                  "convert synthetic:shepp-logan:16 --brick-size 16 --store-gradient -q -o " +
+                  test::q(v2))
+                  .exitCode,
+              0);
+    store::StoreReader a(v1), b(v2);
+    ASSERT_EQ(a.manifest().formatVersion, 1);
+    ASSERT_TRUE(a.manifest().storesChannel(store::Channel::GradientMagnitude));
+    ASSERT_EQ(b.manifest().formatVersion, store::FORMAT_VERSION);
+    ASSERT_FALSE(b.manifest().storesChannel(store::Channel::GradientMagnitude));
+    ASSERT_EQ(a.manifest().levels.size(), b.manifest().levels.size());
+    for (int l = 0; l < int(a.manifest().levels.size()); ++l)
+        for (store::Channel c :
+             {store::Channel::Density, store::Channel::Gradient, store::Channel::GradientMagnitude})
+            EXPECT_EQ(a.readLevel(l, c), b.readLevel(l, c))
+                << "level " << l << " " << store::channelName(c);
+    for (const Scene& scene : SCENES) {
+        SCOPED_TRACE(scene.name);
+        const TransferFunction tf = parseTransferFunction(scene.tf, scene.name);
+        const RenderSettings s = view(scene.gradient);
+        const Image ia = vk::renderVulkan(context(), a, tf, s),
+                    ib = vk::renderVulkan(context(), b, tf, s);
+        EXPECT_EQ(compareImages(ia, ib).maxAbs, 0.0);
+        EXPECT_GT(*std::max_element(ia.rgba.begin(), ia.rgba.end()),
+                  0.05f);  // the phantom is in view
+        EXPECT_EQ(compareImages(renderReference(a, tf, s), renderReference(b, tf, s)).maxAbs, 0.0);
+    }
 }

@@ -170,9 +170,9 @@ TEST(BrickStore, PyramidLevelsAreBoxFilteredWithTheirOwnGradients) {
 
 TEST(BrickStore, BytesReadGrowWithBricksRequestedNotWithStore) {
     test::TempDir dir;
-    // 128^3 dense noise-like data (incompressible enough) in chunks of 4x4x1 bricks of 32.
+    // 128^2 x 256 dense noise-like data (incompressible enough) in chunks of 4x4x1 bricks of 32.
     auto src = synth::makeFunctionSource(
-        {128, 128, 128}, {1, 1, 1}, DType::Float32,
+        {128, 128, 256}, {1, 1, 1}, DType::Float32,
         [](int64_t i, int64_t j, int64_t k) {
             return double((i * 7919 + j * 104729 + k * 1299709) % 1000) + 1;
         },
@@ -256,6 +256,7 @@ TEST(Convert, NanPolicyIsHonoured) {
     EXPECT_TRUE(std::filesystem::is_empty(dir.path()));  // nothing left behind
     ConvertOptions o;
     o.nanPolicy = NanPolicy::Background;
+    o.storeGradient = true;  // to read the magnitudes back
     auto again = make();
     const auto s = convertToStore(*again, dir / "y.volcast", o);
     EXPECT_EQ(s.nanVoxelsReplaced, 2);

@@ -60,11 +60,12 @@ TEST(AtlasSlots, TouchInsideABatchKeepsItsSlotsPinned) {
 namespace {
 /// A dense float32 store (no background) of @p f in 8^3 bricks at @p path.
 std::filesystem::path denseStore(const std::filesystem::path& path, std::array<int64_t, 3> dims,
-                                 synth::VoxelFunction f) {
+                                 synth::VoxelFunction f, bool storeGradient = false) {
     auto src = synth::makeFunctionSource(dims, {1, 1, 1}, DType::Float32, std::move(f), "ramp");
     ConvertOptions o;
     o.brickSize = 8;
     o.background.reset();
+    o.storeGradient = storeGradient;
     convertToStore(*src, path, o);
     return path;
 }
@@ -171,6 +172,11 @@ TEST(Histogram2D, CountsEveryVoxelAtItsValueAndGradientMagnitude) {
     EXPECT_EQ(topRow, total);  // every voxel in the top gradient bin
     EXPECT_EQ(h.at(0, 3), 64);   // x = 0: value 0
     EXPECT_EQ(h.at(15, 3), 64);  // x = 15: value 30, the last bin
+    // With stored gradients the magnitudes come brick by brick from them: the same counts.
+    store::StoreReader withGradient(denseStore(
+        dir / "rampg.volcast", {16, 8, 8},
+        [](int64_t i, int64_t, int64_t) { return 2.0 * double(i); }, true));
+    EXPECT_EQ(store::histogram2D(withGradient, 0, 16, 4).counts, h.counts);
 
     // A sparse store: empty bricks count at (background, 0) without being read.
     auto ball = synth::makeFunctionSource({32, 32, 32}, {1, 1, 1}, DType::Int16,
