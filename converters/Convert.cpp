@@ -93,11 +93,17 @@ struct ValueStats {
     double max = -std::numeric_limits<double>::infinity();
 };
 
-/// Voxel value statistics of level 0: range, histogram, NaN handling, float rounding.
+/// Voxel value statistics of level 0: range, histogram, NaN handling, the background range,
+/// float rounding. Replacements happen here, before any gradient or level is computed, so that
+/// the store is consistent with the values it holds.
 class InputScanner {
 public:
-    InputScanner(const VolumeInfo& info, NanPolicy policy, float nanReplacement)
-        : mInfo(info), mPolicy(policy), mReplacement(nanReplacement) {
+    InputScanner(const VolumeInfo& info, NanPolicy policy, float replacement,
+                 std::optional<std::array<double, 2>> backgroundRange)
+        : mInfo(info),
+          mPolicy(policy),
+          mReplacement(replacement),
+          mBackgroundRange(backgroundRange) {
         const DType t = info.dtype;
         // 8/16-bit data: an exact table of every value, rebinned at the end.
         mExactTable = dtypeSize(t) <= 2 && t != DType::Float32 && t != DType::Float64;
@@ -113,6 +119,7 @@ public:
     void observeRange(const std::vector<float>& p) {
         for (float v : p) {
             if (!std::isfinite(v)) continue;  // reported (or replaced) in the main pass
+            if (inBackgroundRange(v)) v = mReplacement;
             mRange.min = std::min(mRange.min, double(v));
             mRange.max = std::max(mRange.max, double(v));
         }
@@ -136,6 +143,9 @@ public:
                          "; ", optionName("nan"), " background replaces non-finite values");
                 v = mReplacement;
                 ++mNanReplaced;
+            } else if (inBackgroundRange(v)) {
+                v = mReplacement;
+                ++mRangeReplaced;
             }
             if (mExactTable) {
                 ++mTable[size_t(int64_t(v) + mTableOffset)];
@@ -174,14 +184,24 @@ public:
         m.histogram.max = mRange.max;
         m.histogram.counts = mBins;
         m.nanVoxelsReplaced = mNanReplaced;
+        m.backgroundRange = mBackgroundRange;
+        m.backgroundRangeVoxels = mRangeReplaced;
     }
 
     int64_t nanReplaced() const { return mNanReplaced; }
+    int64_t rangeReplaced() const { return mRangeReplaced; }
 
 private:
+    bool inBackgroundRange(float v) const {
+        return mBackgroundRange && double(v) >= (*mBackgroundRange)[0] &&
+               double(v) <= (*mBackgroundRange)[1];
+    }
+
     const VolumeInfo& mInfo;
     NanPolicy mPolicy;
     float mReplacement;
+    std::optional<std::array<double, 2>> mBackgroundRange;
+    int64_t mRangeReplaced = 0;
     bool mExactTable = false;
     int64_t mTableOffset = 0;
     std::vector<int64_t> mTable;
@@ -190,7 +210,45 @@ private:
     int64_t mNanReplaced = 0;
 };
 
+/// A background range needs a background value, and an integer source one of its own values
+/// (the exact histogram of 8- and 16-bit data counts every stored value).
+void checkBackgroundRange(const ConvertOptions& o, const VolumeInfo& info) {
+    if (!o.backgroundRange) return;
+    const auto [lo, hi] = *o.backgroundRange;
+    if (!(lo <= hi) || std::isnan(hi) || !std::isfinite(hi))
+        fail(ErrorCategory::Usage, optionName("background-range"), " ", lo, ",", hi,
+             ": needs LO <= HI, HI finite");
+    if (!o.background)
+        fail(ErrorCategory::Usage, optionName("background-range"),
+             " needs a background value (not ", optionName("background"), " none)");
+    const double b = *o.background;
+    const auto [tmin, tmax] = dtypeLimits(info.dtype);
+    if (dtypeIsInteger(info.dtype) && (b != std::floor(b) || b < tmin || b > tmax))
+        fail(ErrorCategory::Usage, info.source, ": the background value ", b, " is not a ",
+             toString(info.dtype), " value", ", so voxels in the background range cannot take it");
+}
+
 }  // namespace
+
+std::optional<BackgroundSuggestion> suggestBackgroundRange(const store::StoreManifest& m) {
+    const auto& counts = m.histogram.counts;
+    const int64_t voxels = m.levels.empty() ? 0 : m.levels[0].layout.voxelCount();
+    if (m.backgroundRange || counts.empty() || voxels == 0 ||
+        double(m.levels[0].activeVoxels) <= 0.9 * double(voxels))
+        return std::nullopt;
+    const size_t peak = size_t(std::max_element(counts.begin(), counts.end()) - counts.begin());
+    // A low peak: in the lowest quarter of the values, and with what lies below it a tenth of
+    // the voxels or more (noise spreads air over several bins).
+    if (peak >= counts.size() / 4) return std::nullopt;
+    size_t end = peak + 1;
+    while (end < counts.size() && counts[end] * 20 >= counts[peak]) ++end;
+    int64_t below = 0;
+    for (size_t i = 0; i < end; ++i) below += counts[i];
+    if (double(below) < 0.1 * double(voxels)) return std::nullopt;
+    const double width = (m.histogram.max - m.histogram.min) / double(counts.size());
+    return BackgroundSuggestion{m.histogram.min + width * double(end),
+                                double(below) / double(voxels)};
+}
 
 ConvertSummary convertToStore(VolumeSource& source, const std::filesystem::path& output,
                               const ConvertOptions& options) {
@@ -244,8 +302,9 @@ ConvertSummary convertToStore(VolumeSource& source, const std::filesystem::path&
         m.levels.push_back(l);
     }
 
+    checkBackgroundRange(options, info);
     const float replacement = float(options.background.value_or(0.0));
-    InputScanner scanner(info, options.nanPolicy, replacement);
+    InputScanner scanner(info, options.nanPolicy, replacement, options.backgroundRange);
     // A first pass when the histogram needs the range of 32/64-bit data, or the adaptive
     // estimator the noise level (it must be known before the first gradient is written).
     std::optional<NoiseEstimator> noise;
@@ -302,6 +361,7 @@ ConvertSummary convertToStore(VolumeSource& source, const std::filesystem::path&
     s.peakRssBytes = peakRssBytes();
     s.levels = int(m.levels.size());
     s.nanVoxelsReplaced = scanner.nanReplaced();
+    s.backgroundRangeVoxels = scanner.rangeReplaced();
     s.densityExactInFloat = m.densityExactInFloat;
     s.valueRange = m.valueRange;
     if (!s.densityExactInFloat)

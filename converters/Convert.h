@@ -4,6 +4,7 @@
 
 #include "classify/Gradient.h"
 #include "converters/VolumeSource.h"
+#include "store/Manifest.h"
 #include "store/StoreSchema.h"
 
 #include <filesystem>
@@ -26,6 +27,10 @@ struct ConvertOptions {
     /// Density that marks inactive voxels (exact match: lossless). Unset = dense store.
     /// Callers pass the source's backgroundHint when the user gave no --background.
     std::optional<double> background = 0.0;
+    /// Sparsity by range, lossy on purpose: source values in [lo, hi] (lo may be -infinity) are
+    /// stored as the background value, which must be set (and, for integer sources, be a value
+    /// of the source type). Real air is noise around a value, never one value.
+    std::optional<std::array<double, 2>> backgroundRange;
     NanPolicy nanPolicy = NanPolicy::Error;
     bool force = false;              ///< replace an existing output
     std::string compression = "blosc";  ///< chunk files: blosc (fast), zip (smaller), none
@@ -39,10 +44,24 @@ struct ConvertSummary {
     int64_t peakRssBytes = 0;
     int levels = 0;
     int64_t nanVoxelsReplaced = 0;
+    int64_t backgroundRangeVoxels = 0;  ///< voxels in backgroundRange stored as the background
     bool densityExactInFloat = true;  ///< false for int32/uint32/float64 sources
     std::array<double, 2> valueRange{0, 0};
     double fileWriteCpuSeconds = 0;   ///< StoreWriter::fileWriteCpuSeconds(): a lower bound
 };
+
+/// A range that would make a dense-looking store sparse: the histogram's dominant peak of low
+/// values (the air of a CT, the background of an MR), up to where it falls to a twentieth.
+struct BackgroundSuggestion {
+    double below = 0;             ///< values up to this one
+    double inactiveFraction = 0;  ///< of all voxels, that the range would make inactive
+};
+
+/// What to suggest after a conversion that left more than 90% of @p m's level-0 voxels active
+/// without a background range: the histogram's highest bin when it lies in the lowest quarter
+/// of the values, up to where the counts fall below a twentieth of it, when that holds at least
+/// a tenth of the voxels; else nothing.
+std::optional<BackgroundSuggestion> suggestBackgroundRange(const store::StoreManifest& m);
 
 /// Converts @p source into a new store at @p output. The store is built under a temporary
 /// name and renamed on success; on any error (or SIGINT) nothing is left behind.

@@ -3,6 +3,7 @@
 #include "core/Error.h"
 
 #include <cctype>
+#include <cfloat>
 #include <string_view>
 
 namespace volcast {
@@ -119,6 +120,28 @@ DType parseDType(const std::string& name, const std::string& what) {
     }
     fail(ErrorCategory::Usage, what, ": unknown dtype '", name, "' (accepted: ", ACCEPTED_NAMES,
          "; case does not matter)");
+}
+
+std::array<double, 2> dtypeLimits(DType t) {
+    switch (t) {
+        case DType::UInt8:
+            return {0, 255};
+        case DType::Int8:
+            return {-128, 127};
+        case DType::UInt16:
+            return {0, 65535};
+        case DType::Int16:
+            return {-32768, 32767};
+        case DType::UInt32:
+            return {0, 4294967295.0};
+        case DType::Int32:
+            return {-2147483648.0, 2147483647.0};
+        case DType::Float32:
+            return {-double(FLT_MAX), double(FLT_MAX)};
+        case DType::Float64:
+            return {-DBL_MAX, DBL_MAX};
+    }
+    return {0, 0};
 }
 
 bool dtypeExactInFloat(DType t) {

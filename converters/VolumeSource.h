@@ -26,6 +26,12 @@ const char* toString(DType t);
 DType parseDType(const std::string& name, const std::string& what);
 /// True where every value of @p t converts to float exactly (8/16-bit integers, float32).
 bool dtypeExactInFloat(DType t);
+/// The smallest and largest value of @p t (+-FLT_MAX and +-DBL_MAX for the float types).
+std::array<double, 2> dtypeLimits(DType t);
+/// Whether @p t is an integer type.
+inline bool dtypeIsInteger(DType t) {
+    return t != DType::Float32 && t != DType::Float64;
+}
 
 /// Geometry and provenance of a source volume. Index (i, j, k) has world position (mm)
 ///     origin + direction * (spacing .* (i, j, k))

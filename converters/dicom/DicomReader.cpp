@@ -515,26 +515,6 @@ std::string fileListDigest(const std::vector<const DicomFileHeader*>& files) {
     return hex64(hash);
 }
 
-std::pair<double, double> dtypeRange(DType t) {
-    switch (t) {
-        case DType::UInt8:
-            return {0, 255};
-        case DType::Int8:
-            return {-128, 127};
-        case DType::UInt16:
-            return {0, 65535};
-        case DType::Int16:
-            return {-32768, 32767};
-        case DType::UInt32:
-            return {0, 4294967295.0};
-        case DType::Int32:
-            return {-2147483648.0, 2147483647.0};
-        default:
-            return {-std::numeric_limits<double>::infinity(),
-                    std::numeric_limits<double>::infinity()};
-    }
-}
-
 DType storedDType(const DicomFileHeader& h) {
     const bool s = h.pixelRepresentation == 1;
     switch (h.bitsAllocated) {
@@ -878,7 +858,7 @@ SliceValues sliceValues(const ScanData& sd, const Geometry& geo) {
 }
 
 bool fitsRange(DType t, const SliceValues& v) {
-    const auto [a, b] = dtypeRange(t);
+    const auto [a, b] = dtypeLimits(t);
     return v.lo >= a && v.hi <= b;
 }
 
@@ -898,7 +878,7 @@ DType outputDType(const SliceValues& v) {
 OutputMapping outputMapping(DType dtype, SliceValues& v) {
     OutputMapping mapping;
     if (dtype != DType::Float32) {
-        const auto [a, b] = dtypeRange(dtype);
+        const auto [a, b] = dtypeLimits(dtype);
         mapping.clamp = true;
         mapping.clampMin = a;
         mapping.clampMax = b;

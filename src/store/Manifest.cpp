@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <limits>
 
 using nlohmann::json;
 
@@ -37,6 +38,11 @@ std::array<double, 16> levelIndexToWorld(const StoreManifest& m, int level) {
     }
     t[15] = 1;
     return t;
+}
+
+/// [lo, hi] with an unbounded lo as null (JSON has no infinity).
+static json rangeJson(const std::array<double, 2>& r) {
+    return json::array({std::isfinite(r[0]) ? json(r[0]) : json(nullptr), r[1]});
 }
 
 static json toJson(const StoreManifest& m, bool withChunks) {
@@ -72,6 +78,8 @@ static json toJson(const StoreManifest& m, bool withChunks) {
         {"downsampling", m.downsampling},
         {"compression", m.compression},
         {"background", m.background ? json(*m.background) : json(nullptr)},
+        {"backgroundRange", m.backgroundRange ? rangeJson(*m.backgroundRange) : json(nullptr)},
+        {"backgroundRangeVoxels", m.backgroundRangeVoxels},
         {"nanPolicy", m.nanPolicy},
         {"nanVoxelsReplaced", m.nanVoxelsReplaced},
         {"densityExactInFloat", m.densityExactInFloat},
@@ -136,6 +144,20 @@ void field(const json& j, const char* name, T& out, const std::string& file) {
              ")");
     }
 }
+
+/// The optional backgroundRange and its count (absent from stores written before them).
+void readBackgroundRange(const json& j, StoreManifest& m, const std::string& file) {
+    if (auto it = j.find("backgroundRangeVoxels"); it != j.end())
+        field(j, "backgroundRangeVoxels", m.backgroundRangeVoxels, file);
+    auto it = j.find("backgroundRange");
+    if (it == j.end() || it->is_null()) return;
+    if (!it->is_array() || it->size() != 2 || !(it->at(0).is_null() || it->at(0).is_number()) ||
+        !it->at(1).is_number())
+        fail(ErrorCategory::Format, file, ": field 'backgroundRange' must be [lo or null, hi]");
+    const double lo =
+        it->at(0).is_null() ? -std::numeric_limits<double>::infinity() : it->at(0).get<double>();
+    m.backgroundRange = std::array<double, 2>{lo, it->at(1).get<double>()};
+}
 }  // namespace
 
 StoreManifest readManifest(const std::filesystem::path& path) {
@@ -192,6 +214,7 @@ StoreManifest readManifest(const std::filesystem::path& path) {
         field(j, "background", b, file);
         m.background = b;
     }
+    readBackgroundRange(j, m, file);
     field(j, "nanPolicy", m.nanPolicy, file);
     field(j, "nanVoxelsReplaced", m.nanVoxelsReplaced, file);
     field(j, "densityExactInFloat", m.densityExactInFloat, file);

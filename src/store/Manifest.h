@@ -38,7 +38,7 @@ struct StoreManifest {
     int formatVersion = FORMAT_VERSION;
     int brickSize = 32;
     Index3 chunkBricks{4, 4, 1};
-    std::vector<Channel> channels;  ///< density, gradient_magnitude[, gradient]
+    std::vector<Channel> channels;  ///< density[, gradient] (format 1: also gradient_magnitude)
     std::string gradientEstimator;  ///< "cd6" | "cd27" | "adaptive"
     /// The level-0 noise standard deviation the adaptive estimator used (0 otherwise); level l
     /// used sigma / sqrt(8)^l, white noise averaged by the 2x2x2 pyramid filter.
@@ -47,6 +47,10 @@ struct StoreManifest {
     std::string downsampling = "2x2x2 box, edge replicated";
     std::string compression = "blosc";  ///< chunk files: "blosc" | "zip" | "none"
     std::optional<double> background;   ///< density of inactive voxels; none = dense
+    /// Source values in [lo, hi] that were stored as the background (lossy on purpose; lo may be
+    /// -infinity); none when only exact background values are inactive.
+    std::optional<std::array<double, 2>> backgroundRange;
+    int64_t backgroundRangeVoxels = 0;  ///< how many voxels that replaced
     std::string nanPolicy;              ///< "error" | "background"
     int64_t nanVoxelsReplaced = 0;
     bool densityExactInFloat = true;  ///< false: source values were rounded to float32

@@ -265,3 +265,20 @@ TEST(ConvertCli, TheNextConversionRemovesThePartialStoreOfAKilledOne) {
     ASSERT_EQ(std::distance(fs::directory_iterator(dir.path()), fs::directory_iterator()), 1);
     EXPECT_TRUE(fs::is_directory(out));
 }
+
+TEST(ConvertCli, BackgroundBelowIsLossyOnPurposeAndSaysSo) {
+    test::TempDir dir;
+    const CommandResult r = volcastCommand(
+        "convert synthetic:shepp-logan:32 --background-below -900 -o " + q(dir / "s.volcast"));
+    ASSERT_EQ(r.exitCode, 0) << r.output;
+    EXPECT_THAT(r.output, HasSubstr("stored as the background -900 (lossy"));
+    const CommandResult info = volcastCommand("info " + q(dir / "s.volcast"));
+    EXPECT_THAT(info.output, HasSubstr("values in (-inf, -900] stored as it"));
+    const CommandResult both = volcastCommand(
+        "convert synthetic:shepp-logan:32 --background-below -900 "
+        "--background-range -1000,-900 -o " +
+        q(dir / "t.volcast"));
+    EXPECT_EQ(both.exitCode, 2);
+    EXPECT_THAT(both.output, HasSubstr("give one of them"));
+    EXPECT_FALSE(fs::exists(dir / "t.volcast"));
+}

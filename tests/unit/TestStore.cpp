@@ -266,6 +266,79 @@ TEST(Convert, NanPolicyIsHonoured) {
     EXPECT_EQ(r.readLevel(0, Channel::Density)[3 + 10 * (4 + 10 * 5)], 0.0f);
 }
 
+namespace {
+
+/// CT-like: air at -1000 with noise in [-30, 30] (never one value), a ball of 40 inside.
+std::unique_ptr<VolumeSource> noisyAirBall() {
+    return synth::makeFunctionSource(
+        {40, 40, 40}, {1, 1, 1}, DType::Int16,
+        [](int64_t i, int64_t j, int64_t k) {
+            if (std::hypot(i - 20.0, j - 20.0, k - 20.0) < 10) return 40.0;
+            return -1030.0 + double((i * 7 + j * 13 + k * 29) % 61);
+        },
+        "noisy-air");
+}
+
+}  // namespace
+
+TEST(Convert, ABackgroundRangeMakesNoisyAirInactiveAndIsRecorded) {
+    test::TempDir dir;
+    int64_t ball = 0;
+    for (int64_t k = 0; k < 40; ++k)
+        for (int64_t j = 0; j < 40; ++j)
+            for (int64_t i = 0; i < 40; ++i) ball += std::hypot(i - 20.0, j - 20.0, k - 20.0) < 10;
+    const int64_t voxels = 40 * 40 * 40, air = voxels - ball;
+
+    // Exact-match background: the noise keeps every voxel active, and the summary says what
+    // the range would do.
+    auto exact = noisyAirBall();
+    ConvertOptions o;
+    o.background = -1000.0;
+    const ConvertSummary dense = convertToStore(*exact, dir / "dense.volcast", o);
+    EXPECT_GT(dense.activeFraction, 0.9);
+    const auto hint =
+        suggestBackgroundRange(store::readManifest(dir / "dense.volcast" / store::MANIFEST_FILE));
+    ASSERT_TRUE(hint.has_value());
+    EXPECT_GE(hint->below, -970.0);  // above all the air
+    EXPECT_LT(hint->below, 40.0);    // below the ball
+    EXPECT_NEAR(hint->inactiveFraction, double(air) / double(voxels), 1e-9);
+
+    // Values up to -900 stored as -900: the air is inactive, the ball exact, and the manifest
+    // records the range and its count.
+    auto src = noisyAirBall();
+    o.background = -900.0;
+    o.backgroundRange = std::array<double, 2>{-std::numeric_limits<double>::infinity(), -900.0};
+    const ConvertSummary sparse = convertToStore(*src, dir / "sparse.volcast", o);
+    EXPECT_EQ(sparse.backgroundRangeVoxels, air);
+    StoreReader r(dir / "sparse.volcast");
+    const auto& m = r.manifest();
+    EXPECT_EQ(m.levels[0].activeVoxels, ball);
+    EXPECT_EQ(m.backgroundRangeVoxels, air);
+    ASSERT_TRUE(m.backgroundRange.has_value());
+    EXPECT_EQ((*m.backgroundRange)[1], -900.0);
+    EXPECT_TRUE(std::isinf((*m.backgroundRange)[0]));
+    EXPECT_EQ(m.valueRange, (std::array<double, 2>{-900, 40}));
+    for (float v : r.readLevel(0, Channel::Density)) ASSERT_TRUE(v == -900.0f || v == 40.0f) << v;
+    EXPECT_FALSE(suggestBackgroundRange(m).has_value());
+
+    // A range needs a background value, one the source type can hold.
+    auto usageError = [&](const ConvertOptions& bad) {
+        auto again = noisyAirBall();
+        try {
+            convertToStore(*again, dir / "x.volcast", bad);
+        } catch (const Error& e) {
+            EXPECT_EQ(e.category(), ErrorCategory::Usage);
+            return e.message();
+        }
+        return std::string("no error");
+    };
+    o.background.reset();
+    EXPECT_THAT(usageError(o), testing::HasSubstr("needs a background value"));
+    o.background = -900.5;
+    EXPECT_THAT(usageError(o), testing::HasSubstr("is not a int16 value"));
+    EXPECT_FALSE(std::filesystem::exists(dir / "x.volcast"));
+}
+
 TEST(Convert, ExistingOutputNeedsForce) {
     test::TempDir dir;
     auto a = testField();

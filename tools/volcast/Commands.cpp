@@ -20,10 +20,12 @@
 
 #include <nlohmann/json.hpp>
 
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
 #include <iostream>
+#include <limits>
 
 namespace fs = std::filesystem;
 
@@ -141,12 +143,25 @@ std::unique_ptr<VolumeSource> openScan(const std::vector<std::string>& inputs, c
     return openInput(inputs, InputOptions{rawOptions(a), dicomOptions(a)});
 }
 
-int runConvert(const Args& a) {
-    applyVerbosity(a);
-    if (a.positional.empty())
-        fail(ErrorCategory::Usage, "volcast convert: expected an INPUT (see 'volcast help convert')");
-    if (!a.has("output")) fail(ErrorCategory::Usage, "volcast convert: -o STORE is required");
-    auto source = openScan(a.positional, a);
+/// --background-below V and --background-range LO,HI: values in the range become the
+/// background (V, or LO, unless --background names another value).
+void backgroundRangeOptions(const Args& a, ConvertOptions& o) {
+    if (a.has("background-below") && a.has("background-range"))
+        fail(ErrorCategory::Usage, "--background-below and --background-range: give one of them");
+    if (a.has("background-below")) {
+        const double v = parseNumber(a.get("background-below"), "--background-below");
+        o.backgroundRange = std::array<double, 2>{-std::numeric_limits<double>::infinity(), v};
+        if (!a.has("background")) o.background = v;
+    } else if (a.has("background-range")) {
+        const auto parts = splitList(a.get("background-range"), ',');
+        if (parts.size() != 2) fail(ErrorCategory::Usage, "--background-range: expected LO,HI");
+        o.backgroundRange = std::array<double, 2>{parseNumber(parts[0], "--background-range"),
+                                                  parseNumber(parts[1], "--background-range")};
+        if (!a.has("background")) o.background = (*o.backgroundRange)[0];
+    }
+}
+
+ConvertOptions convertOptions(const Args& a, const VolumeSource& source) {
     ConvertOptions o;
     o.estimator = parseGradientEstimator(a.getOr("gradient", "cd6"), "--gradient");
     o.storeGradient = a.has("store-gradient");
@@ -159,37 +174,81 @@ int runConvert(const Args& a) {
         const std::string b = a.get("background");
         if (b == "none") o.background.reset();
         else o.background = parseNumber(b, "--background");
-    } else if (source->info().backgroundHint) {
-        o.background = *source->info().backgroundHint;  // e.g. DICOM padding, phantom air
+    } else if (source.info().backgroundHint) {
+        o.background = *source.info().backgroundHint;  // e.g. DICOM padding, phantom air
     }
+    backgroundRangeOptions(a, o);
     if (a.has("nan")) {
         const std::string p = a.get("nan");
         if (p == "error") o.nanPolicy = NanPolicy::Error;
         else if (p == "background") o.nanPolicy = NanPolicy::Background;
         else fail(ErrorCategory::Usage, "--nan: '", p, "' (expected error or background)");
     }
+    return o;
+}
+
+/// The lossy range's effect, or the range that would make a dense-looking store sparse.
+void reportSparsity(const ConvertSummary& s, const ConvertOptions& o, const fs::path& output) {
+    if (o.backgroundRange) {
+        const auto [lo, hi] = *o.backgroundRange;
+        logInfo(str(
+            s.backgroundRangeVoxels, " voxels (",
+            100.0 * double(s.backgroundRangeVoxels) / double(s.voxels), "%) with values in ",
+            std::isfinite(lo) ? str("[", lo, ", ", hi, "]") : str("(-inf, ", hi, "]"),
+            " are stored as the background ", *o.background, " (lossy, recorded in the manifest)"));
+        return;
+    }
+    if (const auto hint =
+            suggestBackgroundRange(store::readManifest(output / store::MANIFEST_FILE)))
+        logInfo(str("hint: ", 100 * s.activeFraction,
+                    "% of the voxels are active; the histogram's low peak ends near ", hint->below,
+                    ": --background-below ", hint->below, " would make ",
+                    100 * hint->inactiveFraction, "% of them inactive (lossy: they would read as ",
+                    hint->below, ")"));
+}
+
+int runConvert(const Args& a) {
+    applyVerbosity(a);
+    if (a.positional.empty())
+        fail(ErrorCategory::Usage,
+             "volcast convert: expected an INPUT (see 'volcast help convert')");
+    if (!a.has("output")) fail(ErrorCategory::Usage, "volcast convert: -o STORE is required");
+    auto source = openScan(a.positional, a);
+    const ConvertOptions o = convertOptions(a, *source);
     const VolumeInfo& info = source->info();
     logVerbose(str("input ", info.source, ": ", info.format, " ", toString(info.dtype), " ",
                    info.dims[0], "x", info.dims[1], "x", info.dims[2]));
     const ConvertSummary s = convertToStore(*source, a.get("output"), o);
     if (a.has("json")) {
-        nlohmann::json j = {{"output", a.get("output")}, {"voxels", s.voxels},
+        nlohmann::json j = {{"output", a.get("output")},
+                            {"voxels", s.voxels},
                             {"seconds", s.seconds},
                             {"voxelsPerSecond", double(s.voxels) / std::max(s.seconds, 1e-9)},
                             {"activeFraction", s.activeFraction},
-                            {"bytesWritten", s.bytesWritten}, {"peakRssBytes", s.peakRssBytes},
-                            {"levels", s.levels}, {"nanVoxelsReplaced", s.nanVoxelsReplaced},
+                            {"bytesWritten", s.bytesWritten},
+                            {"peakRssBytes", s.peakRssBytes},
+                            {"levels", s.levels},
+                            {"nanVoxelsReplaced", s.nanVoxelsReplaced},
+                            {"backgroundRangeVoxels", s.backgroundRangeVoxels},
                             {"valueRange", s.valueRange},
                             {"fileWriteCpuSeconds", s.fileWriteCpuSeconds}};
         std::cout << j.dump(2) << "\n";
-    } else {
-        logInfo(str("wrote ", a.get("output"), ": ", s.voxels, " voxels in ", s.seconds, " s (",
-                    double(s.voxels) / std::max(s.seconds, 1e-9) / 1e6, " M voxels/s), ",
-                    s.levels, " levels, active ", 100 * s.activeFraction, "%, ",
-                    formatBytes(s.bytesWritten), " written, peak memory ",
-                    formatBytes(s.peakRssBytes)));
+        return 0;
     }
+    logInfo(str("wrote ", a.get("output"), ": ", s.voxels, " voxels in ", s.seconds, " s (",
+                double(s.voxels) / std::max(s.seconds, 1e-9) / 1e6, " M voxels/s), ", s.levels,
+                " levels, active ", 100 * s.activeFraction, "%, ", formatBytes(s.bytesWritten),
+                " written, peak memory ", formatBytes(s.peakRssBytes)));
+    reportSparsity(s, o, a.get("output"));
     return 0;
+}
+
+/// What `info` says of a lossy background range.
+std::string backgroundRangeText(const store::StoreManifest& m) {
+    if (!m.backgroundRange) return "";
+    const auto [lo, hi] = *m.backgroundRange;
+    return str("; values in ", std::isfinite(lo) ? str("[", lo, ", ") : std::string("(-inf, "), hi,
+               "] stored as it (", m.backgroundRangeVoxels, " voxels, lossy)");
 }
 
 std::string triple(const std::array<double, 3>& v, const char* sep = " x ") {
@@ -225,20 +284,21 @@ int runInfo(const Args& a) {
               << ")\n"
               << "source:       " << m.source << " (" << m.sourceFormat << ", " << m.sourceDType
               << ")\n"
-              << "modality:     " << (m.modality.empty() ? "unknown" : m.modality)
-              << ", units " << (m.units.empty() ? "unknown" : m.units) << "\n"
+              << "modality:     " << (m.modality.empty() ? "unknown" : m.modality) << ", units "
+              << (m.units.empty() ? "unknown" : m.units) << "\n"
               << "dims:         " << triple(m.dims) << " voxels\n"
               << "spacing:      " << triple(m.spacingMm) << " mm\n"
               << "origin:       " << triple(m.originMm, ", ") << " mm\n"
-              << "bricks:       " << m.brickSize << "^3 voxels, chunks of "
-              << triple(m.chunkBricks) << " bricks\n"
+              << "bricks:       " << m.brickSize << "^3 voxels, chunks of " << triple(m.chunkBricks)
+              << " bricks\n"
               << "channels:     " << channels << "\n"
               << "gradient:     " << m.gradientEstimator
-              << (m.gradientEstimator == "adaptive" ? str(", noise sigma ", m.gradientNoiseSigma) : "")
+              << (m.gradientEstimator == "adaptive" ? str(", noise sigma ", m.gradientNoiseSigma)
+                                                    : "")
               << " (" << m.gradientBoundary << ")\n"
               << "background:   "
               << (m.background ? str(*m.background, " (inactive)") : std::string("none (dense)"))
-              << "\n"
+              << backgroundRangeText(m) << "\n"
               << "value range:  " << m.valueRange[0] << " .. " << m.valueRange[1] << "\n";
     std::cout << "levels:\n";
     for (const auto& l : m.levels) {
@@ -679,6 +739,10 @@ const std::vector<CommandSpec>& commands() {
              {"compression", 0, "blosc|zip|none", "chunk file compression (default blosc)"},
              {"background", 0, "VALUE|none",
               "density of inactive voxels, exact match (default 0; -1000 for the phantom)"},
+             {"background-below", 0, "VALUE",
+              "values <= VALUE become the background (VALUE unless --background): lossy"},
+             {"background-range", 0, "LO,HI",
+              "values in [LO, HI] become the background (LO unless --background): lossy"},
              {"nan", 0, "error|background", "NaN/Inf voxels: fail (default) or replace"},
              {"json", 0, "", "print the summary as JSON"},
          }),
