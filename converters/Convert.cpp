@@ -32,8 +32,10 @@ class PlaneReader {
 public:
     /// @p onPlane(z, plane) runs on the reader thread for each plane before it is queued.
     PlaneReader(VolumeSource& source, int64_t capacity,
-                std::function<void(int64_t, std::vector<float>&)> onPlane)
-        : mSource(source), mCapacity(capacity), mOnPlane(std::move(onPlane)),
+                std::function<void(int64_t, Plane&)> onPlane)
+        : mSource(source),
+          mCapacity(capacity),
+          mOnPlane(std::move(onPlane)),
           mPlaneSize(size_t(source.info().dims[0] * source.info().dims[1])),
           mThread([this] { run(); }) {}
     ~PlaneReader() {
@@ -45,11 +47,11 @@ public:
         mThread.join();
     }
     /// The next plane; rethrows the reader's error.
-    std::vector<float> next() {
+    Plane next() {
         std::unique_lock<std::mutex> lock(mMutex);
         mCv.wait(lock, [&] { return !mQueue.empty() || mError; });
         if (mQueue.empty()) std::rethrow_exception(mError);
-        std::vector<float> p = std::move(mQueue.front());
+        Plane p = std::move(mQueue.front());
         mQueue.pop_front();
         mCv.notify_all();
         return p;
@@ -60,7 +62,7 @@ private:
         const int64_t nz = mSource.info().dims[2];
         try {
             for (int64_t z = 0; z < nz; ++z) {
-                std::vector<float> p(mPlaneSize);
+                Plane p(mPlaneSize);
                 mSource.readPlanes(1, p.data());
                 mOnPlane(z, p);
                 std::unique_lock<std::mutex> lock(mMutex);
@@ -78,11 +80,11 @@ private:
 
     VolumeSource& mSource;
     int64_t mCapacity;
-    std::function<void(int64_t, std::vector<float>&)> mOnPlane;
+    std::function<void(int64_t, Plane&)> mOnPlane;
     size_t mPlaneSize;
     std::mutex mMutex;
     std::condition_variable mCv;
-    std::deque<std::vector<float>> mQueue;
+    std::deque<Plane> mQueue;
     std::exception_ptr mError;
     bool mStop = false;
     std::thread mThread;
@@ -116,7 +118,7 @@ public:
     bool needsRangePass() const { return !mExactTable; }
 
     /// First pass for 32/64-bit data: the range, so that the histogram can bin in one pass.
-    void observeRange(const std::vector<float>& p) {
+    void observeRange(const Plane& p) {
         for (float v : p) {
             if (!std::isfinite(v)) continue;  // reported (or replaced) in the main pass
             if (inBackgroundRange(v)) v = mReplacement;
@@ -130,7 +132,7 @@ public:
     }
 
     /// Applies the NaN policy to plane @p z in place and accumulates the statistics.
-    void scan(int64_t z, std::vector<float>& p) {
+    void scan(int64_t z, Plane& p) {
         const int64_t nx = mInfo.dims[0];
         for (size_t i = 0; i < p.size(); ++i) {
             float& v = p[i];
@@ -265,6 +267,10 @@ ConvertSummary convertToStore(VolumeSource& source, const std::filesystem::path&
     // threshold each would be fresh zeroed pages (page faults were 10% of the run time);
     // from the heap they are reused across bricks.
     mallopt(M_MMAP_THRESHOLD, 64 << 20);
+    // Planes and bricks are freed and allocated again all the time: memory freed at the top
+    // of the heap stays for the next ones instead of going back to the kernel (whose fresh
+    // pages fault in again, zero-filled).
+    mallopt(M_TRIM_THRESHOLD, 256 << 20);
 
     store::StoreManifest m;
     m.brickSize = options.brickSize;
@@ -310,7 +316,7 @@ ConvertSummary convertToStore(VolumeSource& source, const std::filesystem::path&
     std::optional<NoiseEstimator> noise;
     if (options.estimator == GradientEstimator::Adaptive) noise.emplace(info.dims);
     if (scanner.needsRangePass() || noise) {
-        std::vector<float> p(size_t(info.dims[0] * info.dims[1]));
+        Plane p(size_t(info.dims[0] * info.dims[1]));
         for (int64_t z = 0; z < info.dims[2]; ++z) {
             throwIfInterrupted();
             source.readPlanes(1, p.data());
@@ -339,7 +345,7 @@ ConvertSummary convertToStore(VolumeSource& source, const std::filesystem::path&
     {
         // Statistics and the NaN policy run on the reader thread, off the bricking path.
         PlaneReader reader(source, options.chunkBricks[2] * options.brickSize,
-                           [&](int64_t z, std::vector<float>& p) { scanner.scan(z, p); });
+                           [&](int64_t z, Plane& p) { scanner.scan(z, p); });
         for (int64_t z = 0; z < info.dims[2]; ++z) {
             throwIfInterrupted();
             builders[0]->push(reader.next());

@@ -22,14 +22,14 @@ LevelBuilder::LevelBuilder(const store::StoreManifest& manifest, int level,
       // White noise averaged over the 2x2x2 boxes of each level: sigma / sqrt(8) per level.
       mNoiseSigma(manifest.gradientNoiseSigma * std::pow(8.0, -0.5 * level)) {}
 
-const std::vector<float>& LevelBuilder::plane(int64_t z) const {
+const Plane& LevelBuilder::plane(int64_t z) const {
     z = std::clamp<int64_t>(z, 0, mLevel.layout.dims[2] - 1);
     CHECK_GE(z, mFirstPlane);
     CHECK_LT(z, mReceived);
     return mPlanes[size_t(z - mFirstPlane)];
 }
 
-void LevelBuilder::push(std::vector<float>&& in) {
+void LevelBuilder::push(Plane&& in) {
     const int64_t nx = mLevel.layout.dims[0], ny = mLevel.layout.dims[1];
     CHECK_EQ(int64_t(in.size()), nx * ny);
     if (mNext) {
@@ -48,7 +48,7 @@ void LevelBuilder::push(std::vector<float>&& in) {
             }
         }
         if (!even) {
-            std::vector<float> down(mPendingDown.size());
+            Plane down(mPendingDown.size());
             for (size_t i = 0; i < down.size(); ++i) down[i] = float(mPendingDown[i] / 8.0);
             mPendingDown.clear();
             mNext->push(std::move(down));
@@ -66,7 +66,7 @@ void LevelBuilder::finish() {
     while (mSlabStart < mLevel.layout.dims[2]) processSlab();
     if (mNext) {
         if (!mPendingDown.empty()) {  // odd plane count: replicate the last plane in z
-            std::vector<float> down(mPendingDown.size());
+            Plane down(mPendingDown.size());
             for (size_t i = 0; i < down.size(); ++i) down[i] = float(mPendingDown[i] / 4.0);
             mPendingDown.clear();
             mNext->push(std::move(down));

@@ -8,12 +8,16 @@
 /// also box-filtered 2x2x2 into the next level's planes, which that level bricks the same way.
 
 #include "classify/Gradient.h"
+#include "core/Buffer.h"
 #include "core/Progress.h"
 #include "store/StoreWriter.h"
 
 #include <deque>
 
 namespace volcast {
+
+/// One z-plane of a level, x fastest: not zero-filled on allocation (it is written whole).
+using Plane = FloatBuffer;
 
 class LevelBuilder {
 public:
@@ -22,13 +26,13 @@ public:
                  GradientEstimator estimator, LevelBuilder* next, Progress* progress);
 
     /// Plane z = number of planes pushed so far; x fastest, dims[0] * dims[1] floats.
-    void push(std::vector<float>&& plane);
+    void push(Plane&& plane);
     /// Flushes the last slab (and the next level's). Call once after the last plane.
     void finish();
 
 private:
     void processSlab();
-    const std::vector<float>& plane(int64_t z) const;
+    const Plane& plane(int64_t z) const;
 
     const store::StoreManifest& mManifest;
     const store::LevelInfo& mLevel;
@@ -39,7 +43,7 @@ private:
     int64_t mSlabPlanes;             ///< planes per chunk slab
     int64_t mHalo;                   ///< planes the gradient stencil reaches beyond the slab
     double mNoiseSigma;              ///< this level's noise level (adaptive estimator)
-    std::deque<std::vector<float>> mPlanes;
+    std::deque<Plane> mPlanes;
     int64_t mFirstPlane = 0;         ///< z of mPlanes.front()
     int64_t mReceived = 0;
     int64_t mSlabStart = 0;          ///< first z of the slab being gathered
