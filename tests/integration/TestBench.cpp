@@ -6,6 +6,7 @@
 
 #include "core/Error.h"
 #include "render/Image.h"
+#include "store/StoreReader.h"
 #include "study/Sweep.h"
 
 #include <gtest/gtest.h>
@@ -113,6 +114,27 @@ TEST(Bench, ConvertCreatesItsScratchFolder) {
     EXPECT_EQ(r.exitCode, 0) << r.output;
     EXPECT_TRUE(fs::is_directory(scratch));
     EXPECT_NE(r.output.find("\n16 "), std::string::npos) << r.output;  // the 16^3 row
+}
+
+TEST(Bench, BricksReadsEveryNonEmptyBrickOfEachStore) {
+    test::TempDir dir;
+    ASSERT_EQ(test::volcastCommand("convert synthetic:shepp-logan:48 --brick-size 16 -q -o " +
+                                   test::q(dir / "s.volcast"))
+                  .exitCode,
+              0);
+    const auto v1 = fs::path(VOLCAST_SOURCE_DIR) / "tests/data/store-v1-shepp-logan-16.volcast";
+    const test::CommandResult r = test::volcastCommand(
+        "bench bricks " + test::q(dir / "s.volcast") + " " + test::q(v1) + " --json");
+    ASSERT_EQ(r.exitCode, 0) << r.output;
+    const auto doc = nlohmann::json::parse(r.output.substr(r.output.find('[')));
+    ASSERT_EQ(doc.size(), 2u);
+    for (const auto& [row, path] : {std::pair{doc[0], dir / "s.volcast"}, std::pair{doc[1], v1}}) {
+        store::StoreReader reader(path);
+        EXPECT_EQ(row.at("bricks").get<int64_t>(), reader.manifest().levels[0].nonEmptyBricks);
+        EXPECT_EQ(row.at("formatVersion").get<int>(), reader.manifest().formatVersion);
+        EXPECT_GT(row.at("coldBricksPerSecond").get<double>(), 0);
+        EXPECT_GT(row.at("warmBricksPerSecond").get<double>(), 0);
+    }
 }
 
 namespace {

@@ -24,6 +24,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include <unistd.h>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -31,7 +32,7 @@
 #include <fstream>
 #include <iostream>
 #include <iterator>
-#include <unistd.h>
+#include <random>
 
 namespace fs = std::filesystem;
 
@@ -673,12 +674,63 @@ int benchSweep(const Args& a) {
     return 0;
 }
 
+/// One timed pass over @p bricks of level 0 in the given order.
+struct BrickPass {
+    double seconds = 0;
+    int64_t bytesRead = 0;  ///< by the process (/proc/self/io rchar): files, page cache or disk
+};
+
+BrickPass readBricks(store::StoreReader& reader, const std::vector<store::Index3>& bricks) {
+    std::vector<float> out;
+    const int64_t read0 = processBytesRead();
+    const double t0 = now();
+    for (const store::Index3& b : bricks) reader.readBrick(0, store::Channel::Density, b, out);
+    return {now() - t0, processBytesRead() - read0};
+}
+
+/// Single density bricks of level 0 in a seeded random order: once through a fresh reader (no
+/// chunk file open yet; the operating system's page cache as it is) and once more through the
+/// same reader (its chunk files open).
+int benchBricks(const Args& a) {
+    if (a.positional.size() < 2)
+        fail(ErrorCategory::Usage, "volcast bench bricks: expected STORE...");
+    nlohmann::json results = nlohmann::json::array();
+    std::printf("%-40s %6s %8s %12s %12s %12s %12s\n", "store", "format", "bricks", "cold brick/s",
+                "warm brick/s", "cold MB read", "warm MB read");
+    for (size_t i = 1; i < a.positional.size(); ++i) {
+        store::StoreReader reader(a.positional[i]);
+        const store::LevelLayout& L = reader.manifest().levels[0].layout;
+        std::vector<store::Index3> bricks;
+        for (int64_t z = 0; z < L.bricks[2]; ++z)
+            for (int64_t y = 0; y < L.bricks[1]; ++y)
+                for (int64_t x = 0; x < L.bricks[0]; ++x)
+                    if (!reader.brickSummary(0, {x, y, z}).empty) bricks.push_back({x, y, z});
+        std::mt19937 rng(12345);
+        std::shuffle(bricks.begin(), bricks.end(), rng);
+        const BrickPass cold = readBricks(reader, bricks), warm = readBricks(reader, bricks);
+        const double n = double(bricks.size());
+        std::printf("%-40s %6d %8zu %12.0f %12.0f %12.1f %12.1f\n", a.positional[i].c_str(),
+                    reader.manifest().formatVersion, bricks.size(), n / cold.seconds,
+                    n / warm.seconds, double(cold.bytesRead) / 1e6, double(warm.bytesRead) / 1e6);
+        results.push_back({{"store", a.positional[i]},
+                           {"formatVersion", reader.manifest().formatVersion},
+                           {"bricks", bricks.size()},
+                           {"coldBricksPerSecond", n / cold.seconds},
+                           {"warmBricksPerSecond", n / warm.seconds},
+                           {"coldBytesRead", cold.bytesRead},
+                           {"warmBytesRead", warm.bytesRead}});
+    }
+    if (a.has("json")) std::cout << results.dump(2) << "\n";
+    return 0;
+}
+
 int runBench(const Args& a) {
     if (!a.positional.empty() && a.positional[0] == "estimators") return benchEstimators(a);
     if (!a.positional.empty() && a.positional[0] == "sweep") return benchSweep(a);
     if (!a.positional.empty() && a.positional[0] == "dicom") return benchDicom(a);
     if (!a.positional.empty() && a.positional[0] == "render") return benchRender(a);
     if (!a.positional.empty() && a.positional[0] == "stream") return benchStream(a);
+    if (!a.positional.empty() && a.positional[0] == "bricks") return benchBricks(a);
     if (a.positional.empty() || a.positional[0] != "convert")
         fail(ErrorCategory::Usage, "volcast bench: expected 'convert' or 'dicom' (see 'volcast help bench')");
     const std::vector<int64_t> sizes = parseSizes(a.getOr("sizes", "512,1024"), "--sizes");

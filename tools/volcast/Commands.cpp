@@ -817,12 +817,13 @@ const std::vector<CommandSpec>& commands() {
          {"volcast demo"},
          runDemo},
         {"bench",
-         "Benchmarks (see docs/benchmarks/): bench convert, dicom, render, stream, estimators, "
-         "sweep.",
+         "Benchmarks (see docs/benchmarks/): bench convert, dicom, render, stream, bricks, "
+         "estimators, sweep.",
          "volcast bench convert [--sizes 512,1024] [--dir DIR] [--gradient cd6|cd27]\n"
          "       volcast bench dicom DICOM_DIR [--dir DIR]   (against dcm2niix)\n"
          "       volcast bench render [--quick] [--device N]  (Vulkan against the reference)\n"
          "       volcast bench stream [--extents 256,512,1024,2048] [--dir DIR]  (out of core)\n"
+         "       volcast bench bricks STORE... [--json]  (single-brick reads, cold and warm)\n"
          "       volcast bench estimators [--sizes 41,64,128] [--noise 0,0.01,0.03]  (gradient "
          "accuracy)\n"
          "       volcast bench sweep [STORE] [--quick] [-o DIR] [--tf TF]  (run time against "
