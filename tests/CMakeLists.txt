@@ -36,7 +36,7 @@ add_dependencies(volcast_tests volcast)
 # `ctest -L unit` the fast tests that need no GPU. (gtest_discover_tests loses a list value in
 # PROPERTIES, so a test cannot carry two labels.) Suites are gpu as a whole; slow tests are named.
 set(GPU_SUITES "Vulkan.*:Streaming.*:Stability.*:PhysicalUnits.*:RealScans.*:RelativeTransferFunctions.*:Viewer.*:Bench.*:Sweep.*")
-set(SLOW "Demo.*:ConvertCli.MemoryIsBoundedByTheChunkSlabNotTheScan:Dicom.MemoryIsBoundedBySlabsNotSlices:RealScans.*:Streaming.ImageDoesNotDependOnTheAtlasBudget:Streaming.ASingleSlotStillGivesTheExactImage:Vulkan.EveryTransferFunctionKindMatchesTheReference:PhysicalUnits.BallOpacityIsItsChordOverTheUnitFromEveryDirection")
+set(SLOW "Demo.*:Dicom.DamagedSiemensFilesNeverAbort:ConvertCli.MemoryIsBoundedByTheChunkSlabNotTheScan:Dicom.MemoryIsBoundedBySlabsNotSlices:RealScans.*:Streaming.ImageDoesNotDependOnTheAtlasBudget:Streaming.ASingleSlotStillGivesTheExactImage:Vulkan.EveryTransferFunctionKindMatchesTheReference:PhysicalUnits.BallOpacityIsItsChordOverTheUnitFromEveryDirection")
 function(discover filter labels)
     gtest_discover_tests(volcast_tests TEST_FILTER "${filter}" DISCOVERY_TIMEOUT 60
         PROPERTIES TIMEOUT 300 LABELS "${labels}")

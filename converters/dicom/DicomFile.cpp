@@ -1,18 +1,19 @@
 // One DICOM file: its header (read with GDCM up to the pixel data) and the decoding of its
 // frames. GDCM parses and decodes; this file only interprets what GDCM returns.
 
+#include "converters/dicom/Csa.h"
 #include "converters/dicom/DicomDetail.h"
 
 #include "core/Error.h"
 #include "core/Log.h"
 
 #include <gdcmBoxRegion.h>
-#include <gdcmCSAHeader.h>
 #include <gdcmDataSet.h>
 #include <gdcmFile.h>
 #include <gdcmImage.h>
 #include <gdcmImageReader.h>
 #include <gdcmImageRegionReader.h>
+#include <gdcmPrivateTag.h>
 #include <gdcmReader.h>
 #include <gdcmSequenceOfFragments.h>
 #include <gdcmSequenceOfItems.h>
@@ -571,6 +572,23 @@ void readImageHeader(DicomFileHeader& h, const gdcm::DataSet& ds, int& samplesPe
         h.units = h.rescaleType;
 }
 
+/// The CSA image header (0029,xx10 of "SIEMENS CSA HEADER"), read by volcast's bounds-checked
+/// reader (converters/dicom/Csa.h): GDCM's CSAHeader asserts on damaged bytes and aborts. None
+/// when the file has none; a damaged one is an error, since a mosaic's slice direction comes
+/// from it.
+std::optional<std::map<std::string, std::vector<std::string>>> csaImageHeader(
+    const gdcm::DataSet& ds) {
+    const gdcm::PrivateTag tag(0x0029, 0x0010, "SIEMENS CSA HEADER");
+    if (!ds.FindDataElement(tag)) return std::nullopt;
+    const gdcm::ByteValue* bv = ds.GetDataElement(tag).GetByteValue();
+    if (!bv || !bv->GetPointer()) return std::nullopt;
+    auto csa = readCsaHeader(bv->GetPointer(), bv->GetLength());
+    if (!csa)
+        problem(FileKind::Bad,
+                "damaged Siemens CSA header (0029,1010): the mosaic's slice direction is unknown");
+    return csa;
+}
+
 /// A Siemens mosaic becomes a multi-frame image: its tiles are the slices. The stored
 /// ImagePositionPatient is the corner of the whole mosaic as if it were one slice, so the
 /// first tile's corner is shifted by half the size difference along the rows and columns
@@ -585,15 +603,12 @@ void unpackMosaic(DicomFileHeader& h, const gdcm::DataSet& ds) {
     if (text(ds, 0x0019, 0x0010) == "SIEMENS MR HEADER")
         tiles = binary16(ds, 0x0019, 0x100A, false);  // NumberOfImagesInMosaic
     std::optional<Vec3> csaNormal;
-    gdcm::CSAHeader csa;
-    const gdcm::PrivateTag& csaTag = csa.GetCSAImageHeaderInfoTag();
-    if (ds.FindDataElement(csaTag) && csa.LoadFromDataElement(ds.GetDataElement(csaTag))) {
+    if (const auto csa = csaImageHeader(ds)) {
         auto values = [&](const char* name) {
             std::vector<double> out;
-            if (!csa.FindCSAElementByName(name)) return out;
-            const gdcm::ByteValue* bv = csa.GetCSAElementByName(name).GetByteValue();
-            if (!bv) return out;
-            for (const auto& item : splitValues(std::string(bv->GetPointer(), bv->GetLength()))) {
+            const auto it = csa->find(name);
+            if (it == csa->end()) return out;
+            for (const auto& item : it->second) {
                 double d = 0;
                 if (parseDouble(item, d)) out.push_back(d);
             }

@@ -2,6 +2,7 @@
 // rescale, MONOCHROME1, padding, multi-frame, bad slices) and the real data in shared/data
 // (transfer syntaxes, 12-bit masking, broken files, a real CT and an oblique MR series).
 
+#include "converters/dicom/Csa.h"
 #include "converters/dicom/DicomReader.h"
 
 #include "TestSupport.h"
@@ -12,6 +13,7 @@
 #include <gdcmFile.h>
 #include <gdcmImageReader.h>
 #include <gdcmItem.h>
+#include <gdcmPrivateTag.h>
 #include <gdcmReader.h>
 #include <gdcmSequenceOfItems.h>
 #include <gdcmWriter.h>
@@ -30,6 +32,7 @@
 #include <map>
 #include <numbers>
 #include <optional>
+#include <random>
 #include <sstream>
 
 namespace volcast {
@@ -1223,6 +1226,93 @@ TEST_F(Dicom, SiemensMosaicBecomesSlicesWithDcm2niixGeometry) {
                 ASSERT_EQ(volume[size_t((k * 64 + y) * 64 + x)], float(mosaic[stored] & 0x0FFF))
                     << k << " " << x << " " << y;
             }
+}
+
+/// One byte-level damage of @p bytes, drawn from @p rng, at offsets below @p within: a bit flip,
+/// a 0xFFFFFFFF word, a zeroed span or a truncation (what copies of real files suffer).
+void damage(std::string& bytes, std::mt19937& rng, size_t within) {
+    const size_t end = std::min(bytes.size(), within);
+    const size_t at = std::uniform_int_distribution<size_t>(0, end - 1)(rng);
+    switch (rng() % 4) {
+        case 0:
+            bytes[at] = char(bytes[at] ^ (1 << (rng() % 8)));
+            break;
+        case 1:
+            for (size_t i = at; i < std::min(at + 4, bytes.size()); ++i) bytes[i] = char(0xFF);
+            break;
+        case 2:
+            for (size_t i = at; i < std::min(at + 1 + rng() % 64, bytes.size()); ++i) bytes[i] = 0;
+            break;
+        default:
+            bytes.resize(at);
+            break;
+    }
+}
+
+std::string fileBytes(const fs::path& p) {
+    std::ifstream in(p, std::ios::binary);
+    return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+TEST_F(Dicom, CsaHeaderReaderNeverReadsPastItsBytes) {
+    VOLCAST_REQUIRE_DATA("dicom_ts_variants_dcmqa");
+    gdcm::Reader reader;
+    reader.SetFileName(data("dicom_ts_variants_dcmqa/1.dcm").c_str());
+    ASSERT_TRUE(reader.Read());
+    const gdcm::PrivateTag tag(0x0029, 0x0010, "SIEMENS CSA HEADER");
+    const gdcm::ByteValue* bv = reader.GetFile().GetDataSet().GetDataElement(tag).GetByteValue();
+    ASSERT_NE(bv, nullptr);
+    const std::string csa(bv->GetPointer(), bv->GetLength());
+    const auto whole = dicomdetail::readCsaHeader(csa.data(), csa.size());
+    ASSERT_TRUE(whole.has_value());
+    EXPECT_EQ(whole->at("NumberOfImagesInMosaic"), std::vector<std::string>{"35"});
+    EXPECT_EQ(whole->at("SliceNormalVector").size(), 3u);
+    // Every truncation is refused; damaged bytes give a header or nothing, and (in the ASan
+    // build) never a read outside them: each case is copied to a buffer of its exact size.
+    for (size_t n = 0; n < csa.size(); n += 7) {
+        const std::vector<char> cut(csa.begin(), csa.begin() + long(n));
+        EXPECT_FALSE(dicomdetail::readCsaHeader(cut.data(), cut.size()).has_value()) << n;
+    }
+    std::mt19937 rng(2026);
+    for (int i = 0; i < 3000; ++i) {
+        std::string bytes = csa;
+        for (int d = 0; d < 1 + i % 3; ++d)
+            if (!bytes.empty()) damage(bytes, rng, bytes.size());
+        const std::vector<char> exact(bytes.begin(), bytes.end());
+        (void)dicomdetail::readCsaHeader(exact.data(), exact.size());
+    }
+}
+
+TEST_F(Dicom, DamagedSiemensFilesNeverAbort) {
+    VOLCAST_REQUIRE_DATA("dicom_ts_variants_dcmqa");
+    // Real Siemens MR files (implicit VR, RLE, JPEG-LS, JPEG 2000, ...) with byte-level damage
+    // in their first 16 KiB, where the CSA header lies: each converts or is a clear error. An
+    // abort (GDCM's assertions on a damaged CSA header) would end this test's process.
+    test::TempDir dir;
+    std::vector<fs::path> files;
+    for (const auto& e : fs::directory_iterator(test::dataDir() / "dicom_ts_variants_dcmqa"))
+        if (e.path().extension() == ".dcm") files.push_back(e.path());
+    std::sort(files.begin(), files.end());
+    ASSERT_FALSE(files.empty());
+    std::mt19937 rng(7);
+    int errors = 0, converted = 0;
+    const int copies = 90;  // 10 per file; of 240 such copies, 42 aborted through GDCM's CSA reader
+    for (int i = 0; i < copies; ++i) {
+        std::string bytes = fileBytes(files[size_t(i) % files.size()]);
+        damage(bytes, rng, 16384);
+        const fs::path copy = dir / str("damaged-", i, ".dcm");
+        std::ofstream(copy, std::ios::binary) << bytes;
+        try {
+            auto src = openDicom({copy.string()});
+            readAll(*src);
+            ++converted;
+        } catch (const Error& e) {
+            EXPECT_FALSE(e.message().empty());
+            ++errors;
+        }
+    }
+    EXPECT_EQ(errors + converted, copies);
+    EXPECT_GT(errors, 0);  // the damage is real
 }
 
 }  // namespace
