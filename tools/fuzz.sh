@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Builds the libFuzzer targets (CMake preset "fuzz": clang 14, ASan + UBSan) and runs each
 # for a while on a seed corpus made at run time from the shared data's MetaImage and NRRD
-# headers and the repository's JSON examples (the shared files are read, never copied into
+# headers and DICOM files (whole, up to 1 MiB; the CSA header reader gets its inputs by
+# mutation) and the repository's JSON examples (the shared files are read, never copied into
 # the repository). Crashing inputs land in build/fuzz/crashes/; each one found becomes a
 # regression test in tests/unit/.
 #   tools/fuzz.sh [SECONDS_PER_TARGET]   (default 60)
@@ -26,7 +27,7 @@ cmake --preset fuzz >/dev/null
 cmake --build --preset fuzz
 out="$root/build/fuzz"
 rm -rf "$out/corpus"
-mkdir -p "$out/corpus/raw" "$out/corpus/json" "$out/crashes"
+mkdir -p "$out/corpus/raw" "$out/corpus/json" "$out/corpus/dicom" "$out/crashes"
 
 # Seeds: the first byte picks the format or reader (see tests/fuzz/*.cpp).
 i=0
@@ -36,6 +37,12 @@ if [ -d "$data" ]; then
     { printf "$tag"; head -c 4096 "$f"; } > "$out/corpus/raw/seed$((i++))"
   done < <(find "$data" \( -name '*.mhd' -o -name '*.mha' -o -name '*.nhdr' -o -name '*.nrrd' \) -print0)
 fi
+if [ -d "$data" ]; then
+  while IFS= read -r -d '' f; do
+    [ "$(stat -c %s "$f")" -le 1048576 ] || continue
+    { printf '\x00'; cat "$f"; } > "$out/corpus/dicom/seed$((i++))"
+  done < <(find "$data" -name '*.dcm' -print0)
+fi
 for f in tools/tf/*.json; do { printf '\x00'; cat "$f"; } > "$out/corpus/json/tf-$(basename "$f")"; done
 printf '\x01{"eye": [0, -500, 0], "target": [0, 0, 0], "up": [0, 0, 1], "fovYDeg": 30}' \
   > "$out/corpus/json/camera.json"
@@ -43,10 +50,13 @@ for m in $(find "$root" -path "$root/build" -prune -o -name manifest.json -print
   { printf '\x02'; cat "$m"; } > "$out/corpus/json/manifest-$((i++)).json"
 done
 
+# GDCM's and OpenJPEG's own leaks on corrupt streams (see the file) are not findings.
+export LSAN_OPTIONS="suppressions=$root/tests/lsan.supp"
 status=0
-for target in FuzzRawHeaders FuzzJson; do
+for target in FuzzRawHeaders FuzzJson FuzzDicom; do
   corpus="$out/corpus/raw"
   [ "$target" = FuzzJson ] && corpus="$out/corpus/json"
+  [ "$target" = FuzzDicom ] && corpus="$out/corpus/dicom"
   echo "fuzz: $target for ${seconds}s ($(ls "$corpus" | wc -l) seeds)"
   "$out/tests/fuzz/$target" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 \
     -print_final_stats=1 -artifact_prefix="$out/crashes/$target-" "$corpus" \
