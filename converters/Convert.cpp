@@ -275,9 +275,14 @@ ConvertSummary convertToStore(VolumeSource& source, const std::filesystem::path&
     store::StoreManifest m;
     m.brickSize = options.brickSize;
     m.chunkBricks = options.chunkBricks;
-    // The gradient magnitude is derived where it is read (StoreReader): only its per-brick
-    // ranges and percentiles are stored.
+    // The gradient magnitude is derived where it is read (StoreReader): version 2 stores only
+    // its per-brick ranges and percentiles.
+    if (options.formatVersion < 1 || options.formatVersion > store::FORMAT_VERSION)
+        fail(ErrorCategory::Usage, "store format version ", options.formatVersion,
+             " (this volcast writes 1..", store::FORMAT_VERSION, ")");
+    m.formatVersion = options.formatVersion;
     m.channels = {store::Channel::Density};
+    if (options.formatVersion == 1) m.channels.push_back(store::Channel::GradientMagnitude);
     if (options.storeGradient) m.channels.push_back(store::Channel::Gradient);
     m.gradientEstimator = toString(options.estimator);
     if (options.estimator == GradientEstimator::Adaptive)

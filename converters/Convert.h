@@ -34,6 +34,9 @@ struct ConvertOptions {
     NanPolicy nanPolicy = NanPolicy::Error;
     bool force = false;              ///< replace an existing output
     std::string compression = "blosc";  ///< chunk files: blosc (fast), zip (smaller), none
+    /// The store format to write: store::FORMAT_VERSION, or 1 for readers that predate
+    /// version 2 (it adds a gradient-magnitude grid to every non-empty brick).
+    int formatVersion = store::FORMAT_VERSION;
 };
 
 struct ConvertSummary {

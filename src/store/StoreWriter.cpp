@@ -227,7 +227,7 @@ void StoreWriter::writeChunk(int level, const Index3& chunk,
         // Each chunk is self-describing for other tools (vdb_print -m shows this).
         openvdb::MetaMap meta;
         meta.insertMeta("volcast_format", openvdb::StringMetadata(FORMAT_NAME));
-        meta.insertMeta("volcast_format_version", openvdb::Int32Metadata(FORMAT_VERSION));
+        meta.insertMeta("volcast_format_version", openvdb::Int32Metadata(m.formatVersion));
         meta.insertMeta("volcast_source", openvdb::StringMetadata(m.source));
         meta.insertMeta("volcast_modality", openvdb::StringMetadata(m.modality));
         meta.insertMeta(key::UNITS, openvdb::StringMetadata(m.units));

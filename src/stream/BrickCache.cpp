@@ -1,5 +1,7 @@
 #include "stream/BrickCache.h"
 
+#include "classify/Gradient.h"
+
 namespace volcast::stream {
 
 BrickCache::BrickCache(StoreReader& reader, int64_t budgetBytes)
@@ -22,7 +24,15 @@ std::shared_ptr<const BrickData> BrickCache::get(int level, const Index3& brick,
         mReader.readBrick(level, Channel::Density, brick, data->density);
     } else {
         mReader.readBrick(level, Channel::Gradient, brick, data->gradient);
-        mReader.readBrick(level, Channel::GradientMagnitude, brick, data->gradientMagnitude);
+        if (mReader.manifest().storesChannel(Channel::GradientMagnitude)) {
+            mReader.readBrick(level, Channel::GradientMagnitude, brick, data->gradientMagnitude);
+        } else {  // derived here from the gradient just read, rather than reading it again
+            const std::vector<float>& g = data->gradient;
+            data->gradientMagnitude.resize(g.size() / 3);
+            for (size_t i = 0; i < data->gradientMagnitude.size(); ++i)
+                data->gradientMagnitude[i] =
+                    gradientMagnitude({g[3 * i], g[3 * i + 1], g[3 * i + 2]});
+        }
     }
     std::lock_guard<std::mutex> lock(mMutex);
     ++mStats.misses;

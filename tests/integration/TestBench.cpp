@@ -4,10 +4,12 @@
 #include "TestSupport.h"
 #include "VulkanSupport.h"
 
+#include "converters/Convert.h"
 #include "core/Error.h"
 #include "render/Image.h"
 #include "store/StoreReader.h"
 #include "study/Sweep.h"
+#include "synth/Phantom.h"
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
@@ -122,7 +124,11 @@ TEST(Bench, BricksReadsEveryNonEmptyBrickOfEachStore) {
                                    test::q(dir / "s.volcast"))
                   .exitCode,
               0);
-    const auto v1 = fs::path(VOLCAST_SOURCE_DIR) / "tests/data/store-v1-shepp-logan-16.volcast";
+    const auto v1 = dir / "v1.volcast";
+    auto src = synth::makeSheppLogan(16);
+    ConvertOptions o;
+    o.formatVersion = 1;
+    convertToStore(*src, v1, o);
     const test::CommandResult r = test::volcastCommand(
         "bench bricks " + test::q(dir / "s.volcast") + " " + test::q(v1) + " --json");
     ASSERT_EQ(r.exitCode, 0) << r.output;

@@ -607,19 +607,20 @@ TEST(Streaming, ThePreviewLevelSurvivesATfThatRebuildsTheRenderer) {
 }
 
 TEST(Streaming, FormatOneStoresReadAndRenderAsFormatTwo) {
-    // tests/data holds a format-1 store (its gradient magnitude stored as grids) of
-    // `volcast convert synthetic:shepp-logan:16 --brick-size 16 --store-gradient`; format 2
-    // derives the magnitude from the stored gradient. Both read the same voxels, and render
-    // the same images on the GPU and in the reference.
+    // Format 1 stores the gradient magnitude as grids; format 2 derives it from the stored
+    // gradient. Both read the same voxels, and render the same images on the GPU and in the
+    // reference.
     test::TempDir dir;
-    const auto v1 =
-        std::filesystem::path(VOLCAST_SOURCE_DIR) / "tests/data/store-v1-shepp-logan-16.volcast";
-    const auto v2 = dir / "v2.volcast";
-    ASSERT_EQ(test::volcastCommand(
-                  "convert synthetic:shepp-logan:16 --brick-size 16 --store-gradient -q -o " +
-                  test::q(v2))
-                  .exitCode,
-              0);
+    const auto v1 = dir / "v1.volcast", v2 = dir / "v2.volcast";
+    for (int version : {1, 2}) {
+        auto src = synth::makeSheppLogan(16);
+        ConvertOptions o;
+        o.background = -1000.0;
+        o.brickSize = 16;
+        o.storeGradient = true;
+        o.formatVersion = version;
+        convertToStore(*src, version == 1 ? v1 : v2, o);
+    }
     store::StoreReader a(v1), b(v2);
     ASSERT_EQ(a.manifest().formatVersion, 1);
     ASSERT_TRUE(a.manifest().storesChannel(store::Channel::GradientMagnitude));

@@ -143,6 +143,11 @@ std::unique_ptr<VolumeSource> openScan(const std::vector<std::string>& inputs, c
     return openInput(inputs, InputOptions{rawOptions(a), dicomOptions(a)});
 }
 
+/// "[lo, hi]", or "(-inf, hi]" for an unbounded low end.
+std::string rangeText(const std::array<double, 2>& r) {
+    return std::isfinite(r[0]) ? str("[", r[0], ", ", r[1], "]") : str("(-inf, ", r[1], "]");
+}
+
 /// --background-below V and --background-range LO,HI: values in the range become the
 /// background (V, or LO, unless --background names another value).
 void backgroundRangeOptions(const Args& a, ConvertOptions& o) {
@@ -190,12 +195,11 @@ ConvertOptions convertOptions(const Args& a, const VolumeSource& source) {
 /// The lossy range's effect, or the range that would make a dense-looking store sparse.
 void reportSparsity(const ConvertSummary& s, const ConvertOptions& o, const fs::path& output) {
     if (o.backgroundRange) {
-        const auto [lo, hi] = *o.backgroundRange;
-        logInfo(str(
-            s.backgroundRangeVoxels, " voxels (",
-            100.0 * double(s.backgroundRangeVoxels) / double(s.voxels), "%) with values in ",
-            std::isfinite(lo) ? str("[", lo, ", ", hi, "]") : str("(-inf, ", hi, "]"),
-            " are stored as the background ", *o.background, " (lossy, recorded in the manifest)"));
+        logInfo(str(s.backgroundRangeVoxels, " voxels (",
+                    100.0 * double(s.backgroundRangeVoxels) / double(s.voxels),
+                    "%) with values in ", rangeText(*o.backgroundRange),
+                    " are stored as the background ", *o.background,
+                    " (lossy, recorded in the manifest)"));
         return;
     }
     if (const auto hint =
@@ -246,9 +250,8 @@ int runConvert(const Args& a) {
 /// What `info` says of a lossy background range.
 std::string backgroundRangeText(const store::StoreManifest& m) {
     if (!m.backgroundRange) return "";
-    const auto [lo, hi] = *m.backgroundRange;
-    return str("; values in ", std::isfinite(lo) ? str("[", lo, ", ") : std::string("(-inf, "), hi,
-               "] stored as it (", m.backgroundRangeVoxels, " voxels, lossy)");
+    return str("; values in ", rangeText(*m.backgroundRange), " stored as it (",
+               m.backgroundRangeVoxels, " voxels, lossy)");
 }
 
 std::string triple(const std::array<double, 3>& v, const char* sep = " x ") {
