@@ -43,7 +43,7 @@ std::optional<pid_t> abandonedBy(const std::string& entry, const std::string& pr
     return pid;
 }
 
-/// Removes the partial outputs of @p temp's final name in @p dir that were left by processes
+/// Removes the partial outputs named @p prefix followed by a pid in @p dir, left by processes
 /// of this machine that no longer run (killed, out of memory, a power cut), and says so.
 void removeAbandoned(const fs::path& dir, const std::string& prefix) {
     std::error_code ec;
