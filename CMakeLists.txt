@@ -36,6 +36,8 @@ find_package(OpenImageIO CONFIG REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(GLFW3 REQUIRED IMPORTED_TARGET glfw3)
 pkg_check_modules(IMGUI REQUIRED IMPORTED_TARGET imgui)
+# The store's file checksums (Debian libxxhash-dev).
+pkg_check_modules(XXHASH REQUIRED IMPORTED_TARGET libxxhash)
 # Debian's OpenImageIO target lists /usr/include/opencv4, which does not exist and breaks
 # generation: keep only the include folders that exist.
 foreach(prop INTERFACE_INCLUDE_DIRECTORIES INTERFACE_SYSTEM_INCLUDE_DIRECTORIES)
@@ -105,10 +107,10 @@ volcast_module(classify
 volcast_module(store
     SOURCES src/store/StoreSchema.cpp src/store/Manifest.cpp src/store/StoreWriter.cpp
             src/store/StoreReader.cpp src/store/BrickStats.cpp
-            src/store/VdbFile.cpp
+            src/store/VdbFile.cpp src/store/Integrity.cpp src/store/Verify.cpp
             src/store/Histogram2D.cpp src/store/MagnitudeHistogram.cpp
     PUBLIC volcast::core volcast::classify nlohmann_json::nlohmann_json
-    PRIVATE OpenVDB::openvdb TBB::tbb)
+    PRIVATE OpenVDB::openvdb TBB::tbb PkgConfig::XXHASH)
 target_precompile_headers(volcast_store PRIVATE src/store/OpenVdbPch.h)
 set_source_files_properties(src/store/BrickStats.cpp PROPERTIES
     COMPILE_OPTIONS "-ffinite-math-only;-fno-signed-zeros" SKIP_PRECOMPILE_HEADERS ON)

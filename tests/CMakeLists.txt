@@ -7,6 +7,7 @@ add_executable(volcast_tests
     unit/TestRawReaders.cpp
     unit/TestDicom.cpp
     unit/TestStore.cpp
+    unit/TestIntegrity.cpp
     unit/TestTransferFunction.cpp
     unit/TestReference.cpp
     unit/TestCamera.cpp

@@ -6,18 +6,22 @@
 
 #include <gtest/gtest.h>
 
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
+#include <algorithm>
 #include <atomic>
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <functional>
+#include <iterator>
 #include <optional>
+#include <random>
 #include <string>
 #include <vector>
-#include <sys/resource.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 namespace volcast::test {
 
@@ -133,6 +137,36 @@ inline double volcastPeakRssMiB(const std::vector<std::string>& args) {
 /// Runs the volcast binary with @p args.
 inline CommandResult volcastCommand(const std::string& args) {
     return shellCommand(std::string(VOLCAST_BINARY) + " " + args);
+}
+
+/// One byte-level damage of @p bytes, drawn from @p rng, at offsets below @p within: a bit flip,
+/// a 0xFFFFFFFF word, a zeroed span or a truncation (what copies of real files suffer).
+inline void damage(std::string& bytes, std::mt19937& rng, size_t within) {
+    const size_t end = std::min(bytes.size(), within);
+    const size_t at = std::uniform_int_distribution<size_t>(0, end - 1)(rng);
+    switch (rng() % 4) {
+        case 0:
+            bytes[at] = char(bytes[at] ^ (1 << (rng() % 8)));
+            break;
+        case 1:
+            for (size_t i = at; i < std::min(at + 4, bytes.size()); ++i) bytes[i] = char(0xFF);
+            break;
+        case 2:
+            for (size_t i = at; i < std::min(at + 1 + rng() % 64, bytes.size()); ++i) bytes[i] = 0;
+            break;
+        default:
+            bytes.resize(at);
+            break;
+    }
+}
+
+inline std::string fileBytes(const std::filesystem::path& p) {
+    std::ifstream in(p, std::ios::binary);
+    return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+inline void writeBytes(const std::filesystem::path& p, const std::string& bytes) {
+    std::ofstream(p, std::ios::binary | std::ios::trunc) << bytes;
 }
 
 }  // namespace volcast::test

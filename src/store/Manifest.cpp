@@ -24,6 +24,11 @@ bool StoreManifest::hasChannel(Channel c) const {
            (c == Channel::GradientMagnitude && storesChannel(Channel::Gradient));
 }
 
+const FileDigest* StoreManifest::digest(const std::string& relativePath) const {
+    auto it = files.find(relativePath);
+    return it == files.end() ? nullptr : &it->second;
+}
+
 std::array<double, 16> levelIndexToWorld(const StoreManifest& m, int level) {
     const double f = std::ldexp(1.0, level);
     const double shift = (f - 1) / 2;  // level voxel 0 is the centre of level-0 voxels [0, f)
@@ -98,6 +103,12 @@ static json toJson(const StoreManifest& m, bool withChunks) {
          {{"min", m.histogram.min}, {"max", m.histogram.max}, {"counts", m.histogram.counts}}},
         {"levels", levels},
     };
+    if (withChunks && !m.files.empty()) {
+        json files = json::object();
+        for (const auto& [path, d] : m.files)
+            files[path] = {{"bytes", d.bytes}, {"xxh3", checksumHex(d.xxh3)}};
+        j["files"] = files;
+    }
     return j;
 }
 
@@ -157,6 +168,36 @@ void readBackgroundRange(const json& j, StoreManifest& m, const std::string& fil
     const double lo =
         it->at(0).is_null() ? -std::numeric_limits<double>::infinity() : it->at(0).get<double>();
     m.backgroundRange = std::array<double, 2>{lo, it->at(1).get<double>()};
+}
+/// The files table, which must list the summary and every chunk file, and nothing else.
+void readFiles(const json& j, StoreManifest& m, const std::string& file) {
+    json files;
+    field(j, "files", files, file);
+    if (!files.is_object()) fail(ErrorCategory::Format, file, ": 'files' must be an object");
+    for (const auto& [path, entry] : files.items()) {
+        FileDigest d;
+        std::string hex;
+        field(entry, "bytes", d.bytes, file);
+        field(entry, "xxh3", hex, file);
+        const auto sum = parseChecksumHex(hex);
+        if (d.bytes < 0 || !sum)
+            fail(ErrorCategory::Format, file, ": files entry '", path,
+                 "' needs bytes >= 0 and a 16-digit hex xxh3");
+        d.xxh3 = *sum;
+        m.files[path] = d;
+    }
+    size_t expected = 1;
+    if (!m.digest(SUMMARY_FILE))
+        fail(ErrorCategory::Format, file, ": 'files' lacks ", SUMMARY_FILE);
+    for (const LevelInfo& l : m.levels)
+        for (const Index3& c : l.chunkFiles) {
+            ++expected;
+            if (!m.digest(chunkPath(l.layout.level, c)))
+                fail(ErrorCategory::Format, file, ": 'files' lacks ", chunkPath(l.layout.level, c));
+        }
+    if (m.files.size() != expected)
+        fail(ErrorCategory::Format, file, ": 'files' lists ", m.files.size() - expected,
+             " files that no level lists");
 }
 }  // namespace
 
@@ -219,6 +260,11 @@ StoreManifest readManifest(const std::filesystem::path& path) {
     field(j, "nanVoxelsReplaced", m.nanVoxelsReplaced, file);
     field(j, "densityExactInFloat", m.densityExactInFloat, file);
     field(j, "dims", m.dims, file);
+    // Voxel coordinates are OpenVDB's 32-bit Coords: a damaged size fails here, not later.
+    for (int64_t d : m.dims)
+        if (d < 1 || d > (int64_t(1) << 30))
+            fail(ErrorCategory::Format, file, ": dims ", m.dims[0], "x", m.dims[1], "x", m.dims[2],
+                 " out of range [1, 2^30]");
     field(j, "spacingMm", m.spacingMm, file);
     field(j, "originMm", m.originMm, file);
     field(j, "direction", m.direction, file);
@@ -270,6 +316,7 @@ StoreManifest readManifest(const std::filesystem::path& path) {
                          c[1], ",", c[2], " outside its chunk grid");
         m.levels.push_back(std::move(l));
     }
+    if (m.formatVersion >= 2) readFiles(j, m, file);
     return m;
 }
 

@@ -3,6 +3,7 @@
 /// The store's manifest.json: everything about a store except its voxels. Documented field by
 /// field in docs/store-format.md; FORMAT_VERSION changes when it does.
 
+#include "store/Integrity.h"
 #include "store/StoreSchema.h"
 
 #include <filesystem>
@@ -65,7 +66,12 @@ struct StoreManifest {
     std::map<std::string, std::string> metadata;  ///< source facts (DICOM tags, ...)
     Histogram histogram;
     std::vector<LevelInfo> levels;
+    /// Size and checksum of every file of the store but the manifest, by path relative to the
+    /// store ("summary.vdb", "L0/c_1_2_0.vdb"). Empty in format 1, which had none.
+    std::map<std::string, FileDigest> files;
 
+    /// The recorded digest of file @p relativePath; null when the store records none.
+    const FileDigest* digest(const std::string& relativePath) const;
     /// Whether the store stores @p c.
     bool storesChannel(Channel c) const;
     /// Whether StoreReader reads @p c: a stored channel, or the gradient magnitude derived from

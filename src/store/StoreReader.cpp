@@ -4,10 +4,11 @@
 #include "core/Error.h"
 #include "store/VdbUtil.h"
 
-#include <openvdb/io/File.h>
+#include "store/VdbFile.h"
+
 #include <openvdb/tools/Dense.h>
 
-#include <deque>
+#include <list>
 #include <map>
 
 namespace fs = std::filesystem;
@@ -20,16 +21,18 @@ using openvdb::CoordBBox;
 using openvdb::FloatGrid;
 using openvdb::Vec3SGrid;
 
-/// An open chunk file; OpenVDB's io::File shares one stream, so reads of one file serialise.
-struct OpenChunk {
-    std::mutex mutex;
-    std::unique_ptr<openvdb::io::File> file;
-};
-
 CoordBBox brickBox(const Index3& brick, const Index3& extent, int brickSize) {
     const Coord lo = vdb::brickOrigin(brick, brickSize);
     return CoordBBox(lo, lo.offsetBy(int(extent[0]) - 1, int(extent[1]) - 1, int(extent[2]) - 1));
 }
+
+using ChunkKey = std::pair<int, Index3>;
+
+/// A chunk file in the cache: loaded once, by the first reader that needs it.
+struct CachedChunk {
+    std::mutex mutex;
+    std::shared_ptr<const vdb::MemoryFile> file;
+};
 
 }  // namespace
 
@@ -39,38 +42,88 @@ struct StoreReader::Impl {
     // Per level: density min, density max, gradient magnitude min, max (brick resolution).
     std::vector<std::array<FloatGrid::Ptr, 4>> summaries;
 
+    // Chunk files read whole and checked, least recently used first; bounded by bytes.
     std::mutex cacheMutex;
-    std::map<std::pair<int, Index3>, std::shared_ptr<OpenChunk>> openChunks;
-    std::deque<std::pair<int, Index3>> openOrder;  // oldest first, for closing
-    static constexpr size_t MAX_OPEN_CHUNKS = 64;
+    std::list<ChunkKey> lru;
+    std::map<ChunkKey, std::pair<std::shared_ptr<CachedChunk>, std::list<ChunkKey>::iterator>>
+        chunks;
+    int64_t cachedBytes = 0;
+    int64_t cacheBudget = DEFAULT_CHUNK_CACHE_BYTES;
 
-    std::shared_ptr<OpenChunk> chunk(int level, const Index3& chunk, const Index3& brick);
+    /// Reads file @p relative of the store whole, checked against the manifest's digest.
+    vdb::MemoryFile load(const std::string& relative) const {
+        const fs::path path = folder / relative;
+        return vdb::MemoryFile(path.string(), readFileChecked(path, manifest.digest(relative)));
+    }
+    std::shared_ptr<const vdb::MemoryFile> chunk(int level, const Index3& chunk);
+    void evict();
+    void readSummaries();
     /// Reads the stored grid of @p channel of @p brick (extent voxels) into @p out.
     void readStored(int level, Channel channel, const Index3& brick, const Index3& extent,
                     std::vector<float>& out);
 };
 
-std::shared_ptr<OpenChunk> StoreReader::Impl::chunk(int level, const Index3& c,
-                                                    const Index3& brick) {
-    std::lock_guard<std::mutex> lock(cacheMutex);
-    const auto key = std::make_pair(level, c);
-    if (auto it = openChunks.find(key); it != openChunks.end()) return it->second;
-    const fs::path path = folder / chunkPath(level, c);
-    auto open = std::make_shared<OpenChunk>();
-    try {
-        open->file = std::make_unique<openvdb::io::File>(path.string());
-        open->file->open(/*delayLoad=*/false);  // never rely on delayed loading
-    } catch (const std::exception& e) {
-        fail(ErrorCategory::Format, path.string(), ": cannot open chunk holding brick ", brick[0],
-             ",", brick[1], ",", brick[2], " of level ", level, " (", e.what(), ")");
+std::shared_ptr<const vdb::MemoryFile> StoreReader::Impl::chunk(int level, const Index3& c) {
+    const ChunkKey key{level, c};
+    std::shared_ptr<CachedChunk> entry;
+    {
+        std::lock_guard<std::mutex> lock(cacheMutex);
+        auto it = chunks.find(key);
+        if (it == chunks.end()) {
+            lru.push_back(key);
+            it = chunks
+                     .emplace(key,
+                              std::make_pair(std::make_shared<CachedChunk>(), std::prev(lru.end())))
+                     .first;
+        } else {
+            lru.splice(lru.end(), lru, it->second.second);  // now the most recent
+        }
+        entry = it->second.first;
     }
-    if (openOrder.size() >= MAX_OPEN_CHUNKS) {
-        openChunks.erase(openOrder.front());  // readers still holding it keep it alive
-        openOrder.pop_front();
+    std::lock_guard<std::mutex> loading(entry->mutex);  // one reader loads; the others wait
+    if (!entry->file) {
+        entry->file = std::make_shared<const vdb::MemoryFile>(load(chunkPath(level, c)));
+        std::lock_guard<std::mutex> lock(cacheMutex);
+        auto it = chunks.find(key);
+        if (it != chunks.end() && it->second.first == entry) {  // not evicted while loading
+            cachedBytes += int64_t(entry->file->size());
+            evict();
+        }
     }
-    openChunks[key] = open;
-    openOrder.push_back(key);
-    return open;
+    return entry->file;
+}
+
+void StoreReader::Impl::evict() {
+    // The newest entry stays even when it alone exceeds the budget; readers holding an
+    // evicted file keep it alive until they finish.
+    while (cachedBytes > cacheBudget && lru.size() > 1) {
+        auto it = chunks.find(lru.front());
+        std::shared_ptr<CachedChunk> entry = it->second.first;
+        if (entry->mutex.try_lock()) {
+            if (entry->file) cachedBytes -= int64_t(entry->file->size());
+            entry->mutex.unlock();
+        } else {
+            break;  // being loaded: its bytes are not counted yet
+        }
+        chunks.erase(it);
+        lru.pop_front();
+    }
+}
+
+void StoreReader::Impl::readSummaries() {
+    const vdb::MemoryFile file = load(SUMMARY_FILE);
+    for (size_t l = 0; l < manifest.levels.size(); ++l) {
+        std::array<FloatGrid::Ptr, 4> grids;
+        const Channel channels[4] = {Channel::Density, Channel::Density, Channel::GradientMagnitude,
+                                     Channel::GradientMagnitude};
+        for (int g = 0; g < 4; ++g) {
+            const std::string name = summaryGridName(int(l), channels[g], g % 2 == 1);
+            grids[size_t(g)] = openvdb::gridPtrCast<FloatGrid>(file.readGrid(name));
+            if (!grids[size_t(g)])
+                fail(ErrorCategory::Format, file.name(), ": grid ", name, " is not a float grid");
+        }
+        summaries.push_back(grids);
+    }
 }
 
 StoreReader::StoreReader(const fs::path& folder) : mImpl(std::make_unique<Impl>()) {
@@ -79,27 +132,7 @@ StoreReader::StoreReader(const fs::path& folder) : mImpl(std::make_unique<Impl>(
     if (!fs::is_directory(folder))
         fail(ErrorCategory::Io, folder.string(), ": not a volcast store (no such folder)");
     mImpl->manifest = readManifest(folder / MANIFEST_FILE);
-    const fs::path summaryPath = folder / SUMMARY_FILE;
-    try {
-        openvdb::io::File file(summaryPath.string());
-        file.open(false);
-        for (size_t l = 0; l < mImpl->manifest.levels.size(); ++l) {
-            std::array<FloatGrid::Ptr, 4> grids;
-            const Channel channels[4] = {Channel::Density, Channel::Density,
-                                         Channel::GradientMagnitude, Channel::GradientMagnitude};
-            for (int g = 0; g < 4; ++g) {
-                const std::string name = summaryGridName(int(l), channels[g], g % 2 == 1);
-                grids[size_t(g)] = openvdb::gridPtrCast<FloatGrid>(file.readGrid(name));
-                if (!grids[size_t(g)])
-                    fail(ErrorCategory::Format, summaryPath.string(), ": grid ", name,
-                         " is not a float grid");
-            }
-            mImpl->summaries.push_back(grids);
-        }
-    } catch (const openvdb::Exception& e) {
-        fail(ErrorCategory::Format, summaryPath.string(), ": cannot read brick summaries (",
-             e.what(), ")");
-    }
+    mImpl->readSummaries();
 }
 
 StoreReader::~StoreReader() = default;
@@ -109,6 +142,16 @@ const StoreManifest& StoreReader::manifest() const {
 }
 const fs::path& StoreReader::folder() const {
     return mImpl->folder;
+}
+
+void StoreReader::setChunkCacheBudget(int64_t bytes) {
+    std::lock_guard<std::mutex> lock(mImpl->cacheMutex);
+    mImpl->cacheBudget = std::max<int64_t>(bytes, 0);
+    mImpl->evict();
+}
+
+int64_t StoreReader::chunkCacheBudget() const {
+    return mImpl->cacheBudget;
 }
 
 BrickSummary StoreReader::brickSummary(int level, const Index3& brick) const {
@@ -156,19 +199,13 @@ void StoreReader::readBrick(int level, Channel channel, const Index3& brick,
 
 void StoreReader::Impl::readStored(int level, Channel channel, const Index3& brick,
                                    const Index3& extent, std::vector<float>& out) {
-    const Index3 c = chunkOf(brick, manifest.chunkBricks);
-    auto open = chunk(level, c, brick);
     const std::string name = brickGridName(channel, brick);
     openvdb::GridBase::Ptr grid;
-    {
-        std::lock_guard<std::mutex> lock(open->mutex);
-        try {
-            grid = open->file->readGrid(name);
-        } catch (const std::exception& e) {  // OpenVDB, stream and Blosc errors alike
-            fail(ErrorCategory::Format, (folder / chunkPath(level, c)).string(),
-                 ": cannot read brick ", brick[0], ",", brick[1], ",", brick[2], " of level ",
-                 level, " (grid ", name, ": ", e.what(), ")");
-        }
+    try {
+        grid = chunk(level, chunkOf(brick, manifest.chunkBricks))->readGrid(name);
+    } catch (const Error& e) {
+        fail(e.category(), e.message(), " (reading brick ", brick[0], ",", brick[1], ",", brick[2],
+             " of level ", level, ")");
     }
     const CoordBBox box = brickBox(brick, extent, manifest.brickSize);
     if (channel == Channel::Gradient) {
@@ -231,23 +268,16 @@ void StoreReader::exportVdb(int level, const fs::path& path) {
         merged->insertMeta(key::UNITS, openvdb::StringMetadata(channelUnits(c, m.units)));
         merged->insertMeta(key::LEVEL, openvdb::Int32Metadata(level));
         for (const Index3& chunk : info.chunkFiles) {
-            const fs::path chunkFile = mImpl->folder / chunkPath(level, chunk);
-            try {
-                openvdb::io::File file(chunkFile.string());
-                file.open(false);
-                for (auto it = file.beginName(); it != file.endName(); ++it) {
-                    const std::string name = it.gridName();
-                    if (name.rfind(std::string(channelName(c)) + "@", 0) != 0) continue;
-                    auto brickGrid = file.readGrid(name);
-                    if (c == Channel::Gradient)
-                        openvdb::gridPtrCast<Vec3SGrid>(merged)->tree().merge(
-                            openvdb::gridPtrCast<Vec3SGrid>(brickGrid)->tree());
-                    else
-                        openvdb::gridPtrCast<FloatGrid>(merged)->tree().merge(
-                            openvdb::gridPtrCast<FloatGrid>(brickGrid)->tree());
-                }
-            } catch (const openvdb::Exception& e) {
-                fail(ErrorCategory::Format, chunkFile.string(), ": cannot read (", e.what(), ")");
+            const vdb::MemoryFile file = mImpl->load(chunkPath(level, chunk));
+            for (const std::string& name : file.gridNames()) {
+                if (name.rfind(std::string(channelName(c)) + "@", 0) != 0) continue;
+                auto brickGrid = file.readGrid(name);
+                if (c == Channel::Gradient)
+                    openvdb::gridPtrCast<Vec3SGrid>(merged)->tree().merge(
+                        openvdb::gridPtrCast<Vec3SGrid>(brickGrid)->tree());
+                else
+                    openvdb::gridPtrCast<FloatGrid>(merged)->tree().merge(
+                        openvdb::gridPtrCast<FloatGrid>(brickGrid)->tree());
             }
         }
         grids.push_back(merged);
@@ -255,14 +285,8 @@ void StoreReader::exportVdb(int level, const fs::path& path) {
     openvdb::MetaMap meta;
     meta.insertMeta("volcast_source", openvdb::StringMetadata(m.source));
     meta.insertMeta("volcast_modality", openvdb::StringMetadata(m.modality));
-    try {
-        openvdb::io::File file(path.string());
-        file.setCompression(openvdb::io::COMPRESS_BLOSC | openvdb::io::COMPRESS_ACTIVE_MASK);
-        file.write(grids, meta);
-        file.close();
-    } catch (const openvdb::Exception& e) {
-        fail(ErrorCategory::Io, path.string(), ": cannot write (", e.what(), ")");
-    }
+    vdb::writeFile(path, grids, meta,
+                   openvdb::io::COMPRESS_BLOSC | openvdb::io::COMPRESS_ACTIVE_MASK);
 }
 
 }  // namespace volcast::store

@@ -1,7 +1,10 @@
 #pragma once
 /// @file StoreReader.h
 /// Reads a brick store: the manifest and brick summaries up front (small), then any brick of
-/// any level and channel on demand, reading only that brick's grid from its chunk file.
+/// any level and channel on demand. A brick's chunk file is read whole, checked against the
+/// size and checksum in the manifest, and kept in a bounded cache of chunk files (compressed
+/// bytes): the bricks a view needs lie together, so one sequential read serves its neighbours,
+/// and no byte of a damaged file is ever parsed.
 
 #include "store/Manifest.h"
 
@@ -28,13 +31,20 @@ public:
     const StoreManifest& manifest() const;
     const std::filesystem::path& folder() const;
 
+    /// The chunk-file cache holds at most this many bytes (the most recent file is kept even
+    /// when it alone is larger). Thread-safe.
+    static constexpr int64_t DEFAULT_CHUNK_CACHE_BYTES = int64_t(64) << 20;
+    void setChunkCacheBudget(int64_t bytes);
+    int64_t chunkCacheBudget() const;
+
     /// Range of the brick's own voxels (no apron) of density and gradient magnitude.
     BrickSummary brickSummary(int level, const Index3& brick) const;
 
     /// Reads one brick of @p channel into @p out (brickExtent voxels times components, x
     /// fastest); an empty brick reads as background without touching the disk. Thread-safe.
-    /// Throws Error(Format) naming the chunk file and brick when it is missing or corrupt, and
-    /// Error(Usage) for a channel the store lacks.
+    /// Throws Error(Format) naming the chunk file and brick when it is missing, damaged (its
+    /// size or checksum differs from the manifest's) or corrupt, and Error(Usage) for a
+    /// channel the store lacks.
     void readBrick(int level, Channel channel, const Index3& brick, std::vector<float>& out);
 
     /// A whole level as one dense x-fastest array (tests, export: small volumes only).

@@ -3,16 +3,17 @@
 /// The brick-store schema: the one thing the converter and the renderer share.
 ///
 /// A store is a folder:
-///     manifest.json            geometry, channels, levels, chunks, metadata (StoreManifest)
+///     manifest.json            geometry, channels, levels, chunks, metadata, and the size and
+///                              checksum of every other file (StoreManifest, Integrity.h)
 ///     summary.vdb              per level and channel, brick-resolution FloatGrids of the
 ///                              min/max of each brick ("L0/density_min", ...); a brick that is
 ///                              absent there is empty: every voxel is background
 ///     L<level>/c_<x>_<y>_<z>.vdb   one chunk: a regular OpenVDB file holding one grid per
 ///                              non-empty brick and channel, named "<channel>@<bx>,<by>,<bz>"
 /// Every grid of a level shares that level's index-to-world transform, so the brick grids of
-/// a channel merge into one ordinary grid (volcast export). A brick is read by name without
-/// reading its neighbours (OpenVDB seeks to a grid inside a file), so bytes read grow with
-/// the bricks requested, not with the store; chunks are written independently and in parallel.
+/// a channel merge into one ordinary grid (volcast export). A reader reads a brick's chunk
+/// file whole, checks it and keeps it in a bounded cache, so bytes read grow with the chunks a
+/// view touches, not with the store; chunks are written independently and in parallel.
 ///
 /// Levels: level 0 is the scan; level l+1 halves level l (ceil) with a 2x2x2 box filter
 /// (edge voxels replicated at odd sizes) until a level fits in one brick. Voxel (i, j, k) of

@@ -104,7 +104,7 @@ struct StoreWriter::Impl {
         FloatGrid::Ptr summary[4];
         int64_t activeVoxels = 0;
         int64_t nonEmptyBricks = 0;
-        std::vector<Index3> chunkFiles;
+        std::vector<std::pair<Index3, FileDigest>> chunkFiles;
         Range gradientMagnitude;
         MagnitudeHistogram gradientMagnitudes;  ///< of the voxels that are not background
     };
@@ -217,6 +217,7 @@ void StoreWriter::writeChunk(int level, const Index3& chunk,
         summaries.push_back(s);
     }
 
+    FileDigest digest;
     if (!grids.empty()) {
         const fs::path path = mImpl->folder / chunkPath(level, chunk);
         uint32_t compression = openvdb::io::COMPRESS_ACTIVE_MASK;
@@ -246,7 +247,8 @@ void StoreWriter::writeChunk(int level, const Index3& chunk,
         };
         const int64_t t0 = threadNanos();
         tbb::this_task_arena::isolate(
-            [&] { mImpl->bytesWritten += vdb::writeFile(path, grids, meta, compression); });
+            [&] { digest = vdb::writeFile(path, grids, meta, compression); });
+        mImpl->bytesWritten += digest.bytes;
         mImpl->fileWriteCpuNanos += threadNanos() - t0;
     }
 
@@ -261,7 +263,7 @@ void StoreWriter::writeChunk(int level, const Index3& chunk,
     }
     state.activeVoxels += active;
     state.nonEmptyBricks += int64_t(summaries.size());
-    if (!grids.empty()) state.chunkFiles.push_back(chunk);
+    if (!grids.empty()) state.chunkFiles.emplace_back(chunk, digest);
     if (!summaries.empty()) {
         state.gradientMagnitude.add(chunkGmag.min);
         state.gradientMagnitude.add(chunkGmag.max);
@@ -276,8 +278,13 @@ void StoreWriter::finish(StoreManifest& manifest) {
         LevelInfo& info = manifest.levels[l];
         info.activeVoxels = state.activeVoxels;
         info.nonEmptyBricks = state.nonEmptyBricks;
-        std::sort(state.chunkFiles.begin(), state.chunkFiles.end());
-        info.chunkFiles = state.chunkFiles;
+        std::sort(state.chunkFiles.begin(), state.chunkFiles.end(),
+                  [](const auto& a, const auto& b) { return a.first < b.first; });
+        info.chunkFiles.clear();
+        for (const auto& [chunk, digest] : state.chunkFiles) {
+            info.chunkFiles.push_back(chunk);
+            manifest.files[chunkPath(int(l), chunk)] = digest;
+        }
         info.gradientMagnitudeRange =
             state.nonEmptyBricks
                 ? std::array<double, 2>{state.gradientMagnitude.min, state.gradientMagnitude.max}
@@ -296,9 +303,12 @@ void StoreWriter::finish(StoreManifest& manifest) {
         }
     }
     const fs::path summaryPath = mImpl->folder / SUMMARY_FILE;
-    mImpl->bytesWritten +=
+    const FileDigest summary =
         vdb::writeFile(summaryPath, grids, openvdb::MetaMap(),
                        openvdb::io::COMPRESS_ZIP | openvdb::io::COMPRESS_ACTIVE_MASK);
+    manifest.files[SUMMARY_FILE] = summary;
+    mImpl->bytesWritten += summary.bytes;
+    if (manifest.formatVersion < 2) manifest.files.clear();  // format 1 had no checksums
     writeManifest(manifest, mImpl->folder / MANIFEST_FILE);
     std::error_code ec;
     mImpl->bytesWritten += int64_t(fs::file_size(mImpl->folder / MANIFEST_FILE, ec));

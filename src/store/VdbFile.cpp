@@ -4,144 +4,315 @@
 
 #include <openvdb/Exceptions.h>
 #include <openvdb/io/Archive.h>
+#include <openvdb/io/GridDescriptor.h>
 
 #include <fcntl.h>
-#include <sys/stat.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cstring>
 #include <ios>
-#include <memory>
+#include <istream>
 #include <ostream>
 #include <streambuf>
 #include <system_error>
-#include <utility>
 
 namespace fs = std::filesystem;
 
 namespace volcast::store::vdb {
 namespace {
 
-/// strerror() is not thread-safe, and chunks are written from several threads.
-std::string errorText(int err) {
-    return std::generic_category().message(err);
-}
-
-/// A seekable output stream on a file descriptor with a 1 MiB buffer: std::filebuf hands every
-/// write of 1 KiB or more straight to writev(), so io::File's own stream made one system call
-/// per 8^3 leaf (a fifth of a conversion's time went to the kernel's per-write cost).
-class FileStreamBuf : public std::streambuf {
+/// A seekable output stream into memory (OpenVDB seeks back to patch each grid's offsets).
+class MemoryOutBuf : public std::streambuf {
 public:
-    explicit FileStreamBuf(const fs::path& path) : mPath(path), mBuffer(new char[BUFFER_BYTES]) {
-        mFd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0666);  // & ~umask
-        if (mFd < 0) {
-            const int err = errno;
-            fail(ErrorCategory::Io, path.string(), ": cannot create (", errorText(err), ")");
-        }
-        setp(mBuffer.get(), mBuffer.get() + BUFFER_BYTES);
-    }
-    ~FileStreamBuf() override {
-        if (mFd >= 0) ::close(mFd);
-    }
-    /// Flushes and closes; returns the file's size. Throws Error(Io) naming the file if any
-    /// write failed.
-    int64_t close() {
-        const bool flushed = flush();
-        struct stat st {};
-        if (flushed && ::fstat(mFd, &st) != 0) mErrno = errno;
-        const int fd = std::exchange(mFd, -1);
-        if (::close(fd) != 0 && mErrno == 0) mErrno = errno;
-        if (!flushed || mErrno != 0)
-            fail(ErrorCategory::Io, mPath.string(), ": cannot write (",
-                 errorText(mErrno ? mErrno : EIO), ")");
-        return int64_t(st.st_size);
-    }
+    const std::vector<char>& bytes() const { return mBytes; }
 
 protected:
     int_type overflow(int_type c) override {
-        if (!flush()) return traits_type::eof();
-        if (!traits_type::eq_int_type(c, traits_type::eof())) {
-            *pptr() = traits_type::to_char_type(c);
-            pbump(1);
-        }
-        return traits_type::not_eof(c);
+        if (traits_type::eq_int_type(c, traits_type::eof())) return traits_type::not_eof(c);
+        const char ch = traits_type::to_char_type(c);
+        xsputn(&ch, 1);
+        return c;
     }
     std::streamsize xsputn(const char* s, std::streamsize n) override {
-        if (n > epptr() - pptr()) {
-            if (!flush()) return 0;
-            if (n >= epptr() - pbase()) return writeAll(s, size_t(n)) ? n : 0;
+        const size_t end = mPos + size_t(n);
+        if (end > mBytes.size()) {
+            if (end > mBytes.capacity()) mBytes.reserve(std::max(end, 2 * mBytes.capacity()));
+            mBytes.resize(end);
         }
-        std::memcpy(pptr(), s, size_t(n));
-        pbump(int(n));
+        std::memcpy(mBytes.data() + mPos, s, size_t(n));
+        mPos = end;
         return n;
     }
-    int sync() override { return flush() ? 0 : -1; }
     pos_type seekoff(off_type off, std::ios_base::seekdir dir, std::ios_base::openmode) override {
-        if (!flush()) return pos_type(off_type(-1));
-        const int whence = dir == std::ios_base::beg   ? SEEK_SET
-                           : dir == std::ios_base::cur ? SEEK_CUR
-                                                       : SEEK_END;
-        return pos_type(off_type(::lseek(mFd, off, whence)));
+        const off_type base = dir == std::ios_base::beg   ? 0
+                              : dir == std::ios_base::cur ? off_type(mPos)
+                                                          : off_type(mBytes.size());
+        if (base + off < 0 || base + off > off_type(mBytes.size())) return pos_type(off_type(-1));
+        mPos = size_t(base + off);
+        return pos_type(base + off);
     }
     pos_type seekpos(pos_type pos, std::ios_base::openmode which) override {
         return seekoff(off_type(pos), std::ios_base::beg, which);
     }
 
 private:
-    bool writeAll(const char* p, size_t n) {
-        while (n > 0) {
-            const ssize_t w = ::write(mFd, p, n);
-            if (w < 0 && errno == EINTR) continue;
-            if (w <= 0) {
-                mErrno = w < 0 ? errno : ENOSPC;
-                return false;
-            }
-            p += w;
-            n -= size_t(w);
-        }
-        return true;
-    }
-    bool flush() {
-        const bool ok = mErrno == 0 && writeAll(pbase(), size_t(pptr() - pbase()));
-        setp(mBuffer.get(), mBuffer.get() + BUFFER_BYTES);
-        return ok;
+    std::vector<char> mBytes;
+    size_t mPos = 0;
+};
+
+/// A seekable input stream over bytes in memory: a seek outside them fails.
+class MemoryInBuf : public std::streambuf {
+public:
+    MemoryInBuf(const char* data, size_t n) {
+        char* p = const_cast<char*>(data);  // the get area is only read
+        setg(p, p, p + n);
     }
 
-    fs::path mPath;
-    static constexpr size_t BUFFER_BYTES = size_t(1) << 20;
-    std::unique_ptr<char[]> mBuffer;  // not value-initialised: filled before it is written
-    int mFd = -1;
-    int mErrno = 0;
+protected:
+    pos_type seekoff(off_type off, std::ios_base::seekdir dir, std::ios_base::openmode) override {
+        const off_type size = egptr() - eback();
+        const off_type base = dir == std::ios_base::beg   ? 0
+                              : dir == std::ios_base::cur ? off_type(gptr() - eback())
+                                                          : size;
+        if (base + off < 0 || base + off > size) return pos_type(off_type(-1));
+        setg(eback(), eback() + base + off, egptr());
+        return pos_type(base + off);
+    }
+    pos_type seekpos(pos_type pos, std::ios_base::openmode which) override {
+        return seekoff(off_type(pos), std::ios_base::beg, which);
+    }
 };
+
+void writeAll(const fs::path& path, const std::vector<char>& bytes) {
+    const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0666);
+    if (fd < 0) {
+        const int err = errno;
+        fail(ErrorCategory::Io, path.string(), ": cannot create (",
+             std::generic_category().message(err), ")");
+    }
+    int err = 0;
+    for (size_t done = 0; done < bytes.size() && err == 0;) {
+        const ssize_t w = ::write(fd, bytes.data() + done, bytes.size() - done);
+        if (w < 0 && errno == EINTR) continue;
+        if (w <= 0) err = w < 0 ? errno : ENOSPC;
+        if (w > 0) done += size_t(w);
+    }
+    if (::close(fd) != 0 && err == 0) err = errno;
+    if (err != 0)
+        fail(ErrorCategory::Io, path.string(), ": cannot write (",
+             std::generic_category().message(err), ")");
+}
+
+/// OpenVDB allocates what a length in the file says before it reads the bytes (a string, a
+/// metadata value, the delayed-load mask), so one damaged length costs up to 4 GiB and seconds
+/// of memset before the read fails. This walk checks every such length of the header, the
+/// file and grid metadata, the grid descriptors and the transforms against the bytes that
+/// remain, before OpenVDB parses anything. (Lengths inside the trees are safe: OpenVDB reads
+/// before it fills, so a damaged one fails at the end of the bytes.)
+class LengthWalk {
+public:
+    LengthWalk(const std::string& file, const std::vector<char>& bytes)
+        : mFile(file), mBytes(bytes) {}
+
+    void run() {
+        if (i64() != openvdb::OPENVDB_MAGIC) bad("not a VDB file");
+        mVersion = u32();
+        if (mVersion < openvdb::OPENVDB_FILE_VERSION_NODE_MASK_COMPRESSION ||
+            mVersion > openvdb::OPENVDB_FILE_VERSION)
+            bad(str("VDB file version ", mVersion, " is not one volcast writes"));
+        skip(4 + 4 + 1 + 36);  // library version, grid offsets flag, UUID
+        metaMap();
+        const uint32_t grids = u32();
+        if (grids > mBytes.size() / 40) bad(str("grid count ", grids, " does not fit"));
+        for (uint32_t g = 0; g < grids; ++g) descriptor();
+    }
+
+private:
+    [[noreturn]] void bad(const std::string& what) const {
+        fail(ErrorCategory::Format, mFile, ": damaged (", what, " at byte ", mPos, ")");
+    }
+    void skip(uint64_t n) {
+        if (n > mBytes.size() - mPos) bad(str("a length of ", n, " runs past the end"));
+        mPos += size_t(n);
+    }
+    template <typename T>
+    T read() {
+        T v;
+        const size_t at = mPos;
+        skip(sizeof(T));
+        std::memcpy(&v, mBytes.data() + at, sizeof(T));
+        return v;
+    }
+    uint32_t u32() { return read<uint32_t>(); }
+    int64_t i64() { return read<int64_t>(); }
+    std::string string() {
+        const uint32_t n = u32();
+        const size_t at = mPos;
+        skip(n);
+        return std::string(mBytes.data() + at, n);
+    }
+    void metaMap() {
+        const uint32_t count = u32();
+        for (uint32_t i = 0; i < count; ++i) {
+            string();  // name
+            const std::string type = string();
+            const uint32_t size = u32();
+            // The delayed-load mask is resized to its leaf count before it is read; every leaf
+            // takes more than 64 bytes of the file.
+            const size_t value = mPos;
+            if (type == "__delayedload" && size >= 4 && read<uint32_t>() > mBytes.size() / 64)
+                bad("a delayed-load leaf count that does not fit");
+            mPos = value;
+            skip(size);
+        }
+    }
+    void descriptor() {
+        string();  // unique name
+        string();  // grid type
+        string();  // instance parent
+        const int64_t gridPos = i64(), blockPos = i64(), endPos = i64();
+        const auto size = int64_t(mBytes.size());
+        if (gridPos < int64_t(mPos) || blockPos < gridPos || endPos < blockPos || endPos > size)
+            bad("grid offsets outside the file");
+        const size_t next = size_t(endPos);
+        mPos = size_t(gridPos);
+        u32();  // the grid's compression
+        metaMap();
+        string();  // the transform's map type
+        mPos = next;
+    }
+
+    const std::string& mFile;
+    const std::vector<char>& mBytes;
+    size_t mPos = 0;
+    uint32_t mVersion = 0;
+};
+
+/// Archive's protected reading steps, in io::File::open()'s order, on any stream.
+struct ArchiveReader : openvdb::io::Archive {
+    /// Reads the header and file metadata of @p is, tagging it (see tag()); false when the
+    /// file has no grid offsets (not written seekable), which volcast never writes.
+    bool readStart(std::istream& is, openvdb::io::StreamMetadata::Ptr& meta) {
+        readHeader(is);
+        meta = tag(is);
+        openvdb::MetaMap fileMeta;
+        fileMeta.readMeta(is);
+        return inputHasGridOffsets();
+    }
+    /// Gives @p is the file's format version, library version and compression, as
+    /// io::File does for its own stream. The stream keeps a plain pointer to the returned
+    /// metadata: keep it while the stream is read.
+    openvdb::io::StreamMetadata::Ptr tag(std::istream& is) const {
+        auto meta = std::make_shared<openvdb::io::StreamMetadata>();
+        meta->setSeekable(true);
+        openvdb::io::setStreamMetadataPtr(is, meta, /*transfer=*/false);
+        auto* self = const_cast<ArchiveReader*>(this);  // these only copy members to the stream
+        self->setFormatVersion(is);
+        self->setLibraryVersion(is);
+        self->setDataCompression(is);
+        return meta;
+    }
+    static int32_t gridCount(std::istream& is) { return readGridCount(is); }
+    static void read(openvdb::GridBase::Ptr grid, const openvdb::io::GridDescriptor& gd,
+                     std::istream& is) {
+        Archive::readGrid(grid, gd, is);
+    }
+};
+
+/// Runs @p body, turning whatever a parse of damaged bytes throws into Error(Format).
+template <typename F>
+auto parsing(const std::string& file, const std::string& what, F&& body) {
+    try {
+        return body();
+    } catch (const Error&) {
+        throw;
+    } catch (const std::bad_alloc&) {
+        fail(ErrorCategory::Format, file, ": ", what, " (a size in the file is too large)");
+    } catch (const std::exception& e) {  // OpenVDB, stream and Blosc errors alike
+        fail(ErrorCategory::Format, file, ": ", what, " (", e.what(), ")");
+    }
+}
 
 }  // namespace
 
-int64_t writeFile(const fs::path& path, const openvdb::GridPtrVec& grids,
-                  const openvdb::MetaMap& meta, uint32_t compression) {
+FileDigest writeFile(const fs::path& path, const openvdb::GridPtrVec& grids,
+                     const openvdb::MetaMap& meta, uint32_t compression) {
     struct Writer : openvdb::io::Archive {
         void writeTo(std::ostream& os, const openvdb::GridPtrVec& g,
                      const openvdb::MetaMap& m) const {
             Archive::write(os, g, /*seekable=*/true, m);
         }
     };
-    FileStreamBuf file(path);
-    auto failed = [&](const char* what) {
-        file.close();  // throws first, with errno, when a write or seek was refused
-        fail(ErrorCategory::Io, path.string(), ": cannot write (", what, ")");
-    };
+    MemoryOutBuf buffer;
     try {
         Writer archive;
         archive.setCompression(compression);
-        std::ostream os(&file);
+        std::ostream os(&buffer);
         os.exceptions(std::ios_base::badbit | std::ios_base::failbit);
         archive.writeTo(os, grids, meta);
-    } catch (const std::ios_base::failure& e) {  // our stream's failed write or seek
-        failed(e.what());
-    } catch (const openvdb::Exception& e) {
-        failed(e.what());
+    } catch (const std::exception& e) {  // OpenVDB's errors and the stream's alike
+        fail(ErrorCategory::Io, path.string(), ": cannot write (", e.what(), ")");
     }
-    return file.close();
+    writeAll(path, buffer.bytes());
+    return digestOf(buffer.bytes().data(), buffer.bytes().size());
+}
+
+struct MemoryFile::Header {
+    ArchiveReader archive;
+};
+
+MemoryFile::MemoryFile(std::string name, std::vector<char> bytes)
+    : mName(std::move(name)), mBytes(std::move(bytes)) {
+    LengthWalk(mName, mBytes).run();
+    auto header = std::make_shared<Header>();
+    parsing(mName, "not a readable VDB file", [&] {
+        MemoryInBuf buf(mBytes.data(), mBytes.size());
+        std::istream is(&buf);
+        is.exceptions(std::ios_base::badbit | std::ios_base::failbit | std::ios_base::eofbit);
+        openvdb::io::StreamMetadata::Ptr meta;
+        if (!header->archive.readStart(is, meta))
+            fail(ErrorCategory::Format, mName, ": a VDB file without grid offsets");
+        const int32_t count = ArchiveReader::gridCount(is);
+        // A grid descriptor takes at least 40 bytes: a damaged count fails here, not later.
+        if (count < 0 || int64_t(count) * 40 > int64_t(mBytes.size()))
+            fail(ErrorCategory::Format, mName, ": grid count ", count, " does not fit the file");
+        for (int32_t i = 0; i < count; ++i) {
+            openvdb::io::GridDescriptor gd;
+            gd.read(is);
+            if (gd.isInstance())
+                fail(ErrorCategory::Format, mName, ": grid ", gd.gridName(),
+                     " is an instance, which volcast never writes");
+            mGrids.emplace(gd.gridName(), gd);
+            gd.seekToEnd(is);
+        }
+        return 0;
+    });
+    mHeader = std::move(header);
+}
+
+std::vector<std::string> MemoryFile::gridNames() const {
+    std::vector<std::string> names;
+    for (const auto& [n, gd] : mGrids) names.push_back(n);
+    return names;
+}
+
+openvdb::GridBase::Ptr MemoryFile::readGrid(const std::string& grid) const {
+    auto it = mGrids.find(grid);
+    if (it == mGrids.end()) fail(ErrorCategory::Format, mName, ": no grid named ", grid);
+    const openvdb::io::GridDescriptor& gd = it->second;
+    return parsing(mName, "cannot read grid " + grid, [&] {
+        openvdb::GridBase::Ptr g = openvdb::GridBase::createGrid(gd.gridType());
+        g->setSaveFloatAsHalf(gd.saveFloatAsHalf());
+        MemoryInBuf buf(mBytes.data(), mBytes.size());
+        std::istream is(&buf);
+        is.exceptions(std::ios_base::badbit | std::ios_base::failbit | std::ios_base::eofbit);
+        const auto meta = mHeader->archive.tag(is);
+        gd.seekToGrid(is);
+        ArchiveReader::read(g, gd, is);
+        return g;
+    });
 }
 
 }  // namespace volcast::store::vdb

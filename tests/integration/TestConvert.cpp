@@ -282,3 +282,40 @@ TEST(ConvertCli, BackgroundBelowIsLossyOnPurposeAndSaysSo) {
     EXPECT_THAT(both.output, HasSubstr("give one of them"));
     EXPECT_FALSE(fs::exists(dir / "t.volcast"));
 }
+
+TEST(ConvertCli, VerifyChecksEveryFileAndRenderRefusesADamagedChunk) {
+    test::TempDir dir;
+    const fs::path s = dir / "s.volcast";
+    ASSERT_EQ(volcastCommand("convert synthetic:shepp-logan:40 -q -o " + q(s)).exitCode, 0);
+    const CommandResult good = volcastCommand("verify " + q(s));
+    EXPECT_EQ(good.exitCode, 0) << good.output;
+    EXPECT_THAT(good.output, HasSubstr(": ok (format 2"));
+
+    // The largest chunk of level 0, which every view of the phantom needs.
+    fs::path chunk;
+    for (const auto& e : fs::directory_iterator(s / "L0"))
+        if (chunk.empty() || e.file_size() > fs::file_size(chunk)) chunk = e.path();
+    if (std::system("command -v vdb_print >/dev/null 2>&1") == 0) {  // stock OpenVDB reads it
+        const CommandResult p = test::shellCommand("vdb_print -l " + q(chunk));
+        EXPECT_EQ(p.exitCode, 0) << p.output;
+        EXPECT_THAT(p.output, HasSubstr("density@"));
+    }
+    std::string bytes = test::fileBytes(chunk);
+    bytes[bytes.size() / 2] = char(bytes[bytes.size() / 2] ^ 1);
+    test::writeBytes(chunk, bytes);
+    const std::string rel = "L0/" + chunk.filename().string();
+
+    const CommandResult bad = volcastCommand("verify " + q(s) + " --json");
+    EXPECT_EQ(bad.exitCode, 1) << bad.output;
+    const auto j = nlohmann::json::parse(bad.output);
+    ASSERT_EQ(j.size(), 1u);
+    EXPECT_FALSE(j[0]["ok"].get<bool>());
+    ASSERT_EQ(j[0]["problems"].size(), 1u);
+    EXPECT_THAT(j[0]["problems"][0].get<std::string>(), HasSubstr(rel + ": damaged (checksum"));
+
+    const CommandResult render =
+        volcastCommand("render " + q(s) + " -o " + q(dir / "x.png") + " --width 32 -q");
+    EXPECT_EQ(render.exitCode, 1) << render.output;
+    EXPECT_THAT(render.output, HasSubstr(rel + ": damaged"));
+    EXPECT_FALSE(fs::exists(dir / "x.png"));
+}

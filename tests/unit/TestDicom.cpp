@@ -1228,32 +1228,6 @@ TEST_F(Dicom, SiemensMosaicBecomesSlicesWithDcm2niixGeometry) {
             }
 }
 
-/// One byte-level damage of @p bytes, drawn from @p rng, at offsets below @p within: a bit flip,
-/// a 0xFFFFFFFF word, a zeroed span or a truncation (what copies of real files suffer).
-void damage(std::string& bytes, std::mt19937& rng, size_t within) {
-    const size_t end = std::min(bytes.size(), within);
-    const size_t at = std::uniform_int_distribution<size_t>(0, end - 1)(rng);
-    switch (rng() % 4) {
-        case 0:
-            bytes[at] = char(bytes[at] ^ (1 << (rng() % 8)));
-            break;
-        case 1:
-            for (size_t i = at; i < std::min(at + 4, bytes.size()); ++i) bytes[i] = char(0xFF);
-            break;
-        case 2:
-            for (size_t i = at; i < std::min(at + 1 + rng() % 64, bytes.size()); ++i) bytes[i] = 0;
-            break;
-        default:
-            bytes.resize(at);
-            break;
-    }
-}
-
-std::string fileBytes(const fs::path& p) {
-    std::ifstream in(p, std::ios::binary);
-    return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
-}
-
 TEST_F(Dicom, CsaHeaderReaderNeverReadsPastItsBytes) {
     VOLCAST_REQUIRE_DATA("dicom_ts_variants_dcmqa");
     gdcm::Reader reader;
@@ -1277,7 +1251,7 @@ TEST_F(Dicom, CsaHeaderReaderNeverReadsPastItsBytes) {
     for (int i = 0; i < 3000; ++i) {
         std::string bytes = csa;
         for (int d = 0; d < 1 + i % 3; ++d)
-            if (!bytes.empty()) damage(bytes, rng, bytes.size());
+            if (!bytes.empty()) test::damage(bytes, rng, bytes.size());
         const std::vector<char> exact(bytes.begin(), bytes.end());
         (void)dicomdetail::readCsaHeader(exact.data(), exact.size());
     }
@@ -1298,8 +1272,8 @@ TEST_F(Dicom, DamagedSiemensFilesNeverAbort) {
     int errors = 0, converted = 0;
     const int copies = 90;  // 10 per file; of 240 such copies, 42 aborted through GDCM's CSA reader
     for (int i = 0; i < copies; ++i) {
-        std::string bytes = fileBytes(files[size_t(i) % files.size()]);
-        damage(bytes, rng, 16384);
+        std::string bytes = test::fileBytes(files[size_t(i) % files.size()]);
+        test::damage(bytes, rng, 16384);
         const fs::path copy = dir / str("damaged-", i, ".dcm");
         std::ofstream(copy, std::ios::binary) << bytes;
         try {

@@ -168,7 +168,7 @@ TEST(BrickStore, PyramidLevelsAreBoxFilteredWithTheirOwnGradients) {
     EXPECT_DOUBLE_EQ(m.levels[1].indexToWorld[0], 2 * m.spacingMm[0]);
 }
 
-TEST(BrickStore, BytesReadGrowWithBricksRequestedNotWithStore) {
+TEST(BrickStore, BytesReadGrowWithChunksRequestedNotWithStore) {
     test::TempDir dir;
     // 128^2 x 256 dense noise-like data (incompressible enough) in chunks of 4x4x1 bricks of 32.
     auto src = synth::makeFunctionSource(
@@ -185,16 +185,30 @@ TEST(BrickStore, BytesReadGrowWithBricksRequestedNotWithStore) {
     for (const auto& e : std::filesystem::recursive_directory_iterator(dir / "n.volcast"))
         if (e.is_regular_file()) storeBytes += int64_t(e.file_size());
     StoreReader r(dir / "n.volcast");
+    auto chunkBytes = [&](const Index3& c) {
+        return r.manifest().digest(store::chunkPath(0, c))->bytes;
+    };
     std::vector<float> brick;
-    const int64_t before = processBytesRead();
-    ASSERT_GE(before, 0) << "/proc/self/io is not readable here";
-    r.readBrick(0, Channel::Density, {1, 2, 3}, brick);
-    const int64_t oneBrick = processBytesRead() - before;
+    auto bytesToRead = [&](const Index3& b) {
+        const int64_t before = processBytesRead();
+        r.readBrick(0, Channel::Density, b, brick);
+        return processBytesRead() - before;
+    };
+    ASSERT_GE(processBytesRead(), 0) << "/proc/self/io is not readable here";
+    // Reading /proc/self/io counts its own few bytes.
+    const int64_t probe = 256;
+    // A brick costs one read of its chunk file, a small part of the store ...
+    const int64_t first = bytesToRead({1, 2, 3});
     EXPECT_EQ(brick[0], float(((32 * 7919 + 64 * 104729 + 96 * 1299709) % 1000) + 1));
-    // One 32^3 float brick is 128 KiB raw: reading it (with the chunk's header and grid
-    // descriptors) must cost a small fraction of the 8+ MiB store.
-    EXPECT_LT(oneBrick, 1024 * 1024) << "store " << storeBytes;
-    EXPECT_GT(storeBytes, 8 * 1024 * 1024);
+    EXPECT_GE(first, chunkBytes({0, 0, 3}));
+    EXPECT_LT(first, chunkBytes({0, 0, 3}) + probe);
+    EXPECT_LT(8 * first, storeBytes);
+    // ... its neighbours in the chunk cost nothing more, and a brick of another chunk costs
+    // that chunk.
+    EXPECT_LT(bytesToRead({2, 2, 3}), probe);
+    const int64_t other = bytesToRead({0, 0, 5});
+    EXPECT_GE(other, chunkBytes({0, 0, 5}));
+    EXPECT_LT(other, chunkBytes({0, 0, 5}) + probe);
 }
 
 TEST(BrickStore, MissingChunkIsAClearError) {

@@ -12,6 +12,7 @@
 #include "reference/ReferenceRenderer.h"
 #include "render/Geometry.h"
 #include "store/StoreReader.h"
+#include "store/Verify.h"
 #include "synth/Phantom.h"
 #include "view/ContactSheet.h"
 #include "view/Viewer.h"
@@ -20,6 +21,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -313,6 +315,44 @@ int runInfo(const Args& a) {
                   << l.gradientMagnitudeRange[0] << " .. " << l.gradientMagnitudeRange[1] << "\n";
     }
     return 0;
+}
+
+/// One line per store, then its problems and notes, indented.
+void printVerifyReport(const std::string& store, const store::VerifyReport& r, double seconds) {
+    std::cout << store << ": " << (r.ok() ? "ok" : str("damaged, ", r.problems.size(), " problems"))
+              << " (format " << r.formatVersion << ", " << r.filesChecked << " files, "
+              << formatBytes(r.bytesChecked) << " checked in " << seconds << " s)\n";
+    for (const auto& p : r.problems) std::cout << "  problem: " << p << "\n";
+    for (const auto& n : r.notes) std::cout << "  note: " << n << "\n";
+}
+
+int runVerify(const Args& a) {
+    applyVerbosity(a);
+    if (a.positional.empty())
+        fail(ErrorCategory::Usage, "volcast verify: expected STORE... (see 'volcast help verify')");
+    bool allOk = true;
+    nlohmann::json all = nlohmann::json::array();
+    for (const std::string& store : a.positional) {
+        const auto t0 = std::chrono::steady_clock::now();
+        const store::VerifyReport r = store::verifyStore(store);
+        const double seconds =
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        allOk = allOk && r.ok();
+        if (!a.has("json")) {
+            printVerifyReport(store, r, seconds);
+            continue;
+        }
+        all.push_back({{"store", store},
+                       {"ok", r.ok()},
+                       {"formatVersion", r.formatVersion},
+                       {"filesChecked", r.filesChecked},
+                       {"bytesChecked", r.bytesChecked},
+                       {"seconds", seconds},
+                       {"problems", r.problems},
+                       {"notes", r.notes}});
+    }
+    if (a.has("json")) std::cout << all.dump(2) << "\n";
+    return allOk ? 0 : 1;
 }
 
 int runExport(const Args& a) {
@@ -762,6 +802,15 @@ const std::vector<CommandSpec>& commands() {
              {{"json", 0, "", "machine-readable output (the manifest, without chunk lists)"}}),
          {"volcast info scan.volcast", "volcast info scan.volcast --json"},
          runInfo},
+        {"verify",
+         "Check a store copied between machines: every file's size and checksum against the "
+         "manifest, and that each file holds the grids of its bricks.",
+         "volcast verify STORE... [--json]",
+         withCommon({{"json", 0, "",
+                      "machine-readable output: per store ok, formatVersion, filesChecked, "
+                      "bytesChecked, seconds, problems, notes"}}),
+         {"volcast verify scan.volcast", "volcast verify /mnt/copy/*.volcast --json"},
+         runVerify},
         {"export",
          "Write one level of a store as one ordinary .vdb (for scans that fit in RAM).",
          "volcast export STORE -o FILE.vdb [--level N]",
