@@ -3,6 +3,7 @@
 
 #include "converters/dicom/Csa.h"
 #include "converters/dicom/DicomDetail.h"
+#include "converters/dicom/ElementWalk.h"
 
 #include "core/Error.h"
 #include "core/Log.h"
@@ -851,6 +852,12 @@ DicomFileHeader readDicomHeader(const std::string& path) {
     const bool dicomName = dicomExtension(path);
     if (!preamble && !dicomName && !plausibleDataSetStart(path)) {
         h.kind = FileKind::NotDicom;
+        return h;
+    }
+    // GDCM allocates what a length declares before reading it: check them all first.
+    if (const auto damaged = dicomdetail::findImpossibleLength(path, h.fileSize)) {
+        h.kind = FileKind::Bad;
+        h.reason = str("damaged: ", dicomdetail::describe(*damaged));
         return h;
     }
 

@@ -1257,6 +1257,61 @@ TEST_F(Dicom, CsaHeaderReaderNeverReadsPastItsBytes) {
     }
 }
 
+/// Overwrites the 4-byte length of the first element or item @p tag (its 4 bytes as stored) of
+/// @p bytes, found after byte @p from, with @p length; @p at is the length's offset from the tag.
+void setLength(std::string& bytes, const std::string& tag, size_t at, uint32_t length,
+               bool bigEndian, size_t from = 0) {
+    const size_t pos = bytes.find(tag, from);
+    ASSERT_NE(pos, std::string::npos);
+    for (int i = 0; i < 4; ++i)
+        bytes[pos + at + size_t(i)] = char(length >> (8 * (bigEndian ? 3 - i : i)) & 0xFF);
+}
+
+TEST_F(Dicom, DamagedLengthsAreRefusedBeforeGdcmAllocatesThem) {
+    VOLCAST_REQUIRE_DATA("dicom_ts_variants_dcmqa");
+    // GDCM allocates and clears what a length declares before it reads the value: a 3.75 GiB
+    // length of the Siemens CSA header took 28 s and 3.8 GiB through `volcast info`. The
+    // lengths are checked first: each copy is a clear error, in little time and memory.
+    test::TempDir dir;
+    const std::string csaLe("\x29\x00\x10\x10", 4), csaBe("\x00\x29\x10\x10", 4);
+    const std::string item("\xFE\xFF\x00\xE0", 4);
+    struct Case {
+        const char* file;
+        std::function<void(std::string&)> damage;
+        const char* expected;
+    };
+    const uint32_t huge = 0xF0000000;
+    const std::vector<Case> cases = {
+        {"1.dcm", [&](std::string& b) { setLength(b, csaLe, 8, huge, false); },
+         "element (0029,1010)"},
+        {"2.dcm", [&](std::string& b) { setLength(b, csaLe, 4, huge, false); },
+         "element (0029,1010)"},
+        {"3.dcm", [&](std::string& b) { setLength(b, csaBe, 8, huge, true); },
+         "element (0029,1010)"},
+        // The first fragment of JPEG-LS pixel data (after the basic offset table).
+        {"7.dcm",
+         [&](std::string& b) {
+             const size_t table = b.find(item, b.find(std::string("\xE0\x7F\x10\x00", 4)));
+             setLength(b, item, 4, huge, false, table + 8);
+         },
+         "item (FFFE,E000)"},
+    };
+    for (const Case& c : cases) {
+        std::string bytes = test::fileBytes(data(str("dicom_ts_variants_dcmqa/", c.file)));
+        c.damage(bytes);
+        const fs::path copy = dir / c.file;
+        test::writeBytes(copy, bytes);
+        const fs::path out = dir / (std::string(c.file) + ".txt");
+        const ChildRun r = runMeasured(VOLCAST_BINARY, {"info", copy.string()}, out);
+        const std::string text = test::fileBytes(out);
+        EXPECT_TRUE(r.succeeded()) << c.file << ": " << text;
+        EXPECT_THAT(text, HasSubstr(str("damaged: ", c.expected))) << c.file;
+        EXPECT_THAT(text, HasSubstr("declares 4026531840 bytes")) << c.file;
+        EXPECT_LT(r.peakRssBytes, int64_t(256) << 20) << c.file;
+        EXPECT_LT(r.wallSeconds, 10.0) << c.file;
+    }
+}
+
 TEST_F(Dicom, DamagedSiemensFilesNeverAbort) {
     VOLCAST_REQUIRE_DATA("dicom_ts_variants_dcmqa");
     // Real Siemens MR files (implicit VR, RLE, JPEG-LS, JPEG 2000, ...) with byte-level damage

@@ -1,0 +1,276 @@
+#include "converters/dicom/ElementWalk.h"
+
+#include "core/Error.h"
+
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <cstring>
+#include <vector>
+
+namespace volcast::dicomdetail {
+namespace {
+
+constexpr uint32_t UNDEFINED = 0xFFFFFFFF;
+constexpr int MAX_DEPTH = 32;
+
+/// Reads small pieces of a file through a 64 KiB window (headers are small, values skipped).
+class Window {
+public:
+    Window(const std::string& path, uint64_t size) : mSize(size), mBytes(WINDOW) {
+        mFd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+    }
+    ~Window() {
+        if (mFd >= 0) ::close(mFd);
+    }
+    Window(const Window&) = delete;
+    Window& operator=(const Window&) = delete;
+    bool open() const { return mFd >= 0; }
+
+    /// @p n bytes at @p pos, or false past the end of the file or on a read error.
+    bool read(uint64_t pos, void* out, size_t n) {
+        if (pos > mSize || n > mSize - pos) return false;
+        if (pos < mStart || pos + n > mStart + mFilled) {
+            const ssize_t r = ::pread(mFd, mBytes.data(), WINDOW, off_t(pos));
+            if (r < ssize_t(n)) return false;
+            mStart = pos;
+            mFilled = size_t(r);
+        }
+        std::memcpy(out, mBytes.data() + (pos - mStart), n);
+        return true;
+    }
+
+private:
+    static constexpr size_t WINDOW = 65536;
+    int mFd = -1;
+    uint64_t mSize;
+    std::vector<unsigned char> mBytes;
+    uint64_t mStart = 0;
+    size_t mFilled = 0;
+};
+
+struct Syntax {
+    bool explicitVr = true;
+    bool bigEndian = false;
+};
+
+/// The explicit VRs with a 2-byte reserved field and a 4-byte length (PS3.5 7.1.2).
+bool longLength(const char vr[2]) {
+    static const char* const LONG[] = {"OB", "OD", "OF", "OL", "OV", "OW", "SQ",
+                                       "SV", "UC", "UN", "UR", "UT", "UV"};
+    for (const char* v : LONG)
+        if (vr[0] == v[0] && vr[1] == v[1]) return true;
+    return false;
+}
+
+class Walk {
+public:
+    Walk(const std::string& path, uint64_t size) : mFile(path, size), mSize(size) {}
+
+    std::optional<LengthProblem> run() {
+        if (!mFile.open()) return std::nullopt;
+        uint64_t pos = 0;
+        Syntax syntax;
+        char magic[4];
+        if (mFile.read(128, magic, 4) && std::memcmp(magic, "DICM", 4) == 0) {
+            const auto meta = metaGroup(132);
+            if (!meta) return mProblem;
+            pos = meta->first;
+            if (meta->second == "1.2.840.10008.1.2.1.99") return std::nullopt;  // deflated
+            syntax.explicitVr = meta->second != "1.2.840.10008.1.2";
+            syntax.bigEndian = meta->second == "1.2.840.10008.1.2.2";
+        } else {
+            // A bare data set: followed only when it starts as most do, with group 0008 little
+            // endian; explicit when a VR follows the first tag. GDCM judges the others.
+            unsigned char b[6];
+            if (!mFile.read(0, b, 6) || u16(b, false) != 0x0008) return std::nullopt;
+            syntax.explicitVr = b[4] >= 'A' && b[4] <= 'Z' && b[5] >= 'A' && b[5] <= 'Z';
+        }
+        dataSet(pos, mSize, syntax, false, 0);
+        return mProblem;
+    }
+
+private:
+    uint16_t u16(const unsigned char* b, bool big) const {
+        return big ? uint16_t(b[0] << 8 | b[1]) : uint16_t(b[1] << 8 | b[0]);
+    }
+    uint32_t u32(const unsigned char* b, bool big) const {
+        return big ? uint32_t(b[0]) << 24 | uint32_t(b[1]) << 16 | uint32_t(b[2]) << 8 | b[3]
+                   : uint32_t(b[3]) << 24 | uint32_t(b[2]) << 16 | uint32_t(b[1]) << 8 | b[0];
+    }
+    /// Records the problem and stops the walk.
+    std::nullopt_t impossible(uint64_t at, uint16_t g, uint16_t e, uint64_t length,
+                              uint64_t available) {
+        mProblem = LengthProblem{at, g, e, length, available};
+        return std::nullopt;
+    }
+
+    struct Element {
+        uint16_t group = 0, element = 0;
+        char vr[2] = {0, 0};
+        uint32_t length = 0;
+        uint64_t value = 0;  ///< position of the value
+    };
+    /// The element header at @p pos, or none when the file ends or it is not one.
+    std::optional<Element> header(uint64_t pos, const Syntax& s) {
+        unsigned char b[12];
+        if (!mFile.read(pos, b, 8)) return std::nullopt;
+        Element el;
+        el.group = u16(b, s.bigEndian);
+        el.element = u16(b + 2, s.bigEndian);
+        if (!s.explicitVr || el.group == 0xFFFE) {  // items and delimiters carry no VR
+            el.length = u32(b + 4, s.bigEndian);
+            el.value = pos + 8;
+            return el;
+        }
+        el.vr[0] = char(b[4]);
+        el.vr[1] = char(b[5]);
+        if (el.vr[0] < 'A' || el.vr[0] > 'Z' || el.vr[1] < 'A' || el.vr[1] > 'Z')
+            return std::nullopt;
+        if (!longLength(el.vr)) {
+            el.length = u16(b + 6, s.bigEndian);
+            el.value = pos + 8;
+            return el;
+        }
+        if (!mFile.read(pos + 8, b + 8, 4)) return std::nullopt;
+        el.length = u32(b + 8, s.bigEndian);
+        el.value = pos + 12;
+        return el;
+    }
+
+    /// The file meta group (explicit VR little endian): where the data set starts and its
+    /// transfer syntax UID.
+    std::optional<std::pair<uint64_t, std::string>> metaGroup(uint64_t pos) {
+        std::string syntax;
+        const Syntax meta;
+        while (true) {
+            const auto el = header(pos, meta);
+            if (!el || el->group != 0x0002) return std::make_pair(pos, syntax);
+            if (el->length > mSize - el->value)
+                return impossible(pos, el->group, el->element, el->length, mSize - el->value);
+            if (el->element == 0x0010 && el->length <= 64) {
+                char uid[64];
+                if (mFile.read(el->value, uid, el->length)) syntax.assign(uid, el->length);
+                while (!syntax.empty() && (syntax.back() == '\0' || syntax.back() == ' '))
+                    syntax.pop_back();
+            }
+            pos = el->value + el->length;
+        }
+    }
+
+    /// Walks the elements in [pos, end); with @p itemEnd, until an item delimiter. Returns the
+    /// position after them, or none to stop (a problem, or a structure it cannot follow).
+    std::optional<uint64_t> dataSet(uint64_t pos, uint64_t end, const Syntax& s, bool itemEnd,
+                                    int depth) {
+        while (pos + 8 <= end) {
+            const auto el = header(pos, s);
+            if (!el) return std::nullopt;
+            if (el->group == 0xFFFE)
+                return itemEnd && el->element == 0xE00D ? std::optional(el->value) : std::nullopt;
+            const uint64_t available = end >= el->value ? end - el->value : 0;
+            const bool pixelData = el->group == 0x7FE0 && el->element == 0x0010;
+            if (el->length == UNDEFINED) {
+                const bool sq = !s.explicitVr || std::memcmp(el->vr, "SQ", 2) == 0;
+                const bool un = s.explicitVr && std::memcmp(el->vr, "UN", 2) == 0;
+                if (!pixelData && !sq && !un) return std::nullopt;
+                // UN of undefined length holds implicit VR little endian (PS3.5 6.2.2).
+                const Syntax inner = un ? Syntax{false, false} : s;
+                const auto next = pixelData ? fragments(el->value, end)
+                                            : sequence(el->value, end, inner, depth + 1);
+                if (!next) return std::nullopt;
+                pos = *next;
+                continue;
+            }
+            if (el->length > available) {
+                if (pixelData) return std::nullopt;  // truncated pixel data: reported apart
+                return impossible(pos, el->group, el->element, el->length, available);
+            }
+            if (s.explicitVr && std::memcmp(el->vr, "SQ", 2) == 0 &&
+                !definedSequence(el->value, el->value + el->length, s, depth + 1))
+                return std::nullopt;
+            pos = el->value + el->length;
+        }
+        return itemEnd ? std::nullopt : std::optional(pos);
+    }
+
+    /// Items of a sequence of undefined length, up to its delimiter.
+    std::optional<uint64_t> sequence(uint64_t pos, uint64_t end, const Syntax& s, int depth) {
+        if (depth > MAX_DEPTH) return std::nullopt;
+        while (true) {
+            const auto item = header(pos, Syntax{false, s.bigEndian});
+            if (!item || item->group != 0xFFFE || item->value > end) return std::nullopt;
+            if (item->element == 0xE0DD) return item->value;
+            if (item->element != 0xE000) return std::nullopt;
+            if (item->length == UNDEFINED) {
+                const auto next = dataSet(item->value, end, s, true, depth);
+                if (!next) return std::nullopt;
+                pos = *next;
+                continue;
+            }
+            if (item->length > end - item->value)
+                return impossible(pos, item->group, item->element, item->length, end - item->value);
+            if (!dataSet(item->value, item->value + item->length, s, false, depth))
+                return std::nullopt;
+            pos = item->value + item->length;
+        }
+    }
+
+    /// Items of a sequence of defined length, which must fill it.
+    bool definedSequence(uint64_t pos, uint64_t end, const Syntax& s, int depth) {
+        if (depth > MAX_DEPTH) return false;
+        while (pos + 8 <= end) {
+            const auto item = header(pos, Syntax{false, s.bigEndian});
+            if (!item || item->group != 0xFFFE || item->element != 0xE000) return false;
+            if (item->value > end) return false;
+            if (item->length == UNDEFINED) {
+                const auto next = dataSet(item->value, end, s, true, depth);
+                if (!next) return false;
+                pos = *next;
+                continue;
+            }
+            if (item->length > end - item->value) {
+                impossible(pos, item->group, item->element, item->length, end - item->value);
+                return false;
+            }
+            if (!dataSet(item->value, item->value + item->length, s, false, depth)) return false;
+            pos = item->value + item->length;
+        }
+        return true;
+    }
+
+    /// The fragments of encapsulated pixel data, up to the sequence delimiter. Every
+    /// fragment's length must fit; GDCM reads whatever stands in a fragment's place as one.
+    std::optional<uint64_t> fragments(uint64_t pos, uint64_t end) {
+        while (true) {
+            unsigned char b[8];
+            if (pos + 8 > end || !mFile.read(pos, b, 8)) return std::nullopt;
+            const uint16_t g = u16(b, false), e = u16(b + 2, false);
+            const uint32_t length = u32(b + 4, false);
+            if (g == 0xFFFE && e == 0xE0DD) return pos + 8;
+            if (length > end - (pos + 8)) return impossible(pos, g, e, length, end - (pos + 8));
+            if (g != 0xFFFE || e != 0xE000) return std::nullopt;
+            pos += 8 + uint64_t(length);
+        }
+    }
+
+    Window mFile;
+    uint64_t mSize;
+    std::optional<LengthProblem> mProblem;
+};
+
+}  // namespace
+
+std::optional<LengthProblem> findImpossibleLength(const std::string& path, uint64_t fileSize) {
+    return Walk(path, fileSize).run();
+}
+
+std::string describe(const LengthProblem& p) {
+    char tag[16];
+    std::snprintf(tag, sizeof tag, "(%04X,%04X)", p.group, p.element);
+    const bool item = p.group == 0xFFFE;
+    return str(item ? "item " : "element ", tag, " at byte ", p.offset, " declares ", p.length,
+               " bytes, but ", p.available, " follow");
+}
+
+}  // namespace volcast::dicomdetail
