@@ -32,5 +32,7 @@ struct DefaultInitAllocator : Base {
 
 /// A float buffer whose resize() leaves new elements uninitialised.
 using FloatBuffer = std::vector<float, DefaultInitAllocator<float>>;
+/// Bytes that are filled before they are read (a file read whole).
+using ByteBuffer = std::vector<char, DefaultInitAllocator<char>>;
 
 }  // namespace volcast

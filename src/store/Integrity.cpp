@@ -56,7 +56,7 @@ struct Fd {
 
 }  // namespace
 
-std::vector<char> readFileChecked(const std::filesystem::path& path, const FileDigest* expected) {
+ByteBuffer readFileChecked(const std::filesystem::path& path, const FileDigest* expected) {
     Fd file{::open(path.c_str(), O_RDONLY | O_CLOEXEC)};
     if (file.fd < 0) {
         const int err = errno;
@@ -72,7 +72,7 @@ std::vector<char> readFileChecked(const std::filesystem::path& path, const FileD
     if (expected && size != expected->bytes)
         fail(ErrorCategory::Format, path.string(), ": ", size, " bytes, the manifest records ",
              expected->bytes, " (the file was truncated, extended or replaced)");
-    std::vector<char> bytes(static_cast<size_t>(size));
+    ByteBuffer bytes(static_cast<size_t>(size));
     for (size_t done = 0; done < bytes.size();) {
         const ssize_t r = ::read(file.fd, bytes.data() + done, bytes.size() - done);
         if (r < 0 && errno == EINTR) continue;

@@ -5,6 +5,8 @@
 /// before a byte of it is parsed, so a damaged file is a clear error naming it, never a hang,
 /// a huge allocation from a damaged length, or an image made of damaged values.
 
+#include "core/Buffer.h"
+
 #include <cstdint>
 #include <filesystem>
 #include <optional>
@@ -32,6 +34,6 @@ std::optional<uint64_t> parseChecksumHex(const std::string& s);
 /// and its checksum before the bytes are returned; without it (stores that predate checksums),
 /// only the file's own size bounds the read. Throws Error(Format) naming the file and what
 /// differs, Error(Io) when the file cannot be opened or read.
-std::vector<char> readFileChecked(const std::filesystem::path& path, const FileDigest* expected);
+ByteBuffer readFileChecked(const std::filesystem::path& path, const FileDigest* expected);
 
 }  // namespace volcast::store

@@ -33,7 +33,7 @@ public:
 
     /// The chunk-file cache holds at most this many bytes (the most recent file is kept even
     /// when it alone is larger). Thread-safe.
-    static constexpr int64_t DEFAULT_CHUNK_CACHE_BYTES = int64_t(64) << 20;
+    static constexpr int64_t DEFAULT_CHUNK_CACHE_BYTES = int64_t(256) << 20;
     void setChunkCacheBudget(int64_t bytes);
     int64_t chunkCacheBudget() const;
 

@@ -113,8 +113,7 @@ void writeAll(const fs::path& path, const std::vector<char>& bytes) {
 /// before it fills, so a damaged one fails at the end of the bytes.)
 class LengthWalk {
 public:
-    LengthWalk(const std::string& file, const std::vector<char>& bytes)
-        : mFile(file), mBytes(bytes) {}
+    LengthWalk(const std::string& file, const ByteBuffer& bytes) : mFile(file), mBytes(bytes) {}
 
     void run() {
         if (i64() != openvdb::OPENVDB_MAGIC) bad("not a VDB file");
@@ -185,7 +184,7 @@ private:
     }
 
     const std::string& mFile;
-    const std::vector<char>& mBytes;
+    const ByteBuffer& mBytes;
     size_t mPos = 0;
     uint32_t mVersion = 0;
 };
@@ -263,7 +262,7 @@ struct MemoryFile::Header {
     ArchiveReader archive;
 };
 
-MemoryFile::MemoryFile(std::string name, std::vector<char> bytes)
+MemoryFile::MemoryFile(std::string name, ByteBuffer bytes)
     : mName(std::move(name)), mBytes(std::move(bytes)) {
     LengthWalk(mName, mBytes).run();
     auto header = std::make_shared<Header>();

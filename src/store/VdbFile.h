@@ -28,7 +28,7 @@ FileDigest writeFile(const std::filesystem::path& path, const openvdb::GridPtrVe
 class MemoryFile {
 public:
     /// @p name names the file in errors.
-    MemoryFile(std::string name, std::vector<char> bytes);
+    MemoryFile(std::string name, ByteBuffer bytes);
 
     const std::string& name() const { return mName; }
     size_t size() const { return mBytes.size(); }
@@ -41,7 +41,7 @@ public:
 private:
     struct Header;
     std::string mName;
-    std::vector<char> mBytes;
+    ByteBuffer mBytes;
     std::shared_ptr<const Header> mHeader;
     std::map<std::string, openvdb::io::GridDescriptor> mGrids;
 };

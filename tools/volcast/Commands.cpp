@@ -26,6 +26,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
+#include <iomanip>
 #include <iostream>
 #include <limits>
 
@@ -321,7 +322,8 @@ int runInfo(const Args& a) {
 void printVerifyReport(const std::string& store, const store::VerifyReport& r, double seconds) {
     std::cout << store << ": " << (r.ok() ? "ok" : str("damaged, ", r.problems.size(), " problems"))
               << " (format " << r.formatVersion << ", " << r.filesChecked << " files, "
-              << formatBytes(r.bytesChecked) << " checked in " << seconds << " s)\n";
+              << formatBytes(r.bytesChecked) << " checked in "
+              << str(std::fixed, std::setprecision(2), seconds) << " s)\n";
     for (const auto& p : r.problems) std::cout << "  problem: " << p << "\n";
     for (const auto& n : r.notes) std::cout << "  note: " << n << "\n";
 }
