@@ -401,6 +401,26 @@ uint64_t expectedPixelBytes(const DicomFileHeader& h, int samplesPerPixel) {
     return h.bitsAllocated == 1 ? (n + 7) / 8 : n * uint64_t(h.bitsAllocated / 8);
 }
 
+/// Bad when the file cannot hold the image its header describes: native pixels take their
+/// bytes (at most 1032 times the file when deflated, deflate's largest ratio), and every
+/// encapsulated frame at least one 8-byte fragment item. Checked before the per-frame tables
+/// and decode buffers that NumberOfFrames and Rows x Columns size are allocated.
+void checkImageFitsFile(const DicomFileHeader& h) {
+    if (h.encapsulated) {
+        if (uint64_t(h.frames) * 8 > h.fileSize)
+            problem(FileKind::Bad, str("NumberOfFrames ", h.frames, " cannot fit in ", h.fileSize,
+                                       " bytes of encapsulated pixel data"));
+        return;
+    }
+    const uint64_t capacity = h.deflated ? h.fileSize * 1032 : h.fileSize;
+    const uint64_t needed = expectedPixelBytes(h, 1);
+    if (needed > capacity)
+        problem(FileKind::Bad,
+                str(h.columns, " x ", h.rows, " x ", h.frames, " voxels of ", h.bitsAllocated,
+                    " bits need ", needed, " bytes, but the file holds ", h.fileSize,
+                    h.deflated ? " deflated" : ""));
+}
+
 /// Fills the per-frame facts of @p h from the data set: enhanced functional groups first,
 /// then the top level (and GridFrameOffsetVector for RT Dose).
 void readFrames(DicomFileHeader& h, const gdcm::DataSet& ds) {
@@ -554,6 +574,8 @@ void readImageHeader(DicomFileHeader& h, const gdcm::DataSet& ds, int& samplesPe
     if (h.pixelRepresentation != 0 && h.pixelRepresentation != 1)
         problem(FileKind::Bad,
                 str("PixelRepresentation ", h.pixelRepresentation, " (expected 0 or 1)"));
+
+    checkImageFitsFile(h);
 
     const bool sgn = h.pixelRepresentation == 1;
     h.paddingValue = binary16(ds, 0x0028, 0x0120, sgn);

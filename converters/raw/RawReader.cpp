@@ -436,11 +436,20 @@ void validateSegment(const RawLayout& layout, const RawSegment& segment, uint64_
         fail(ErrorCategory::Input, segment.path, ": holds ", segment.planes,
              " planes (must be at least 1)");
     }
-    if (segment.compression != RawCompression::None) return;  // checked while streaming
-
     const uint64_t size = fs::file_size(segment.path, ec);
     if (ec) fail(ErrorCategory::Input, segment.path, ": cannot read its size: ", ec.message());
     uint64_t dataBytes = 0, needed = 0;
+    if (segment.compression != RawCompression::None) {
+        // Deflate expands at most 1032:1 (a 258-byte match per two bits), so a header that
+        // needs more than that of the file fails before a plane is allocated; the exact
+        // length is checked while streaming.
+        if (__builtin_mul_overflow(uint64_t(segment.planes), planeBytes, &dataBytes) ||
+            dataBytes / 1032 > size)
+            fail(ErrorCategory::Input, segment.path, ": ", size,
+                 " compressed bytes cannot hold the ", segment.planes, " planes of ", planeBytes,
+                 " bytes the header describes");
+        return;
+    }
     if (__builtin_mul_overflow(uint64_t(segment.planes), planeBytes, &dataBytes) ||
         __builtin_add_overflow(dataBytes, segment.offsetBytes, &needed)) {
         fail(ErrorCategory::Input, segment.path, ": offset ", segment.offsetBytes,

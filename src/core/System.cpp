@@ -129,6 +129,11 @@ void throwIfInterrupted() {
     if (interruptRequested()) fail(ErrorCategory::Interrupted, "interrupted by a signal");
 }
 
+int64_t physicalMemoryBytes() {
+    const long pages = sysconf(_SC_PHYS_PAGES), size = sysconf(_SC_PAGE_SIZE);
+    return pages > 0 && size > 0 ? int64_t(pages) * int64_t(size) : int64_t(8) << 30;
+}
+
 std::string formatBytes(int64_t bytes) {
     const char* units[] = {"B", "KiB", "MiB", "GiB", "TiB"};
     double value = double(bytes);

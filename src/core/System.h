@@ -47,6 +47,9 @@ struct ChildRun {
 ChildRun runMeasured(const std::string& program, const std::vector<std::string>& args,
                      const std::filesystem::path& stdoutFile = {});
 
+/// The machine's physical memory (8 GiB when the system does not say).
+int64_t physicalMemoryBytes();
+
 /// "1.5 GiB", "512 MiB", "12 KiB", "100 B".
 std::string formatBytes(int64_t bytes);
 /// Parses "64MiB", "2GiB", "1.5GB", "4096" (bytes); throws Error(Usage) naming @p what.

@@ -265,6 +265,9 @@ StoreManifest readManifest(const std::filesystem::path& path) {
         if (d < 1 || d > (int64_t(1) << 30))
             fail(ErrorCategory::Format, file, ": dims ", m.dims[0], "x", m.dims[1], "x", m.dims[2],
                  " out of range [1, 2^30]");
+    if (m.dims[0] * m.dims[1] > (int64_t(1) << 48) / m.dims[2])  // the converter's own limit
+        fail(ErrorCategory::Format, file, ": dims ", m.dims[0], "x", m.dims[1], "x", m.dims[2],
+             " exceed 2^48 voxels");
     field(j, "spacingMm", m.spacingMm, file);
     field(j, "originMm", m.originMm, file);
     field(j, "direction", m.direction, file);

@@ -2,6 +2,7 @@
 
 #include "classify/Gradient.h"
 #include "core/Error.h"
+#include "core/System.h"
 #include "store/VdbUtil.h"
 
 #include "store/VdbFile.h"
@@ -226,6 +227,11 @@ std::vector<float> StoreReader::readLevel(int level, Channel channel) {
     const StoreManifest& m = mImpl->manifest;
     const LevelLayout& layout = m.levels.at(size_t(level)).layout;
     const int comps = channelComponents(channel);
+    const int64_t bytes = layout.voxelCount() * comps * int64_t(sizeof(float));
+    if (bytes > physicalMemoryBytes() / 2)
+        fail(ErrorCategory::Usage, mImpl->folder.string(), ": level ", level, " is ",
+             formatBytes(bytes),
+             " as floats, more than half this machine's memory: read it by bricks");
     std::vector<float> all(size_t(layout.voxelCount()) * size_t(comps));
     std::vector<float> brick;
     for (int64_t bz = 0; bz < layout.bricks[2]; ++bz)

@@ -1,10 +1,9 @@
 #include "stream/AtlasLayout.h"
 
 #include "core/Error.h"
+#include "core/System.h"
 
 #include "include/Shared.h"
-
-#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
@@ -100,9 +99,7 @@ int64_t defaultGpuBudget(int64_t deviceLocalHeapBytes, const AtlasLimits& limits
 }
 
 int64_t defaultHostBudget() {
-    const long pages = sysconf(_SC_PHYS_PAGES), size = sysconf(_SC_PAGE_SIZE);
-    const int64_t ram = pages > 0 && size > 0 ? int64_t(pages) * int64_t(size) : int64_t(8) << 30;
-    return std::min<int64_t>(ram / 4, int64_t(4) << 30);
+    return std::min<int64_t>(physicalMemoryBytes() / 4, int64_t(4) << 30);
 }
 
 }  // namespace volcast::stream

@@ -1312,6 +1312,22 @@ TEST_F(Dicom, DamagedLengthsAreRefusedBeforeGdcmAllocatesThem) {
     }
 }
 
+TEST_F(Dicom, AFrameCountTheFileCannotHoldIsRefusedBeforeItIsAllocated) {
+    // A NumberOfFrames of 2^24 in a file of a few hundred bytes: per-frame tables of that size
+    // would take gigabytes before the pixel data's length was ever compared.
+    test::TempDir dir;
+    Series s;
+    gdcm::DataSet ds = baseDataSet(s, int64_t(1) << 24, 1);
+    putPixels(ds, slicePixels(s, 0));
+    writeDataSet(dir / "frames.dcm", ds);
+    const ChildRun r =
+        runMeasured(VOLCAST_BINARY, {"info", (dir / "frames.dcm").string()}, dir / "out.txt");
+    const std::string text = test::fileBytes(dir / "out.txt");
+    EXPECT_THAT(text, HasSubstr("x 16777216 voxels of 16 bits need"));
+    EXPECT_THAT(text, HasSubstr("but the file holds"));
+    EXPECT_LT(r.peakRssBytes, int64_t(256) << 20);
+}
+
 TEST_F(Dicom, DamagedSiemensFilesNeverAbort) {
     VOLCAST_REQUIRE_DATA("dicom_ts_variants_dcmqa");
     // Real Siemens MR files (implicit VR, RLE, JPEG-LS, JPEG 2000, ...) with byte-level damage

@@ -221,3 +221,20 @@ TEST(StoreIntegrity, Format1StoresReadWithoutChecksumsAndDamageNeverAborts) {
     }
     EXPECT_GT(errors, 0);
 }
+
+TEST(StoreIntegrity, AManifestWhoseDimsOverflowIsRefused) {
+    // 2^22 x 2^22 x 2^20 voxels wrap a 64-bit count to 0; readLevel would then write past an
+    // empty buffer. The converter's own limit, 2^48 voxels, holds for manifests too.
+    test::TempDir dir;
+    const fs::path s = makeStore(dir);
+    auto j = nlohmann::json::parse(test::fileBytes(s / store::MANIFEST_FILE));
+    j["dims"] = {int64_t(1) << 22, int64_t(1) << 22, int64_t(1) << 20};
+    test::writeBytes(s / store::MANIFEST_FILE, j.dump());
+    try {
+        StoreReader r(s);
+        FAIL() << "accepted 2^64 voxels";
+    } catch (const Error& e) {
+        EXPECT_EQ(e.category(), ErrorCategory::Format);
+        EXPECT_THAT(e.message(), HasSubstr("exceed 2^48 voxels"));
+    }
+}

@@ -982,5 +982,23 @@ TEST(RawRealData, LidcChestGzipRaw) {
     EXPECT_EQ(again.sum, s.sum);
 }
 
+TEST(Nrrd, ACompressedFileTooSmallForItsHeaderIsRefusedBeforeAPlaneIsAllocated) {
+    // 65536^2 doubles (32 GiB a plane) claimed by 40 bytes of gzip: deflate's 1032:1 bound
+    // refuses it before the reader allocates a plane.
+    TempDir dir;
+    std::ofstream(dir / "bomb.nrrd", std::ios::binary)
+        << "NRRD0004\ntype: double\ndimension: 3\nsizes: 65536 65536 1\nendian: little\n"
+        << "encoding: gzip\n\n"
+        << std::string(40, '\x1f');
+    try {
+        openRawFamily((dir / "bomb.nrrd").string(), RawOptions{});
+        FAIL() << "a 32 GiB plane was accepted from 40 compressed bytes";
+    } catch (const Error& e) {
+        EXPECT_EQ(e.category(), ErrorCategory::Input);
+        EXPECT_THAT(e.message(), testing::HasSubstr("compressed bytes cannot hold"));
+        EXPECT_THAT(e.message(), testing::HasSubstr("bomb.nrrd"));
+    }
+}
+
 }  // namespace
 }  // namespace volcast
