@@ -5,9 +5,12 @@
 # mutation) and the repository's JSON examples (the shared files are read, never copied into
 # the repository). Crashing inputs land in build/fuzz/crashes/; each one found becomes a
 # regression test in tests/unit/.
-#   tools/fuzz.sh [SECONDS_PER_TARGET]   (default 60)
+#   tools/fuzz.sh [SECONDS_PER_TARGET] [TARGET...]   (default 60 s, every target)
 set -euo pipefail
 seconds="${1:-60}"
+shift || true
+targets=("$@")
+[ ${#targets[@]} -gt 0 ] || targets=(FuzzRawHeaders FuzzJson FuzzDicom)
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 data="${VOLCAST_DATA:-$root/../shared/data}"
 
@@ -53,7 +56,7 @@ done
 # GDCM's and OpenJPEG's own leaks on corrupt streams (see the file) are not findings.
 export LSAN_OPTIONS="suppressions=$root/tests/lsan.supp"
 status=0
-for target in FuzzRawHeaders FuzzJson FuzzDicom; do
+for target in "${targets[@]}"; do
   corpus="$out/corpus/raw"
   [ "$target" = FuzzJson ] && corpus="$out/corpus/json"
   [ "$target" = FuzzDicom ] && corpus="$out/corpus/dicom"

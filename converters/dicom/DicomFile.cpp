@@ -7,6 +7,7 @@
 
 #include "core/Error.h"
 #include "core/Log.h"
+#include "core/System.h"
 
 #include <gdcmBoxRegion.h>
 #include <gdcmDataSet.h>
@@ -410,6 +411,14 @@ void checkImageFitsFile(const DicomFileHeader& h) {
         if (uint64_t(h.frames) * 8 > h.fileSize)
             problem(FileKind::Bad, str("NumberOfFrames ", h.frames, " cannot fit in ", h.fileSize,
                                        " bytes of encapsulated pixel data"));
+        // Compressed frames have no size bound but memory: one decoded frame must fit.
+        const uint64_t frame =
+            uint64_t(h.rows) * uint64_t(h.columns) * uint64_t(h.bitsAllocated / 8);
+        if (frame > uint64_t(physicalMemoryBytes()) / 4)
+            problem(FileKind::Bad, str(h.columns, " x ", h.rows, " voxels of ", h.bitsAllocated,
+                                       " bits take ", frame,
+                                       " bytes a frame, more than a quarter "
+                                       "of this machine's memory"));
         return;
     }
     const uint64_t capacity = h.deflated ? h.fileSize * 1032 : h.fileSize;

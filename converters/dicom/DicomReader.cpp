@@ -305,6 +305,12 @@ SliceGrid sliceGrid(const ScanData& sd, const std::vector<SliceEntry>& entries,
         const auto& a = entries[k];
         const auto& b = entries[k + 1];
         if (m >= 2 && std::abs(ds[k] - m * h) <= tol * m) {
+            // A gap wider than the series is not missing slices (and would be filled with
+            // gigabytes of background): a second volume far away, or a damaged position.
+            if (m - 1 > double(entries.size()))
+                fail(ErrorCategory::Input, label(sd, b.ref), ": a gap of ", ds[k], " mm from ",
+                     label(sd, a.ref), " would need ", m - 1, " missing slices, more than the ",
+                     entries.size(), " the series has");
             if (!fillMissing)
                 fail(ErrorCategory::Input, label(sd, b.ref), ": missing slice", m > 2 ? "s" : "",
                      ": ", int64_t(m) - 1, " between ", label(sd, a.ref), " and this one (step ",

@@ -126,8 +126,14 @@ private:
         }
         el.vr[0] = char(b[4]);
         el.vr[1] = char(b[5]);
-        if (el.vr[0] < 'A' || el.vr[0] > 'Z' || el.vr[1] < 'A' || el.vr[1] > 'Z')
-            return std::nullopt;
+        if (el.vr[0] < 'A' || el.vr[0] > 'Z' || el.vr[1] < 'A' || el.vr[1] > 'Z') {
+            // No VR where one belongs: GDCM reads such an element as implicit VR (its
+            // "explicit/implicit" mode), and so does the walk.
+            el.vr[0] = el.vr[1] = 0;
+            el.length = u32(b + 4, s.bigEndian);
+            el.value = pos + 8;
+            return el;
+        }
         if (!longLength(el.vr)) {
             el.length = u16(b + 6, s.bigEndian);
             el.value = pos + 8;
@@ -171,7 +177,8 @@ private:
             const uint64_t available = end >= el->value ? end - el->value : 0;
             const bool pixelData = el->group == 0x7FE0 && el->element == 0x0010;
             if (el->length == UNDEFINED) {
-                const bool sq = !s.explicitVr || std::memcmp(el->vr, "SQ", 2) == 0;
+                const bool sq =
+                    !s.explicitVr || el->vr[0] == 0 || std::memcmp(el->vr, "SQ", 2) == 0;
                 const bool un = s.explicitVr && std::memcmp(el->vr, "UN", 2) == 0;
                 if (!pixelData && !sq && !un) return std::nullopt;
                 // UN of undefined length holds implicit VR little endian (PS3.5 6.2.2).
@@ -240,7 +247,7 @@ private:
     }
 
     /// The fragments of encapsulated pixel data, up to the sequence delimiter. Every
-    /// fragment's length must fit; GDCM reads whatever stands in a fragment's place as one.
+    /// fragment's length must fit.
     std::optional<uint64_t> fragments(uint64_t pos, uint64_t end) {
         while (true) {
             unsigned char b[8];
@@ -249,7 +256,9 @@ private:
             const uint32_t length = u32(b + 4, false);
             if (g == 0xFFFE && e == 0xE0DD) return pos + 8;
             if (length > end - (pos + 8)) return impossible(pos, g, e, length, end - (pos + 8));
-            if (g != 0xFFFE || e != 0xE000) return std::nullopt;
+            // Anything but an item ends the fragments of a damaged file, and GDCM reads on
+            // from there as elements: so does the walk.
+            if (g != 0xFFFE || e != 0xE000) return pos;
             pos += 8 + uint64_t(length);
         }
     }

@@ -6,8 +6,9 @@
 /// follows the file's elements, sequences, items and encapsulated pixel data fragments, reading
 /// only their tags and lengths, and reports the first length that cannot fit in the bytes that
 /// remain of the file or of its enclosing item: then the file is damaged, whatever GDCM would
-/// make of it. Where the walk cannot follow a structure (a deflated data set, an unknown VR, an
-/// odd tag) it stops without a verdict and GDCM judges the file.
+/// make of it. An element without a valid VR in an explicit-VR data set is read as implicit VR,
+/// as GDCM reads it. Where the walk cannot follow a structure (a deflated data set, an odd tag
+/// or delimiter) it stops without a verdict and GDCM judges the file.
 
 #include <cstdint>
 #include <optional>

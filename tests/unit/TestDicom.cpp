@@ -395,6 +395,17 @@ TEST_F(Dicom, MissingSliceIsAnErrorUnlessFilled) {
     EXPECT_EQ(v[3 * 30], float(stored(0, 0, 2) - 1024));
 }
 
+TEST_F(Dicom, AGapWiderThanTheSeriesIsNotFilled) {
+    // 4 slices 3 mm apart and one 3 km away: filling would make a million background slices.
+    TempDir dir;
+    Series s;
+    writeAxialSeries(dir.path(), s, {0.0, 3.0, 6.0, 9.0, 3e6});
+    DicomOptions o;
+    o.fillMissingSlices = true;
+    const std::string err = errorOf([&] { openDicom({dir.path().string()}, o); });
+    EXPECT_THAT(err, HasSubstr("would need 999996 missing slices, more than the 5 the series has"));
+}
+
 TEST_F(Dicom, DuplicatePositionIsAnError) {
     TempDir dir;
     Series s;
@@ -1288,6 +1299,11 @@ TEST_F(Dicom, DamagedLengthsAreRefusedBeforeGdcmAllocatesThem) {
          "element (0029,1010)"},
         {"3.dcm", [&](std::string& b) { setLength(b, csaBe, 8, huge, true); },
          "element (0029,1010)"},
+        // No VR where one belongs: GDCM then reads the element as implicit VR, its length
+        // from the VR's bytes on (found by libFuzzer).
+        {"1.dcm",
+         [&](std::string& b) { setLength(b, std::string("\x08\x00\x70\x00", 4), 4, huge, false); },
+         "element (0008,0070)"},
         // The first fragment of JPEG-LS pixel data (after the basic offset table).
         {"7.dcm",
          [&](std::string& b) {
@@ -1295,6 +1311,16 @@ TEST_F(Dicom, DamagedLengthsAreRefusedBeforeGdcmAllocatesThem) {
              setLength(b, item, 4, huge, false, table + 8);
          },
          "item (FFFE,E000)"},
+        // The fragments' delimiter zeroed and an element after it: GDCM's whole-file read
+        // takes the elements after damaged fragments as elements (found by libFuzzer).
+        {"7.dcm",
+         [&](std::string& b) {
+             const size_t end = b.rfind(std::string("\xFE\xFF\xDD\xE0", 4));
+             ASSERT_NE(end, std::string::npos);
+             std::fill(b.begin() + long(end), b.begin() + long(end) + 8, '\0');
+             b += std::string("\x00\x00\x03\xFF\x00\x00\x00\xF0", 8);
+         },
+         "element (0000,FF03)"},
     };
     for (const Case& c : cases) {
         std::string bytes = test::fileBytes(data(str("dicom_ts_variants_dcmqa/", c.file)));
