@@ -61,7 +61,7 @@ for target in "${targets[@]}"; do
   [ "$target" = FuzzJson ] && corpus="$out/corpus/json"
   [ "$target" = FuzzDicom ] && corpus="$out/corpus/dicom"
   echo "fuzz: $target for ${seconds}s ($(ls "$corpus" | wc -l) seeds)"
-  "$out/tests/fuzz/$target" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 \
+  "$out/tests/fuzz/$target" -max_total_time="$seconds" -timeout=10 -rss_limit_mb="${FUZZ_RSS_MB:-2048}" \
     -print_final_stats=1 -artifact_prefix="$out/crashes/$target-" "$corpus" \
     > "$out/$target.log" 2>&1 || status=1
   grep -E "^stat::number_of_executed_units|^#[0-9]+.*DONE|ERROR|SUMMARY" "$out/$target.log" | head -5 || true

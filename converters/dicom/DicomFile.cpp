@@ -5,6 +5,7 @@
 #include "converters/dicom/DicomDetail.h"
 #include "converters/dicom/ElementWalk.h"
 
+#include "core/Buffer.h"
 #include "core/Error.h"
 #include "core/Log.h"
 #include "core/System.h"
@@ -881,8 +882,14 @@ DicomFileHeader readDicomHeader(const std::string& path) {
     if (!fileReadable(path, h)) return h;
     const bool preamble = hasDicmPreamble(path);
     const bool dicomName = dicomExtension(path);
-    if (!preamble && !dicomName && !plausibleDataSetStart(path)) {
-        h.kind = FileKind::NotDicom;
+    if (!preamble && !plausibleDataSetStart(path)) {
+        // GDCM would guess at such a file under every syntax it knows, allocating whatever
+        // lengths each guess reads: only a named DICOM file gets a reason.
+        h.kind = dicomName ? FileKind::Bad : FileKind::NotDicom;
+        if (dicomName)
+            h.reason =
+                "not readable as DICOM: no DICM preamble, and it does not start like a "
+                "data set (group 0000, 0002 or 0008)";
         return h;
     }
     // GDCM allocates what a length declares before reading it: check them all first.
@@ -997,7 +1004,7 @@ int64_t convertFrameBytes(const char* frameBytes, float* dst, const DicomFileHea
 }
 
 /// Whole-file decode with gdcm::ImageReader into @p bytes (all frames).
-void decodeWhole(const DicomFileHeader& h, std::vector<char>& bytes) {
+void decodeWhole(const DicomFileHeader& h, ByteBuffer& bytes) {
     GdcmScope scope(h.path);
     const std::string tsName = transferSyntaxName(h.transferSyntaxUid);
     gdcm::ImageReader reader;
@@ -1092,7 +1099,7 @@ bool decodeRegions(const DicomFileHeader& h, const std::vector<int64_t>& frames,
         bool ok = false;
         if (!abortGuarded([&] { ok = reader.ReadInformation(); }) || !ok) return false;
         const size_t frameBytes = size_t(h.rows * h.columns) * size_t(h.bitsAllocated / 8);
-        std::vector<char> buf(frameBytes);
+        ByteBuffer buf(frameBytes);  // filled by GDCM
         for (size_t i = 0; i < frames.size(); ++i) {
             gdcm::BoxRegion box;
             const auto f = unsigned(frames[i]);
@@ -1117,7 +1124,7 @@ int64_t decodeFrames(const DicomFileHeader& h, const std::vector<int64_t>& frame
     int64_t clamped = 0;
     if (h.frames > 1 && decodeRegions(h, frames, out, mapping, clamped)) return clamped;
     clamped = 0;
-    std::vector<char> bytes;
+    ByteBuffer bytes;  // not cleared: GDCM fills it, and a bogus size costs no pages
     decodeWhole(h, bytes);
     const size_t voxelBytes = size_t(h.bitsAllocated / 8);
     const size_t frameBytes = size_t(h.rows * h.columns) * voxelBytes;

@@ -73,19 +73,27 @@ public:
         uint64_t pos = 0;
         Syntax syntax;
         char magic[4];
-        if (mFile.read(128, magic, 4) && std::memcmp(magic, "DICM", 4) == 0) {
-            const auto meta = metaGroup(132);
+        unsigned char b[6];
+        const bool preamble = mFile.read(128, magic, 4) && std::memcmp(magic, "DICM", 4) == 0;
+        if (!preamble && !mFile.read(0, b, 6)) return std::nullopt;
+        if (preamble || u16(b, false) == 0x0002) {  // the meta group, after a preamble or not
+            const auto meta = metaGroup(preamble ? 132 : 0);
             if (!meta) return mProblem;
             pos = meta->first;
             if (meta->second == "1.2.840.10008.1.2.1.99") return std::nullopt;  // deflated
             syntax.explicitVr = meta->second != "1.2.840.10008.1.2";
             syntax.bigEndian = meta->second == "1.2.840.10008.1.2.2";
         } else {
-            // A bare data set: followed only when it starts as most do, with group 0008 little
-            // endian; explicit when a VR follows the first tag. GDCM judges the others.
-            unsigned char b[6];
-            if (!mFile.read(0, b, 6) || u16(b, false) != 0x0008) return std::nullopt;
-            syntax.explicitVr = b[4] >= 'A' && b[4] <= 'Z' && b[5] >= 'A' && b[5] <= 'Z';
+            // A bare data set, followed when it starts as most do, with group 0008: explicit
+            // when a VR follows the first tag. GDCM judges the others (group 0000).
+            const bool letters = b[4] >= 'A' && b[4] <= 'Z' && b[5] >= 'A' && b[5] <= 'Z';
+            if (u16(b, false) == 0x0008) {
+                syntax.explicitVr = letters;
+            } else if (u16(b, true) == 0x0008 && letters) {
+                syntax.bigEndian = true;
+            } else {
+                return std::nullopt;
+            }
         }
         dataSet(pos, mSize, syntax, false, 0);
         return mProblem;

@@ -1321,6 +1321,22 @@ TEST_F(Dicom, DamagedLengthsAreRefusedBeforeGdcmAllocatesThem) {
              b += std::string("\x00\x00\x03\xFF\x00\x00\x00\xF0", 8);
          },
          "element (0000,FF03)"},
+        // The meta group without the preamble before it (found by libFuzzer).
+        {"1.dcm",
+         [&](std::string& b) {
+             b = b.substr(132);
+             setLength(b, csaLe, 8, huge, false);
+         },
+         "element (0029,1010)"},
+        // A bare data set (no preamble, no meta group): GDCM guesses its syntax and reads on.
+        {"2.dcm",
+         [&](std::string& b) {
+             uint32_t group = 0;  // (0002,0000) UL: the meta group's length
+             std::memcpy(&group, b.data() + 140, 4);
+             b = b.substr(144 + group);
+             setLength(b, csaLe, 4, huge, false);
+         },
+         "element (0029,1010)"},
     };
     for (const Case& c : cases) {
         std::string bytes = test::fileBytes(data(str("dicom_ts_variants_dcmqa/", c.file)));
