@@ -5,6 +5,9 @@
 #include <fcntl.h>
 #include <unistd.h>
 
+#include <zlib.h>
+
+#include <algorithm>
 #include <cstdio>
 #include <cstring>
 #include <vector>
@@ -15,21 +18,28 @@ namespace {
 constexpr uint32_t UNDEFINED = 0xFFFFFFFF;
 constexpr int MAX_DEPTH = 32;
 
-/// Reads small pieces of a file through a 64 KiB window (headers are small, values skipped).
-class Window {
+/// Bytes the walk reads, in small pieces at increasing positions (it skips values).
+class Source {
 public:
-    Window(const std::string& path, uint64_t size) : mSize(size), mBytes(WINDOW) {
+    virtual ~Source() = default;
+    /// @p n bytes at @p pos, or false past the end or on a read error.
+    virtual bool read(uint64_t pos, void* out, size_t n) = 0;
+};
+
+/// A file, through a 64 KiB window.
+class FileSource : public Source {
+public:
+    FileSource(const std::string& path, uint64_t size) : mSize(size), mBytes(WINDOW) {
         mFd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
     }
-    ~Window() {
+    ~FileSource() override {
         if (mFd >= 0) ::close(mFd);
     }
-    Window(const Window&) = delete;
-    Window& operator=(const Window&) = delete;
+    FileSource(const FileSource&) = delete;
+    FileSource& operator=(const FileSource&) = delete;
     bool open() const { return mFd >= 0; }
 
-    /// @p n bytes at @p pos, or false past the end of the file or on a read error.
-    bool read(uint64_t pos, void* out, size_t n) {
+    bool read(uint64_t pos, void* out, size_t n) override {
         if (pos > mSize || n > mSize - pos) return false;
         if (pos < mStart || pos + n > mStart + mFilled) {
             const ssize_t r = ::pread(mFd, mBytes.data(), WINDOW, off_t(pos));
@@ -50,6 +60,89 @@ private:
     size_t mFilled = 0;
 };
 
+/// The deflated data set of a file (raw deflate from @p start to the end), inflated as the
+/// walk goes: memory is a window, whatever the inflated size.
+class InflatedSource : public Source {
+public:
+    InflatedSource(FileSource& file, uint64_t start, uint64_t fileSize)
+        : mFile(file), mStart(start), mFileSize(fileSize) {
+        reset();
+    }
+    ~InflatedSource() override { inflateEnd(&mZ); }
+    InflatedSource(const InflatedSource&) = delete;
+    InflatedSource& operator=(const InflatedSource&) = delete;
+
+    /// Inflates the whole stream once to count its bytes (up to a damaged spot), then
+    /// starts again for the walk.
+    uint64_t size() {
+        uint64_t total = 0;
+        while (more()) {
+            total += mWindow.size();
+            mWindow.clear();
+        }
+        reset();
+        return total;
+    }
+
+    bool read(uint64_t pos, void* out, size_t n) override {
+        if (pos < mWindowStart) return false;  // behind the window: never asked for
+        while (pos + n > mWindowStart + mWindow.size()) {
+            if (pos > mWindowStart + KEEP && mWindow.size() > KEEP) {  // drop what was skipped
+                const size_t drop =
+                    size_t(std::min<uint64_t>(pos - mWindowStart - KEEP, mWindow.size()));
+                mWindow.erase(mWindow.begin(), mWindow.begin() + long(drop));
+                mWindowStart += drop;
+            }
+            if (!more()) return false;
+        }
+        std::memcpy(out, mWindow.data() + (pos - mWindowStart), n);
+        return true;
+    }
+
+private:
+    static constexpr size_t CHUNK = 65536, KEEP = 65536;
+
+    void reset() {
+        if (mInitialised) inflateEnd(&mZ);
+        mZ = z_stream{};
+        mInitialised = inflateInit2(&mZ, -15) == Z_OK;  // raw deflate (PS3.5 A.5)
+        mIn = mStart;
+        mDone = !mInitialised;
+        mWindow.clear();
+        mWindowStart = 0;
+    }
+    /// Appends the next inflated bytes to the window; false at the end or a damaged spot.
+    bool more() {
+        if (mDone) return false;
+        unsigned char out[CHUNK];
+        if (mZ.avail_in == 0) {
+            const size_t n = size_t(std::min<uint64_t>(CHUNK, mFileSize - mIn));
+            if (n == 0 || !mFile.read(mIn, mInBuffer, n)) {
+                mDone = true;
+                return false;
+            }
+            mIn += n;
+            mZ.next_in = mInBuffer;
+            mZ.avail_in = unsigned(n);
+        }
+        mZ.next_out = out;
+        mZ.avail_out = CHUNK;
+        const int r = inflate(&mZ, Z_NO_FLUSH);
+        const size_t produced = CHUNK - mZ.avail_out;
+        mWindow.insert(mWindow.end(), out, out + produced);
+        if (r == Z_STREAM_END || (r != Z_OK && r != Z_BUF_ERROR)) mDone = true;
+        return produced > 0 || !mDone;
+    }
+
+    FileSource& mFile;
+    uint64_t mStart, mFileSize, mIn = 0;
+    z_stream mZ{};
+    bool mInitialised = false, mDone = false;
+    unsigned char mInBuffer[CHUNK];
+    std::vector<unsigned char> mWindow;
+    uint64_t mWindowStart = 0;
+};
+
 struct Syntax {
     bool explicitVr = true;
     bool bigEndian = false;
@@ -66,10 +159,26 @@ bool longLength(const char vr[2]) {
 
 class Walk {
 public:
-    Walk(const std::string& path, uint64_t size) : mFile(path, size), mSize(size) {}
+    Walk(Source& source, uint64_t size) : mFile(source), mSize(size) {}
 
-    std::optional<LengthProblem> run() {
-        if (!mFile.open()) return std::nullopt;
+    /// Walks a whole file of @p fileSize bytes, @p file being its source.
+    static std::optional<LengthProblem> file(FileSource& file, uint64_t fileSize) {
+        Walk w(file, fileSize);
+        uint64_t deflatedStart = 0;
+        auto problem = w.run(deflatedStart);
+        if (problem || deflatedStart == 0) return problem;
+        // A deflated data set: the same walk over its inflated bytes.
+        InflatedSource inflated(file, deflatedStart, fileSize);
+        const uint64_t size = inflated.size();
+        Walk inner(inflated, size);
+        inner.mInflated = true;
+        inner.dataSet(0, size, Syntax{true, false}, false, 0);
+        if (inner.mProblem) inner.mProblem->inflated = true;
+        return inner.mProblem;
+    }
+
+    /// Sets @p deflatedStart (and walks nothing more) when the data set is deflated.
+    std::optional<LengthProblem> run(uint64_t& deflatedStart) {
         uint64_t pos = 0;
         Syntax syntax;
         char magic[4];
@@ -80,7 +189,10 @@ public:
             const auto meta = metaGroup(preamble ? 132 : 0);
             if (!meta) return mProblem;
             pos = meta->first;
-            if (meta->second == "1.2.840.10008.1.2.1.99") return std::nullopt;  // deflated
+            if (meta->second == "1.2.840.10008.1.2.1.99") {
+                deflatedStart = pos;
+                return std::nullopt;
+            }
             syntax.explicitVr = meta->second != "1.2.840.10008.1.2";
             syntax.bigEndian = meta->second == "1.2.840.10008.1.2.2";
         } else {
@@ -198,7 +310,8 @@ private:
                 continue;
             }
             if (el->length > available) {
-                if (pixelData) return std::nullopt;  // truncated pixel data: reported apart
+                // Truncated native pixel data is reported apart; inflated, GDCM reads it whole.
+                if (pixelData && !mInflated) return std::nullopt;
                 return impossible(pos, el->group, el->element, el->length, available);
             }
             if (s.explicitVr && std::memcmp(el->vr, "SQ", 2) == 0 &&
@@ -271,22 +384,26 @@ private:
         }
     }
 
-    Window mFile;
+    Source& mFile;
     uint64_t mSize;
+    bool mInflated = false;
     std::optional<LengthProblem> mProblem;
 };
 
 }  // namespace
 
 std::optional<LengthProblem> findImpossibleLength(const std::string& path, uint64_t fileSize) {
-    return Walk(path, fileSize).run();
+    FileSource file(path, fileSize);
+    if (!file.open()) return std::nullopt;
+    return Walk::file(file, fileSize);
 }
 
 std::string describe(const LengthProblem& p) {
     char tag[16];
     std::snprintf(tag, sizeof tag, "(%04X,%04X)", p.group, p.element);
     const bool item = p.group == 0xFFFE;
-    return str(item ? "item " : "element ", tag, " at byte ", p.offset, " declares ", p.length,
+    return str(item ? "item " : "element ", tag, " at byte ", p.offset,
+               p.inflated ? " of the inflated data set" : "", " declares ", p.length,
                " bytes, but ", p.available, " follow");
 }
 

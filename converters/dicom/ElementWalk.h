@@ -7,8 +7,9 @@
 /// only their tags and lengths, and reports the first length that cannot fit in the bytes that
 /// remain of the file or of its enclosing item: then the file is damaged, whatever GDCM would
 /// make of it. An element without a valid VR in an explicit-VR data set is read as implicit VR,
-/// as GDCM reads it. Where the walk cannot follow a structure (a deflated data set, an odd tag
-/// or delimiter) it stops without a verdict and GDCM judges the file.
+/// as GDCM reads it. A deflated data set is walked as it inflates (its size counted first). Where
+/// the walk cannot follow a structure (an odd tag or delimiter) it stops without a verdict and
+/// GDCM judges the file.
 
 #include <cstdint>
 #include <optional>
@@ -21,6 +22,7 @@ struct LengthProblem {
     uint16_t group = 0, element = 0;
     uint64_t length = 0;     ///< what it declares
     uint64_t available = 0;  ///< what remains after its header
+    bool inflated = false;   ///< offset and sizes are of the inflated data set
 };
 
 /// The first impossible length of the file @p path (@p fileSize bytes), if any.

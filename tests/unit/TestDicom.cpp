@@ -20,6 +20,7 @@
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
+#include <zlib.h>
 
 #include <algorithm>
 #include <cmath>
@@ -1352,6 +1353,49 @@ TEST_F(Dicom, DamagedLengthsAreRefusedBeforeGdcmAllocatesThem) {
         EXPECT_LT(r.peakRssBytes, int64_t(256) << 20) << c.file;
         EXPECT_LT(r.wallSeconds, 10.0) << c.file;
     }
+}
+
+/// Raw deflate (PS3.5 A.5) of @p bytes, or its inverse.
+std::string rawDeflate(const std::string& bytes, bool inflating) {
+    z_stream z{};
+    EXPECT_EQ(inflating ? inflateInit2(&z, -15)
+                        : deflateInit2(&z, 6, Z_DEFLATED, -15, 8, Z_DEFAULT_STRATEGY),
+              Z_OK);
+    std::string out;
+    z.next_in = reinterpret_cast<Bytef*>(const_cast<char*>(bytes.data()));
+    z.avail_in = uInt(bytes.size());
+    int r = Z_OK;
+    while (r == Z_OK) {
+        char chunk[65536];
+        z.next_out = reinterpret_cast<Bytef*>(chunk);
+        z.avail_out = sizeof chunk;
+        r = inflating ? inflate(&z, Z_NO_FLUSH) : deflate(&z, Z_FINISH);
+        out.append(chunk, sizeof chunk - z.avail_out);
+    }
+    EXPECT_EQ(r, Z_STREAM_END);
+    inflating ? inflateEnd(&z) : deflateEnd(&z);
+    return out;
+}
+
+TEST_F(Dicom, ADamagedLengthInADeflatedDataSetIsRefusedBeforeGdcmInflatesIt) {
+    VOLCAST_REQUIRE_DATA("dicom_edgecases_pydicom/debian_python3-pydicom/image_dfl.dcm");
+    // The data set is deflated, so its lengths are only visible inflated: GDCM inflated the
+    // whole file and allocated what a damaged length said (1.9 GB for a 4.6 KB file).
+    test::TempDir dir;
+    std::string bytes =
+        test::fileBytes(data("dicom_edgecases_pydicom/debian_python3-pydicom/image_dfl.dcm"));
+    uint32_t group = 0;  // (0002,0000) UL: the meta group's length
+    std::memcpy(&group, bytes.data() + 140, 4);
+    const size_t start = 144 + group;
+    std::string inflated = rawDeflate(bytes.substr(start), true);
+    setLength(inflated, std::string("\xE0\x7F\x10\x00", 4), 8, 0xF0000000, false);
+    test::writeBytes(dir / "dfl.dcm", bytes.substr(0, start) + rawDeflate(inflated, false));
+    const ChildRun r =
+        runMeasured(VOLCAST_BINARY, {"info", (dir / "dfl.dcm").string()}, dir / "out.txt");
+    const std::string text = test::fileBytes(dir / "out.txt");
+    EXPECT_THAT(text, HasSubstr("damaged: element (7FE0,0010) at byte"));
+    EXPECT_THAT(text, HasSubstr("of the inflated data set declares 4026531840 bytes"));
+    EXPECT_LT(r.peakRssBytes, int64_t(256) << 20);
 }
 
 TEST_F(Dicom, AFrameCountTheFileCannotHoldIsRefusedBeforeItIsAllocated) {
