@@ -148,11 +148,14 @@ struct Syntax {
     bool bigEndian = false;
 };
 
-/// The explicit VRs with a 2-byte reserved field and a 4-byte length (PS3.5 7.1.2).
-bool longLength(const char vr[2]) {
-    static const char* const LONG[] = {"OB", "OD", "OF", "OL", "OV", "OW", "SQ",
-                                       "SV", "UC", "UN", "UR", "UT", "UV"};
-    for (const char* v : LONG)
+/// Whether an explicit VR has a 2-byte length; the others (OB, OW, SQ, UN, UT, ... PS3.5
+/// 7.1.2) have a 2-byte reserved field and a 4-byte length, and so, as GDCM reads them, do
+/// letters that are no VR at all (a damaged "LO" read as "MO").
+bool shortLength(const char vr[2]) {
+    static const char* const SHORT[] = {"AE", "AS", "AT", "CS", "DA", "DS", "DT",
+                                        "FL", "FD", "IS", "LO", "LT", "PN", "SH",
+                                        "SL", "SS", "ST", "TM", "UI", "UL", "US"};
+    for (const char* v : SHORT)
         if (vr[0] == v[0] && vr[1] == v[1]) return true;
     return false;
 }
@@ -254,7 +257,7 @@ private:
             el.value = pos + 8;
             return el;
         }
-        if (!longLength(el.vr)) {
+        if (shortLength(el.vr)) {
             el.length = u16(b + 6, s.bigEndian);
             el.value = pos + 8;
             return el;

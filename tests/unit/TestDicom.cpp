@@ -1269,6 +1269,18 @@ TEST_F(Dicom, CsaHeaderReaderNeverReadsPastItsBytes) {
     }
 }
 
+/// What `volcast info FILE` prints in a child process, which must succeed with a peak RSS
+/// under 256 MiB: a damaged size is refused before anything is allocated for it.
+std::string infoWithinMemory(const fs::path& file) {
+    const fs::path out = file.string() + ".txt";
+    const ChildRun r = runMeasured(VOLCAST_BINARY, {"info", file.string()}, out);
+    const std::string text = test::fileBytes(out);
+    EXPECT_TRUE(r.succeeded()) << file << ": " << text;
+    EXPECT_LT(r.peakRssBytes, int64_t(256) << 20) << file;
+    EXPECT_LT(r.wallSeconds, 10.0) << file;
+    return text;
+}
+
 /// Overwrites the 4-byte length of the first element or item @p tag (its 4 bytes as stored) of
 /// @p bytes, found after byte @p from, with @p length; @p at is the length's offset from the tag.
 void setLength(std::string& bytes, const std::string& tag, size_t at, uint32_t length,
@@ -1312,6 +1324,15 @@ TEST_F(Dicom, DamagedLengthsAreRefusedBeforeGdcmAllocatesThem) {
              setLength(b, item, 4, huge, false, table + 8);
          },
          "item (FFFE,E000)"},
+        // Letters that are no VR ("LO" damaged to "MO"): GDCM reads a 4-byte length after
+        // two reserved bytes, from the value's first bytes (found by libFuzzer).
+        {"1.dcm",
+         [&](std::string& b) {
+             const std::string manufacturer("\x08\x00\x70\x00LO", 6);
+             b[b.find(manufacturer) + 4] = 'M';
+             setLength(b, std::string("\x08\x00\x70\x00MO", 6), 8, huge, false);
+         },
+         "element (0008,0070)"},
         // The fragments' delimiter zeroed and an element after it: GDCM's whole-file read
         // takes the elements after damaged fragments as elements (found by libFuzzer).
         {"7.dcm",
@@ -1344,14 +1365,9 @@ TEST_F(Dicom, DamagedLengthsAreRefusedBeforeGdcmAllocatesThem) {
         c.damage(bytes);
         const fs::path copy = dir / c.file;
         test::writeBytes(copy, bytes);
-        const fs::path out = dir / (std::string(c.file) + ".txt");
-        const ChildRun r = runMeasured(VOLCAST_BINARY, {"info", copy.string()}, out);
-        const std::string text = test::fileBytes(out);
-        EXPECT_TRUE(r.succeeded()) << c.file << ": " << text;
+        const std::string text = infoWithinMemory(copy);
         EXPECT_THAT(text, HasSubstr(str("damaged: ", c.expected))) << c.file;
         EXPECT_THAT(text, HasSubstr("declares 4026531840 bytes")) << c.file;
-        EXPECT_LT(r.peakRssBytes, int64_t(256) << 20) << c.file;
-        EXPECT_LT(r.wallSeconds, 10.0) << c.file;
     }
 }
 
@@ -1390,12 +1406,9 @@ TEST_F(Dicom, ADamagedLengthInADeflatedDataSetIsRefusedBeforeGdcmInflatesIt) {
     std::string inflated = rawDeflate(bytes.substr(start), true);
     setLength(inflated, std::string("\xE0\x7F\x10\x00", 4), 8, 0xF0000000, false);
     test::writeBytes(dir / "dfl.dcm", bytes.substr(0, start) + rawDeflate(inflated, false));
-    const ChildRun r =
-        runMeasured(VOLCAST_BINARY, {"info", (dir / "dfl.dcm").string()}, dir / "out.txt");
-    const std::string text = test::fileBytes(dir / "out.txt");
+    const std::string text = infoWithinMemory(dir / "dfl.dcm");
     EXPECT_THAT(text, HasSubstr("damaged: element (7FE0,0010) at byte"));
     EXPECT_THAT(text, HasSubstr("of the inflated data set declares 4026531840 bytes"));
-    EXPECT_LT(r.peakRssBytes, int64_t(256) << 20);
 }
 
 TEST_F(Dicom, AFrameCountTheFileCannotHoldIsRefusedBeforeItIsAllocated) {
@@ -1406,12 +1419,9 @@ TEST_F(Dicom, AFrameCountTheFileCannotHoldIsRefusedBeforeItIsAllocated) {
     gdcm::DataSet ds = baseDataSet(s, int64_t(1) << 24, 1);
     putPixels(ds, slicePixels(s, 0));
     writeDataSet(dir / "frames.dcm", ds);
-    const ChildRun r =
-        runMeasured(VOLCAST_BINARY, {"info", (dir / "frames.dcm").string()}, dir / "out.txt");
-    const std::string text = test::fileBytes(dir / "out.txt");
+    const std::string text = infoWithinMemory(dir / "frames.dcm");
     EXPECT_THAT(text, HasSubstr("x 16777216 voxels of 16 bits need"));
     EXPECT_THAT(text, HasSubstr("but the file holds"));
-    EXPECT_LT(r.peakRssBytes, int64_t(256) << 20);
 }
 
 TEST_F(Dicom, DamagedSiemensFilesNeverAbort) {
