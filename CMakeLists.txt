@@ -96,7 +96,7 @@ endfunction()
 # --- modules: scan -> converter -> brick store -> ... ------------------------------------------
 volcast_module(core
     SOURCES src/core/Error.cpp src/core/Log.cpp src/core/Progress.cpp src/core/System.cpp
-            src/core/OutputPath.cpp
+            src/core/OutputPath.cpp src/core/AllocationLimit.cpp
     PUBLIC Threads::Threads)
 
 volcast_module(classify

@@ -5,6 +5,7 @@
 #include "converters/dicom/DicomDetail.h"
 #include "converters/dicom/ElementWalk.h"
 
+#include "core/AllocationLimit.h"
 #include "core/Buffer.h"
 #include "core/Error.h"
 #include "core/Log.h"
@@ -97,9 +98,19 @@ std::vector<std::string> splitTrace(const std::string& text) {
 }
 
 /// Collects GDCM's messages while one file is read on this thread.
+/// The largest single allocation GDCM may make for a file: its bytes (1032 times them when
+/// deflated, deflate's largest ratio) or the decoded image, with room for GDCM's own tables.
+uint64_t gdcmAllocationLimit(uint64_t fileSize, bool deflated, uint64_t decodedBytes) {
+    return std::max(fileSize * (deflated ? 1032 : 1), decodedBytes) + (uint64_t(64) << 20);
+}
+
+/// While alive: GDCM's messages are collected for the file, and no single allocation on this
+/// thread exceeds @p allocationLimit (what the file can hold: GDCM allocates a length it reads
+/// before reading the bytes, so a damaged length is refused here rather than allocated).
 class GdcmScope {
 public:
-    explicit GdcmScope(const std::string& path) : mPath(path) {
+    GdcmScope(const std::string& path, uint64_t allocationLimit)
+        : mPath(path), mLimit(size_t(std::min<uint64_t>(allocationLimit, SIZE_MAX))) {
         installGdcmTrace();
         tTrace.clear();
         tTraceActive = true;
@@ -129,6 +140,7 @@ public:
 
 private:
     std::string mPath;
+    AllocationLimit mLimit;
 };
 
 // --- GDCM's assertions ---------------------------------------------------------------------------
@@ -893,13 +905,14 @@ DicomFileHeader readDicomHeader(const std::string& path) {
         return h;
     }
     // GDCM allocates what a length declares before reading it: check them all first.
-    if (const auto damaged = dicomdetail::findImpossibleLength(path, h.fileSize)) {
+    bool deflated = false;
+    if (const auto damaged = dicomdetail::findImpossibleLength(path, h.fileSize, &deflated)) {
         h.kind = FileKind::Bad;
         h.reason = str("damaged: ", dicomdetail::describe(*damaged));
         return h;
     }
 
-    GdcmScope scope(path);
+    GdcmScope scope(path, gdcmAllocationLimit(h.fileSize, deflated, 0));
     gdcm::Reader reader;
     reader.SetFileName(path.c_str());
     const ParseResult parsed = readUpToPixelData(reader);
@@ -1005,7 +1018,7 @@ int64_t convertFrameBytes(const char* frameBytes, float* dst, const DicomFileHea
 
 /// Whole-file decode with gdcm::ImageReader into @p bytes (all frames).
 void decodeWhole(const DicomFileHeader& h, ByteBuffer& bytes) {
-    GdcmScope scope(h.path);
+    GdcmScope scope(h.path, gdcmAllocationLimit(h.fileSize, h.deflated, expectedPixelBytes(h, 1)));
     const std::string tsName = transferSyntaxName(h.transferSyntaxUid);
     gdcm::ImageReader reader;
     reader.SetFileName(h.path.c_str());
@@ -1092,7 +1105,7 @@ bool decodeRegions(const DicomFileHeader& h, const std::vector<int64_t>& frames,
                    const std::vector<float*>& out, const OutputMapping& mapping, int64_t& clamped) {
     if (h.bigEndian || h.deflated) return false;  // the region reader does not swap or inflate
     if (h.mosaicGrid) return false;                // tiles are regions of one stored frame
-    GdcmScope scope(h.path);
+    GdcmScope scope(h.path, gdcmAllocationLimit(h.fileSize, h.deflated, expectedPixelBytes(h, 1)));
     try {
         gdcm::ImageRegionReader reader;
         reader.SetFileName(h.path.c_str());

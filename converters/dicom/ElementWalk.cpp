@@ -165,11 +165,12 @@ public:
     Walk(Source& source, uint64_t size) : mFile(source), mSize(size) {}
 
     /// Walks a whole file of @p fileSize bytes, @p file being its source.
-    static std::optional<LengthProblem> file(FileSource& file, uint64_t fileSize) {
+    static std::optional<LengthProblem> file(FileSource& file, uint64_t fileSize, bool& deflated) {
         Walk w(file, fileSize);
         uint64_t deflatedStart = 0;
         auto problem = w.run(deflatedStart);
-        if (problem || deflatedStart == 0) return problem;
+        deflated = deflatedStart != 0;
+        if (problem || !deflated) return problem;
         // A deflated data set: the same walk over its inflated bytes.
         InflatedSource inflated(file, deflatedStart, fileSize);
         const uint64_t size = inflated.size();
@@ -395,10 +396,13 @@ private:
 
 }  // namespace
 
-std::optional<LengthProblem> findImpossibleLength(const std::string& path, uint64_t fileSize) {
+std::optional<LengthProblem> findImpossibleLength(const std::string& path, uint64_t fileSize,
+                                                  bool* deflated) {
     FileSource file(path, fileSize);
-    if (!file.open()) return std::nullopt;
-    return Walk::file(file, fileSize);
+    bool isDeflated = false;
+    auto problem = file.open() ? Walk::file(file, fileSize, isDeflated) : std::nullopt;
+    if (deflated) *deflated = isDeflated;
+    return problem;
 }
 
 std::string describe(const LengthProblem& p) {

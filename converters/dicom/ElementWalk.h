@@ -25,8 +25,10 @@ struct LengthProblem {
     bool inflated = false;   ///< offset and sizes are of the inflated data set
 };
 
-/// The first impossible length of the file @p path (@p fileSize bytes), if any.
-std::optional<LengthProblem> findImpossibleLength(const std::string& path, uint64_t fileSize);
+/// The first impossible length of the file @p path (@p fileSize bytes), if any; @p deflated,
+/// when given, says whether its data set is deflated.
+std::optional<LengthProblem> findImpossibleLength(const std::string& path, uint64_t fileSize,
+                                                  bool* deflated = nullptr);
 
 /// "element (0029,1010) at byte 2842 declares 4026531840 bytes, but 121014 follow".
 std::string describe(const LengthProblem& p);

@@ -1,11 +1,14 @@
 // src/core: sizes, output paths, errors.
 #include "TestSupport.h"
 
+#include "core/AllocationLimit.h"
 #include "core/Error.h"
 #include "core/OutputPath.h"
 #include "core/System.h"
 
 #include <gmock/gmock.h>
+
+#include <thread>
 
 #include <sys/wait.h>
 #include <unistd.h>
@@ -133,4 +136,24 @@ TEST(Error, CarriesCategoryAndMessage) {
         EXPECT_EQ(e.message(), "scan.raw: truncated at byte 42");
         EXPECT_STREQ(toString(e.category()), "input");
     }
+}
+
+TEST(AllocationLimit, RefusesASingleAllocationAboveItOnThisThreadOnly) {
+#if defined(__SANITIZE_ADDRESS__)
+    GTEST_SKIP() << "sanitizer builds keep their own operator new";
+#else
+    std::vector<char> before(size_t(8) << 20);  // no limit yet
+    {
+        const AllocationLimit limit(size_t(1) << 20);
+        EXPECT_THROW(std::vector<char>(size_t(2) << 20), std::bad_alloc);
+        EXPECT_NO_THROW(std::vector<char>(size_t(1) << 19));
+        std::thread other([] { EXPECT_NO_THROW(std::vector<char>(size_t(4) << 20)); });
+        other.join();
+        {
+            const AllocationLimit looser(size_t(16) << 20);  // nesting keeps the tighter one
+            EXPECT_THROW(std::vector<char>(size_t(2) << 20), std::bad_alloc);
+        }
+    }
+    EXPECT_NO_THROW(std::vector<char>(size_t(8) << 20));
+#endif
 }
