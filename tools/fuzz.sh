@@ -6,6 +6,9 @@
 # the repository). Crashing inputs land in build/fuzz/crashes/; each one found becomes a
 # regression test in tests/unit/.
 #   tools/fuzz.sh [SECONDS_PER_TARGET] [TARGET...]   (default 60 s, every target)
+# FUZZ_PRESET=fuzz-memory builds without ASan (UBSan only), so that volcast's own operator new
+# and its allocation ceiling around GDCM are in force: the run for allocations, not for memory
+# errors. FUZZ_RSS_MB sets libFuzzer's memory limit (default 2048).
 set -euo pipefail
 seconds="${1:-60}"
 shift || true
@@ -26,9 +29,10 @@ if ((${#missing[@]})); then
 fi
 
 cd "$root"
-cmake --preset fuzz >/dev/null
-cmake --build --preset fuzz
-out="$root/build/fuzz"
+preset="${FUZZ_PRESET:-fuzz}"
+cmake --preset "$preset" >/dev/null
+cmake --build --preset "$preset"
+out="$root/build/$preset"
 rm -rf "$out/corpus"
 mkdir -p "$out/corpus/raw" "$out/corpus/json" "$out/corpus/dicom" "$out/crashes"
 
