@@ -185,7 +185,7 @@ volcast_module(converters
             converters/raw/HeaderFields.cpp converters/raw/RawDetail.cpp converters/OpenInput.cpp
             converters/Pipeline.cpp converters/Convert.cpp
             converters/dicom/DicomReader.cpp converters/dicom/DicomFile.cpp converters/dicom/Csa.cpp
-            converters/dicom/ElementWalk.cpp
+            converters/dicom/ElementWalk.cpp converters/dicom/Rle.cpp
     PUBLIC volcast::store volcast::classify
     PRIVATE ZLIB::ZLIB TBB::tbb gdcmMSFF)
 target_include_directories(volcast_converters PRIVATE ${GDCM_INCLUDE_DIRS})

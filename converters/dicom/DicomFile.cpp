@@ -4,6 +4,7 @@
 #include "converters/dicom/Csa.h"
 #include "converters/dicom/DicomDetail.h"
 #include "converters/dicom/ElementWalk.h"
+#include "converters/dicom/Rle.h"
 
 #include "core/AllocationLimit.h"
 #include "core/Buffer.h"
@@ -375,6 +376,7 @@ std::string sopClassName(const std::string& uid) {
 
 constexpr const char* SEG_STORAGE = "1.2.840.10008.5.1.4.1.1.66.4";
 constexpr const char* RTDOSE_STORAGE = "1.2.840.10008.5.1.4.1.1.481.2";
+constexpr const char* RLE_LOSSLESS = "1.2.840.10008.1.2.5";
 
 /// Pixel data element facts from the bytes just before its value (the tag and the 4-byte
 /// value length end every element header, explicit or implicit VR).
@@ -870,17 +872,27 @@ void checkPixelDataLength(const DicomFileHeader& h, uint32_t valueLength, int sa
                                    " bits (", expected, " bytes)"));
 }
 
+/// Bad when RLE pixel data would not decode to exactly the frames the header describes: GDCM's
+/// RLE codec trusts the frame headers (see Rle.h), so it sees only frames that do.
+void checkRle(const DicomFileHeader& h, size_t pixelPos) {
+    if (h.transferSyntaxUid != RLE_LOSSLESS) return;
+    const RleLayout layout{uint32_t(h.bitsAllocated / 8), uint64_t(h.rows) * uint64_t(h.columns)};
+    if (const auto p = rlePixelDataProblem(h.path, pixelPos, h.fileSize, h.frames, layout))
+        problem(FileKind::Bad, *p);
+}
+
 /// Interprets a header GDCM has read; throws HeaderProblem when it is not a readable image.
 void interpretHeader(DicomFileHeader& h, const gdcm::Reader& reader) {
     readIdentification(h, reader);
     // Where the pixel data value starts: GDCM stops there (npos when the file has none).
-    const PixelDataHeader pd =
-        h.deflated ? inflatedPixelData(h.path) : pixelDataAt(h, reader.GetStreamCurrentPosition());
+    const size_t pixelPos = reader.GetStreamCurrentPosition();
+    const PixelDataHeader pd = h.deflated ? inflatedPixelData(h.path) : pixelDataAt(h, pixelPos);
     const gdcm::DataSet& ds = reader.GetFile().GetDataSet();
     if (!pd.found) noPixelData(h, ds);
     int samplesPerPixel = 1;
     readImageHeader(h, ds, samplesPerPixel);
     checkPixelDataLength(h, pd.valueLength, samplesPerPixel);
+    checkRle(h, pixelPos);
     unpackMosaic(h, ds);
     if (h.seriesUid.empty()) h.seriesUid = "(no SeriesInstanceUID)";
     h.kind = FileKind::Image;

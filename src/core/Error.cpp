@@ -2,6 +2,7 @@
 
 #include <cstdio>
 #include <cstdlib>
+#include <system_error>
 
 namespace volcast {
 
@@ -24,6 +25,11 @@ std::string keySpelling(std::string_view key) {
 }
 std::string (*gSpelling)(std::string_view) = keySpelling;
 }  // namespace
+
+void ioFail(const std::string& path, std::string_view what, int err) {
+    fail(ErrorCategory::Io, path, ": cannot ", what, " (", std::generic_category().message(err),
+         ")");
+}
 
 std::string optionName(std::string_view key) {
     return gSpelling(key);

@@ -69,6 +69,9 @@ std::string str(const Args&... args) {
 std::string optionName(std::string_view key);
 void setOptionSpelling(std::string (*spell)(std::string_view key));
 
+/// Throw Error(Io) "PATH: cannot WHAT (the system's message for errno @p err)".
+[[noreturn]] void ioFail(const std::string& path, std::string_view what, int err);
+
 /// Throw an Error of the given category with a message built from the arguments.
 template <typename... Args>
 [[noreturn]] void fail(ErrorCategory category, const Args&... args) {

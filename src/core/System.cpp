@@ -45,8 +45,7 @@ ChildRun runMeasured(const std::string& program, const std::vector<std::string>&
              " needs it (apt-get install time; tools/setup.sh installs it)");
     std::string report = (std::filesystem::temp_directory_path() / "volcast-time-XXXXXX").string();
     const int reportFd = ::mkstemp(report.data());
-    if (reportFd < 0)
-        fail(ErrorCategory::Io, report, ": cannot create (", std::strerror(errno), ")");
+    if (reportFd < 0) ioFail(report, "create", errno);
     ::close(reportFd);
     // Everything the child needs is built before fork(): after it, only async-signal-safe
     // calls (open, dup2, execv, _exit).

@@ -49,11 +49,6 @@ struct Fd {
     }
 };
 
-[[noreturn]] void ioFail(const std::filesystem::path& path, const char* what, int err) {
-    fail(ErrorCategory::Io, path.string(), ": cannot ", what, " (",
-         std::generic_category().message(err), ")");
-}
-
 }  // namespace
 
 ByteBuffer readFileChecked(const std::filesystem::path& path, const FileDigest* expected) {
@@ -63,10 +58,10 @@ ByteBuffer readFileChecked(const std::filesystem::path& path, const FileDigest* 
         if (err == ENOENT)
             fail(ErrorCategory::Format, path.string(),
                  ": missing (the store lists it; was the store copied in part?)");
-        ioFail(path, "open", err);
+        ioFail(path.string(), "open", err);
     }
     struct stat st {};
-    if (::fstat(file.fd, &st) != 0) ioFail(path, "read its size", errno);
+    if (::fstat(file.fd, &st) != 0) ioFail(path.string(), "read its size", errno);
     if (!S_ISREG(st.st_mode)) fail(ErrorCategory::Format, path.string(), ": not a regular file");
     const int64_t size = int64_t(st.st_size);
     if (expected && size != expected->bytes)
@@ -76,7 +71,7 @@ ByteBuffer readFileChecked(const std::filesystem::path& path, const FileDigest* 
     for (size_t done = 0; done < bytes.size();) {
         const ssize_t r = ::read(file.fd, bytes.data() + done, bytes.size() - done);
         if (r < 0 && errno == EINTR) continue;
-        if (r < 0) ioFail(path, "read", errno);
+        if (r < 0) ioFail(path.string(), "read", errno);
         if (r == 0)
             fail(ErrorCategory::Format, path.string(), ": ended after ", done, " of ", size,
                  " bytes while being read");

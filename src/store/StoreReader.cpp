@@ -53,8 +53,7 @@ struct StoreReader::Impl {
 
     /// Reads file @p relative of the store whole, checked against the manifest's digest.
     vdb::MemoryFile load(const std::string& relative) const {
-        const fs::path path = folder / relative;
-        return vdb::MemoryFile(path.string(), readFileChecked(path, manifest.digest(relative)));
+        return vdb::readStoreFile(folder, manifest, relative);
     }
     std::shared_ptr<const vdb::MemoryFile> chunk(int level, const Index3& chunk);
     void evict();

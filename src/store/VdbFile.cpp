@@ -87,11 +87,7 @@ protected:
 
 void writeAll(const fs::path& path, const std::vector<char>& bytes) {
     const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0666);
-    if (fd < 0) {
-        const int err = errno;
-        fail(ErrorCategory::Io, path.string(), ": cannot create (",
-             std::generic_category().message(err), ")");
-    }
+    if (fd < 0) ioFail(path.string(), "create", errno);
     int err = 0;
     for (size_t done = 0; done < bytes.size() && err == 0;) {
         const ssize_t w = ::write(fd, bytes.data() + done, bytes.size() - done);
@@ -100,9 +96,7 @@ void writeAll(const fs::path& path, const std::vector<char>& bytes) {
         if (w > 0) done += size_t(w);
     }
     if (::close(fd) != 0 && err == 0) err = errno;
-    if (err != 0)
-        fail(ErrorCategory::Io, path.string(), ": cannot write (",
-             std::generic_category().message(err), ")");
+    if (err != 0) ioFail(path.string(), "write", err);
 }
 
 /// OpenVDB allocates what a length in the file says before it reads the bytes (a string, a
@@ -312,6 +306,12 @@ openvdb::GridBase::Ptr MemoryFile::readGrid(const std::string& grid) const {
         ArchiveReader::read(g, gd, is);
         return g;
     });
+}
+
+MemoryFile readStoreFile(const fs::path& folder, const StoreManifest& manifest,
+                         const std::string& relative) {
+    const fs::path path = folder / relative;
+    return MemoryFile(path.string(), readFileChecked(path, manifest.digest(relative)));
 }
 
 }  // namespace volcast::store::vdb

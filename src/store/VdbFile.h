@@ -5,6 +5,7 @@
 /// only bytes whose size and checksum it has checked (Integrity.h).
 
 #include "store/Integrity.h"
+#include "store/Manifest.h"
 #include "store/VdbUtil.h"
 
 #include <filesystem>
@@ -45,5 +46,10 @@ private:
     std::shared_ptr<const Header> mHeader;
     std::map<std::string, openvdb::io::GridDescriptor> mGrids;
 };
+
+/// File @p relative of the store in @p folder, read whole and checked against @p manifest's
+/// digest of it (readFileChecked), ready to parse.
+MemoryFile readStoreFile(const std::filesystem::path& folder, const StoreManifest& manifest,
+                         const std::string& relative);
 
 }  // namespace volcast::store::vdb

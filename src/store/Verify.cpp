@@ -30,8 +30,7 @@ struct Check {
     }
     /// Reads @p relative whole against its digest; counts it.
     vdb::MemoryFile read(const std::string& relative) {
-        const fs::path path = folder / relative;
-        vdb::MemoryFile file(path.string(), readFileChecked(path, manifest.digest(relative)));
+        vdb::MemoryFile file = vdb::readStoreFile(folder, manifest, relative);
         std::lock_guard<std::mutex> lock(mutex);
         ++report.filesChecked;
         report.bytesChecked += int64_t(file.size());

@@ -4,6 +4,7 @@
 
 #include "converters/dicom/Csa.h"
 #include "converters/dicom/DicomReader.h"
+#include "converters/dicom/Rle.h"
 
 #include "TestSupport.h"
 #include "core/Error.h"
@@ -1422,6 +1423,130 @@ TEST_F(Dicom, AFrameCountTheFileCannotHoldIsRefusedBeforeItIsAllocated) {
     const std::string text = infoWithinMemory(dir / "frames.dcm");
     EXPECT_THAT(text, HasSubstr("x 16777216 voxels of 16 bits need"));
     EXPECT_THAT(text, HasSubstr("but the file holds"));
+}
+
+/// An RLE frame of @p segments segments of @p bytes bytes each: literal runs of up to 128.
+std::string rleFrame(uint32_t segments, size_t bytes) {
+    std::string body;
+    std::vector<uint32_t> offsets;
+    for (uint32_t s = 0; s < segments; ++s) {
+        offsets.push_back(uint32_t(64 + body.size()));
+        for (size_t done = 0; done < bytes;) {
+            const size_t run = std::min<size_t>(128, bytes - done);
+            body += char(run - 1);
+            for (size_t i = 0; i < run; ++i) body += char((done + i) * (s + 3));
+            done += run;
+        }
+    }
+    std::string frame(64, '\0');
+    std::memcpy(frame.data(), &segments, 4);
+    std::memcpy(frame.data() + 4, offsets.data(), 4 * offsets.size());
+    return frame + body;
+}
+
+std::optional<std::string> rleProblem(const std::string& frame, uint32_t segments, size_t bytes) {
+    return dicomdetail::rleFrameProblem(reinterpret_cast<const uint8_t*>(frame.data()),
+                                        frame.size(), {segments, bytes});
+}
+
+TEST(DicomRle, OnlyFramesThatDecodeToExactlyTheirPixelsPass) {
+    const std::string good = rleFrame(2, 300);
+    EXPECT_EQ(rleProblem(good, 2, 300), std::nullopt);
+    // A replicate run (-127: 128 copies) and a no-operation byte (-128) decode as well.
+    std::string replicate = rleFrame(1, 0);
+    replicate += std::string("\x81\x07\x80\x00\x05", 5);
+    EXPECT_EQ(rleProblem(replicate, 1, 129), std::nullopt);
+
+    auto withCount = [&](uint32_t n) {
+        std::string f = good;
+        std::memcpy(f.data(), &n, 4);
+        return f;
+    };
+    // GDCM divides by the count and indexes its 15 offsets with it.
+    EXPECT_THAT(rleProblem(withCount(0), 2, 300).value_or(""), HasSubstr("has 0 segments, 2"));
+    EXPECT_THAT(rleProblem(withCount(16), 2, 300).value_or(""), HasSubstr("has 16 segments"));
+    EXPECT_THAT(rleProblem(withCount(0xFFFFFFFF), 2, 300).value_or(""),
+                HasSubstr("has 4294967295 segments"));
+    EXPECT_THAT(rleProblem(good, 1, 300).value_or(""), HasSubstr("has 2 segments, 1 expected"));
+    EXPECT_THAT(rleProblem(good.substr(0, 40), 2, 300).value_or(""),
+                HasSubstr("has no 64-byte header"));
+
+    std::string offset = good;
+    const uint32_t past = uint32_t(good.size());
+    std::memcpy(offset.data() + 8, &past, 4);
+    EXPECT_THAT(rleProblem(offset, 2, 300).value_or(""),
+                HasSubstr(str("segment 2 starts at byte ", past)));
+    std::string first = good;
+    first[4] = 65;
+    EXPECT_THAT(rleProblem(first, 2, 300).value_or(""), HasSubstr("segment 1 starts at byte 65"));
+    // Cut short: the last run's bytes are missing, then the run byte itself.
+    EXPECT_THAT(rleProblem(good.substr(0, good.size() - 1), 2, 300).value_or(""),
+                HasSubstr("segment 2 has a run past the end"));
+    EXPECT_THAT(rleProblem(good.substr(0, good.size() - 45), 2, 300).value_or(""),
+                HasSubstr("segment 2 ends after 256 of 300 bytes"));
+    // More bytes than the pixels: GDCM would copy them past its buffer's end.
+    EXPECT_THAT(rleProblem(good, 2, 299).value_or(""),
+                HasSubstr("segment 1 decodes to 300 bytes, not 299"));
+}
+
+/// Offset in @p bytes of frame @p frame's fragment value (its RLE header), after the pixel
+/// data element and the basic offset table.
+size_t rleFrameAt(const std::string& bytes, int frame) {
+    const std::string item("\xFE\xFF\x00\xE0", 4);
+    size_t pos = bytes.find(item, bytes.rfind(std::string("\xE0\x7F\x10\x00", 4)));
+    for (int i = 0; i < frame; ++i) {
+        uint32_t length = 0;
+        std::memcpy(&length, bytes.data() + pos + 4, 4);
+        pos += 8 + length;
+    }
+    return pos + 8;
+}
+
+TEST_F(Dicom, DamagedRleFramesAreRefusedBeforeGdcmDecodesThem) {
+    const std::string mr = "dicom_edgecases_pydicom/debian_python3-pydicom/MR_small_RLE.dcm";
+    const std::string dose = "dicom_edgecases_pydicom/debian_python3-pydicom/rtdose_rle.dcm";
+    VOLCAST_REQUIRE_DATA(mr);
+    VOLCAST_REQUIRE_DATA(dose);
+    test::TempDir dir;
+    auto put32 = [](std::string& b, size_t at, uint32_t v) { std::memcpy(b.data() + at, &v, 4); };
+    struct Case {
+        std::string file;
+        std::function<void(std::string&)> damage;
+        const char* expected;
+    };
+    const std::vector<Case> cases = {
+        // A segment count of 0 made GDCM divide by zero (SIGFPE).
+        {mr, [&](std::string& b) { put32(b, rleFrameAt(b, 1), 0); }, "has 0 segments, 2"},
+        {mr, [&](std::string& b) { put32(b, rleFrameAt(b, 1), 0xFFFFFFFF); },
+         "has 4294967295 segments, 2"},
+        {mr, [&](std::string& b) { put32(b, rleFrameAt(b, 1) + 8, 0x7FFFFFF0); },
+         "RLE segment 2 starts at byte 2147483632"},
+        // libFuzzer: the fourth segment of frame 2 of 15 moved to the fragment's last bytes;
+        // GDCM's RLE decoder then read outside its buffers (ASan: SEGV).
+        {dose,
+         [&](std::string& b) {
+             const size_t at = rleFrameAt(b, 2);
+             uint32_t length = 0;
+             std::memcpy(&length, b.data() + at - 4, 4);
+             put32(b, at + 16, length - 2);
+         },
+         "frame 2: RLE segment 4 "},
+    };
+    int i = 0;
+    for (const Case& c : cases) {
+        std::string bytes = test::fileBytes(data(c.file));
+        c.damage(bytes);
+        const fs::path copy = dir / str("rle-", i++, ".dcm");
+        test::writeBytes(copy, bytes);
+        const std::string err = errorOf([&] {
+            auto src = openDicom({copy.string()});
+            readAll(*src);
+        });
+        EXPECT_THAT(err, HasSubstr(copy.string())) << c.expected;
+        EXPECT_THAT(err, HasSubstr(c.expected));
+    }
+    // The undamaged files decode as before.
+    for (const std::string& f : {mr, dose}) EXPECT_NO_THROW(readAll(*openDicom({data(f)})));
 }
 
 TEST_F(Dicom, DamagedSiemensFilesNeverAbort) {
