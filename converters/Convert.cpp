@@ -230,6 +230,29 @@ void checkBackgroundRange(const ConvertOptions& o, const VolumeInfo& info) {
              toString(info.dtype), " value", ", so voxels in the background range cannot take it");
 }
 
+/// Planes of the reader's queue that @p budget leaves room for, beside the planes the pipeline
+/// cannot do without: each level's slab with its gradient halos (a quarter of the plane per
+/// level, so 4/3 of level 0's), the plane being read, the one being pushed and the source's
+/// own (a DICOM series decodes up to 256 MiB of planes ahead besides). Error(Input) naming the
+/// source when not even two queued planes fit: checked before anything is allocated, so that a
+/// valid but huge plane is a clear error, not an OOM kill.
+int64_t queuePlanes(const VolumeInfo& info, const ConvertOptions& options, int64_t budget) {
+    // In double: two dims of 2^31 overflow int64 bytes.
+    const double planeBytes = double(info.dims[0]) * double(info.dims[1]) * sizeof(float);
+    const int64_t slab = options.chunkBricks[2] * options.brickSize;
+    const int64_t pipeline = (slab + 2 * gradientReach(options.estimator)) * 4 / 3 + 4;
+    const double fits = std::floor(double(budget) / std::max(planeBytes, 1.0)) - double(pipeline);
+    if (fits < 2) {
+        auto bytes = [](double b) { return formatBytes(int64_t(std::min(b, 0x1p62))); };
+        fail(ErrorCategory::Input, info.source, ": planes of ", info.dims[0], " x ", info.dims[1],
+             " voxels take ", bytes(planeBytes), " each, and converting holds at least ",
+             pipeline + 2, " of them (", bytes(double(pipeline + 2) * planeBytes),
+             "): more than the budget of ", formatBytes(budget), " (", optionName("host-budget"),
+             ")");
+    }
+    return std::min(int64_t(fits), slab);
+}
+
 }  // namespace
 
 std::optional<BackgroundSuggestion> suggestBackgroundRange(const store::StoreManifest& m) {
@@ -252,6 +275,10 @@ std::optional<BackgroundSuggestion> suggestBackgroundRange(const store::StoreMan
                                 double(below) / double(voxels)};
 }
 
+int64_t defaultConvertBudget() {
+    return physicalMemoryBytes() / 2;
+}
+
 ConvertSummary convertToStore(VolumeSource& source, const std::filesystem::path& output,
                               const ConvertOptions& options) {
     const auto start = std::chrono::steady_clock::now();
@@ -261,6 +288,8 @@ ConvertSummary convertToStore(VolumeSource& source, const std::filesystem::path&
         if (!(info.spacingMm[a] > 0) || !std::isfinite(info.spacingMm[a]))
             fail(ErrorCategory::Input, info.source, ": spacing ", info.spacingMm[a],
                  " mm along axis ", a, " is not a positive finite number");
+    const int64_t queue = queuePlanes(
+        info, options, options.hostBudget > 0 ? options.hostBudget : defaultConvertBudget());
     OutputPath out(output, options.force);
     installInterruptHandler();
     // Every brick grid allocates OpenVDB internal nodes of ~300 KiB. Above glibc's mmap
@@ -349,8 +378,7 @@ ConvertSummary convertToStore(VolumeSource& source, const std::filesystem::path&
 
     {
         // Statistics and the NaN policy run on the reader thread, off the bricking path.
-        PlaneReader reader(source, options.chunkBricks[2] * options.brickSize,
-                           [&](int64_t z, Plane& p) { scanner.scan(z, p); });
+        PlaneReader reader(source, queue, [&](int64_t z, Plane& p) { scanner.scan(z, p); });
         for (int64_t z = 0; z < info.dims[2]; ++z) {
             throwIfInterrupted();
             builders[0]->push(reader.next());

@@ -37,7 +37,12 @@ struct ConvertOptions {
     /// The store format to write: store::FORMAT_VERSION, or 1 for readers that predate
     /// version 2 (it adds a gradient-magnitude grid to every non-empty brick).
     int formatVersion = store::FORMAT_VERSION;
+    /// Bytes of planes the conversion may hold at once; 0: defaultConvertBudget().
+    int64_t hostBudget = 0;
 };
+
+/// Half of this machine's memory: the planes a conversion holds are its only large buffers.
+int64_t defaultConvertBudget();
 
 struct ConvertSummary {
     int64_t voxels = 0;              ///< level-0 voxels

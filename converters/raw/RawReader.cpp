@@ -1,6 +1,7 @@
 #include "converters/raw/RawReader.h"
 #include "converters/raw/RawDetail.h"
 
+#include "core/Buffer.h"
 #include "core/Error.h"
 
 #include <zlib.h>
@@ -356,7 +357,6 @@ public:
         mPlaneVoxels = size_t(info.dims[0]) * size_t(info.dims[1]);
         mPlaneBytes = mPlaneVoxels * size_t(dtypeSize(info.dtype));
         mSwap = mLayout.bigEndian != (std::endian::native == std::endian::big);
-        mPlane.resize(mPlaneBytes);
     }
 
     const VolumeInfo& info() const override { return mLayout.info; }
@@ -370,6 +370,9 @@ public:
         for (int64_t p = 0; p < count; ++p) {
             const RawSegment& segment = mLayout.segments[mSegment];
             if (!mReader) mReader = openSegment(segment);
+            // On the first read, not at open: the caller checks a plane's size against its
+            // budget in between.
+            mPlane.resize(mPlaneBytes);
             mReader->read(mPlane.data(), mPlaneBytes);
             float* dst = out + size_t(p) * mPlaneVoxels;
             if (mSwap) convertPlane<true>(mLayout.info.dtype, mPlane.data(), dst, mPlaneVoxels);
@@ -405,7 +408,7 @@ private:
     size_t mPlaneVoxels = 0;
     size_t mPlaneBytes = 0;
     bool mSwap = false;
-    std::vector<uint8_t> mPlane;
+    std::vector<uint8_t, DefaultInitAllocator<uint8_t>> mPlane;
     std::unique_ptr<SegmentReader> mReader;
     size_t mSegment = 0;
     int64_t mPlaneInSegment = 0;
@@ -575,6 +578,10 @@ RawLayout sliceStackLayout(const std::string& pattern, const RawOptions& options
     for (int64_t i = 0; i < count; ++i) {
         RawSegment segment;
         segment.path = name(first + i);
+        // The count comes from the command line: the first missing file ends the list.
+        if (!exists(segment.path))
+            fail(ErrorCategory::Input, segment.path, ": data file not found (named by ", pattern,
+                 ")");
         segment.offsetBytes = options.offsetBytes.value_or(0);
         segment.planes = 1;
         if (exists(segment.path) && rawdetail::startsWithGzipMagic(segment.path))

@@ -185,6 +185,44 @@ TEST(ConvertCli, MemoryIsBoundedByTheChunkSlabNotTheScan) {
     EXPECT_LT(big - base, /*boundMiB=*/64.0);
 }
 
+TEST(ConvertCli, PlanesTooLargeForTheBudgetAreRefusedBeforeTheyAreAllocated) {
+    // A valid file whose planes cannot fit: 65536 x 65536 x 2 uint8 (8 GiB, sparse) makes
+    // planes of 16 GiB as float, of which the pipeline holds dozens. The conversion must say
+    // so before it allocates one, whatever the machine.
+    test::TempDir dir;
+    { std::ofstream(dir / "wide.raw", std::ios::binary).put('\0'); }
+    fs::resize_file(dir / "wide.raw", uintmax_t(65536) * 65536 * 2);
+    const std::vector<std::string> inputs{"wide.raw", "small.raw"};
+    const std::string wide =
+        q(dir / "wide.raw") + " --dims 65536x65536x2 --dtype uint8 -o " + q(dir / "wide.volcast");
+    const CommandResult r = volcastCommand("convert " + wide);
+    EXPECT_NE(r.exitCode, 0);
+    EXPECT_THAT(r.output, HasSubstr("wide.raw: planes of 65536 x 65536 voxels take 16.0 GiB each"));
+    EXPECT_THAT(r.output, HasSubstr("(--host-budget)"));
+    const ChildRun run = runMeasured(
+        VOLCAST_BINARY, {"convert", (dir / "wide.raw").string(), "--dims", "65536x65536x2",
+                         "--dtype", "uint8", "-o", (dir / "w2.volcast").string()});
+    EXPECT_FALSE(run.succeeded());
+    EXPECT_LT(run.peakRssBytes, int64_t(256) << 20);
+
+    // The budget sizes the reader's queue: 256 x 256 planes of 256 KiB in 13 MiB leave a queue
+    // of a few planes, and the store is the same; 4 MiB cannot hold the slab.
+    writeBytes(dir / "small.raw", 256 * 256 * 40, 9);
+    const std::string small = q(dir / "small.raw") + " --dims 256x256x40 --dtype uint8 -q";
+    ASSERT_EQ(volcastCommand("convert " + small + " -o " + q(dir / "a.volcast")).exitCode, 0);
+    const CommandResult tight =
+        volcastCommand("convert " + small + " --host-budget 13MiB -o " + q(dir / "b.volcast"));
+    ASSERT_EQ(tight.exitCode, 0) << tight.output;
+    const store::StoreReader a(dir / "a.volcast"), b(dir / "b.volcast");
+    EXPECT_EQ(a.manifest().histogram.counts, b.manifest().histogram.counts);
+    EXPECT_EQ(a.manifest().levels[0].activeVoxels, b.manifest().levels[0].activeVoxels);
+    const CommandResult none =
+        volcastCommand("convert " + small + " --host-budget 4MiB -o " + q(dir / "c.volcast"));
+    EXPECT_NE(none.exitCode, 0);
+    EXPECT_THAT(none.output, HasSubstr("more than the budget of 4.0 MiB"));
+    EXPECT_FALSE(fs::exists(dir / "c.volcast"));
+}
+
 TEST(ConvertCli, ExportWritesOneVdbThatOpenVdbToolsRead) {
     test::TempDir dir;
     const CommandResult c = volcastCommand(

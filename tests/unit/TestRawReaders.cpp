@@ -886,6 +886,14 @@ TEST(SliceStack, RejectsBadSlices) {
                          ErrorCategory::Input, "t%d", "no slice files", "t0", "t1");
     EXPECT_VOLCAST_ERROR(openRawFamily((dir / "s%d").string(), {}), ErrorCategory::Usage, "s%d",
                          "option 'dims'");
+    // A vast range or depth stops at the first missing file, before a list of them is built.
+    RawOptions vast = rawOptions({2, 2, 0}, DType::UInt8);
+    vast.sliceRange = std::pair<int64_t, int64_t>{0, (int64_t(1) << 40) - 1};
+    EXPECT_VOLCAST_ERROR(openRawFamily((dir / "g%d").string(), vast), ErrorCategory::Input, "g3",
+                         "data file not found (named by");
+    EXPECT_VOLCAST_ERROR(
+        openRawFamily((dir / "g%d").string(), rawOptions({2, 2, int64_t(1) << 40}, DType::UInt8)),
+        ErrorCategory::Input, "g3", "data file not found");
     RawOptions bad = rawOptions({2, 2, 0}, DType::UInt8);
     bad.sliceRange = std::pair<int64_t, int64_t>{2, 1};
     EXPECT_VOLCAST_ERROR(openRawFamily((dir / "s%d").string(), bad), ErrorCategory::Usage,

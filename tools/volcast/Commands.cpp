@@ -186,6 +186,7 @@ ConvertOptions convertOptions(const Args& a, const VolumeSource& source) {
         o.background = *source.info().backgroundHint;  // e.g. DICOM padding, phantom air
     }
     backgroundRangeOptions(a, o);
+    if (a.has("host-budget")) o.hostBudget = parseBytes(a.get("host-budget"), "--host-budget");
     if (a.has("nan")) {
         const std::string p = a.get("nan");
         if (p == "error") o.nanPolicy = NanPolicy::Error;
@@ -789,6 +790,8 @@ const std::vector<CommandSpec>& commands() {
              {"background-range", 0, "LO,HI",
               "values in [LO, HI] become the background (LO unless --background): lossy"},
              {"nan", 0, "error|background", "NaN/Inf voxels: fail (default) or replace"},
+             {"host-budget", 0, "BYTES",
+              "memory for the planes in flight, e.g. 2GiB (default: RAM/2)"},
              {"json", 0, "", "print the summary as JSON"},
          }),
          {"volcast convert scan_512x512x300_int16.raw -o scan.volcast --modality CT "
