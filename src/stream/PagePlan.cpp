@@ -1,5 +1,7 @@
 #include "stream/PagePlan.h"
 
+#include "core/Error.h"
+#include "core/System.h"
 #include "include/Shared.h"
 
 #include <tbb/parallel_for.h>
@@ -64,14 +66,23 @@ PageTable planPages(const store::StoreReader& reader, const TransferFunction& tf
                     bool gradientFromStore) {
     const store::StoreManifest& m = reader.manifest();
     PageTable t;
-    int64_t total = 0;
+    int64_t total = 0, largest = 0;
     for (const store::LevelInfo& info : m.levels) {
         LevelPlan p;
         p.offset = total;
         p.layout = info.layout;
         total += p.layout.brickCount();
+        largest = std::max(largest, p.layout.brickCount());
         t.plans.push_back(p);
     }
+    // The table (and one level's summaries while it is planned) are sized by the manifest's
+    // dims alone, whatever the store's files hold: bounded before they are allocated.
+    const double bytes =
+        double(total) * sizeof(uint32_t) + double(largest) * sizeof(store::BrickSummary);
+    if (bytes > double(physicalMemoryBytes()) / 4)
+        fail(ErrorCategory::Input, reader.folder().string(), ": ", total,
+             " bricks need a page table and summaries of ", formatBytes(int64_t(bytes)),
+             ", more than a quarter of this machine's memory (check the manifest's dims)");
     t.codes.resize(size_t(total));
     for (size_t l = 0; l < t.plans.size(); ++l)
         planLevel(reader, tf, int(l), gradientFromStore, t.plans[l],

@@ -9,8 +9,12 @@
 #include "stream/AtlasSlots.h"
 #include "stream/BrickCache.h"
 #include "stream/Lod.h"
+#include "stream/PagePlan.h"
 #include "stream/SkipMap.h"
 #include "synth/Phantom.h"
+
+#include <gmock/gmock.h>
+#include <nlohmann/json.hpp>
 
 #include <cmath>
 #include <random>
@@ -234,4 +238,37 @@ TEST(SkipMap, ChessboardDistanceMatchesBruteForce) {
     EXPECT_EQ(line[1], 1);
     EXPECT_EQ(line[254], 254);
     EXPECT_EQ(line[299], SKIP_DISTANCE_MAX);
+}
+
+TEST(PagePlan, DimsThatNeedMoreMemoryThanTheMachineAreRefusedBeforeTheTableIsAllocated) {
+    // A store of background only has no chunk files, so its manifest's dims are bounded by
+    // nothing the files hold: 65536^3 voxels made an 8.6 G-entry page table (192 GiB with the
+    // summaries) from a 2 KB store.
+    test::TempDir dir;
+    auto zeros = synth::makeFunctionSource(
+        {32, 32, 32}, {1, 1, 1}, DType::UInt8, [](double, double, double) { return 0.0; }, "zeros");
+    ConvertOptions o;
+    o.pyramid = false;
+    const std::filesystem::path store = dir / "zeros.volcast";
+    convertToStore(*zeros, store, o);
+    auto m = nlohmann::json::parse(test::fileBytes(store / "manifest.json"));
+    ASSERT_EQ(m["levels"].size(), 1u);
+    m["dims"] = {65536, 65536, 65536};
+    m["levels"][0]["dims"] = {65536, 65536, 65536};
+    m["levels"][0]["bricks"] = {2048, 2048, 2048};
+    m["levels"][0]["chunks"] = {512, 512, 2048};
+    test::writeBytes(store / "manifest.json", m.dump());
+    const store::StoreReader reader(store);
+    const TransferFunction tf = parseTransferFunction(
+        R"({"type": "data", "data": {"points": [{"x": 0, "rgba": [1, 1, 1, 0]},
+                                                {"x": 1, "rgba": [1, 1, 1, 1]}]}})",
+        "test");
+    try {
+        (void)stream::planPages(reader, tf, false);
+        ADD_FAILURE() << "no error";
+    } catch (const Error& e) {
+        EXPECT_EQ(e.category(), ErrorCategory::Input);
+        EXPECT_THAT(e.message(), testing::HasSubstr("zeros.volcast: 8589934592 bricks"));
+        EXPECT_THAT(e.message(), testing::HasSubstr("check the manifest's dims"));
+    }
 }
