@@ -30,6 +30,14 @@ find_package(Threads REQUIRED)
 find_package(Vulkan REQUIRED COMPONENTS glslangValidator)
 # GDCM_LIBRARIES is empty on Debian: link the imported targets (gdcmMSFF brings the rest).
 find_package(GDCM REQUIRED)
+# Debian 12's NIFTIConfig.cmake names /usr/lib/libznz.so.3.0.0, which the package installs
+# under the multiarch folder: find_package(NIFTI) fails, so the library is found directly.
+find_path(NIFTI_INCLUDE_DIR nifti2_io.h PATH_SUFFIXES nifti REQUIRED)
+find_library(NIFTI2_LIBRARY nifti2 REQUIRED)
+find_library(ZNZ_LIBRARY znz REQUIRED)
+add_library(volcast_nifti INTERFACE)
+target_include_directories(volcast_nifti SYSTEM INTERFACE ${NIFTI_INCLUDE_DIR})
+target_link_libraries(volcast_nifti INTERFACE ${NIFTI2_LIBRARY} ${ZNZ_LIBRARY} ZLIB::ZLIB m)
 find_package(OpenImageIO CONFIG REQUIRED)
 # The viewer's window and overlay (Debian libglfw3-dev, libimgui-dev with its GLFW and Vulkan
 # backends in libimgui.a).
@@ -181,13 +189,14 @@ add_dependencies(volcast_vk volcast_shaders)
 
 volcast_module(converters
     SOURCES converters/DType.cpp converters/raw/RawReader.cpp converters/raw/MetaImage.cpp
+            converters/raw/Nifti.cpp
             converters/raw/Nrrd.cpp converters/raw/RawNaming.cpp
             converters/raw/HeaderFields.cpp converters/raw/RawDetail.cpp converters/OpenInput.cpp
             converters/Pipeline.cpp converters/Convert.cpp
             converters/dicom/DicomReader.cpp converters/dicom/DicomFile.cpp converters/dicom/Csa.cpp
             converters/dicom/ElementWalk.cpp converters/dicom/Rle.cpp
     PUBLIC volcast::store volcast::classify
-    PRIVATE ZLIB::ZLIB TBB::tbb gdcmMSFF)
+    PRIVATE ZLIB::ZLIB TBB::tbb gdcmMSFF volcast_nifti)
 target_include_directories(volcast_converters PRIVATE ${GDCM_INCLUDE_DIRS})
 # The bricking loops call sqrt on non-negative values and never read errno: without errno
 # semantics the compiler can vectorise them.

@@ -106,6 +106,16 @@ inline std::optional<Error> errorUnderFileSizeLimit(rlim_t bytes, const std::fun
 }
 
 /// @p p in single quotes, for the shell commands of shellCommand() and volcastCommand().
+/// The message of the volcast::Error that @p f throws; "" when it throws none.
+inline std::string errorOf(const std::function<void()>& f) {
+    try {
+        f();
+    } catch (const Error& e) {
+        return e.message();
+    }
+    return "";
+}
+
 inline std::string q(const std::filesystem::path& p) { return "'" + p.string() + "'"; }
 
 struct CommandResult {

@@ -138,7 +138,8 @@ class GzipReader final : public SegmentReader {
 public:
     GzipReader(const RawSegment& segment, uint64_t planeBytes)
         : mPath(segment.path),
-          mExpected(segment.offsetBytes + uint64_t(segment.planes) * planeBytes) {
+          mExpected(segment.offsetBytes + uint64_t(segment.planes) * planeBytes),
+          mTrailing(segment.trailingBytes) {
         const uint64_t start = compressedStreamStart(mPath);
         const int fd = ::open(mPath.c_str(), O_RDONLY);
         if (fd < 0) fail(ErrorCategory::Input, mPath, ": cannot open: ", std::strerror(errno));
@@ -182,9 +183,13 @@ public:
             if (got == 0) break;
             extra += uint64_t(got);
         }
-        if (extra > 0) {
+        if (extra < mTrailing)
+            fail(ErrorCategory::Input, mPath, ": gzip stream ends after ", mExpected + extra,
+                 " bytes but ", mExpected + mTrailing, " bytes were expected (truncated)");
+        if (extra > mTrailing) {
             fail(ErrorCategory::Input, mPath, ": gzip stream holds ", mExpected + extra,
-                 " bytes but ", mExpected, " bytes were expected (oversized: ", extra,
+                 " bytes but ", mExpected + mTrailing,
+                 " bytes were expected (oversized: ", extra - mTrailing,
                  " bytes too many; check the dims and dtype)");
         }
     }
@@ -199,6 +204,7 @@ private:
 
     std::string mPath;
     uint64_t mExpected;
+    uint64_t mTrailing;
     uint64_t mConsumed = 0;
     std::unique_ptr<gzFile_s, GzCloser> mGz;
 };
@@ -355,7 +361,7 @@ public:
     explicit RawVolumeSource(RawLayout layout) : mLayout(std::move(layout)) {
         const VolumeInfo& info = mLayout.info;
         mPlaneVoxels = size_t(info.dims[0]) * size_t(info.dims[1]);
-        mPlaneBytes = mPlaneVoxels * size_t(dtypeSize(info.dtype));
+        mPlaneBytes = mPlaneVoxels * size_t(dtypeSize(mLayout.fileDType()));
         mSwap = mLayout.bigEndian != (std::endian::native == std::endian::big);
     }
 
@@ -375,8 +381,17 @@ public:
             mPlane.resize(mPlaneBytes);
             mReader->read(mPlane.data(), mPlaneBytes);
             float* dst = out + size_t(p) * mPlaneVoxels;
-            if (mSwap) convertPlane<true>(mLayout.info.dtype, mPlane.data(), dst, mPlaneVoxels);
-            else convertPlane<false>(mLayout.info.dtype, mPlane.data(), dst, mPlaneVoxels);
+            const DType type = mLayout.fileDType();
+            if (mSwap)
+                convertPlane<true>(type, mPlane.data(), dst, mPlaneVoxels);
+            else
+                convertPlane<false>(type, mPlane.data(), dst, mPlaneVoxels);
+            if (mLayout.rescale) {
+                // In double, as DICOM's rescale: float(slope * v + intercept).
+                const double slope = mLayout.rescale->slope, intercept = mLayout.rescale->intercept;
+                for (size_t i = 0; i < mPlaneVoxels; ++i)
+                    dst[i] = float(slope * double(dst[i]) + intercept);
+            }
             ++mNextPlane;
             if (++mPlaneInSegment == segment.planes) {
                 mReader->finish();
@@ -447,6 +462,7 @@ void validateSegment(const RawLayout& layout, const RawSegment& segment, uint64_
         // needs more than that of the file fails before a plane is allocated; the exact
         // length is checked while streaming.
         if (__builtin_mul_overflow(uint64_t(segment.planes), planeBytes, &dataBytes) ||
+            __builtin_add_overflow(dataBytes, segment.trailingBytes, &dataBytes) ||
             dataBytes / 1032 > size)
             fail(ErrorCategory::Input, segment.path, ": ", size,
                  " compressed bytes cannot hold the ", segment.planes, " planes of ", planeBytes,
@@ -454,16 +470,18 @@ void validateSegment(const RawLayout& layout, const RawSegment& segment, uint64_
         return;
     }
     if (__builtin_mul_overflow(uint64_t(segment.planes), planeBytes, &dataBytes) ||
-        __builtin_add_overflow(dataBytes, segment.offsetBytes, &needed)) {
+        __builtin_add_overflow(dataBytes, segment.offsetBytes, &needed) ||
+        __builtin_add_overflow(needed, segment.trailingBytes, &needed)) {
         fail(ErrorCategory::Input, segment.path, ": offset ", segment.offsetBytes,
              " plus the data overflows a 64-bit file size");
     }
     if (size == needed) return;
     const std::string offsetText =
         segment.offsetBytes > 0 ? str("a ", segment.offsetBytes, "-byte offset and ") : "";
-    const std::string need = str(offsetText, "dims ",
-                                 dimsString(info.dims[0], info.dims[1], segment.planes), " ",
-                                 toString(info.dtype), " need ", needed, " bytes");
+    const std::string need = str(
+        offsetText, "dims ", dimsString(info.dims[0], info.dims[1], segment.planes), " ",
+        toString(layout.fileDType()), segment.trailingBytes > 0 ? " (with the other volumes)" : "",
+        " need ", needed, " bytes");
     if (size < needed)
         fail(ErrorCategory::Input, segment.path, ": file is ", size, " bytes but ", need,
              " (truncated)");
@@ -608,7 +626,7 @@ std::unique_ptr<VolumeSource> openRawLayout(RawLayout layout) {
              dimsString(info.dims[0], info.dims[1], info.dims[2]), " need ", info.dims[2]);
     }
     const uint64_t planeBytes =
-        uint64_t(info.dims[0]) * uint64_t(info.dims[1]) * uint64_t(dtypeSize(info.dtype));
+        uint64_t(info.dims[0]) * uint64_t(info.dims[1]) * uint64_t(dtypeSize(layout.fileDType()));
     for (const RawSegment& segment : layout.segments) validateSegment(layout, segment, planeBytes);
     return std::make_unique<RawVolumeSource>(std::move(layout));
 }
@@ -621,6 +639,9 @@ std::unique_ptr<VolumeSource> openRawFamily(const std::string& path, const RawOp
         // A header says everything; the options fill in only what it cannot say.
         layout = ext == ".mhd" || ext == ".mha" ? parseMetaImage(path) : parseNrrd(path);
         if (layout.info.modality.empty()) applyModality(layout.info, options.modality);
+    } else if (isNiftiPath(path)) {
+        layout = parseNifti(path, options.volume);
+        applyModality(layout.info, options.modality);
     } else if (rawdetail::hasIntegerConversion(path) && !fs::is_regular_file(path, ec)) {
         // (A file that exists under the very name "scan%d.raw" is read as headerless raw.)
         layout = sliceStackLayout(path, options);

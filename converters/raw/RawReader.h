@@ -22,12 +22,24 @@ struct RawSegment {
     uint64_t offsetBytes = 0;  ///< header bytes to skip (after decompression where compressed)
     RawCompression compression = RawCompression::None;
     int64_t planes = 0;        ///< number of z-planes this file holds
+    /// Bytes the file holds after the planes (after decompression): the other volumes of a 4D
+    /// file. They must be there, exactly; they are not read.
+    uint64_t trailingBytes = 0;
 };
 
 struct RawLayout {
     VolumeInfo info;
     bool bigEndian = false;
     std::vector<RawSegment> segments;  ///< in z order; their planes add up to info.dims[2]
+    /// value = slope * stored + intercept (NIfTI's scl_slope, scl_inter): the file holds
+    /// fileDType, and info.dtype, the values' type, is float32.
+    struct Rescale {
+        double slope = 1, intercept = 0;
+        DType fileDType = DType::UInt8;
+    };
+    std::optional<Rescale> rescale;
+    /// The type of the file's values.
+    DType fileDType() const { return rescale ? rescale->fileDType : info.dtype; }
 };
 
 /// What the command line may say about a raw input (all optional: headers or the file name
@@ -40,17 +52,23 @@ struct RawOptions {
     std::optional<uint64_t> offsetBytes;         ///< --offset
     std::optional<std::pair<int64_t, int64_t>> sliceRange;  ///< --slice-range FIRST:LAST
     std::string modality;                        ///< --modality
+    std::optional<int64_t> volume;               ///< --volume T: the volume of a 4D file
 };
 
 /// Opens a raw-family input, choosing the format from the path: .mhd/.mha MetaImage,
-/// .nrrd/.nhdr NRRD, a path containing a printf integer conversion ("quarter.%d") a slice
-/// stack, anything else headerless raw (gzip detected from its magic bytes, dims and dtype from
-/// the options or an Open SciVis name such as "skull_256x256x256_uint8.raw").
+/// .nrrd/.nhdr NRRD, .nii/.nii.gz/.hdr NIfTI, a path containing a printf integer conversion
+/// ("quarter.%d") a slice stack, anything else headerless raw (gzip detected from its magic bytes,
+/// dims and dtype from the options or an Open SciVis name such as "skull_256x256x256_uint8.raw").
 /// Validates sizes up front: throws Error(Input) naming the file for a missing, truncated or
 /// oversized file, zero or overflowing dims, or an unknown dtype.
 std::unique_ptr<VolumeSource> openRawFamily(const std::string& path, const RawOptions& options);
 
 RawLayout parseMetaImage(const std::string& path);
+/// NIfTI-1/-2 (.nii, .nii.gz, .hdr/.img): volume @p volume of a 4D file (required when it
+/// has several), rescaled by scl_slope/scl_inter, its sform (else qform) in LPS millimetres.
+RawLayout parseNifti(const std::string& path, std::optional<int64_t> volume);
+/// Whether @p path names a NIfTI file (.nii, .nii.gz, .hdr, .hdr.gz).
+bool isNiftiPath(const std::string& path);
 RawLayout parseNrrd(const std::string& path);
 /// Open SciVis naming convention: "<name>_<W>x<H>x<D>_<dtype>.raw[.gz]"; nullopt if no match.
 std::optional<std::pair<std::array<int64_t, 3>, DType>> parseSciVisName(const std::string& path);

@@ -235,14 +235,7 @@ Vec3 world(const VolumeInfo& info, double i, double j, double k) {
     return p;
 }
 
-std::string errorOf(const std::function<void()>& f) {
-    try {
-        f();
-    } catch (const Error& e) {
-        return e.message();
-    }
-    return "";
-}
+using test::errorOf;
 
 /// A 15-degree gantry tilt: the image plane is tilted, the table (the positions) moves along
 /// z by 3 mm a slice. Four slices of 5 x 6.

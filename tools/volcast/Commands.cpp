@@ -127,6 +127,7 @@ RawOptions rawOptions(const Args& a) {
                         parseInteger(parts[1], "--slice-range")};
     }
     o.modality = a.getOr("modality", "");
+    if (a.has("volume")) o.volume = parseInteger(a.get("volume"), "--volume");
     return o;
 }
 
@@ -773,6 +774,7 @@ const std::vector<CommandSpec>& commands() {
              {"offset", 0, "BYTES", "raw: header bytes to skip (default 0)"},
              {"slice-range", 0, "FIRST:LAST", "slice stack: file numbers (default: detected)"},
              {"modality", 0, "CT|MR|...", "raw: modality metadata (CT implies HU)"},
+             {"volume", 0, "T", "4D NIfTI: the volume to convert (0 is the first)"},
              {"series", 0, "UID|N", "DICOM: the volume to convert when several are found"},
              {"skip-bad-slices", 0, "", "DICOM: leave out corrupt slices (reported)"},
              {"fill-missing-slices", 0, "", "DICOM: fill missing slices with the background"},
