@@ -195,6 +195,7 @@ volcast_module(converters
             converters/Pipeline.cpp converters/Convert.cpp
             converters/dicom/DicomReader.cpp converters/dicom/DicomFile.cpp converters/dicom/Csa.cpp
             converters/dicom/ElementWalk.cpp converters/dicom/Rle.cpp
+            converters/dicom/Fragments.cpp converters/dicom/Codestream.cpp
     PUBLIC volcast::store volcast::classify
     PRIVATE ZLIB::ZLIB TBB::tbb gdcmMSFF volcast_nifti)
 target_include_directories(volcast_converters PRIVATE ${GDCM_INCLUDE_DIRS})

@@ -1,9 +1,11 @@
 // One DICOM file: its header (read with GDCM up to the pixel data) and the decoding of its
 // frames. GDCM parses and decodes; this file only interprets what GDCM returns.
 
+#include "converters/dicom/Codestream.h"
 #include "converters/dicom/Csa.h"
 #include "converters/dicom/DicomDetail.h"
 #include "converters/dicom/ElementWalk.h"
+#include "converters/dicom/Fragments.h"
 #include "converters/dicom/Rle.h"
 
 #include "core/AllocationLimit.h"
@@ -881,6 +883,26 @@ void checkRle(const DicomFileHeader& h, size_t pixelPos) {
         problem(FileKind::Bad, *p);
 }
 
+/// Bad when a JPEG, JPEG-LS or JPEG 2000 frame declares another size, more components or more
+/// bits than the header: GDCM sizes its buffers from the header and writes what the codec
+/// decodes (see Codestream.h). Each fragment that starts a codestream is checked.
+void checkCodestreams(const DicomFileHeader& h, size_t pixelPos) {
+    if (!h.encapsulated || !isJpegFamily(h.transferSyntaxUid)) return;
+    const FrameShape shape{h.columns, h.rows, 1, h.bitsAllocated};
+    auto frame = [&](int64_t item, const ByteBuffer& bytes) -> std::optional<std::string> {
+        if (item == 0) return std::nullopt;  // the basic offset table
+        auto p = codestreamProblem(reinterpret_cast<const uint8_t*>(bytes.data()), bytes.size(),
+                                   h.transferSyntaxUid, shape);
+        if (p) p = str("pixel data fragment ", item, ": ", *p);
+        return p;
+    };
+    int64_t items = 0;
+    constexpr size_t HEADER_BYTES = 65536;  // where a frame's codestream declares its size
+    if (const auto p =
+            visitFragments(h.path, pixelPos, h.fileSize, INT64_MAX, HEADER_BYTES, frame, items))
+        problem(FileKind::Bad, *p);
+}
+
 /// Interprets a header GDCM has read; throws HeaderProblem when it is not a readable image.
 void interpretHeader(DicomFileHeader& h, const gdcm::Reader& reader) {
     readIdentification(h, reader);
@@ -893,6 +915,7 @@ void interpretHeader(DicomFileHeader& h, const gdcm::Reader& reader) {
     readImageHeader(h, ds, samplesPerPixel);
     checkPixelDataLength(h, pd.valueLength, samplesPerPixel);
     checkRle(h, pixelPos);
+    checkCodestreams(h, pixelPos);
     unpackMosaic(h, ds);
     if (h.seriesUid.empty()) h.seriesUid = "(no SeriesInstanceUID)";
     h.kind = FileKind::Image;

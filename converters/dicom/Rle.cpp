@@ -1,9 +1,10 @@
 #include "converters/dicom/Rle.h"
 
+#include "converters/dicom/Fragments.h"
 #include "core/Buffer.h"
 #include "core/Error.h"
 
-#include <fstream>
+#include <algorithm>
 
 namespace volcast::dicomdetail {
 namespace {
@@ -60,34 +61,19 @@ std::optional<std::string> rleFrameProblem(const uint8_t* data, size_t size,
 std::optional<std::string> rlePixelDataProblem(const std::string& path, uint64_t pos,
                                                uint64_t fileSize, int64_t frames,
                                                const RleLayout& layout) {
-    std::ifstream in(path, std::ios::binary);
-    in.seekg(std::streamoff(pos));
-    ByteBuffer fragment;
     // Item 0 is the offset table; items 1 to frames hold one frame each.
-    for (int64_t item = 0; item <= frames; ++item) {
-        uint8_t head[8];
-        if (!in.read(reinterpret_cast<char*>(head), sizeof head))
-            return str("RLE pixel data ends after ", item == 0 ? 0 : item - 1, " of ", frames,
-                       " frames");
-        const uint32_t tag = u32(head), length = u32(head + 4);
-        if (tag == 0xE0DDFFFE)  // (FFFE,E0DD): the end of the fragments
-            return str("RLE pixel data holds ", item == 0 ? 0 : item - 1, " frames, not ", frames);
-        if (tag != 0xE000FFFE) return str("RLE pixel data item ", item, " is not an item");
-        pos += 8;
-        if (length > fileSize - pos)
-            return str("RLE fragment ", item, " runs past the end of the file");
-        if (item == 0) {
-            in.seekg(std::streamoff(length), std::ios::cur);
-        } else {
-            fragment.resize(length);
-            if (!in.read(fragment.data(), std::streamsize(length)))
-                return str("cannot read RLE fragment ", item);
-            if (auto p = rleFrameProblem(reinterpret_cast<const uint8_t*>(fragment.data()),
-                                         fragment.size(), layout))
-                return frames > 1 ? str("frame ", item, ": ", *p) : *p;
-        }
-        pos += length;
-    }
+    int64_t items = 0;
+    auto frame = [&](int64_t item, const ByteBuffer& bytes) -> std::optional<std::string> {
+        if (item == 0) return std::nullopt;
+        auto p =
+            rleFrameProblem(reinterpret_cast<const uint8_t*>(bytes.data()), bytes.size(), layout);
+        if (p) p = frames > 1 ? str("frame ", item, ": ", *p) : str(*p);
+        return p;
+    };
+    if (auto p = visitFragments(path, pos, fileSize, frames + 1, 0, frame, items)) return p;
+    if (items < frames + 1)
+        return str("RLE pixel data holds ", std::max<int64_t>(items - 1, 0), " frames, not ",
+                   frames);
     return std::nullopt;
 }
 

@@ -2,6 +2,7 @@
 // rescale, MONOCHROME1, padding, multi-frame, bad slices) and the real data in shared/data
 // (transfer syntaxes, 12-bit masking, broken files, a real CT and an oblique MR series).
 
+#include "converters/dicom/Codestream.h"
 #include "converters/dicom/Csa.h"
 #include "converters/dicom/DicomReader.h"
 #include "converters/dicom/Rle.h"
@@ -992,7 +993,9 @@ TEST_F(Dicom, EveryBrokenFileGivesAClearError) {
         {"ExplVR_BigEndNoMeta.dcm", "without PixelData"},
         {"csa_slice_norm.dcm", "no PixelData"},
         {"emri_small_jpeg_2k_lossless_too_short.dcm", "cannot decode"},
-        {"JPEG2000-embedded-sequence-delimiter.dcm", "cannot decode"},
+        // Its SIZ marker holds the delimiter's bytes: a width of 3722445056.
+        {"JPEG2000-embedded-sequence-delimiter.dcm",
+         "the JPEG 2000 stream is 3722445056 x 1024, the header says 256 x 1024"},
         {"SC_rgb_small_odd.dcm", "colour image"},
         {"ExplVR_BigEnd.dcm", "colour image"},
         {"liver_1frame.dcm", "SEG"},
@@ -1540,6 +1543,94 @@ TEST_F(Dicom, DamagedRleFramesAreRefusedBeforeGdcmDecodesThem) {
     }
     // The undamaged files decode as before.
     for (const std::string& f : {mr, dose}) EXPECT_NO_THROW(readAll(*openDicom({data(f)})));
+}
+
+/// A JPEG 2000 codestream start: SOC and a SIZ marker for @p columns x @p rows, @p components
+/// components of @p bits bits, subsampled by @p sub.
+std::string j2kStart(uint32_t columns, uint32_t rows, int components, int bits, int sub = 1) {
+    std::string b("\xFF\x4F\xFF\x51", 4);
+    auto be16 = [&](uint32_t v) { b += char(v >> 8), b += char(v & 0xFF); };
+    auto be32 = [&](uint32_t v) { be16(v >> 16), be16(v & 0xFFFF); };
+    be16(uint32_t(38 + 3 * components));          // Lsiz
+    be16(0);                                      // Rsiz
+    be32(columns), be32(rows), be32(0), be32(0);  // Xsiz Ysiz XOsiz YOsiz
+    be32(columns), be32(rows), be32(0), be32(0);  // tiles
+    be16(uint32_t(components));
+    for (int c = 0; c < components; ++c) b += char(bits - 1), b += char(sub), b += char(sub);
+    return b + std::string("\xFF\x52\x00\x0C", 4);  // COD follows
+}
+
+/// A JPEG (or, with @p ls, JPEG-LS) stream start: SOI, a DQT segment, then the frame header.
+std::string jpegStart(uint32_t columns, uint32_t rows, int components, int bits, bool ls) {
+    std::string b("\xFF\xD8\xFF\xDB\x00\x04\x00\x00", 8);
+    b += ls ? std::string("\xFF\xF7", 2) : std::string("\xFF\xC3", 2);
+    const uint32_t length = 8 + 3 * uint32_t(components);
+    b += char(length >> 8), b += char(length & 0xFF), b += char(bits);
+    b += char(rows >> 8), b += char(rows & 0xFF), b += char(columns >> 8),
+        b += char(columns & 0xFF);
+    b += char(components);
+    for (int c = 0; c < components; ++c) b += std::string("\x01\x11\x00", 3);
+    return b + std::string("\xFF\xDA", 2);
+}
+
+std::optional<std::string> streamProblem(const std::string& b, const char* uid) {
+    return dicomdetail::codestreamProblem(reinterpret_cast<const uint8_t*>(b.data()), b.size(), uid,
+                                          {64, 48, 1, 16});
+}
+
+TEST(DicomCodestream, FramesThatDeclareAnotherImageThanTheHeaderAreRefused) {
+    const char* j2k = "1.2.840.10008.1.2.4.90";
+    const char* jpeg = "1.2.840.10008.1.2.4.70";
+    const char* jls = "1.2.840.10008.1.2.4.80";
+    EXPECT_EQ(streamProblem(j2kStart(64, 48, 1, 12), j2k), std::nullopt);
+    EXPECT_EQ(streamProblem(jpegStart(64, 48, 1, 16, false), jpeg), std::nullopt);
+    EXPECT_EQ(streamProblem(jpegStart(64, 48, 1, 12, true), jls), std::nullopt);
+    // A later fragment of a frame starts no codestream: nothing to judge.
+    EXPECT_EQ(streamProblem(std::string(100, '\x11'), j2k), std::nullopt);
+    // What GDCM would write past its buffer: more rows, columns, components or bits.
+    EXPECT_THAT(streamProblem(j2kStart(64, 4160, 1, 12), j2k).value_or(""),
+                HasSubstr("the JPEG 2000 stream is 64 x 4160, the header says 64 x 48"));
+    EXPECT_THAT(streamProblem(j2kStart(64, 48, 3, 8), j2k).value_or(""),
+                HasSubstr("has 3 components, the header 1"));
+    EXPECT_THAT(streamProblem(j2kStart(64, 48, 1, 24), j2k).value_or(""),
+                HasSubstr("24-bit samples, more than BitsAllocated 16"));
+    EXPECT_THAT(streamProblem(j2kStart(64, 48, 1, 12, 2), j2k).value_or(""),
+                HasSubstr("subsamples component 0"));
+    EXPECT_THAT(streamProblem(j2kStart(64, 48, 1, 12).substr(0, 30), j2k).value_or(""),
+                HasSubstr("no SIZ marker"));
+    EXPECT_THAT(streamProblem(jpegStart(640, 48, 1, 16, false), jpeg).value_or(""),
+                HasSubstr("the JPEG stream is 640 x 48"));
+    EXPECT_THAT(streamProblem(jpegStart(64, 48, 3, 8, false), jpeg).value_or(""),
+                HasSubstr("3 components"));
+    EXPECT_THAT(streamProblem(jpegStart(64, 480, 1, 12, true), jls).value_or(""),
+                HasSubstr("the JPEG-LS stream is 64 x 480"));
+    EXPECT_THAT(streamProblem(std::string("\xFF\xD8\xFF\xDA\x00\x02", 6), jpeg).value_or(""),
+                HasSubstr("no frame header before its scan"));
+    EXPECT_THAT(streamProblem(jpegStart(64, 48, 1, 16, false).substr(0, 14), jpeg).value_or(""),
+                HasSubstr("cut short"));
+}
+
+TEST_F(Dicom, ACodestreamLargerThanTheHeaderIsRefusedBeforeGdcmDecodesIt) {
+    const std::string file = "dicom_edgecases_pydicom/pydicom-data/emri_small_jpeg_2k_lossless.dcm";
+    VOLCAST_REQUIRE_DATA(file);
+    // libFuzzer: frame 2 of this 64 x 64 x 10 file declared 64 x 4160 pixels, and GDCM's
+    // region reader wrote them past its 8 KiB frame buffer (ASan: SEGV on a write in
+    // JPEG2000Codec::DecodeByStreamsCommon; without ASan glibc later aborted in free()).
+    test::TempDir dir;
+    std::string bytes = test::fileBytes(data(file));
+    const std::string siz("\xFF\x4F\xFF\x51", 4);
+    size_t at = bytes.find(siz);
+    at = bytes.find(siz, at + 1);  // frame 2
+    ASSERT_NE(at, std::string::npos);
+    // Ysiz: after SOC SIZ (4), Lsiz and Rsiz (4) and Xsiz (4).
+    const std::string ysiz("\x00\x00\x10\x40", 4);
+    bytes.replace(at + 12, 4, ysiz);
+    test::writeBytes(dir / "tall.dcm", bytes);
+    const std::string err = errorOf([&] { readAll(*openDicom({(dir / "tall.dcm").string()})); });
+    EXPECT_THAT(err, HasSubstr("tall.dcm"));
+    EXPECT_THAT(err, HasSubstr("pixel data fragment 2: the JPEG 2000 stream is 64 x 4160, the "
+                               "header says 64 x 64"));
+    EXPECT_NO_THROW(readAll(*openDicom({data(file)})));
 }
 
 TEST_F(Dicom, DamagedSiemensFilesNeverAbort) {
