@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Builds the libFuzzer targets (CMake preset "fuzz": clang 14, ASan + UBSan) and runs each
-# for a while on a seed corpus made at run time from the shared data's MetaImage and NRRD
+# for a while on a seed corpus made at run time from the shared data's MetaImage, NRRD and NIfTI
 # headers and DICOM files (whole, up to 1 MiB; the CSA header reader gets its inputs by
 # mutation) and the repository's JSON examples (the shared files are read, never copied into
 # the repository). Crashing inputs land in build/fuzz/crashes/; each one found becomes a
@@ -40,9 +40,10 @@ mkdir -p "$out/corpus/raw" "$out/corpus/json" "$out/corpus/dicom" "$out/crashes"
 i=0
 if [ -d "$data" ]; then
   while IFS= read -r -d '' f; do
-    case "$f" in *.nrrd|*.nhdr) tag='\x01' ;; *) tag='\x00' ;; esac
+    case "$f" in *.nrrd|*.nhdr) tag='\x01' ;; *.nii) tag='\x02' ;; *) tag='\x00' ;; esac
     { printf "$tag"; head -c 4096 "$f"; } > "$out/corpus/raw/seed$((i++))"
-  done < <(find "$data" \( -name '*.mhd' -o -name '*.mha' -o -name '*.nhdr' -o -name '*.nrrd' \) -print0)
+  done < <(find "$data" \( -name '*.mhd' -o -name '*.mha' -o -name '*.nhdr' -o -name '*.nrrd' \
+                           -o -name '*.nii' \) -print0)
 fi
 if [ -d "$data" ]; then
   while IFS= read -r -d '' f; do
