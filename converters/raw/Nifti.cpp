@@ -36,17 +36,25 @@ std::unique_ptr<nifti_image, NiftiFree> readHeader(const std::string& path) {
     if (version < 0 || version > 2)
         fail(ErrorCategory::Input, path,
              ": not a valid NIfTI header (sizeof_hdr is neither 348 nor 540)");
-    // nifticlib prints rather than returns why it cannot convert a rank: checked first, in
-    // either byte order (the header is as the file stores it; the conversion swaps it).
+    // nifticlib prints rather than returns why it cannot convert a rank or a datatype: they
+    // are checked first, in either byte order (the header is as the file stores it; the
+    // conversion swaps it).
     const bool two = version == 2;
-    const int64_t stored = two ? static_cast<nifti_2_header*>(header.get())->dim[0]
-                               : static_cast<nifti_1_header*>(header.get())->dim[0];
-    const int64_t swapped = two ? int64_t(__builtin_bswap64(uint64_t(stored)))
-                                : int64_t(int16_t(__builtin_bswap16(uint16_t(stored))));
-    const int64_t rank = stored >= 1 && stored <= 7 ? stored : swapped;
+    const auto* h1 = static_cast<const nifti_1_header*>(header.get());
+    const auto* h2 = static_cast<const nifti_2_header*>(header.get());
+    const int64_t stored = two ? h2->dim[0] : h1->dim[0];
+    const bool swap = stored < 1 || stored > 7;
+    const int64_t rank = !swap ? stored
+                         : two ? int64_t(__builtin_bswap64(uint64_t(stored)))
+                               : int64_t(int16_t(__builtin_bswap16(uint16_t(stored))));
     if (rank < 1 || rank > 7)
         fail(ErrorCategory::Input, path, ": not a valid NIfTI header (dim[0] is ", stored,
              ", not 1..7 in either byte order)");
+    const int16_t type = two ? h2->datatype : h1->datatype;
+    const int datatype = swap ? int16_t(__builtin_bswap16(uint16_t(type))) : type;
+    if (!nifti_is_valid_datatype(datatype))
+        fail(ErrorCategory::Input, path, ": not a valid NIfTI header (datatype ", datatype,
+             " is none of NIfTI's)");
     nifti_image* nim =
         version == 2
             ? nifti_convert_n2hdr2nim(*static_cast<nifti_2_header*>(header.get()), path.c_str())

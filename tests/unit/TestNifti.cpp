@@ -243,6 +243,13 @@ TEST(Nifti, DamagedOrUnsupportedFilesAreClearErrors) {
         h.dim[5] = 2;
         std::memcpy(fiveD.data(), &h, sizeof h);
     }
+    std::string badType = good;
+    {
+        nifti_1_header h;
+        std::memcpy(&h, badType.data(), sizeof h);
+        h.datatype = 77;
+        std::memcpy(badType.data(), &h, sizeof h);
+    }
     std::string complex = good;
     {
         nifti_1_header h;
@@ -259,6 +266,7 @@ TEST(Nifti, DamagedOrUnsupportedFilesAreClearErrors) {
         {"long.nii", good + "trailing", "8 trailing bytes"},
         {"five.nii", fiveD, "dimension 5 has 2 entries"},
         {"complex.nii", complex, "is not a supported scalar type"},
+        {"type.nii", badType, "datatype 77 is none of NIfTI's"},
     };
     for (const Case& c : cases) {
         test::writeBytes(dir / c.name, c.bytes);
