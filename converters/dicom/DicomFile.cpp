@@ -33,7 +33,6 @@
 #include <cerrno>
 #include <cmath>
 #include <csetjmp>
-#include <csignal>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -150,34 +149,17 @@ private:
 
 // Debian builds GDCM with assert() enabled, and its parser asserts (aborts the process) when a
 // file ends inside an element header: `head -c 700 CT_small.dcm` kills gdcmdump, and would
-// kill volcast. Each GDCM call on file data runs under abortGuarded(), which turns that abort
-// into a failed call on this thread. Objects GDCM was building when it aborted are leaked
-// (a few bytes per broken file); the reader objects live outside the guarded call and are
-// destroyed normally.
+// kill volcast. Each GDCM call on file data runs under abortGuarded(), which turns a failed
+// assertion into a failed call on this thread. Objects GDCM was building when it asserted are
+// leaked (a few bytes per broken file); the reader objects live outside the guarded call and
+// are destroyed normally.
+}  // namespace
 thread_local sigjmp_buf* tAbortJump = nullptr;
-struct sigaction gPreviousAbortAction;
+namespace {
 
-extern "C" void onAbortSignal(int sig) {
-    if (tAbortJump) siglongjmp(*tAbortJump, 1);
-    // Not ours: the previous behaviour (normally the default: terminate with a core).
-    sigaction(SIGABRT, &gPreviousAbortAction, nullptr);
-    raise(sig);
-}
-
-void installAbortHandler() {
-    static std::once_flag once;
-    std::call_once(once, [] {
-        struct sigaction action {};
-        action.sa_handler = onAbortSignal;
-        sigemptyset(&action.sa_mask);
-        sigaction(SIGABRT, &action, &gPreviousAbortAction);
-    });
-}
-
-/// Runs @p f; false when it aborted. Exceptions from @p f propagate.
+/// Runs @p f; false when an assertion failed in it. Exceptions from @p f propagate.
 template <typename F>
 bool abortGuarded(F&& f) {
-    installAbortHandler();
     sigjmp_buf env;
     sigjmp_buf* const outer = tAbortJump;
     if (sigsetjmp(env, 1) != 0) {
@@ -1198,3 +1180,16 @@ int64_t decodeFrames(const DicomFileHeader& h, const std::vector<int64_t>& frame
 }
 
 }  // namespace volcast::dicomdetail
+
+// GDCM's failed assertions reach glibc's __assert_fail, which prints and aborts. volcast's own
+// definition (the executable's and libvolcast's symbols come before libc's, so GDCM binds to it)
+// jumps back to the guarded call instead, without raising SIGABRT. Aborts that are no assertion
+// of a guarded call, glibc's own heap checks among them, still end the process: jumping out of
+// them would leave malloc's lock held and hang the next allocation.
+extern "C" __attribute__((visibility("default"))) void __assert_fail(
+    const char* assertion, const char* file, unsigned int line, const char* function) noexcept {
+    if (volcast::dicomdetail::tAbortJump) siglongjmp(*volcast::dicomdetail::tAbortJump, 1);
+    std::fprintf(stderr, "%s:%u: %s: Assertion `%s' failed.\n", file, line,
+                 function ? function : "?", assertion);
+    std::abort();
+}
