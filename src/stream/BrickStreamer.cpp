@@ -34,6 +34,12 @@ std::vector<PageRun> runsOf(const std::vector<int64_t>& pages) {
     return runs;
 }
 
+/// The host budget holds the reader's compressed chunk files and the decoded bricks: the chunks
+/// get a quarter of it, at most the reader's default.
+int64_t chunkShare(int64_t hostBytes) {
+    return std::min(store::StoreReader::DEFAULT_CHUNK_CACHE_BYTES, hostBytes / 4);
+}
+
 }  // namespace
 
 BrickStreamer::BrickStreamer(store::StoreReader& reader, const TransferFunction& tf,
@@ -50,9 +56,11 @@ BrickStreamer::BrickStreamer(store::StoreReader& reader, const TransferFunction&
       mShape(atlasShape(budget.gpuBytes, mSlot, mPages.visible(), limits)),
       mBatchSlots(std::clamp<int64_t>(STAGING_BYTES / mSlot.bytes(), 1, mShape.capacity)),
       mSlots(mShape.capacity),
-      mCache(reader, budget.hostBytes),
+      mCache(reader, budget.hostBytes - chunkShare(budget.hostBytes)),
       mCellRanges(size_t(mShape.capacity) * mCellFloats, std::numeric_limits<float>::quiet_NaN()),
-      mSlotMasks(size_t(mShape.capacity), ~uint64_t(0)) {}
+      mSlotMasks(size_t(mShape.capacity), ~uint64_t(0)) {
+    reader.setChunkCacheBudget(chunkShare(budget.hostBytes));
+}
 
 int64_t BrickStreamer::resident(int level) const {
     const LevelPlan& p = plan(level);

@@ -49,7 +49,9 @@ public:
 /// Budgets, already resolved (see AtlasLayout.h's defaults).
 struct StreamBudget {
     int64_t gpuBytes = 0;   ///< atlas
-    int64_t hostBytes = 0;  ///< decoded bricks kept in RAM
+    /// RAM for bricks: a quarter (at most StoreReader's default) for the reader's compressed
+    /// chunk files, the rest for decoded bricks.
+    int64_t hostBytes = 0;
     /// Bricks uploaded per pass at most (0: as many as the atlas takes).
     int64_t maxUploadsPerPass = 0;
 };
@@ -83,6 +85,7 @@ public:
     /// Bricks visible under the TF over all levels.
     int64_t visibleBricks() const { return mPages.visible(); }
     const TransferFunction& transferFunction() const { return mTf; }
+    /// The decoded bricks' share of StreamBudget::hostBytes.
     int64_t hostBudget() const { return mCache.budget(); }
     BrickCacheStats cacheStats() const { return mCache.stats(); }
     /// Bricks of @p level in the atlas now.

@@ -326,3 +326,19 @@ TEST(AtlasLayout, TheApronCoversTheStencilAndPrecomputedGradientsNeedTheirChanne
         EXPECT_NE(std::string(e.what()).find("ramp"), std::string::npos) << e.what();
     }
 }
+
+TEST(BrickStreamer, TheHostBudgetHoldsTheChunkCacheAndTheDecodedBricks) {
+    test::TempDir dir;
+    store::StoreReader reader(rampStore(dir / "ramp.volcast", {32, 16, 8}));
+    RenderSettings s;
+    StreamBudget b = budget(0);  // 64 MiB: a quarter for compressed chunks
+    {
+        BrickStreamer streamer(reader, opaque(), s, b, AtlasLimits{});
+        EXPECT_EQ(reader.chunkCacheBudget(), int64_t(16) << 20);
+        EXPECT_EQ(streamer.hostBudget(), int64_t(48) << 20);
+    }
+    b.hostBytes = int64_t(4) << 30;  // the chunks' share stops at the reader's default
+    BrickStreamer streamer(reader, opaque(), s, b, AtlasLimits{});
+    EXPECT_EQ(reader.chunkCacheBudget(), store::StoreReader::DEFAULT_CHUNK_CACHE_BYTES);
+    EXPECT_EQ(streamer.hostBudget(), b.hostBytes - store::StoreReader::DEFAULT_CHUNK_CACHE_BYTES);
+}

@@ -747,7 +747,7 @@ std::vector<OptionSpec> withScene(std::vector<OptionSpec> o) {
         {"gpu-budget", 0, "BYTES",
          "atlas memory, e.g. 256MiB (default: half the device, <= 2 GiB)"},
         {"host-budget", 0, "BYTES",
-         "decoded-brick cache in RAM, e.g. 1GiB (default: RAM/4, <= 4 GiB)"},
+         "chunk and decoded-brick caches in RAM, e.g. 1GiB (default: RAM/4, <= 4 GiB)"},
     };
     o.insert(o.end(), SCENE.begin(), SCENE.end());
     return withCommon(o);
