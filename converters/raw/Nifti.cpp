@@ -172,7 +172,7 @@ RawLayout parseNifti(const std::string& path, std::optional<int64_t> volume) {
         info.metadata["niftiDatatype"] = toString(layout.rescale->fileDType);
         info.metadata["niftiScale"] = str(nim->scl_slope, " * v + ", intercept);
     }
-    if (volumes > 1) info.metadata["volume"] = str(t, " of ", volumes);
+    if (volumes > 1) info.metadata["volume"] = str(t, " of ", volumes, " (4D)");
 
     RawSegment segment;
     segment.path = nim->iname ? nim->iname : path;

@@ -282,6 +282,31 @@ TEST(Nifti, DamagedOrUnsupportedFilesAreClearErrors) {
                 HasSubstr("pair.img: data file not found (named by"));
 }
 
+TEST(Nifti, InfoDescribesAFileBeforeConversionAndConvertTakesAVolume) {
+    test::TempDir dir;
+    Fixture series;
+    series.volumes = 4;
+    series.datatype = DT_UINT16;
+    writeFixture(dir / "bold.nii.gz", series);
+    const test::CommandResult info = test::volcastCommand("info " + test::q(dir / "bold.nii.gz"));
+    ASSERT_EQ(info.exitCode, 0) << info.output;
+    EXPECT_THAT(info.output, HasSubstr("(nifti, uint16)"));
+    EXPECT_THAT(info.output, HasSubstr("dims:         5 x 4 x 3 voxels"));
+    EXPECT_THAT(info.output, HasSubstr("spacing:      0.5 x 0.75 x 2 mm"));
+    EXPECT_THAT(info.output, HasSubstr("origin:       -10, 20, 30 mm (LPS)"));
+    EXPECT_THAT(info.output, HasSubstr("volume: 0 of 4 (4D)"));
+    const std::string store = test::q(dir / "b.volcast");
+    const test::CommandResult none =
+        test::volcastCommand("convert " + test::q(dir / "bold.nii.gz") + " -q -o " + store);
+    EXPECT_NE(none.exitCode, 0);
+    EXPECT_THAT(none.output, HasSubstr("pick one with --volume T (0..3)"));
+    const test::CommandResult two = test::volcastCommand(
+        "convert " + test::q(dir / "bold.nii.gz") + " --volume 2 --background none -q -o " + store);
+    ASSERT_EQ(two.exitCode, 0) << two.output;
+    const test::CommandResult stored = test::volcastCommand("info " + store + " --json");
+    EXPECT_THAT(stored.output, HasSubstr("\"volume\": \"2 of 4 (4D)\""));
+}
+
 /// dcm2niix's NIfTI of @p series (converted here) and volcast's reading of the DICOM files hold
 /// the same values at the same world positions.
 void expectDcm2niixMatchesDicom(const std::string& series) {

@@ -266,14 +266,49 @@ std::string triple(const std::array<int64_t, 3>& v, const char* sep = " x ") {
     return str(v[0], sep, v[1], sep, v[2]);
 }
 
+/// Whether @p path is a file whose header describes its volume (MetaImage, NRRD, NIfTI).
+bool describedByHeader(const std::string& path) {
+    std::string ext = fs::path(path).extension().string();
+    for (char& c : ext) c = char(std::tolower(static_cast<unsigned char>(c)));
+    return fs::is_regular_file(path) && (isNiftiPath(path) || ext == ".mhd" || ext == ".mha" ||
+                                         ext == ".nrrd" || ext == ".nhdr");
+}
+
+/// What `volcast info` says of an input file before conversion: what the converter would read.
+void describeInput(const VolumeInfo& info) {
+    std::cout << "input:        " << info.source << " (" << info.format << ", "
+              << toString(info.dtype) << ")\n"
+              << "dims:         " << triple(info.dims) << " voxels\n"
+              << "spacing:      " << triple(info.spacingMm) << " mm\n"
+              << "origin:       " << triple(info.originMm, ", ") << " mm (LPS)\n"
+              << "direction:    ";
+    for (int c = 0; c < 3; ++c)
+        std::cout << (c ? "; " : "") << info.direction[size_t(c)] << ", "
+                  << info.direction[size_t(3 + c)] << ", " << info.direction[size_t(6 + c)];
+    std::cout << " (i; j; k axes)\n";
+    for (const auto& [key, value] : info.metadata)
+        std::cout << "  " << key << ": " << value << "\n";
+}
+
 int runInfo(const Args& a) {
     applyVerbosity(a);
     if (a.positional.size() != 1)
-        fail(ErrorCategory::Usage, "volcast info: expected one STORE or DICOM folder (see 'volcast help info')");
+        fail(ErrorCategory::Usage,
+             "volcast info: expected one STORE, input file or DICOM folder (see 'volcast help "
+             "info')");
     const std::string& path = a.positional[0];
     if (!std::filesystem::exists(fs::path(path) / store::MANIFEST_FILE) && looksLikeDicom(path)) {
         // A DICOM folder or file: list the volumes it holds.
         std::cout << describeDicomScan(scanDicom({path}));
+        return 0;
+    }
+    if (describedByHeader(path)) {
+        RawOptions o;
+        if (a.has("volume"))
+            o.volume = parseInteger(a.get("volume"), "--volume");
+        else if (isNiftiPath(path))
+            o.volume = 0;  // a 4D file: its first volume, and the count
+        describeInput(openRawFamily(path, o)->info());
         return 0;
     }
     store::StoreReader reader(path);
@@ -803,11 +838,13 @@ const std::vector<CommandSpec>& commands() {
           "-o headsq.volcast"},
          runConvert},
         {"info",
-         "Describe a brick store, or list the volumes of a DICOM folder.",
-         "volcast info STORE|DICOM_DIR [--json]",
-         withCommon(
-             {{"json", 0, "", "machine-readable output (the manifest, without chunk lists)"}}),
-         {"volcast info scan.volcast", "volcast info scan.volcast --json"},
+         "Describe a brick store, an input file (MetaImage, NRRD, NIfTI) before conversion, or "
+         "list the volumes of a DICOM folder.",
+         "volcast info STORE|FILE|DICOM_DIR [--json]",
+         withCommon({{"json", 0, "", "machine-readable output (the manifest, without chunk lists)"},
+                     {"volume", 0, "T", "4D NIfTI: the volume to describe (default 0)"}}),
+         {"volcast info scan.volcast", "volcast info scan.volcast --json",
+          "volcast info bold.nii.gz"},
          runInfo},
         {"verify",
          "Check a store copied between machines: every file's size and checksum against the "
