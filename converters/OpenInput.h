@@ -1,7 +1,8 @@
 #pragma once
 /// @file OpenInput.h
-/// Which reader opens a scan: DICOM for several inputs, folders, .dcm/.ima files and files
-/// with the DICM preamble; otherwise the raw family (raw/RawReader.h: headerless raw,
+/// Which reader opens a scan: DICOM for several inputs, folders, .dcm/.ima files, files with
+/// the DICM preamble and (unless raw dims or dtype are given) files that start with DICOM
+/// elements; otherwise the raw family (raw/RawReader.h: headerless raw,
 /// MetaImage, NRRD, slice stacks), chosen from the path.
 
 #include "converters/VolumeSource.h"

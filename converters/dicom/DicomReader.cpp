@@ -682,6 +682,31 @@ DicomScanResult scanDicom(const std::vector<std::string>& paths) {
     return scanInternal(paths).result;
 }
 
+bool startsWithDataSetElements(const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    uint8_t b[64];
+    in.read(reinterpret_cast<char*>(b), sizeof b);
+    const size_t n = size_t(in.gcount());
+    if (n < 12) return false;
+    static const char* const VRS[] = {"AE", "AS", "AT", "CS", "DA", "DS", "DT", "FD",
+                                      "FL", "IS", "LO", "LT", "OB", "OD", "OF", "OL",
+                                      "OW", "PN", "SH", "SL", "SQ", "SS", "ST", "TM",
+                                      "UC", "UI", "UL", "UN", "UR", "US", "UT"};
+    for (const bool big : {false, true}) {
+        auto u16 = [&](size_t i) {
+            return big ? unsigned(b[i]) << 8 | b[i + 1] : unsigned(b[i + 1]) << 8 | b[i];
+        };
+        const unsigned group = u16(0), element = u16(2);
+        if (group != 0x0002 && group != 0x0008) continue;
+        for (const char* vr : VRS)  // explicit VR
+            if (b[4] == uint8_t(vr[0]) && b[5] == uint8_t(vr[1])) return true;
+        // Implicit VR: a short first value, then the next element of the group.
+        const size_t length = big ? size_t(u16(4)) << 16 | u16(6) : size_t(u16(6)) << 16 | u16(4);
+        if (length + 12 <= n && u16(8 + length) == group && u16(10 + length) > element) return true;
+    }
+    return false;
+}
+
 bool looksLikeDicom(const std::string& path) {
     std::error_code ec;
     if (fs::is_directory(path, ec)) return true;

@@ -132,6 +132,11 @@ std::unique_ptr<VolumeSource> openDicom(const std::vector<std::string>& paths,
 /// .dcm/.dicom/.ima name (case-insensitive). Reads at most 132 bytes.
 bool looksLikeDicom(const std::string& path);
 
+/// True when a file without the DICM preamble starts with DICOM elements: group 0002 or 0008,
+/// then an explicit VR, or (implicit VR) a short value and the group's next element, in either
+/// byte order (ACR-NEMA files, VTK's `mr.001`). Reads at most 64 bytes.
+bool startsWithDataSetElements(const std::string& path);
+
 /// Human-readable table of the volumes (index, UID, series number, modality, dims, slices,
 /// description, problems) and counts of what was ignored, for `volcast info DIR` and the
 /// "choose a series" error. Ends with a newline.

@@ -2,6 +2,7 @@
 // rescale, MONOCHROME1, padding, multi-frame, bad slices) and the real data in shared/data
 // (transfer syntaxes, 12-bit masking, broken files, a real CT and an oblique MR series).
 
+#include "converters/OpenInput.h"
 #include "converters/dicom/Codestream.h"
 #include "converters/dicom/Csa.h"
 #include "converters/dicom/DicomReader.h"
@@ -1631,6 +1632,36 @@ TEST_F(Dicom, ACodestreamLargerThanTheHeaderIsRefusedBeforeGdcmDecodesIt) {
     EXPECT_THAT(err, HasSubstr("pixel data fragment 2: the JPEG 2000 stream is 64 x 4160, the "
                                "header says 64 x 64"));
     EXPECT_NO_THROW(readAll(*openDicom({data(file)})));
+}
+
+TEST_F(Dicom, ASingleFileWithoutPreambleIsReadAsDicomByItsContent) {
+    const std::string ct = "dicom_edgecases_pydicom/debian_python3-pydicom/CT_small.dcm";
+    const std::string implicitVr = "dicom_ts_variants_dcmqa/1.dcm";
+    VOLCAST_REQUIRE_DATA(ct);
+    VOLCAST_REQUIRE_DATA(implicitVr);
+    // ACR-NEMA style: the data set alone, without preamble or meta group, under a name that is
+    // no DICOM extension (VTK's mr.001 was read as headerless raw: "dims unknown").
+    test::TempDir dir;
+    for (const std::string& f : {ct, implicitVr}) {
+        SCOPED_TRACE(f);
+        const std::string bytes = test::fileBytes(data(f));
+        uint32_t group = 0;  // (0002,0000) UL: the meta group's length
+        std::memcpy(&group, bytes.data() + 140, 4);
+        const fs::path bare = dir / "scan.001";
+        test::writeBytes(bare, bytes.substr(144 + group));
+        EXPECT_TRUE(startsWithDataSetElements(bare.string()));
+        auto source = openInput({bare.string()}, {});
+        EXPECT_EQ(source->info().format, "dicom");
+        EXPECT_EQ(readAll(*source), readAll({data(f)}));
+    }
+    // Raw data that happens to start with 08 00 stays raw.
+    std::vector<uint16_t> values(4 * 4 * 4);
+    for (size_t i = 0; i < values.size(); ++i) values[i] = uint16_t(8 + 1000 * i);
+    const fs::path raw = dir / "v_4x4x4_uint16.raw";
+    test::writeBytes(raw,
+                     std::string(reinterpret_cast<const char*>(values.data()), values.size() * 2));
+    EXPECT_FALSE(startsWithDataSetElements(raw.string()));
+    EXPECT_EQ(openInput({raw.string()}, {})->info().format, "raw");
 }
 
 TEST_F(Dicom, DamagedSiemensFilesNeverAbort) {

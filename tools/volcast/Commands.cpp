@@ -297,7 +297,8 @@ int runInfo(const Args& a) {
              "volcast info: expected one STORE, input file or DICOM folder (see 'volcast help "
              "info')");
     const std::string& path = a.positional[0];
-    if (!std::filesystem::exists(fs::path(path) / store::MANIFEST_FILE) && looksLikeDicom(path)) {
+    if (!std::filesystem::exists(fs::path(path) / store::MANIFEST_FILE) &&
+        (looksLikeDicom(path) || (fs::is_regular_file(path) && startsWithDataSetElements(path)))) {
         // A DICOM folder or file: list the volumes it holds.
         std::cout << describeDicomScan(scanDicom({path}));
         return 0;
