@@ -7,7 +7,6 @@
 
 #include <nifti2_io.h>
 
-#include <cctype>
 #include <cmath>
 #include <cstdlib>
 #include <memory>
@@ -128,16 +127,6 @@ void applyTransform(const nifti_image& nim, VolumeInfo& info, const std::string&
 }
 
 }  // namespace
-
-bool isNiftiPath(const std::string& path) {
-    std::string p = path;
-    for (char& c : p) c = char(std::tolower(static_cast<unsigned char>(c)));
-    auto ends = [&](const char* e) {
-        const std::string s(e);
-        return p.size() >= s.size() && p.compare(p.size() - s.size(), s.size(), s) == 0;
-    };
-    return ends(".nii") || ends(".nii.gz") || ends(".hdr") || ends(".hdr.gz");
-}
 
 RawLayout parseNifti(const std::string& path, std::optional<int64_t> volume) {
     const auto nim = readHeader(path);

@@ -39,9 +39,9 @@ std::string dimsString(int64_t x, int64_t y, int64_t z) { return str(x, "x", y, 
 /// RawSegment::offsetBytes counts bytes after decompression, so a compressed stream that
 /// follows a text header in the same file is found here from the header itself.
 uint64_t compressedStreamStart(const std::string& path) {
-    const std::string ext = lower(fs::path(path).extension().string());
-    const bool nrrd = ext == ".nrrd" || ext == ".nhdr";
-    if (!nrrd && ext != ".mha" && ext != ".mhd") return 0;
+    const HeaderFormat format = headerFormat(path);
+    const bool nrrd = format == HeaderFormat::Nrrd;
+    if (!nrrd && format != HeaderFormat::MetaImage) return 0;
     std::ifstream in(path, std::ios::binary);
     if (!in) fail(ErrorCategory::Input, path, ": cannot open the file");
     std::string line;
@@ -631,15 +631,25 @@ std::unique_ptr<VolumeSource> openRawLayout(RawLayout layout) {
     return std::make_unique<RawVolumeSource>(std::move(layout));
 }
 
+HeaderFormat headerFormat(const std::string& path) {
+    const std::string p = lower(path);
+    auto ends = [&](std::string_view e) { return p.ends_with(e); };
+    if (ends(".mhd") || ends(".mha")) return HeaderFormat::MetaImage;
+    if (ends(".nrrd") || ends(".nhdr")) return HeaderFormat::Nrrd;
+    if (ends(".nii") || ends(".nii.gz") || ends(".hdr") || ends(".hdr.gz"))
+        return HeaderFormat::Nifti;
+    return HeaderFormat::None;
+}
+
 std::unique_ptr<VolumeSource> openRawFamily(const std::string& path, const RawOptions& options) {
-    const std::string ext = lower(fs::path(path).extension().string());
+    const HeaderFormat format = headerFormat(path);
     std::error_code ec;
     RawLayout layout;
-    if (ext == ".mhd" || ext == ".mha" || ext == ".nrrd" || ext == ".nhdr") {
+    if (format == HeaderFormat::MetaImage || format == HeaderFormat::Nrrd) {
         // A header says everything; the options fill in only what it cannot say.
-        layout = ext == ".mhd" || ext == ".mha" ? parseMetaImage(path) : parseNrrd(path);
+        layout = format == HeaderFormat::MetaImage ? parseMetaImage(path) : parseNrrd(path);
         if (layout.info.modality.empty()) applyModality(layout.info, options.modality);
-    } else if (isNiftiPath(path)) {
+    } else if (format == HeaderFormat::Nifti) {
         layout = parseNifti(path, options.volume);
         applyModality(layout.info, options.modality);
     } else if (rawdetail::hasIntegerConversion(path) && !fs::is_regular_file(path, ec)) {

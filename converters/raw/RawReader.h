@@ -67,8 +67,10 @@ RawLayout parseMetaImage(const std::string& path);
 /// NIfTI-1/-2 (.nii, .nii.gz, .hdr/.img): volume @p volume of a 4D file (required when it
 /// has several), rescaled by scl_slope/scl_inter, its sform (else qform) in LPS millimetres.
 RawLayout parseNifti(const std::string& path, std::optional<int64_t> volume);
-/// Whether @p path names a NIfTI file (.nii, .nii.gz, .hdr, .hdr.gz).
-bool isNiftiPath(const std::string& path);
+/// The header format a file name says (case-insensitive): .mhd/.mha MetaImage, .nrrd/.nhdr
+/// NRRD, .nii/.nii.gz/.hdr/.hdr.gz NIfTI; None for anything else (headerless raw, slice stacks).
+enum class HeaderFormat { None, MetaImage, Nrrd, Nifti };
+HeaderFormat headerFormat(const std::string& path);
 RawLayout parseNrrd(const std::string& path);
 /// Open SciVis naming convention: "<name>_<W>x<H>x<D>_<dtype>.raw[.gz]"; nullopt if no match.
 std::optional<std::pair<std::array<int64_t, 3>, DType>> parseSciVisName(const std::string& path);

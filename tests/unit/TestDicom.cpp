@@ -1279,6 +1279,14 @@ std::string infoWithinMemory(const fs::path& file) {
     return text;
 }
 
+/// Where the data set of a DICOM file's @p bytes begins: after the preamble, "DICM" and the meta
+/// group, whose length (0002,0000) UL is its first element.
+size_t dataSetStart(const std::string& bytes) {
+    uint32_t group = 0;
+    std::memcpy(&group, bytes.data() + 140, 4);
+    return 144 + size_t(group);
+}
+
 /// Overwrites the 4-byte length of the first element or item @p tag (its 4 bytes as stored) of
 /// @p bytes, found after byte @p from, with @p length; @p at is the length's offset from the tag.
 void setLength(std::string& bytes, const std::string& tag, size_t at, uint32_t length,
@@ -1351,9 +1359,7 @@ TEST_F(Dicom, DamagedLengthsAreRefusedBeforeGdcmAllocatesThem) {
         // A bare data set (no preamble, no meta group): GDCM guesses its syntax and reads on.
         {"2.dcm",
          [&](std::string& b) {
-             uint32_t group = 0;  // (0002,0000) UL: the meta group's length
-             std::memcpy(&group, b.data() + 140, 4);
-             b = b.substr(144 + group);
+             b = b.substr(dataSetStart(b));
              setLength(b, csaLe, 4, huge, false);
          },
          "element (0029,1010)"},
@@ -1398,9 +1404,7 @@ TEST_F(Dicom, ADamagedLengthInADeflatedDataSetIsRefusedBeforeGdcmInflatesIt) {
     test::TempDir dir;
     std::string bytes =
         test::fileBytes(data("dicom_edgecases_pydicom/debian_python3-pydicom/image_dfl.dcm"));
-    uint32_t group = 0;  // (0002,0000) UL: the meta group's length
-    std::memcpy(&group, bytes.data() + 140, 4);
-    const size_t start = 144 + group;
+    const size_t start = dataSetStart(bytes);
     std::string inflated = rawDeflate(bytes.substr(start), true);
     setLength(inflated, std::string("\xE0\x7F\x10\x00", 4), 8, 0xF0000000, false);
     test::writeBytes(dir / "dfl.dcm", bytes.substr(0, start) + rawDeflate(inflated, false));
@@ -1645,10 +1649,8 @@ TEST_F(Dicom, ASingleFileWithoutPreambleIsReadAsDicomByItsContent) {
     for (const std::string& f : {ct, implicitVr}) {
         SCOPED_TRACE(f);
         const std::string bytes = test::fileBytes(data(f));
-        uint32_t group = 0;  // (0002,0000) UL: the meta group's length
-        std::memcpy(&group, bytes.data() + 140, 4);
         const fs::path bare = dir / "scan.001";
-        test::writeBytes(bare, bytes.substr(144 + group));
+        test::writeBytes(bare, bytes.substr(dataSetStart(bytes)));
         EXPECT_TRUE(startsWithDataSetElements(bare.string()));
         auto source = openInput({bare.string()}, {});
         EXPECT_EQ(source->info().format, "dicom");

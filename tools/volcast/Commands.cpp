@@ -268,10 +268,7 @@ std::string triple(const std::array<int64_t, 3>& v, const char* sep = " x ") {
 
 /// Whether @p path is a file whose header describes its volume (MetaImage, NRRD, NIfTI).
 bool describedByHeader(const std::string& path) {
-    std::string ext = fs::path(path).extension().string();
-    for (char& c : ext) c = char(std::tolower(static_cast<unsigned char>(c)));
-    return fs::is_regular_file(path) && (isNiftiPath(path) || ext == ".mhd" || ext == ".mha" ||
-                                         ext == ".nrrd" || ext == ".nhdr");
+    return fs::is_regular_file(path) && headerFormat(path) != HeaderFormat::None;
 }
 
 /// What `volcast info` says of an input file before conversion: what the converter would read.
@@ -307,7 +304,7 @@ int runInfo(const Args& a) {
         RawOptions o;
         if (a.has("volume"))
             o.volume = parseInteger(a.get("volume"), "--volume");
-        else if (isNiftiPath(path))
+        else if (headerFormat(path) == HeaderFormat::Nifti)
             o.volume = 0;  // a 4D file: its first volume, and the count
         describeInput(openRawFamily(path, o)->info());
         return 0;
