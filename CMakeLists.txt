@@ -115,7 +115,7 @@ volcast_module(classify
 volcast_module(store
     SOURCES src/store/StoreSchema.cpp src/store/Manifest.cpp src/store/StoreWriter.cpp
             src/store/StoreReader.cpp src/store/BrickStats.cpp
-            src/store/VdbFile.cpp src/store/Integrity.cpp src/store/Verify.cpp
+            src/store/VdbFile.cpp src/store/LeafFile.cpp src/store/Integrity.cpp src/store/Verify.cpp
             src/store/Histogram2D.cpp src/store/MagnitudeHistogram.cpp
     PUBLIC volcast::core volcast::classify nlohmann_json::nlohmann_json
     PRIVATE OpenVDB::openvdb TBB::tbb PkgConfig::XXHASH)

@@ -9,6 +9,7 @@ add_executable(volcast_tests
     unit/TestDicom.cpp
     unit/TestStore.cpp
     unit/TestIntegrity.cpp
+    unit/TestLeafFile.cpp
     unit/TestTransferFunction.cpp
     unit/TestReference.cpp
     unit/TestCamera.cpp
@@ -25,7 +26,8 @@ add_executable(volcast_tests
     unit/TestBrickStreamer.cpp
     unit/TestCurveEditor.cpp)
 target_link_libraries(volcast_tests PRIVATE volcast::volcast volcast::warnings
-    GTest::gtest GTest::gmock GTest::gtest_main ZLIB::ZLIB TBB::tbb gdcmMSFF volcast_nifti)
+    GTest::gtest GTest::gmock GTest::gtest_main ZLIB::ZLIB TBB::tbb gdcmMSFF volcast_nifti
+    OpenVDB::openvdb)
 target_include_directories(volcast_tests PRIVATE ${GDCM_INCLUDE_DIRS})
 target_include_directories(volcast_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 target_compile_definitions(volcast_tests PRIVATE VOLCAST_SOURCE_DIR="${PROJECT_SOURCE_DIR}"

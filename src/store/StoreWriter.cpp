@@ -2,11 +2,10 @@
 
 #include "core/Error.h"
 #include "store/BrickStats.h"
+#include "store/LeafFile.h"
 #include "store/MagnitudeHistogram.h"
 #include "store/VdbFile.h"
 #include "store/VdbUtil.h"
-
-#include <tbb/task_arena.h>
 
 #include <time.h>
 
@@ -14,6 +13,7 @@
 #include <atomic>
 #include <cmath>
 #include <limits>
+#include <optional>
 
 namespace fs = std::filesystem;
 
@@ -33,20 +33,23 @@ struct Range {
     }
 };
 
-/// Fills @p tree from a dense x-fastest brick, one 8^3 leaf at a time: leaves holding only
-/// inactive voxels are never allocated (so empty space costs nothing), and a voxel is active
-/// when @p isActive says so. Returns the active voxel count.
-template <typename TreeT, typename ValueAt, typename IsActive>
-int64_t fillBrick(TreeT& tree, const Coord& origin, const Index3& extent, const ValueAt& valueAt,
-                  const IsActive& isActive) {
-    using LeafT = typename TreeT::LeafNodeType;
+/// The 8^3 leaves of a dense x-fastest brick that hold an active voxel (leaves of inactive
+/// voxels only are never made, so empty space costs nothing); a voxel is active when
+/// @p isActive says so, and inactive voxels hold @p background. Returns the active voxel count.
+template <typename GridT, typename ValueAt, typename IsActive>
+int64_t fillLeaves(std::vector<typename GridT::TreeType::LeafNodeType>& leaves, const Coord& origin,
+                   const Index3& extent, const typename GridT::ValueType& background,
+                   const ValueAt& valueAt, const IsActive& isActive) {
+    using LeafT = typename GridT::TreeType::LeafNodeType;
     constexpr int L = int(LeafT::DIM);
     int64_t active = 0;
-    openvdb::tree::ValueAccessor<TreeT> acc(tree);
     const int nx = int(extent[0]), ny = int(extent[1]);
-    for (int lz = 0; lz < extent[2]; lz += L)
+    leaves.reserve(
+        size_t((extent[0] + L - 1) / L * ((extent[1] + L - 1) / L) * ((extent[2] + L - 1) / L)));
+    // x outermost: the order in which a tree visits leaves, which the file writer keeps.
+    for (int lx = 0; lx < extent[0]; lx += L)
         for (int ly = 0; ly < extent[1]; ly += L)
-            for (int lx = 0; lx < extent[0]; lx += L) {
+            for (int lz = 0; lz < extent[2]; lz += L) {
                 const int ex = std::min<int>(L, nx - lx);
                 const int ey = std::min<int>(L, ny - ly);
                 const int ez = std::min<int>(L, int(extent[2]) - lz);
@@ -57,12 +60,10 @@ int64_t fillBrick(TreeT& tree, const Coord& origin, const Index3& extent, const 
                         const size_t row = size_t(lx) + size_t(nx) * size_t(ly + y + ny * (lz + z));
                         for (int x = 0; x < ex; ++x) any |= isActive(row + size_t(x));
                     }
-                if (!any) continue;  // leaves of background only are never allocated
-                LeafT* leaf = acc.touchLeaf(origin.offsetBy(lx, ly, lz));
-                // Straight into the leaf's buffer and mask: setValueOn() per voxel re-checks
-                // the buffer's (delayed-loading) state every time.
-                auto* data = leaf->buffer().data();
-                auto& mask = leaf->getValueMask();
+                if (!any) continue;
+                LeafT& leaf = leaves.emplace_back(origin.offsetBy(lx, ly, lz), background);
+                auto* data = leaf.buffer().data();
+                auto& mask = leaf.getValueMask();
                 for (int z = 0; z < ez; ++z)
                     for (int y = 0; y < ey; ++y) {
                         const size_t row = size_t(lx) + size_t(nx) * size_t(ly + y + ny * (lz + z));
@@ -91,6 +92,146 @@ void tagGrid(openvdb::GridBase& grid, Channel c, int level, const Index3& brick,
     grid.insertMeta(key::VALUE_MAX, openvdb::FloatMetadata(r.max));
 }
 
+/// The per-brick and per-chunk figures writeChunk() hands to its level.
+struct ChunkTally {
+    struct Brick {
+        Index3 brick;
+        Range density, gmag;
+    };
+    std::vector<Brick> bricks;  ///< the non-empty ones
+    int64_t active = 0;
+    Range gmag;
+    MagnitudeHistogram gmags;
+};
+
+/// Each chunk is self-describing for other tools (vdb_print -m shows this).
+openvdb::MetaMap chunkMetadata(const StoreManifest& m, int level, const Index3& chunk) {
+    openvdb::MetaMap meta;
+    meta.insertMeta("volcast_format", openvdb::StringMetadata(FORMAT_NAME));
+    meta.insertMeta("volcast_format_version", openvdb::Int32Metadata(m.formatVersion));
+    meta.insertMeta("volcast_source", openvdb::StringMetadata(m.source));
+    meta.insertMeta("volcast_modality", openvdb::StringMetadata(m.modality));
+    meta.insertMeta(key::UNITS, openvdb::StringMetadata(m.units));
+    meta.insertMeta("volcast_gradient_estimator", openvdb::StringMetadata(m.gradientEstimator));
+    meta.insertMeta("volcast_background",
+                    openvdb::StringMetadata(m.background ? str(*m.background) : "none"));
+    meta.insertMeta(key::LEVEL, openvdb::Int32Metadata(level));
+    meta.insertMeta("volcast_chunk", openvdb::Vec3IMetadata(openvdb::Vec3i(
+                                         int(chunk[0]), int(chunk[1]), int(chunk[2]))));
+    return meta;
+}
+
+uint32_t compressionFlags(const StoreManifest& m) {
+    uint32_t compression = openvdb::io::COMPRESS_ACTIVE_MASK;
+    if (m.compression == "blosc" && openvdb::io::Archive::hasBloscCompression())
+        compression |= openvdb::io::COMPRESS_BLOSC;
+    else if (m.compression != "none")
+        compression |= openvdb::io::COMPRESS_ZIP;
+    return compression;
+}
+
+/// Runs @p body, adding the CPU time this thread spent in it to @p nanos.
+template <typename F>
+void timed(int64_t& nanos, F&& body) {
+    auto now = [] {
+        timespec t{};
+        clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+        return int64_t(t.tv_sec) * 1000000000 + t.tv_nsec;
+    };
+    const int64_t t0 = now();
+    body();
+    nanos += now() - t0;
+}
+
+/// The grids of one brick, added to a chunk file as they are made, so that a chunk's leaves
+/// never all live at once.
+class BrickGrids {
+public:
+    BrickGrids(const StoreManifest& m, int level, vdb::LeafFileWriter& file)
+        : mManifest(m),
+          mLevel(level),
+          mFile(file),
+          mTransform(vdb::levelTransform(m.levels[size_t(level)].indexToWorld)) {}
+
+    /// Adds the grids of brick @p b, whose statistics are @p s; returns its active density
+    /// voxels.
+    int64_t add(const BrickBuffers& b, const ChunkTally::Brick& s) {
+        const StoreManifest& m = mManifest;
+        const bool dense = !m.background.has_value();
+        const float background = float(m.background.value_or(0.0));
+        const Coord origin = vdb::brickOrigin(b.brick, m.brickSize);
+        vdb::LeafGrid<FloatGrid> density{shell<FloatGrid>(b, Channel::Density, s.density), {}};
+        const int64_t active = fillLeaves<FloatGrid>(
+            density.leaves, origin, b.extent, background, [&](size_t i) { return b.density[i]; },
+            [&](size_t i) { return dense || b.density[i] != background; });
+        addGrid(density);
+        if (m.storesChannel(Channel::GradientMagnitude)) {
+            vdb::LeafGrid<FloatGrid> gmag{shell<FloatGrid>(b, Channel::GradientMagnitude, s.gmag),
+                                          {}};
+            fillLeaves<FloatGrid>(
+                gmag.leaves, origin, b.extent, 0.0f,
+                [&](size_t i) { return b.gradientMagnitude[i]; },
+                [&](size_t i) { return b.gradientMagnitude[i] != 0.0f; });
+            addGrid(gmag);
+        }
+        if (m.storesChannel(Channel::Gradient)) {
+            vdb::LeafGrid<Vec3SGrid> grad{shell<Vec3SGrid>(b, Channel::Gradient, s.gmag), {}};
+            grad.shell->setVectorType(openvdb::VEC_COVARIANT);  // a gradient transforms so
+            const float* g = b.gradient.data();
+            fillLeaves<Vec3SGrid>(
+                grad.leaves, origin, b.extent, openvdb::Vec3s(0.0f),
+                [&](size_t i) { return openvdb::Vec3s(g[3 * i], g[3 * i + 1], g[3 * i + 2]); },
+                [&](size_t i) {
+                    return g[3 * i] != 0.0f || g[3 * i + 1] != 0.0f || g[3 * i + 2] != 0.0f;
+                });
+            addGrid(grad);
+        }
+        return active;
+    }
+    /// CPU time spent serialising and compressing grids.
+    int64_t writeNanos() const { return mWriteNanos; }
+
+private:
+    template <typename GridT>
+    typename GridT::Ptr shell(const BrickBuffers& b, Channel c, const Range& r) const {
+        const bool density = c == Channel::Density;
+        auto grid = GridT::create(
+            typename GridT::ValueType(density ? float(mManifest.background.value_or(0.0)) : 0.0f));
+        grid->setTransform(mTransform);
+        tagGrid(*grid, c, mLevel, b.brick,
+                density ? mManifest.units : channelUnits(c, mManifest.units), r);
+        return grid;
+    }
+    template <typename GridT>
+    void addGrid(vdb::LeafGrid<GridT>& g) {
+        timed(mWriteNanos, [&] { mFile.add(g); });
+    }
+
+    const StoreManifest& mManifest;
+    int mLevel;
+    vdb::LeafFileWriter& mFile;
+    openvdb::math::Transform::Ptr mTransform;
+    int64_t mWriteNanos = 0;
+};
+
+/// Brick @p b's statistics; nullopt when it is empty (every voxel background and a zero
+/// gradient), which its absence from the summary says.
+std::optional<ChunkTally::Brick> brickSummary(const BrickBuffers& b, const StoreManifest& m,
+                                              bool withGradient) {
+    const size_t n = size_t(b.extent[0] * b.extent[1] * b.extent[2]);
+    CHECK_EQ(b.density.size(), n);
+    CHECK_EQ(b.gradientMagnitude.size(), n);
+    if (withGradient) CHECK_EQ(b.gradient.size(), 3 * n);
+    const float background = float(m.background.value_or(0.0));
+    const BrickStats st =
+        computeBrickStats(b.density.data(), b.gradientMagnitude.data(), n, background);
+    const bool anyDensity = !m.background.has_value() || st.anyDensityNotBackground;
+    if (!anyDensity && !st.anyGradientNonZero) return std::nullopt;
+    return ChunkTally::Brick{b.brick,
+                             {st.densityMin, st.densityMax},
+                             {st.gradientMagnitudeMin, st.gradientMagnitudeMax}};
+}
+
 }  // namespace
 
 struct StoreWriter::Impl {
@@ -109,6 +250,9 @@ struct StoreWriter::Impl {
         MagnitudeHistogram gradientMagnitudes;  ///< of the voxels that are not background
     };
     std::vector<std::unique_ptr<LevelState>> levels;
+
+    /// Adds a written chunk's figures to its level; @p digest is null when it has no file.
+    void record(int level, const Index3& chunk, const ChunkTally& tally, const FileDigest* digest);
 };
 
 StoreWriter::StoreWriter(fs::path folder, const StoreManifest& layout)
@@ -145,129 +289,53 @@ void StoreWriter::writeChunk(int level, const Index3& chunk,
                              const std::vector<BrickBuffers>& bricks) {
     const StoreManifest& m = mImpl->layout;
     CHECK_LT(size_t(level), m.levels.size());
-    auto transform = vdb::levelTransform(m.levels[size_t(level)].indexToWorld);
     const bool dense = !m.background.has_value();
     const float background = float(m.background.value_or(0.0));
-    const bool withGradient = m.storesChannel(Channel::Gradient);
-    const bool withMagnitude = m.storesChannel(Channel::GradientMagnitude);
-
-    openvdb::GridPtrVec grids;
-    struct Summary {
-        Index3 brick;
-        Range density, gmag;
-    };
-    std::vector<Summary> summaries;
-    int64_t active = 0;
-    Range chunkGmag;
-    MagnitudeHistogram chunkGmags;
+    ChunkTally tally;
+    std::optional<vdb::LeafFileWriter> file;
+    std::optional<BrickGrids> grids;
     for (const BrickBuffers& b : bricks) {
-        const size_t n = size_t(b.extent[0] * b.extent[1] * b.extent[2]);
-        CHECK_EQ(b.density.size(), n);
-        CHECK_EQ(b.gradientMagnitude.size(), n);
-        if (withGradient) CHECK_EQ(b.gradient.size(), 3 * n);
-        Summary s{b.brick, {}, {}};
-        bool anyDensity = dense, anyGmag = false;
-        const BrickStats st =
-            computeBrickStats(b.density.data(), b.gradientMagnitude.data(), n, background);
-        s.density = {st.densityMin, st.densityMax};
-        s.gmag = {st.gradientMagnitudeMin, st.gradientMagnitudeMax};
-        anyDensity = anyDensity || st.anyDensityNotBackground;
-        anyGmag = st.anyGradientNonZero;
-        if (!anyDensity && !anyGmag) continue;  // empty: the summary's absence says so
-        for (size_t i = 0; i < n; ++i)
-            if (dense || b.density[i] != background) chunkGmags.add(b.gradientMagnitude[i]);
-        const Coord origin = vdb::brickOrigin(b.brick, m.brickSize);
-
-        auto density = FloatGrid::create(background);
-        active += fillBrick(
-            density->tree(), origin, b.extent, [&](size_t i) { return b.density[i]; },
-            [&](size_t i) { return dense || b.density[i] != background; });
-        density->setTransform(transform);
-        tagGrid(*density, Channel::Density, level, b.brick, m.units, s.density);
-        grids.push_back(density);
-
-        if (withMagnitude) {
-            auto gmag = FloatGrid::create(0.0f);
-            fillBrick(
-                gmag->tree(), origin, b.extent, [&](size_t i) { return b.gradientMagnitude[i]; },
-                [&](size_t i) { return b.gradientMagnitude[i] != 0.0f; });
-            gmag->setTransform(transform);
-            tagGrid(*gmag, Channel::GradientMagnitude, level, b.brick,
-                    channelUnits(Channel::GradientMagnitude, m.units), s.gmag);
-            grids.push_back(gmag);
+        const auto s = brickSummary(b, m, m.storesChannel(Channel::Gradient));
+        if (!s) continue;
+        for (size_t i = 0; i < b.density.size(); ++i)
+            if (dense || b.density[i] != background) tally.gmags.add(b.gradientMagnitude[i]);
+        if (!file) {
+            file.emplace(chunkMetadata(m, level, chunk), compressionFlags(m));
+            grids.emplace(m, level, *file);
         }
-
-        if (withGradient) {
-            auto grad = Vec3SGrid::create(openvdb::Vec3s(0.0f));
-            const float* g = b.gradient.data();
-            fillBrick(
-                grad->tree(), origin, b.extent,
-                [&](size_t i) { return openvdb::Vec3s(g[3 * i], g[3 * i + 1], g[3 * i + 2]); },
-                [&](size_t i) {
-                    return g[3 * i] != 0.0f || g[3 * i + 1] != 0.0f || g[3 * i + 2] != 0.0f;
-                });
-            grad->setTransform(transform);
-            grad->setVectorType(openvdb::VEC_COVARIANT);  // a gradient transforms covariantly
-            tagGrid(*grad, Channel::Gradient, level, b.brick,
-                    channelUnits(Channel::Gradient, m.units), s.gmag);
-            grids.push_back(grad);
-        }
-        chunkGmag.add(s.gmag.min);
-        chunkGmag.add(s.gmag.max);
-        summaries.push_back(s);
+        tally.active += grids->add(b, *s);
+        tally.gmag.add(s->gmag.min);
+        tally.gmag.add(s->gmag.max);
+        tally.bricks.push_back(*s);
     }
-
     FileDigest digest;
-    if (!grids.empty()) {
-        const fs::path path = mImpl->folder / chunkPath(level, chunk);
-        uint32_t compression = openvdb::io::COMPRESS_ACTIVE_MASK;
-        if (m.compression == "blosc" && openvdb::io::Archive::hasBloscCompression())
-            compression |= openvdb::io::COMPRESS_BLOSC;
-        else if (m.compression != "none")
-            compression |= openvdb::io::COMPRESS_ZIP;
-        // Each chunk is self-describing for other tools (vdb_print -m shows this).
-        openvdb::MetaMap meta;
-        meta.insertMeta("volcast_format", openvdb::StringMetadata(FORMAT_NAME));
-        meta.insertMeta("volcast_format_version", openvdb::Int32Metadata(m.formatVersion));
-        meta.insertMeta("volcast_source", openvdb::StringMetadata(m.source));
-        meta.insertMeta("volcast_modality", openvdb::StringMetadata(m.modality));
-        meta.insertMeta(key::UNITS, openvdb::StringMetadata(m.units));
-        meta.insertMeta("volcast_gradient_estimator", openvdb::StringMetadata(m.gradientEstimator));
-        meta.insertMeta("volcast_background",
-                        openvdb::StringMetadata(m.background ? str(*m.background) : "none"));
-        meta.insertMeta(key::LEVEL, openvdb::Int32Metadata(level));
-        meta.insertMeta("volcast_chunk", openvdb::Vec3IMetadata(openvdb::Vec3i(
-                                             int(chunk[0]), int(chunk[1]), int(chunk[2]))));
-        // This thread's CPU time; isolated, so that while OpenVDB's parallel loops inside the
-        // write wait, the thread runs none of the other chunks' work.
-        auto threadNanos = [] {
-            timespec t{};
-            clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
-            return int64_t(t.tv_sec) * 1000000000 + t.tv_nsec;
-        };
-        const int64_t t0 = threadNanos();
-        tbb::this_task_arena::isolate(
-            [&] { digest = vdb::writeFile(path, grids, meta, compression); });
+    if (file) {
+        int64_t nanos = grids->writeNanos();
+        timed(nanos, [&] { digest = file->write(mImpl->folder / chunkPath(level, chunk)); });
         mImpl->bytesWritten += digest.bytes;
-        mImpl->fileWriteCpuNanos += threadNanos() - t0;
+        mImpl->fileWriteCpuNanos += nanos;
     }
+    mImpl->record(level, chunk, tally, file ? &digest : nullptr);
+}
 
-    Impl::LevelState& state = *mImpl->levels[size_t(level)];
+void StoreWriter::Impl::record(int level, const Index3& chunk, const ChunkTally& tally,
+                               const FileDigest* digest) {
+    LevelState& state = *levels[size_t(level)];
     std::lock_guard<std::mutex> lock(state.mutex);
-    for (const Summary& s : summaries) {
+    for (const ChunkTally::Brick& s : tally.bricks) {
         const Coord c{int(s.brick[0]), int(s.brick[1]), int(s.brick[2])};
         state.summary[0]->tree().setValueOn(c, s.density.min);
         state.summary[1]->tree().setValueOn(c, s.density.max);
         state.summary[2]->tree().setValueOn(c, s.gmag.min);
         state.summary[3]->tree().setValueOn(c, s.gmag.max);
     }
-    state.activeVoxels += active;
-    state.nonEmptyBricks += int64_t(summaries.size());
-    if (!grids.empty()) state.chunkFiles.emplace_back(chunk, digest);
-    if (!summaries.empty()) {
-        state.gradientMagnitude.add(chunkGmag.min);
-        state.gradientMagnitude.add(chunkGmag.max);
-        state.gradientMagnitudes.merge(chunkGmags);
+    state.activeVoxels += tally.active;
+    state.nonEmptyBricks += int64_t(tally.bricks.size());
+    if (digest) state.chunkFiles.emplace_back(chunk, *digest);
+    if (!tally.bricks.empty()) {
+        state.gradientMagnitude.add(tally.gmag.min);
+        state.gradientMagnitude.add(tally.gmag.max);
+        state.gradientMagnitudes.merge(tally.gmags);
     }
 }
 

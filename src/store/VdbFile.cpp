@@ -1,6 +1,7 @@
 #include "store/VdbFile.h"
 
 #include "core/Error.h"
+#include "store/MemoryStream.h"
 
 #include <openvdb/Exceptions.h>
 #include <openvdb/io/Archive.h>
@@ -22,82 +23,6 @@ namespace fs = std::filesystem;
 
 namespace volcast::store::vdb {
 namespace {
-
-/// A seekable output stream into memory (OpenVDB seeks back to patch each grid's offsets).
-class MemoryOutBuf : public std::streambuf {
-public:
-    const std::vector<char>& bytes() const { return mBytes; }
-
-protected:
-    int_type overflow(int_type c) override {
-        if (traits_type::eq_int_type(c, traits_type::eof())) return traits_type::not_eof(c);
-        const char ch = traits_type::to_char_type(c);
-        xsputn(&ch, 1);
-        return c;
-    }
-    std::streamsize xsputn(const char* s, std::streamsize n) override {
-        const size_t end = mPos + size_t(n);
-        if (end > mBytes.size()) {
-            if (end > mBytes.capacity()) mBytes.reserve(std::max(end, 2 * mBytes.capacity()));
-            mBytes.resize(end);
-        }
-        std::memcpy(mBytes.data() + mPos, s, size_t(n));
-        mPos = end;
-        return n;
-    }
-    pos_type seekoff(off_type off, std::ios_base::seekdir dir, std::ios_base::openmode) override {
-        const off_type base = dir == std::ios_base::beg   ? 0
-                              : dir == std::ios_base::cur ? off_type(mPos)
-                                                          : off_type(mBytes.size());
-        if (base + off < 0 || base + off > off_type(mBytes.size())) return pos_type(off_type(-1));
-        mPos = size_t(base + off);
-        return pos_type(base + off);
-    }
-    pos_type seekpos(pos_type pos, std::ios_base::openmode which) override {
-        return seekoff(off_type(pos), std::ios_base::beg, which);
-    }
-
-private:
-    std::vector<char> mBytes;
-    size_t mPos = 0;
-};
-
-/// A seekable input stream over bytes in memory: a seek outside them fails.
-class MemoryInBuf : public std::streambuf {
-public:
-    MemoryInBuf(const char* data, size_t n) {
-        char* p = const_cast<char*>(data);  // the get area is only read
-        setg(p, p, p + n);
-    }
-
-protected:
-    pos_type seekoff(off_type off, std::ios_base::seekdir dir, std::ios_base::openmode) override {
-        const off_type size = egptr() - eback();
-        const off_type base = dir == std::ios_base::beg   ? 0
-                              : dir == std::ios_base::cur ? off_type(gptr() - eback())
-                                                          : size;
-        if (base + off < 0 || base + off > size) return pos_type(off_type(-1));
-        setg(eback(), eback() + base + off, egptr());
-        return pos_type(base + off);
-    }
-    pos_type seekpos(pos_type pos, std::ios_base::openmode which) override {
-        return seekoff(off_type(pos), std::ios_base::beg, which);
-    }
-};
-
-void writeAll(const fs::path& path, const std::vector<char>& bytes) {
-    const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0666);
-    if (fd < 0) ioFail(path.string(), "create", errno);
-    int err = 0;
-    for (size_t done = 0; done < bytes.size() && err == 0;) {
-        const ssize_t w = ::write(fd, bytes.data() + done, bytes.size() - done);
-        if (w < 0 && errno == EINTR) continue;
-        if (w <= 0) err = w < 0 ? errno : ENOSPC;
-        if (w > 0) done += size_t(w);
-    }
-    if (::close(fd) != 0 && err == 0) err = errno;
-    if (err != 0) ioFail(path.string(), "write", err);
-}
 
 /// OpenVDB allocates what a length in the file says before it reads the bytes (a string, a
 /// metadata value, the delayed-load mask), so one damaged length costs up to 4 GiB and seconds
@@ -230,6 +155,21 @@ auto parsing(const std::string& file, const std::string& what, F&& body) {
 
 }  // namespace
 
+FileDigest writeBytes(const fs::path& path, const std::vector<char>& bytes) {
+    const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0666);
+    if (fd < 0) ioFail(path.string(), "create", errno);
+    int err = 0;
+    for (size_t done = 0; done < bytes.size() && err == 0;) {
+        const ssize_t w = ::write(fd, bytes.data() + done, bytes.size() - done);
+        if (w < 0 && errno == EINTR) continue;
+        if (w <= 0) err = w < 0 ? errno : ENOSPC;
+        if (w > 0) done += size_t(w);
+    }
+    if (::close(fd) != 0 && err == 0) err = errno;
+    if (err != 0) ioFail(path.string(), "write", err);
+    return digestOf(bytes.data(), bytes.size());
+}
+
 FileDigest writeFile(const fs::path& path, const openvdb::GridPtrVec& grids,
                      const openvdb::MetaMap& meta, uint32_t compression) {
     struct Writer : openvdb::io::Archive {
@@ -248,8 +188,7 @@ FileDigest writeFile(const fs::path& path, const openvdb::GridPtrVec& grids,
     } catch (const std::exception& e) {  // OpenVDB's errors and the stream's alike
         fail(ErrorCategory::Io, path.string(), ": cannot write (", e.what(), ")");
     }
-    writeAll(path, buffer.bytes());
-    return digestOf(buffer.bytes().data(), buffer.bytes().size());
+    return writeBytes(path, buffer.bytes());
 }
 
 struct MemoryFile::Header {

@@ -15,10 +15,14 @@
 
 namespace volcast::store::vdb {
 
+/// Writes @p bytes to @p path with one checked write loop (io::File's std::ofstream made a
+/// system call per 8^3 leaf and never checked the stream, so a full disk left a truncated
+/// file). Returns their size and checksum; throws Error(Io) naming @p path.
+FileDigest writeBytes(const std::filesystem::path& path, const std::vector<char>& bytes);
+
 /// Writes what openvdb::io::File::write() writes, byte for byte: the archive is serialised in
-/// memory, then written with one checked write loop (io::File's std::ofstream made a system
-/// call per 8^3 leaf and never checked the stream, so a full disk left a truncated file).
-/// Returns the file's size and checksum; throws Error(Io) naming @p path.
+/// memory, then written by writeBytes(). Returns the file's size and checksum; throws Error(Io)
+/// naming @p path.
 FileDigest writeFile(const std::filesystem::path& path, const openvdb::GridPtrVec& grids,
                      const openvdb::MetaMap& meta, uint32_t compression);
 
