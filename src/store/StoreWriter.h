@@ -40,10 +40,9 @@ public:
     void finish(StoreManifest& manifest);
 
     int64_t bytesWritten() const;
-    /// CPU seconds of the threads in writeChunk()'s file writing: OpenVDB's topology and leaf
-    /// serialisation, its compression and the kernel's writes (grid building, the brick
-    /// statistics and everything before are not in it). A lower bound: the part of a write
-    /// that OpenVDB hands to other TBB threads (its delayed-load metadata) is not counted.
+    /// CPU seconds of the threads in writeChunk()'s file writing: the serialisation and
+    /// compression of the grids and the kernel's writes (making the leaves, the brick
+    /// statistics and everything before are not in it).
     double fileWriteCpuSeconds() const;
 
 private:
