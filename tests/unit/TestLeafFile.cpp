@@ -5,6 +5,7 @@
 #include "store/VdbFile.h"
 
 #include <openvdb/io/Compression.h>
+#include <openvdb/io/File.h>
 
 #include <gtest/gtest.h>
 
@@ -150,6 +151,25 @@ TEST(LeafFile, WritesTheBytesOfOpenVdbsArchiveWriterForTheSameGrids) {
             EXPECT_EQ(firstDifference(expected, actual), -1)
                 << "sizes " << expected.size() << " and " << actual.size();
             EXPECT_EQ(digest.bytes, int64_t(actual.size()));
+
+            // And stock OpenVDB reads back every voxel, active state and metadata.
+            openvdb::io::File in((dir.path() / "leaves.vdb").string());
+            in.open(/*delayLoad=*/false);
+            auto read = openvdb::gridPtrCast<openvdb::FloatGrid>(in.readGrid("density@0,0,0"));
+            ASSERT_TRUE(read);
+            EXPECT_EQ(read->metaValue<std::string>("volcast_units"), "HU");
+            EXPECT_EQ(read->activeVoxelCount(), a->activeVoxelCount());
+            EXPECT_EQ(read->tree().leafCount(), a->tree().leafCount());
+            int64_t differing = 0;
+            for (auto leaf = a->tree().cbeginLeaf(); leaf; ++leaf)
+                for (openvdb::Index i = 0; i < 512; ++i) {
+                    const Coord c = leaf->offsetToGlobalCoord(i);
+                    const float want =
+                        toHalf ? float(openvdb::math::half(leaf->getValue(i))) : leaf->getValue(i);
+                    differing += read->tree().getValue(c) != want ||
+                                 read->tree().isValueOn(c) != leaf->isValueOn(i);
+                }
+            EXPECT_EQ(differing, 0);
         }
 }
 
