@@ -30,6 +30,7 @@ find_package(Threads REQUIRED)
 find_package(Vulkan REQUIRED COMPONENTS glslangValidator)
 # GDCM_LIBRARIES is empty on Debian: link the imported targets (gdcmMSFF brings the rest).
 find_package(GDCM REQUIRED)
+find_package(TIFF REQUIRED)
 # Debian 12's NIFTIConfig.cmake names /usr/lib/libznz.so.3.0.0, which the package installs
 # under the multiarch folder: find_package(NIFTI) fails, so the library is found directly.
 find_path(NIFTI_INCLUDE_DIR nifti2_io.h PATH_SUFFIXES nifti REQUIRED)
@@ -196,8 +197,9 @@ volcast_module(converters
             converters/dicom/DicomReader.cpp converters/dicom/DicomFile.cpp converters/dicom/Csa.cpp
             converters/dicom/ElementWalk.cpp converters/dicom/Rle.cpp
             converters/dicom/Fragments.cpp converters/dicom/Codestream.cpp
+            converters/tiff/TiffReader.cpp converters/tiff/TiffMetadata.cpp
     PUBLIC volcast::store volcast::classify
-    PRIVATE ZLIB::ZLIB TBB::tbb gdcmMSFF volcast_nifti)
+    PRIVATE ZLIB::ZLIB TBB::tbb gdcmMSFF volcast_nifti TIFF::TIFF)
 target_include_directories(volcast_converters PRIVATE ${GDCM_INCLUDE_DIRS})
 # The bricking loops call sqrt on non-negative values and never read errno: without errno
 # semantics the compiler can vectorise them.

@@ -4,7 +4,9 @@
 
 #include <cctype>
 #include <cfloat>
+#include <cstring>
 #include <string_view>
+#include <type_traits>
 
 namespace volcast {
 
@@ -83,6 +85,58 @@ std::string normalized(const std::string& name) {
     return out;
 }
 
+template <size_t N>
+using UIntOfSize = std::conditional_t<
+    N == 1, uint8_t,
+    std::conditional_t<N == 2, uint16_t, std::conditional_t<N == 4, uint32_t, uint64_t>>>;
+
+template <typename T, bool Swap>
+void convertPlane(const uint8_t* src, float* dst, size_t count) {
+    using U = UIntOfSize<sizeof(T)>;
+    for (size_t i = 0; i < count; ++i) {
+        U bits;
+        std::memcpy(&bits, src + i * sizeof(T), sizeof(T));
+        if constexpr (Swap) {
+            if constexpr (sizeof(T) == 2) bits = __builtin_bswap16(bits);
+            if constexpr (sizeof(T) == 4) bits = __builtin_bswap32(bits);
+            if constexpr (sizeof(T) == 8) bits = __builtin_bswap64(bits);
+        }
+        T value;
+        std::memcpy(&value, &bits, sizeof(T));
+        dst[i] = static_cast<float>(value);
+    }
+}
+
+template <bool Swap>
+void convertPlane(DType type, const uint8_t* src, float* dst, size_t count) {
+    switch (type) {
+        case DType::UInt8:
+            convertPlane<uint8_t, false>(src, dst, count);
+            break;
+        case DType::Int8:
+            convertPlane<int8_t, false>(src, dst, count);
+            break;
+        case DType::UInt16:
+            convertPlane<uint16_t, Swap>(src, dst, count);
+            break;
+        case DType::Int16:
+            convertPlane<int16_t, Swap>(src, dst, count);
+            break;
+        case DType::UInt32:
+            convertPlane<uint32_t, Swap>(src, dst, count);
+            break;
+        case DType::Int32:
+            convertPlane<int32_t, Swap>(src, dst, count);
+            break;
+        case DType::Float32:
+            convertPlane<float, Swap>(src, dst, count);
+            break;
+        case DType::Float64:
+            convertPlane<double, Swap>(src, dst, count);
+            break;
+    }
+}
+
 }  // namespace
 
 int dtypeSize(DType t) {
@@ -156,6 +210,20 @@ bool dtypeExactInFloat(DType t) {
     case DType::Float64: return false;
     }
     return false;
+}
+
+void convertToFloat(DType type, const uint8_t* src, float* dst, size_t count, bool swapBytes) {
+    if (swapBytes)
+        convertPlane<true>(type, src, dst, count);
+    else
+        convertPlane<false>(type, src, dst, count);
+}
+
+void applyModality(VolumeInfo& info, const std::string& modality) {
+    if (modality.empty()) return;
+    info.modality = modality;
+    for (char& c : info.modality) c = char(std::toupper(static_cast<unsigned char>(c)));
+    info.units = info.modality == "CT" ? "HU" : "";
 }
 
 }  // namespace volcast

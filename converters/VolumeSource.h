@@ -28,6 +28,9 @@ DType parseDType(const std::string& name, const std::string& what);
 bool dtypeExactInFloat(DType t);
 /// The smallest and largest value of @p t (+-FLT_MAX and +-DBL_MAX for the float types).
 std::array<double, 2> dtypeLimits(DType t);
+/// Converts @p count values of type @p type at @p src (their bytes swapped first when
+/// @p swapBytes) to float with static_cast<float>.
+void convertToFloat(DType type, const uint8_t* src, float* dst, size_t count, bool swapBytes);
 /// Whether @p t is an integer type.
 inline bool dtypeIsInteger(DType t) {
     return t != DType::Float32 && t != DType::Float64;
@@ -58,6 +61,10 @@ struct VolumeInfo {
     /// "windowCenter", ...): string keys and values.
     std::map<std::string, std::string> metadata;
 };
+
+/// Sets @p info's modality to @p modality (--modality, upper-cased) and its units to HU for
+/// CT; nothing when @p modality is empty.
+void applyModality(VolumeInfo& info, const std::string& modality);
 
 /// The names of @p paths without their directories ("scans/head/" is "head"), comma-separated.
 inline std::string sourceName(const std::vector<std::string>& paths) {

@@ -1,6 +1,7 @@
 #pragma once
 /// Shared helpers for the GoogleTest suites: where the real data lives and scratch folders.
 
+#include "converters/VolumeSource.h"
 #include "core/Error.h"
 #include "core/System.h"
 
@@ -114,6 +115,14 @@ inline std::string errorOf(const std::function<void()>& f) {
         return e.message();
     }
     return "";
+}
+
+/// Every plane of @p source, from its next plane on (z-major, x fastest).
+inline std::vector<float> readAllPlanes(VolumeSource& source) {
+    const auto& d = source.info().dims;
+    std::vector<float> out(size_t(d[0] * d[1] * (d[2] - source.nextPlane())));
+    source.readPlanes(d[2] - source.nextPlane(), out.data());
+    return out;
 }
 
 inline std::string q(const std::filesystem::path& p) { return "'" + p.string() + "'"; }

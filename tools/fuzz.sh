@@ -2,8 +2,8 @@
 # Builds the libFuzzer targets (CMake preset "fuzz": clang 14, ASan + UBSan) and runs each
 # for a while on a seed corpus made at run time from the shared data's MetaImage, NRRD and NIfTI
 # headers and DICOM files (whole, up to 1 MiB; the CSA header reader gets its inputs by
-# mutation) and the repository's JSON examples (the shared files are read, never copied into
-# the repository). Crashing inputs land in build/fuzz/crashes/; each one found becomes a
+# mutation), TIFF files made with oiiotool, and the repository's JSON examples (the shared
+# files are read, never copied into the repository). Crashing inputs land in build/fuzz/crashes/; each one found becomes a
 # regression test in tests/unit/.
 #   tools/fuzz.sh [SECONDS_PER_TARGET] [TARGET...]   (default 60 s, every target)
 # FUZZ_PRESET=fuzz-memory builds without ASan (UBSan only), so that volcast's own operator new
@@ -13,7 +13,7 @@ set -euo pipefail
 seconds="${1:-60}"
 shift || true
 targets=("$@")
-[ ${#targets[@]} -gt 0 ] || targets=(FuzzRawHeaders FuzzJson FuzzDicom)
+[ ${#targets[@]} -gt 0 ] || targets=(FuzzRawHeaders FuzzJson FuzzDicom FuzzTiff)
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 data="${VOLCAST_DATA:-$root/../shared/data}"
 
@@ -34,7 +34,7 @@ cmake --preset "$preset" >/dev/null
 cmake --build --preset "$preset"
 out="$root/build/$preset"
 rm -rf "$out/corpus"
-mkdir -p "$out/corpus/raw" "$out/corpus/json" "$out/corpus/dicom" "$out/crashes"
+mkdir -p "$out/corpus/raw" "$out/corpus/json" "$out/corpus/dicom" "$out/corpus/tiff" "$out/crashes"
 
 # Seeds: the first byte picks the format or reader (see tests/fuzz/*.cpp).
 i=0
@@ -51,6 +51,13 @@ if [ -d "$data" ]; then
     { printf '\x00'; cat "$f"; } > "$out/corpus/dicom/seed$((i++))"
   done < <(find "$data" -name '*.dcm' -print0)
 fi
+# TIFF seeds, made with oiiotool: strips and tiles, 8/16-bit and float, LZW, multi-page.
+t="$out/corpus/tiff"
+oiiotool --pattern checker:width=4:height=4 24x20 1 -d uint16 -o "$t/u16.tif"
+oiiotool --pattern constant:color=0.25 24x20 1 -d float --tile 16 16 -o "$t/tiled-float.tif"
+oiiotool "$t/u16.tif" "$t/u16.tif" --siappend -o "$t/pages.tif"
+oiiotool --pattern fill:top=0:bottom=1 24x20 1 -d uint8 --compression lzw -o "$t/lzw.tif"
+oiiotool --pattern fill:top=0:bottom=1 24x20 1 -d int16 --compression zip -o "$t/zip.tif"
 for f in tools/tf/*.json; do { printf '\x00'; cat "$f"; } > "$out/corpus/json/tf-$(basename "$f")"; done
 printf '\x01{"eye": [0, -500, 0], "target": [0, 0, 0], "up": [0, 0, 1], "fovYDeg": 30}' \
   > "$out/corpus/json/camera.json"
@@ -65,6 +72,7 @@ for target in "${targets[@]}"; do
   corpus="$out/corpus/raw"
   [ "$target" = FuzzJson ] && corpus="$out/corpus/json"
   [ "$target" = FuzzDicom ] && corpus="$out/corpus/dicom"
+  [ "$target" = FuzzTiff ] && corpus="$out/corpus/tiff"
   echo "fuzz: $target for ${seconds}s ($(ls "$corpus" | wc -l) seeds)"
   "$out/tests/fuzz/$target" -max_total_time="$seconds" -timeout=10 -rss_limit_mb="${FUZZ_RSS_MB:-2048}" \
     -print_final_stats=1 -artifact_prefix="$out/crashes/$target-" "$corpus" \

@@ -316,44 +316,6 @@ private:
     bool mEnded = false;
 };
 
-// --- conversion -----------------------------------------------------------------------------
-
-template <size_t N>
-using UIntOfSize = std::conditional_t<N == 1, uint8_t,
-                   std::conditional_t<N == 2, uint16_t,
-                   std::conditional_t<N == 4, uint32_t, uint64_t>>>;
-
-template <typename T, bool Swap>
-void convertPlane(const uint8_t* src, float* dst, size_t count) {
-    using U = UIntOfSize<sizeof(T)>;
-    for (size_t i = 0; i < count; ++i) {
-        U bits;
-        std::memcpy(&bits, src + i * sizeof(T), sizeof(T));
-        if constexpr (Swap) {
-            if constexpr (sizeof(T) == 2) bits = __builtin_bswap16(bits);
-            if constexpr (sizeof(T) == 4) bits = __builtin_bswap32(bits);
-            if constexpr (sizeof(T) == 8) bits = __builtin_bswap64(bits);
-        }
-        T value;
-        std::memcpy(&value, &bits, sizeof(T));
-        dst[i] = static_cast<float>(value);
-    }
-}
-
-template <bool Swap>
-void convertPlane(DType type, const uint8_t* src, float* dst, size_t count) {
-    switch (type) {
-    case DType::UInt8: convertPlane<uint8_t, false>(src, dst, count); break;
-    case DType::Int8: convertPlane<int8_t, false>(src, dst, count); break;
-    case DType::UInt16: convertPlane<uint16_t, Swap>(src, dst, count); break;
-    case DType::Int16: convertPlane<int16_t, Swap>(src, dst, count); break;
-    case DType::UInt32: convertPlane<uint32_t, Swap>(src, dst, count); break;
-    case DType::Int32: convertPlane<int32_t, Swap>(src, dst, count); break;
-    case DType::Float32: convertPlane<float, Swap>(src, dst, count); break;
-    case DType::Float64: convertPlane<double, Swap>(src, dst, count); break;
-    }
-}
-
 // --- the volume source ----------------------------------------------------------------------
 
 class RawVolumeSource final : public VolumeSource {
@@ -382,10 +344,7 @@ public:
             mReader->read(mPlane.data(), mPlaneBytes);
             float* dst = out + size_t(p) * mPlaneVoxels;
             const DType type = mLayout.fileDType();
-            if (mSwap)
-                convertPlane<true>(type, mPlane.data(), dst, mPlaneVoxels);
-            else
-                convertPlane<false>(type, mPlane.data(), dst, mPlaneVoxels);
+            convertToFloat(type, mPlane.data(), dst, mPlaneVoxels, mSwap);
             if (mLayout.rescale) {
                 // In double, as DICOM's rescale: float(slope * v + intercept).
                 const double slope = mLayout.rescale->slope, intercept = mLayout.rescale->intercept;
@@ -488,17 +447,6 @@ void validateSegment(const RawLayout& layout, const RawSegment& segment, uint64_
     const uint64_t trailing = size - needed;
     fail(ErrorCategory::Input, segment.path, ": file is ", size, " bytes but ", need, ": has ",
          trailing, " trailing bytes (", trailingHint(info.format, trailing), ")");
-}
-
-std::string upper(std::string s) {
-    for (char& c : s) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
-    return s;
-}
-
-void applyModality(VolumeInfo& info, const std::string& modality) {
-    if (modality.empty()) return;
-    info.modality = upper(modality);
-    info.units = info.modality == "CT" ? "HU" : "";
 }
 
 RawLayout headerlessLayout(const std::string& path, const RawOptions& options) {

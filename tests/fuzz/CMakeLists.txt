@@ -1,5 +1,5 @@
 # libFuzzer targets (preset "fuzz": clang, ASan + UBSan; tools/fuzz.sh builds and runs them).
-foreach(target FuzzRawHeaders FuzzJson FuzzDicom)
+foreach(target FuzzRawHeaders FuzzJson FuzzDicom FuzzTiff)
     add_executable(${target} ${target}.cpp)
     target_link_libraries(${target} PRIVATE volcast::converters volcast::classify volcast::render
         volcast::store volcast::warnings)

@@ -7,8 +7,6 @@
 #include "converters/raw/RawReader.h"
 #include "core/Error.h"
 
-#include <vector>
-
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     using namespace volcast;
     if (size < 1) return 0;
@@ -21,13 +19,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     options.volume = 0;  // a 4D NIfTI reads its first volume
     try {
         auto source = openRawFamily(path.string(), options);
-        const auto& dims = source->info().dims;
-        // Read a few planes of small volumes (the size checks up front bound the rest).
-        const int64_t plane = dims[0] * dims[1];
-        if (plane > 0 && plane <= (int64_t(1) << 20)) {
-            std::vector<float> buffer(static_cast<size_t>(plane));
-            for (int64_t z = 0; z < std::min<int64_t>(dims[2], 4); ++z) source->readPlanes(1, buffer.data());
-        }
+        fuzz::readFirstPlanes(*source);
     } catch (const Error&) {
     }
     return 0;

@@ -216,16 +216,9 @@ std::vector<fs::path> writeAxialSeries(const fs::path& dir, const Series& s,
     return files;
 }
 
-std::vector<float> readAll(VolumeSource& src) {
-    const auto& d = src.info().dims;
-    std::vector<float> v(size_t(d[0] * d[1] * d[2]));
-    src.readPlanes(d[2], v.data());
-    return v;
-}
-
 std::vector<float> readAll(const std::vector<std::string>& paths, const DicomOptions& o = {}) {
     auto src = openDicom(paths, o);
-    return readAll(*src);
+    return test::readAllPlanes(*src);
 }
 
 /// World position (mm) of voxel (i, j, k): origin + direction * (spacing .* index).
@@ -331,7 +324,7 @@ TEST_F(Dicom, OrdersSlicesByPositionWithSpacingFromPositions) {
         EXPECT_THAT(value, testing::Not(HasSubstr("Secret"))) << key;
         EXPECT_THAT(value, testing::Not(HasSubstr("12345"))) << key;
     }
-    const auto v = readAll(*src);
+    const auto v = test::readAllPlanes(*src);
     for (int64_t k = 0; k < 4; ++k)
         for (int64_t j = 0; j < 6; ++j)
             for (int64_t i = 0; i < 5; ++i)
@@ -387,7 +380,7 @@ TEST_F(Dicom, MissingSliceIsAnErrorUnlessFilled) {
     EXPECT_EQ(src->info().dims[2], 5);
     EXPECT_NEAR(src->info().spacingMm[2], 3.0, 1e-9);
     ASSERT_TRUE(src->info().backgroundHint);
-    const auto v = readAll(*src);
+    const auto v = test::readAllPlanes(*src);
     for (size_t i = 0; i < 30; ++i) EXPECT_EQ(v[2 * 30 + i], float(*src->info().backgroundHint));
     EXPECT_EQ(v[3 * 30], float(stored(0, 0, 2) - 1024));
 }
@@ -481,7 +474,7 @@ TEST_F(Dicom, PerSliceRescale) {
     }
     auto src = openDicom({dir.path().string()});
     EXPECT_EQ(src->info().dtype, DType::Float32);
-    const auto v = readAll(*src);
+    const auto v = test::readAllPlanes(*src);
     for (int k = 0; k < 3; ++k)
         EXPECT_FLOAT_EQ(v[size_t(k * 30 + 7)], float(slopes[k] * stored(2, 1, k) - 100.0 * k));
 
@@ -496,7 +489,7 @@ TEST_F(Dicom, PerSliceRescale) {
     }
     auto src2 = openDicom({ints.path().string()});
     EXPECT_EQ(src2->info().dtype, DType::Int16);
-    EXPECT_EQ(readAll(*src2)[2 * 30], float(stored(0, 0, 2) - 1024 + 2));
+    EXPECT_EQ(test::readAllPlanes(*src2)[2 * 30], float(stored(0, 0, 2) - 1024 + 2));
 }
 
 TEST_F(Dicom, Int16WithAnInterceptKeepsInt16AndSaturatesTheExtremes) {
@@ -512,7 +505,7 @@ TEST_F(Dicom, Int16WithAnInterceptKeepsInt16AndSaturatesTheExtremes) {
     writeSlice(dir / "a.dcm", s, sl, px);
     auto src = openDicom({dir.path().string()});
     EXPECT_EQ(src->info().dtype, DType::Int16);
-    const auto v = readAll(*src);
+    const auto v = test::readAllPlanes(*src);
     EXPECT_EQ(v[0], -32768.0f);  // -33792 saturated (with a warning)
     EXPECT_EQ(v[1], 31743.0f);
     EXPECT_EQ(v[2], float(stored(2, 0, 0) - 1024));
@@ -526,7 +519,7 @@ TEST_F(Dicom, Int16WithAnInterceptKeepsInt16AndSaturatesTheExtremes) {
     writeSlice(u / "a.dcm", s, sl, px);
     auto src2 = openDicom({u.path().string()});
     EXPECT_EQ(src2->info().dtype, DType::Int16);
-    const auto w = readAll(*src2);
+    const auto w = test::readAllPlanes(*src2);
     EXPECT_EQ(w[0], 3071.0f);
     EXPECT_EQ(w[1], -1024.0f);
 }
@@ -551,7 +544,7 @@ TEST_F(Dicom, PaddingBecomesTheBackgroundHint) {
     auto src = openDicom({dir.path().string()});
     ASSERT_TRUE(src->info().backgroundHint);
     EXPECT_EQ(*src->info().backgroundHint, -3024.0);
-    const auto v = readAll(*src);
+    const auto v = test::readAllPlanes(*src);
     for (int i = 0; i < 5; ++i) EXPECT_EQ(v[size_t(i)], -3024.0f);
     EXPECT_EQ(v[5], float(-1989 - 1024));  // just outside the padding range: a value
     EXPECT_EQ(v[6], float(stored(1, 1, 0) - 1024));
@@ -612,7 +605,7 @@ TEST_F(Dicom, EnhancedMultiFrameWithPerFrameGroups) {
     EXPECT_NEAR(info.spacingMm[2], 2.0, 1e-9);
     EXPECT_EQ(info.originMm, (Vec3{1, 2, 0}));
     EXPECT_EQ(info.dtype, DType::Int16);
-    const auto v = readAll(*src);
+    const auto v = test::readAllPlanes(*src);
     for (int k = 0; k < 4; ++k) {
         const int f = 3 - k;  // plane k (z = 2k) is frame 3 - k
         EXPECT_EQ(v[size_t(k * 30 + 6)], float(stored(1, 1, f) + 10 * f)) << k;
@@ -918,7 +911,7 @@ TEST_F(Dicom, PydicomVariantsDecodeToIdenticalVoxels) {
     const std::string e = "dicom_edgecases_pydicom/pydicom-data/";
     auto src = openDicom({data(e + "emri_small.dcm")});
     EXPECT_EQ(src->info().dims, (std::array<int64_t, 3>{64, 64, 10}));
-    const auto emri = readAll(*src);
+    const auto emri = test::readAllPlanes(*src);
     const size_t frame = 64 * 64;
     EXPECT_EQ(emri[31], 206.0f);                     // frame 1 [0, 31]
     EXPECT_EQ(emri[4 * frame + 32], 82.0f);          // frame 5 [0, 32]
@@ -1014,7 +1007,7 @@ TEST_F(Dicom, EveryBrokenFileGivesAClearError) {
             std::string err;
             try {
                 auto src = openDicom({entry.path().string()});
-                readAll(*src);
+                test::readAllPlanes(*src);
             } catch (const Error& e) {
                 err = e.message();
                 EXPECT_EQ(e.category(), ErrorCategory::Input) << err;
@@ -1097,7 +1090,7 @@ TEST_F(Dicom, RealFilesDecodeToPydicomsRanges) {
         ASSERT_TRUE(found.count(c.name)) << c.name;
         auto src = openDicom({found.at(c.name).string()});
         EXPECT_EQ(src->info().dims, c.dims) << c.name;
-        const auto v = readAll(*src);
+        const auto v = test::readAllPlanes(*src);
         ASSERT_FALSE(v.empty()) << c.name;
         const auto [lo, hi] = std::minmax_element(v.begin(), v.end());
         EXPECT_EQ(*lo, float(c.min)) << c.name;
@@ -1228,7 +1221,7 @@ TEST_F(Dicom, SiemensMosaicBecomesSlicesWithDcm2niixGeometry) {
     std::vector<uint16_t> mosaic(384 * 384);
     ASSERT_EQ(reader.GetImage().GetBufferLength(), mosaic.size() * 2);
     ASSERT_TRUE(reader.GetImage().GetBuffer(reinterpret_cast<char*>(mosaic.data())));
-    const auto volume = readAll(*src);
+    const auto volume = test::readAllPlanes(*src);
     for (int64_t k = 0; k < 35; k += 17)
         for (int64_t y = 0; y < 64; y += 7)
             for (int64_t x = 0; x < 64; x += 5) {
@@ -1541,13 +1534,14 @@ TEST_F(Dicom, DamagedRleFramesAreRefusedBeforeGdcmDecodesThem) {
         test::writeBytes(copy, bytes);
         const std::string err = errorOf([&] {
             auto src = openDicom({copy.string()});
-            readAll(*src);
+            test::readAllPlanes(*src);
         });
         EXPECT_THAT(err, HasSubstr(copy.string())) << c.expected;
         EXPECT_THAT(err, HasSubstr(c.expected));
     }
     // The undamaged files decode as before.
-    for (const std::string& f : {mr, dose}) EXPECT_NO_THROW(readAll(*openDicom({data(f)})));
+    for (const std::string& f : {mr, dose})
+        EXPECT_NO_THROW(test::readAllPlanes(*openDicom({data(f)})));
 }
 
 /// A JPEG 2000 codestream start: SOC and a SIZ marker for @p columns x @p rows, @p components
@@ -1631,11 +1625,12 @@ TEST_F(Dicom, ACodestreamLargerThanTheHeaderIsRefusedBeforeGdcmDecodesIt) {
     const std::string ysiz("\x00\x00\x10\x40", 4);
     bytes.replace(at + 12, 4, ysiz);
     test::writeBytes(dir / "tall.dcm", bytes);
-    const std::string err = errorOf([&] { readAll(*openDicom({(dir / "tall.dcm").string()})); });
+    const std::string err =
+        errorOf([&] { test::readAllPlanes(*openDicom({(dir / "tall.dcm").string()})); });
     EXPECT_THAT(err, HasSubstr("tall.dcm"));
     EXPECT_THAT(err, HasSubstr("pixel data fragment 2: the JPEG 2000 stream is 64 x 4160, the "
                                "header says 64 x 64"));
-    EXPECT_NO_THROW(readAll(*openDicom({data(file)})));
+    EXPECT_NO_THROW(test::readAllPlanes(*openDicom({data(file)})));
 }
 
 TEST_F(Dicom, ASingleFileWithoutPreambleIsReadAsDicomByItsContent) {
@@ -1654,7 +1649,7 @@ TEST_F(Dicom, ASingleFileWithoutPreambleIsReadAsDicomByItsContent) {
         EXPECT_TRUE(startsWithDataSetElements(bare.string()));
         auto source = openInput({bare.string()}, {});
         EXPECT_EQ(source->info().format, "dicom");
-        EXPECT_EQ(readAll(*source), readAll({data(f)}));
+        EXPECT_EQ(test::readAllPlanes(*source), readAll({data(f)}));
     }
     // Raw data that happens to start with 08 00 stays raw.
     std::vector<uint16_t> values(4 * 4 * 4);
@@ -1687,7 +1682,7 @@ TEST_F(Dicom, DamagedSiemensFilesNeverAbort) {
         std::ofstream(copy, std::ios::binary) << bytes;
         try {
             auto src = openDicom({copy.string()});
-            readAll(*src);
+            test::readAllPlanes(*src);
             ++converted;
         } catch (const Error& e) {
             EXPECT_FALSE(e.message().empty());

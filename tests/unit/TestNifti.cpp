@@ -21,13 +21,6 @@ namespace {
 namespace fs = std::filesystem;
 using testing::HasSubstr;
 
-std::vector<float> readAll(VolumeSource& source) {
-    const auto& d = source.info().dims;
-    std::vector<float> out(size_t(d[0] * d[1] * d[2]));
-    source.readPlanes(d[2], out.data());
-    return out;
-}
-
 using test::errorOf;
 
 /// A fixture: dims 5 x 4 x 3 (x @p volumes), value(i, j, k, t) = stored(i + 5 j + 20 k + 60 t).
@@ -140,7 +133,7 @@ void expectFixture(const fs::path& path, const Fixture& f, int64_t volume = 0) {
             EXPECT_NEAR(p[size_t(r)], (r < 2 ? -ras : ras) * unit, 1e-9) << r;
         }
     }
-    const std::vector<float> v = readAll(*src);
+    const std::vector<float> v = test::readAllPlanes(*src);
     const bool scaled = f.slope != 0 && (f.slope != 1 || f.intercept != 0);
     for (int64_t n = 0; n < 60; ++n) {
         const double s = stored(n + 60 * volume, f.datatype);
@@ -271,7 +264,7 @@ TEST(Nifti, DamagedOrUnsupportedFilesAreClearErrors) {
     for (const Case& c : cases) {
         test::writeBytes(dir / c.name, c.bytes);
         const std::string err =
-            errorOf([&] { readAll(*openRawFamily((dir / c.name).string(), {})); });
+            errorOf([&] { test::readAllPlanes(*openRawFamily((dir / c.name).string(), {})); });
         EXPECT_THAT(err, HasSubstr(c.name)) << c.name;
         EXPECT_THAT(err, HasSubstr(c.expected)) << c.name;
     }
@@ -321,7 +314,7 @@ void expectDcm2niixMatchesDicom(const std::string& series) {
     const VolumeInfo& a = dicom->info();
     const VolumeInfo& b = nifti->info();
     ASSERT_EQ(a.dims[0] * a.dims[1] * a.dims[2], b.dims[0] * b.dims[1] * b.dims[2]);
-    const std::vector<float> va = readAll(*dicom), vb = readAll(*nifti);
+    const std::vector<float> va = test::readAllPlanes(*dicom), vb = test::readAllPlanes(*nifti);
     // Voxel (i, j, k) of the DICOM volume lies at a voxel of the NIfTI one: its index there
     // from the inverse of b's (direction x spacing), which is orthogonal up to rounding.
     double maxOffGrid = 0;

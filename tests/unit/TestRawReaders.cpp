@@ -75,13 +75,6 @@ Bytes zlibCompress(const Bytes& bytes) {
     return out;
 }
 
-std::vector<float> readAll(VolumeSource& source) {
-    const auto& d = source.info().dims;
-    std::vector<float> out(size_t(d[0] * d[1] * d[2]));
-    source.readPlanes(d[2], out.data());
-    return out;
-}
-
 struct Volume {
     VolumeInfo info;
     std::vector<float> values;
@@ -89,7 +82,7 @@ struct Volume {
 
 Volume readVolume(const std::filesystem::path& path, const RawOptions& options = {}) {
     auto source = openRawFamily(path.string(), options);
-    Volume v{source->info(), readAll(*source)};
+    Volume v{source->info(), test::readAllPlanes(*source)};
     EXPECT_EQ(source->nextPlane(), v.info.dims[2]);
     return v;
 }

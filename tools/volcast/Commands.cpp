@@ -294,8 +294,12 @@ int runInfo(const Args& a) {
              "volcast info: expected one STORE, input file or DICOM folder (see 'volcast help "
              "info')");
     const std::string& path = a.positional[0];
-    if (!std::filesystem::exists(fs::path(path) / store::MANIFEST_FILE) &&
-        (looksLikeDicom(path) || (fs::is_regular_file(path) && startsWithDataSetElements(path)))) {
+    const bool store = std::filesystem::exists(fs::path(path) / store::MANIFEST_FILE);
+    if (!store && inputKind({path}, RawOptions{}) == InputKind::Tiff) {
+        describeInput(openTiff({path}, RawOptions{})->info());
+        return 0;
+    }
+    if (!store && inputKind({path}, RawOptions{}) == InputKind::Dicom) {
         // A DICOM folder or file: list the volumes it holds.
         std::cout << describeDicomScan(scanDicom({path}));
         return 0;
@@ -795,18 +799,23 @@ const std::vector<CommandSpec>& commands() {
          "volcast convert INPUT... -o STORE [options]\n"
          "  INPUT: a DICOM folder (scanned recursively) or files, raw (.raw, .raw.gz, Open\n"
          "         SciVis names like skull_256x256x256_uint8.raw),\n"
-         "         MetaImage (.mhd/.mha), NRRD (.nrrd/.nhdr), a slice stack ('dir/quarter.%d'),\n"
+         "         MetaImage (.mhd/.mha), NRRD (.nrrd/.nhdr), NIfTI (.nii, .nii.gz, .hdr),\n"
+         "         a slice stack ('dir/quarter.%d'), TIFF (a multi-page or BigTIFF file, a\n"
+         "         folder of .tif slices, several files, or 'dir/slice_%04d.tif'),\n"
          "         or synthetic:shepp-logan[:N] / synthetic:marschner-lobb[:N]",
          withCommon({
              {"output", 'o', "STORE", "the store folder to create"},
              {"force", 0, "", "replace an existing STORE"},
              {"dims", 0, "WxHxD", "raw: voxel dims (WxH for a slice stack)"},
              {"dtype", 0, "TYPE", "raw: uint8|int8|uint16|int16|uint32|int32|float32|float64"},
-             {"spacing", 0, "X,Y,Z", "raw: voxel spacing in mm (default 1,1,1)"},
+             {"spacing", 0, "X,Y,Z",
+              "raw, TIFF: voxel spacing in mm (default 1,1,1; a TIFF's OME or ImageJ spacing "
+              "wins)"},
              {"endian", 0, "little|big", "raw: byte order (default little)"},
              {"offset", 0, "BYTES", "raw: header bytes to skip (default 0)"},
-             {"slice-range", 0, "FIRST:LAST", "slice stack: file numbers (default: detected)"},
-             {"modality", 0, "CT|MR|...", "raw: modality metadata (CT implies HU)"},
+             {"slice-range", 0, "FIRST:LAST",
+              "slice stack, TIFF pattern: file numbers (default: detected)"},
+             {"modality", 0, "CT|MR|...", "raw, TIFF: modality metadata (CT implies HU)"},
              {"volume", 0, "T", "4D NIfTI: the volume to convert (0 is the first)"},
              {"series", 0, "UID|N", "DICOM: the volume to convert when several are found"},
              {"skip-bad-slices", 0, "", "DICOM: leave out corrupt slices (reported)"},
@@ -836,7 +845,8 @@ const std::vector<CommandSpec>& commands() {
           "-o headsq.volcast"},
          runConvert},
         {"info",
-         "Describe a brick store, an input file (MetaImage, NRRD, NIfTI) before conversion, or "
+         "Describe a brick store, an input file (MetaImage, NRRD, NIfTI, TIFF) before conversion, "
+         "or "
          "list the volumes of a DICOM folder.",
          "volcast info STORE|FILE|DICOM_DIR [--json]",
          withCommon({{"json", 0, "", "machine-readable output (the manifest, without chunk lists)"},
