@@ -47,6 +47,8 @@ pkg_check_modules(GLFW3 REQUIRED IMPORTED_TARGET glfw3)
 pkg_check_modules(IMGUI REQUIRED IMPORTED_TARGET imgui)
 # The store's file checksums (Debian libxxhash-dev).
 pkg_check_modules(XXHASH REQUIRED IMPORTED_TARGET libxxhash)
+# FindHDF5 needs the C language enabled; Debian's pkg-config file (libhdf5-dev) does not.
+pkg_check_modules(HDF5 REQUIRED IMPORTED_TARGET hdf5)
 # Debian's OpenImageIO target lists /usr/include/opencv4, which does not exist and breaks
 # generation: keep only the include folders that exist.
 foreach(prop INTERFACE_INCLUDE_DIRECTORIES INTERFACE_SYSTEM_INCLUDE_DIRECTORIES)
@@ -198,8 +200,9 @@ volcast_module(converters
             converters/dicom/ElementWalk.cpp converters/dicom/Rle.cpp
             converters/dicom/Fragments.cpp converters/dicom/Codestream.cpp
             converters/tiff/TiffReader.cpp converters/tiff/TiffMetadata.cpp
+            converters/hdf5/Hdf5Reader.cpp
     PUBLIC volcast::store volcast::classify
-    PRIVATE ZLIB::ZLIB TBB::tbb gdcmMSFF volcast_nifti TIFF::TIFF)
+    PRIVATE ZLIB::ZLIB TBB::tbb gdcmMSFF volcast_nifti TIFF::TIFF PkgConfig::HDF5)
 target_include_directories(volcast_converters PRIVATE ${GDCM_INCLUDE_DIRS})
 # The bricking loops call sqrt on non-negative values and never read errno: without errno
 # semantics the compiler can vectorise them.

@@ -24,6 +24,7 @@ bool holdsDicom(const std::string& dir) {
 InputKind inputKind(const std::vector<std::string>& inputs, const RawOptions& raw) {
     if (inputs.empty()) fail(ErrorCategory::Usage, "no input to open");
     std::error_code ec;
+    if (inputs.size() == 1 && isHdf5Input(inputs[0])) return InputKind::Hdf5;
     const bool folder = inputs.size() == 1 && fs::is_directory(inputs[0], ec);
     if (isTiffInput(inputs) && !(folder && holdsDicom(inputs[0]))) return InputKind::Tiff;
     bool dicom = inputs.size() > 1;
@@ -38,6 +39,8 @@ InputKind inputKind(const std::vector<std::string>& inputs, const RawOptions& ra
 std::unique_ptr<VolumeSource> openInput(const std::vector<std::string>& inputs,
                                         const InputOptions& options) {
     switch (inputKind(inputs, options.raw)) {
+        case InputKind::Hdf5:
+            return openHdf5(inputs[0], options.raw);
         case InputKind::Tiff:
             return openTiff(inputs, options.raw);
         case InputKind::Dicom:

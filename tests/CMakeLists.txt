@@ -7,6 +7,7 @@ add_executable(volcast_tests
     unit/TestRawReaders.cpp
     unit/TestNifti.cpp
     unit/TestTiff.cpp
+    unit/TestHdf5.cpp
     unit/TestDicom.cpp
     unit/TestStore.cpp
     unit/TestIntegrity.cpp
@@ -28,7 +29,7 @@ add_executable(volcast_tests
     unit/TestCurveEditor.cpp)
 target_link_libraries(volcast_tests PRIVATE volcast::volcast volcast::warnings
     GTest::gtest GTest::gmock GTest::gtest_main ZLIB::ZLIB TBB::tbb gdcmMSFF volcast_nifti
-    OpenVDB::openvdb TIFF::TIFF)
+    OpenVDB::openvdb TIFF::TIFF PkgConfig::HDF5)
 target_include_directories(volcast_tests PRIVATE ${GDCM_INCLUDE_DIRS})
 target_include_directories(volcast_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 target_compile_definitions(volcast_tests PRIVATE VOLCAST_SOURCE_DIR="${PROJECT_SOURCE_DIR}"

@@ -160,6 +160,16 @@ inline CommandResult volcastCommand(const std::string& args) {
 
 /// One byte-level damage of @p bytes, drawn from @p rng, at offsets below @p within: a bit flip,
 /// a 0xFFFFFFFF word, a zeroed span or a truncation (what copies of real files suffer).
+/// `volcast convert INPUT -q -o OUTPUT` fails (a non-zero exit) with an error holding
+/// @p message and leaves nothing at OUTPUT.
+inline void expectConvertRefused(const std::filesystem::path& input,
+                                 const std::filesystem::path& output, const std::string& message) {
+    const CommandResult r = volcastCommand("convert " + q(input) + " -q -o " + q(output));
+    EXPECT_NE(r.exitCode, 0);
+    EXPECT_NE(r.output.find(message), std::string::npos) << r.output;
+    EXPECT_FALSE(std::filesystem::exists(output));
+}
+
 inline void damage(std::string& bytes, std::mt19937& rng, size_t within) {
     const size_t end = std::min(bytes.size(), within);
     const size_t at = std::uniform_int_distribution<size_t>(0, end - 1)(rng);

@@ -15,7 +15,7 @@ packages=(
   glslang-tools glslang-dev clang-format
   libopenimageio-dev openimageio-tools
   libgtest-dev libgmock-dev
-  libgdcm-dev libgdcm-tools libnifti2-dev dcm2niix libtiff-dev
+  libgdcm-dev libgdcm-tools libnifti2-dev dcm2niix libtiff-dev libhdf5-dev
   gnuplot-nox
   libglfw3-dev libimgui-dev xvfb xauth
   time

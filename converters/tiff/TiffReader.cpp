@@ -32,7 +32,7 @@ bool hasTiffExtension(const fs::path& p) {
 
 /// libtiff's largest single allocation for one file: a damaged size cannot make it allocate
 /// more (a plane larger than this is refused by the converter's budget anyway).
-constexpr tmsize_t MAX_TIFF_ALLOCATION = tmsize_t(1) << 31;
+constexpr tmsize_t MAX_TIFF_ALLOCATION = tmsize_t(1) << 30;
 
 /// An open TIFF file whose libtiff messages are kept (for the error that names the file)
 /// instead of printed.
@@ -179,6 +179,12 @@ void decodeTiles(const TiffFile& f, const PageLayout& l, uint8_t* out, const std
     if (tileBytes <= 0 || uint64_t(tileBytes) < uint64_t(tw) * th * bps)
         fail(ErrorCategory::Input, where, ": tiles of ", tw, " x ", th, " do not fit ", tileBytes,
              " bytes", f.why());
+    // A tile buffer beside the plane: a damaged tile size must not cost more than the plane
+    // the converter's budget admitted (plus room for small images in large tiles).
+    const uint64_t planeBytes = uint64_t(l.width) * l.height * bps;
+    if (uint64_t(tileBytes) > 2 * planeBytes + (uint64_t(64) << 20))
+        fail(ErrorCategory::Input, where, ": tiles of ", tw, " x ", th, " (", tileBytes,
+             " bytes) for an image of ", l.width, " x ", l.height);
     std::vector<uint8_t> tile(static_cast<size_t>(tileBytes));
     for (uint32_t y0 = 0; y0 < l.height; y0 += th)
         for (uint32_t x0 = 0; x0 < l.width; x0 += tw) {

@@ -295,11 +295,13 @@ int runInfo(const Args& a) {
              "info')");
     const std::string& path = a.positional[0];
     const bool store = std::filesystem::exists(fs::path(path) / store::MANIFEST_FILE);
-    if (!store && inputKind({path}, RawOptions{}) == InputKind::Tiff) {
-        describeInput(openTiff({path}, RawOptions{})->info());
+    const InputKind kind = store ? InputKind::RawFamily : inputKind({path}, RawOptions{});
+    if (kind == InputKind::Tiff || kind == InputKind::Hdf5) {
+        InputOptions none;
+        describeInput(openInput({path}, none)->info());
         return 0;
     }
-    if (!store && inputKind({path}, RawOptions{}) == InputKind::Dicom) {
+    if (kind == InputKind::Dicom) {
         // A DICOM folder or file: list the volumes it holds.
         std::cout << describeDicomScan(scanDicom({path}));
         return 0;
@@ -801,7 +803,8 @@ const std::vector<CommandSpec>& commands() {
          "         SciVis names like skull_256x256x256_uint8.raw),\n"
          "         MetaImage (.mhd/.mha), NRRD (.nrrd/.nhdr), NIfTI (.nii, .nii.gz, .hdr),\n"
          "         a slice stack ('dir/quarter.%d'), TIFF (a multi-page or BigTIFF file, a\n"
-         "         folder of .tif slices, several files, or 'dir/slice_%04d.tif'),\n"
+         "         folder of .tif slices, several files, or 'dir/slice_%04d.tif'), HDF5\n"
+         "         ('scan.h5' or 'scan.h5:/path/to/dataset'),\n"
          "         or synthetic:shepp-logan[:N] / synthetic:marschner-lobb[:N]",
          withCommon({
              {"output", 'o', "STORE", "the store folder to create"},
@@ -809,13 +812,13 @@ const std::vector<CommandSpec>& commands() {
              {"dims", 0, "WxHxD", "raw: voxel dims (WxH for a slice stack)"},
              {"dtype", 0, "TYPE", "raw: uint8|int8|uint16|int16|uint32|int32|float32|float64"},
              {"spacing", 0, "X,Y,Z",
-              "raw, TIFF: voxel spacing in mm (default 1,1,1; a TIFF's OME or ImageJ spacing "
+              "raw, TIFF, HDF5: voxel spacing in mm (default 1,1,1; spacing the file states "
               "wins)"},
              {"endian", 0, "little|big", "raw: byte order (default little)"},
              {"offset", 0, "BYTES", "raw: header bytes to skip (default 0)"},
              {"slice-range", 0, "FIRST:LAST",
               "slice stack, TIFF pattern: file numbers (default: detected)"},
-             {"modality", 0, "CT|MR|...", "raw, TIFF: modality metadata (CT implies HU)"},
+             {"modality", 0, "CT|MR|...", "raw, TIFF, HDF5: modality metadata (CT implies HU)"},
              {"volume", 0, "T", "4D NIfTI: the volume to convert (0 is the first)"},
              {"series", 0, "UID|N", "DICOM: the volume to convert when several are found"},
              {"skip-bad-slices", 0, "", "DICOM: leave out corrupt slices (reported)"},
@@ -845,7 +848,8 @@ const std::vector<CommandSpec>& commands() {
           "-o headsq.volcast"},
          runConvert},
         {"info",
-         "Describe a brick store, an input file (MetaImage, NRRD, NIfTI, TIFF) before conversion, "
+         "Describe a brick store, an input file (MetaImage, NRRD, NIfTI, TIFF, HDF5) before "
+         "conversion, "
          "or "
          "list the volumes of a DICOM folder.",
          "volcast info STORE|FILE|DICOM_DIR [--json]",

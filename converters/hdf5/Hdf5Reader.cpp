@@ -1,0 +1,330 @@
+#include "converters/hdf5/Hdf5Reader.h"
+
+#include "core/Error.h"
+#include "core/Log.h"
+#include "core/System.h"
+
+#include <hdf5.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <mutex>
+#include <vector>
+
+namespace fs = std::filesystem;
+
+namespace volcast {
+namespace {
+
+/// An HDF5 identifier, closed with its own close function.
+class Hid {
+public:
+    Hid() = default;
+    Hid(hid_t id, herr_t (*close)(hid_t)) : mId(id), mClose(close) {}
+    ~Hid() { reset(); }
+    Hid(Hid&& o) noexcept : mId(o.mId), mClose(o.mClose) { o.mId = -1; }
+    Hid& operator=(Hid&& o) noexcept {
+        if (this != &o) {
+            reset();
+            std::swap(mId, o.mId);
+            mClose = o.mClose;
+        }
+        return *this;
+    }
+    hid_t get() const { return mId; }
+    bool valid() const { return mId >= 0; }
+
+private:
+    void reset() {
+        if (mId >= 0 && mClose) mClose(mId);
+        mId = -1;
+    }
+    hid_t mId = -1;
+    herr_t (*mClose)(hid_t) = nullptr;
+};
+
+/// HDF5 prints its error stack by default; volcast keeps it for the error that names the file.
+void quietErrors() {
+    static std::once_flag once;
+    std::call_once(once, [] { H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr); });
+}
+
+/// " (HDF5: <the innermost message of the error stack>)", or "" when it is empty; clears it.
+std::string why() {
+    std::string message;
+    H5Ewalk2(
+        H5E_DEFAULT, H5E_WALK_DOWNWARD,
+        [](unsigned, const H5E_error2_t* e, void* out) -> herr_t {
+            if (e->desc && *e->desc) *static_cast<std::string*>(out) = e->desc;
+            return 0;
+        },
+        &message);
+    H5Eclear2(H5E_DEFAULT);
+    return message.empty() ? "" : " (HDF5: " + message + ")";
+}
+
+/// FILE and DATASET of "FILE:/DATASET" (the longest prefix that is a file); DATASET is empty
+/// when @p input names a file alone.
+std::pair<std::string, std::string> splitInput(const std::string& input) {
+    std::error_code ec;
+    if (fs::is_regular_file(input, ec)) return {input, ""};
+    for (size_t at = input.rfind(':'); at != std::string::npos && at > 0;
+         at = input.rfind(':', at - 1))
+        if (fs::is_regular_file(input.substr(0, at), ec))
+            return {input.substr(0, at), input.substr(at + 1)};
+    return {input, ""};
+}
+
+/// The dtype volcast reads a dataset type as, and the memory type HDF5 converts it to.
+struct ReadType {
+    DType dtype;
+    hid_t memory;
+};
+
+ReadType readType(hid_t type, const std::string& where) {
+    const H5T_class_t c = H5Tget_class(type);
+    const size_t size = H5Tget_size(type);
+    const bool isSigned = c == H5T_INTEGER && H5Tget_sign(type) == H5T_SGN_2;
+    if (c == H5T_INTEGER && size == 1)
+        return isSigned ? ReadType{DType::Int8, H5T_NATIVE_SCHAR}
+                        : ReadType{DType::UInt8, H5T_NATIVE_UCHAR};
+    if (c == H5T_INTEGER && size == 2)
+        return isSigned ? ReadType{DType::Int16, H5T_NATIVE_SHORT}
+                        : ReadType{DType::UInt16, H5T_NATIVE_USHORT};
+    if (c == H5T_INTEGER && size == 4)
+        return isSigned ? ReadType{DType::Int32, H5T_NATIVE_INT}
+                        : ReadType{DType::UInt32, H5T_NATIVE_UINT};
+    // 64-bit integers: as float64 (exact up to 2^53), which is what volcast's float store keeps.
+    if (c == H5T_INTEGER && size == 8) return {DType::Float64, H5T_NATIVE_DOUBLE};
+    if (c == H5T_FLOAT && size <= 4) return {DType::Float32, H5T_NATIVE_FLOAT};
+    if (c == H5T_FLOAT && size == 8) return {DType::Float64, H5T_NATIVE_DOUBLE};
+    fail(ErrorCategory::Input, where, ": a ", size, "-byte ",
+         c == H5T_INTEGER ? "integer"
+         : c == H5T_FLOAT ? "float"
+                          : "non-numeric",
+         " type; volcast reads 8- to 64-bit integers and floats");
+}
+
+struct DatasetShape {
+    int rank = 0;
+    hsize_t dims[H5S_MAX_RANK] = {};
+};
+
+DatasetShape shapeOf(hid_t dataset) {
+    DatasetShape s;
+    Hid space(H5Dget_space(dataset), H5Sclose);
+    s.rank = space.valid() ? H5Sget_simple_extent_ndims(space.get()) : -1;
+    if (s.rank > 0) H5Sget_simple_extent_dims(space.get(), s.dims, nullptr);
+    return s;
+}
+
+std::string describe(const std::string& name, hid_t dataset) {
+    const DatasetShape s = shapeOf(dataset);
+    std::string dims;
+    for (int i = 0; i < s.rank; ++i) dims += str(i ? " x " : "", s.dims[i]);
+    return name + " (" + dims + ")";
+}
+
+/// The file's datasets: "/path (dims)", and the names of the 3D ones.
+struct Datasets {
+    std::vector<std::string> described;
+    std::vector<std::string> volumes;
+};
+
+Datasets datasetsOf(hid_t file) {
+    Datasets out;
+    H5Lvisit(
+        file, H5_INDEX_NAME, H5_ITER_INC,
+        [](hid_t group, const char* name, const H5L_info_t*, void* data) -> herr_t {
+            Hid object(H5Oopen(group, name, H5P_DEFAULT), H5Oclose);
+            if (!object.valid() || H5Iget_type(object.get()) != H5I_DATASET) return 0;
+            auto& d = *static_cast<Datasets*>(data);
+            const std::string path = std::string("/") + name;
+            d.described.push_back(describe(path, object.get()));
+            if (shapeOf(object.get()).rank == 3) d.volumes.push_back(path);
+            return d.described.size() < 1000 ? 0 : 1;  // enough to list
+        },
+        &out);
+    H5Eclear2(H5E_DEFAULT);
+    return out;
+}
+
+std::string listed(const std::vector<std::string>& items) {
+    std::string out;
+    for (const auto& i : items) out += (out.empty() ? "" : ", ") + i;
+    return out.empty() ? "none" : out;
+}
+
+/// The dataset to read: @p asked, else /exchange/data, else the only 3D dataset.
+std::string chooseDataset(hid_t file, const std::string& asked, const std::string& path) {
+    if (!asked.empty()) return asked;
+    if (H5Lexists(file, "/exchange", H5P_DEFAULT) > 0 &&
+        H5Lexists(file, "/exchange/data", H5P_DEFAULT) > 0)
+        return "/exchange/data";
+    const Datasets d = datasetsOf(file);
+    if (d.volumes.size() == 1) return d.volumes[0];
+    fail(ErrorCategory::Input, path, ": ",
+         d.volumes.empty() ? "no 3D dataset" : "several 3D datasets", "; name one as ", path,
+         ":/path/to/dataset (datasets: ", listed(d.described), ")");
+}
+
+/// The dataset's creation properties checked: every filter available in this library. Returns
+/// the chunk dims (rank 0 when contiguous).
+DatasetShape chunkShape(hid_t dataset, const std::string& where) {
+    DatasetShape chunk;
+    Hid dcpl(H5Dget_create_plist(dataset), H5Pclose);
+    if (!dcpl.valid()) fail(ErrorCategory::Input, where, ": unreadable dataset properties", why());
+    for (int i = 0, n = H5Pget_nfilters(dcpl.get()); i < n; ++i) {
+        unsigned flags = 0, config = 0;
+        size_t values = 0;
+        char name[128] = {};
+        const H5Z_filter_t id = H5Pget_filter2(dcpl.get(), unsigned(i), &flags, &values, nullptr,
+                                               sizeof name, name, &config);
+        if (id < 0 || H5Zfilter_avail(id) <= 0)
+            fail(ErrorCategory::Input, where, ": compressed with filter ", id, " (", name,
+                 "), which this HDF5 library cannot decode (HDF5_PLUGIN_PATH may name a plugin "
+                 "for it)");
+    }
+    if (H5Pget_layout(dcpl.get()) == H5D_CHUNKED)
+        chunk.rank = H5Pget_chunk(dcpl.get(), H5S_MAX_RANK, chunk.dims);
+    return chunk;
+}
+
+/// Dataset access with a chunk cache that holds one z-layer of chunks, so that reading plane
+/// by plane decodes each chunk once (bounded: an eighth of the memory, at least 64 MiB).
+Hid accessProperties(const DatasetShape& shape, const DatasetShape& chunk, size_t valueBytes) {
+    Hid dapl(H5Pcreate(H5P_DATASET_ACCESS), H5Pclose);
+    if (chunk.rank == 3) {
+        const double layer = std::ceil(double(shape.dims[1]) / double(chunk.dims[1])) *
+                             std::ceil(double(shape.dims[2]) / double(chunk.dims[2]));
+        const double bytes =
+            layer * double(chunk.dims[0] * chunk.dims[1] * chunk.dims[2]) * double(valueBytes);
+        const double cap = std::max(64.0 * (1 << 20), double(physicalMemoryBytes()) / 8);
+        const size_t slots = size_t(std::clamp(layer * 10 + 1, 521.0, 1e7));
+        H5Pset_chunk_cache(dapl.get(), slots, size_t(std::min(bytes, cap)), 1.0);
+    }
+    return dapl;
+}
+
+/// The spacing the dataset states in its element_size_um attribute (z, y, x), in mm.
+std::optional<std::array<double, 3>> statedSpacing(hid_t dataset, const std::string& where) {
+    if (H5Aexists(dataset, "element_size_um") <= 0) return std::nullopt;
+    Hid attribute(H5Aopen(dataset, "element_size_um", H5P_DEFAULT), H5Aclose);
+    Hid space(H5Aget_space(attribute.get()), H5Sclose);
+    double zyx[3] = {0, 0, 0};
+    if (!attribute.valid() || H5Sget_simple_extent_npoints(space.get()) != 3 ||
+        H5Aread(attribute.get(), H5T_NATIVE_DOUBLE, zyx) < 0)
+        fail(ErrorCategory::Input, where, ": element_size_um is not three numbers", why());
+    for (double v : zyx)
+        if (!(v > 0) || !std::isfinite(v))
+            fail(ErrorCategory::Input, where, ": element_size_um holds ", v,
+                 ", not a positive size");
+    return std::array<double, 3>{zyx[2] * 1e-3, zyx[1] * 1e-3, zyx[0] * 1e-3};
+}
+
+class Hdf5Source final : public VolumeSource {
+public:
+    Hdf5Source(VolumeInfo info, Hid file, Hid dataset, ReadType type, std::string where)
+        : mInfo(std::move(info)),
+          mFile(std::move(file)),
+          mDataset(std::move(dataset)),
+          mType(type),
+          mWhere(std::move(where)),
+          mSpace(H5Dget_space(mDataset.get()), H5Sclose) {}
+
+    const VolumeInfo& info() const override { return mInfo; }
+    int64_t nextPlane() const override { return mNext; }
+    void rewind() override { mNext = 0; }
+
+    void readPlanes(int64_t count, float* out) override {
+        if (count < 0 || count > mInfo.dims[2] - mNext)
+            fail(ErrorCategory::Internal, mWhere, ": asked for ", count, " planes from plane ",
+                 mNext, " of ", mInfo.dims[2]);
+        const hsize_t ny = hsize_t(mInfo.dims[1]), nx = hsize_t(mInfo.dims[0]);
+        const size_t voxels = size_t(nx * ny);
+        // On the first read, not at open: the caller checks a plane's size against its budget.
+        mBytes.resize(voxels * size_t(dtypeSize(mType.dtype)));
+        const hsize_t planeCount[3] = {1, ny, nx};
+        Hid memory(H5Screate_simple(3, planeCount, nullptr), H5Sclose);
+        for (int64_t p = 0; p < count; ++p, ++mNext) {
+            const hsize_t start[3] = {hsize_t(mNext), 0, 0};
+            if (H5Sselect_hyperslab(mSpace.get(), H5S_SELECT_SET, start, nullptr, planeCount,
+                                    nullptr) < 0 ||
+                H5Dread(mDataset.get(), mType.memory, memory.get(), mSpace.get(), H5P_DEFAULT,
+                        mBytes.data()) < 0)
+                fail(ErrorCategory::Input, mWhere, ": plane ", mNext, " cannot be read", why());
+            convertToFloat(mType.dtype, mBytes.data(), out + size_t(p) * voxels, voxels, false);
+        }
+    }
+
+private:
+    VolumeInfo mInfo;
+    Hid mFile, mDataset;
+    ReadType mType;
+    std::string mWhere;
+    Hid mSpace;
+    int64_t mNext = 0;
+    std::vector<uint8_t> mBytes;
+};
+
+}  // namespace
+
+bool isHdf5Input(const std::string& input) {
+    const auto [file, dataset] = splitInput(input);
+    std::error_code ec;
+    if (!fs::is_regular_file(file, ec)) return false;
+    quietErrors();
+    const htri_t is = H5Fis_hdf5(file.c_str());
+    H5Eclear2(H5E_DEFAULT);
+    return is > 0;
+}
+
+std::unique_ptr<VolumeSource> openHdf5(const std::string& input, const RawOptions& options) {
+    quietErrors();
+    const auto [path, asked] = splitInput(input);
+    Hid file(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
+    if (!file.valid()) fail(ErrorCategory::Input, path, ": not a readable HDF5 file", why());
+    const std::string name = chooseDataset(file.get(), asked, path);
+    const std::string where = path + ":" + name;
+    Hid probe(H5Dopen2(file.get(), name.c_str(), H5P_DEFAULT), H5Dclose);
+    if (!probe.valid())
+        fail(ErrorCategory::Input, where,
+             ": no such dataset (datasets: ", listed(datasetsOf(file.get()).described), ")");
+    const DatasetShape shape = shapeOf(probe.get());
+    if (shape.rank != 3)
+        fail(ErrorCategory::Input, where, ": a dataset of rank ", shape.rank,
+             "; volcast reads 3D datasets (z, y, x)");
+    Hid type(H5Dget_type(probe.get()), H5Tclose);
+    const ReadType read = readType(type.get(), where);
+    const DatasetShape chunk = chunkShape(probe.get(), where);
+    const auto stated = statedSpacing(probe.get(), where);
+    probe = Hid();
+    Hid dataset(H5Dopen2(file.get(), name.c_str(),
+                         accessProperties(shape, chunk, size_t(dtypeSize(read.dtype))).get()),
+                H5Dclose);
+    if (!dataset.valid()) fail(ErrorCategory::Input, where, ": cannot be opened", why());
+
+    VolumeInfo info;
+    info.dims = {int64_t(shape.dims[2]), int64_t(shape.dims[1]), int64_t(shape.dims[0])};
+    checkedVoxelCount(info.dims, where);
+    info.dtype = read.dtype;
+    if (stated) {
+        info.spacingMm = *stated;
+        if (options.spacingMm)
+            logWarning(str(where, ": element_size_um states the spacing; --spacing is ignored"));
+    } else if (options.spacingMm) {
+        info.spacingMm = *options.spacingMm;
+    } else {
+        logWarning(str(where, ": no spacing stated: 1 mm assumed (pass --spacing X,Y,Z)"));
+    }
+    info.source = input;
+    info.name = fs::path(path).filename().string() + ":" + name;
+    info.format = "hdf5";
+    info.metadata["hdf5Dataset"] = name;
+    applyModality(info, options.modality);
+    return std::make_unique<Hdf5Source>(std::move(info), std::move(file), std::move(dataset), read,
+                                        where);
+}
+
+}  // namespace volcast
