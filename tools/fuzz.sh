@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
 # Builds the libFuzzer targets (CMake preset "fuzz": clang 14, ASan + UBSan) and runs each
-# for a while on a seed corpus made at run time from the shared data's MetaImage, NRRD and NIfTI
+# for a while on a seed corpus made at run time: the shared data's MetaImage, NRRD and NIfTI
 # headers and DICOM files (whole, up to 1 MiB; the CSA header reader gets its inputs by
-# mutation), TIFF files made with oiiotool, and the repository's JSON examples (the shared
-# files are read, never copied into the repository). Crashing inputs land in build/fuzz/crashes/; each one found becomes a
-# regression test in tests/unit/.
+# mutation), TIFF files made with oiiotool, HDF5 files the HDF5 target writes itself, and the
+# repository's JSON examples (the shared files are read, never copied into the repository).
+# Crashing inputs land in build/fuzz/crashes/; each one found becomes a regression test in
+# tests/unit/.
 #   tools/fuzz.sh [SECONDS_PER_TARGET] [TARGET...]   (default 60 s, every target)
 # FUZZ_PRESET=fuzz-memory builds without ASan (UBSan only), so that volcast's own operator new
 # and its allocation ceiling around GDCM are in force: the run for allocations, not for memory
@@ -13,7 +14,7 @@ set -euo pipefail
 seconds="${1:-60}"
 shift || true
 targets=("$@")
-[ ${#targets[@]} -gt 0 ] || targets=(FuzzRawHeaders FuzzJson FuzzDicom FuzzTiff)
+[ ${#targets[@]} -gt 0 ] || targets=(FuzzRawHeaders FuzzJson FuzzDicom FuzzTiff FuzzHdf5)
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 data="${VOLCAST_DATA:-$root/../shared/data}"
 
@@ -34,7 +35,7 @@ cmake --preset "$preset" >/dev/null
 cmake --build --preset "$preset"
 out="$root/build/$preset"
 rm -rf "$out/corpus"
-mkdir -p "$out/corpus/raw" "$out/corpus/json" "$out/corpus/dicom" "$out/corpus/tiff" "$out/crashes"
+mkdir -p "$out/corpus/raw" "$out/corpus/json" "$out/corpus/dicom" "$out/corpus/tiff" "$out/corpus/hdf5" "$out/crashes"
 
 # Seeds: the first byte picks the format or reader (see tests/fuzz/*.cpp).
 i=0
@@ -58,6 +59,8 @@ oiiotool --pattern constant:color=0.25 24x20 1 -d float --tile 16 16 -o "$t/tile
 oiiotool "$t/u16.tif" "$t/u16.tif" --siappend -o "$t/pages.tif"
 oiiotool --pattern fill:top=0:bottom=1 24x20 1 -d uint8 --compression lzw -o "$t/lzw.tif"
 oiiotool --pattern fill:top=0:bottom=1 24x20 1 -d int16 --compression zip -o "$t/zip.tif"
+# HDF5 seeds, written by the target itself (see tests/fuzz/FuzzHdf5.cpp).
+FUZZ_HDF5_SEEDS="$out/corpus/hdf5" "$out/tests/fuzz/FuzzHdf5"
 for f in tools/tf/*.json; do { printf '\x00'; cat "$f"; } > "$out/corpus/json/tf-$(basename "$f")"; done
 printf '\x01{"eye": [0, -500, 0], "target": [0, 0, 0], "up": [0, 0, 1], "fovYDeg": 30}' \
   > "$out/corpus/json/camera.json"
@@ -73,6 +76,7 @@ for target in "${targets[@]}"; do
   [ "$target" = FuzzJson ] && corpus="$out/corpus/json"
   [ "$target" = FuzzDicom ] && corpus="$out/corpus/dicom"
   [ "$target" = FuzzTiff ] && corpus="$out/corpus/tiff"
+  [ "$target" = FuzzHdf5 ] && corpus="$out/corpus/hdf5"
   echo "fuzz: $target for ${seconds}s ($(ls "$corpus" | wc -l) seeds)"
   "$out/tests/fuzz/$target" -max_total_time="$seconds" -timeout=10 -rss_limit_mb="${FUZZ_RSS_MB:-2048}" \
     -print_final_stats=1 -artifact_prefix="$out/crashes/$target-" "$corpus" \

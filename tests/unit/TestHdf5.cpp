@@ -1,6 +1,7 @@
 // HDF5 input: files written here with the HDF5 library (every numeric type, chunked with gzip
 // and contiguous, the Data Exchange layout, element_size_um), read back through openInput()
 // and the binary; wrong paths list the candidates, damaged files name themselves.
+#include "Hdf5Fixture.h"
 #include "TestSupport.h"
 #include "converters/OpenInput.h"
 
@@ -8,62 +9,15 @@
 #include <gtest/gtest.h>
 #include <hdf5.h>
 
-#include <numeric>
-
 namespace volcast {
 namespace {
 
 namespace fs = std::filesystem;
 using test::CommandResult;
+using test::DatasetSpec;
 using test::q;
+using test::writeHdf5;
 using ::testing::HasSubstr;
-
-struct DatasetSpec {
-    std::string name;            ///< "/exchange/data"
-    hid_t type;                  ///< file and memory type, e.g. H5T_NATIVE_UINT16
-    std::vector<hsize_t> dims;   ///< slowest first: z, y, x
-    std::vector<hsize_t> chunk;  ///< empty: contiguous
-    int gzip = 0;
-    std::vector<double> elementSizeUm;  ///< z, y, x; empty: none
-    hid_t memory = -1;                  ///< the values' type in memory, when not @c type
-};
-
-/// Writes datasets of value(index) into one new HDF5 file, creating intermediate groups.
-template <typename T>
-void writeHdf5(const fs::path& path, const std::vector<DatasetSpec>& specs) {
-    const hid_t file = H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
-    ASSERT_GE(file, 0);
-    const hid_t lcpl = H5Pcreate(H5P_LINK_CREATE);
-    H5Pset_create_intermediate_group(lcpl, 1);
-    for (const DatasetSpec& s : specs) {
-        const hid_t space = H5Screate_simple(int(s.dims.size()), s.dims.data(), nullptr);
-        const hid_t dcpl = H5Pcreate(H5P_DATASET_CREATE);
-        if (!s.chunk.empty()) H5Pset_chunk(dcpl, int(s.chunk.size()), s.chunk.data());
-        if (s.gzip) H5Pset_deflate(dcpl, unsigned(s.gzip));
-        const hid_t ds = H5Dcreate2(file, s.name.c_str(), s.type, space, lcpl, dcpl, H5P_DEFAULT);
-        ASSERT_GE(ds, 0) << s.name;
-        const hsize_t n =
-            std::accumulate(s.dims.begin(), s.dims.end(), hsize_t(1), std::multiplies<hsize_t>());
-        std::vector<T> values(n);
-        for (hsize_t i = 0; i < n; ++i) values[i] = T(double(i % 5000) * 1.5 - 300);
-        const hid_t memory = s.memory >= 0 ? s.memory : s.type;
-        ASSERT_GE(H5Dwrite(ds, memory, H5S_ALL, H5S_ALL, H5P_DEFAULT, values.data()), 0);
-        if (!s.elementSizeUm.empty()) {
-            const hsize_t three = s.elementSizeUm.size();
-            const hid_t aspace = H5Screate_simple(1, &three, nullptr);
-            const hid_t a = H5Acreate2(ds, "element_size_um", H5T_NATIVE_DOUBLE, aspace,
-                                       H5P_DEFAULT, H5P_DEFAULT);
-            H5Awrite(a, H5T_NATIVE_DOUBLE, s.elementSizeUm.data());
-            H5Aclose(a);
-            H5Sclose(aspace);
-        }
-        H5Dclose(ds);
-        H5Pclose(dcpl);
-        H5Sclose(space);
-    }
-    H5Pclose(lcpl);
-    H5Fclose(file);
-}
 
 /// What value(index) of writeHdf5 reads back as through T.
 template <typename T>
