@@ -76,9 +76,12 @@ for target in "${targets[@]}"; do
   [ "$target" = FuzzJson ] && corpus="$out/corpus/json"
   [ "$target" = FuzzDicom ] && corpus="$out/corpus/dicom"
   [ "$target" = FuzzTiff ] && corpus="$out/corpus/tiff"
-  [ "$target" = FuzzHdf5 ] && corpus="$out/corpus/hdf5"
+  # HDF5 mallocs what a damaged size in the file says and handles the failure (as it must in
+  # the real build, where malloc returns null): ASan returns null too instead of aborting.
+  asan="${ASAN_OPTIONS:-}"
+  [ "$target" = FuzzHdf5 ] && corpus="$out/corpus/hdf5" && asan="allocator_may_return_null=1:$asan"
   echo "fuzz: $target for ${seconds}s ($(ls "$corpus" | wc -l) seeds)"
-  "$out/tests/fuzz/$target" -max_total_time="$seconds" -timeout=10 -rss_limit_mb="${FUZZ_RSS_MB:-2048}" \
+  ASAN_OPTIONS="$asan" "$out/tests/fuzz/$target" -max_total_time="$seconds" -timeout=10 -rss_limit_mb="${FUZZ_RSS_MB:-2048}" \
     -print_final_stats=1 -artifact_prefix="$out/crashes/$target-" "$corpus" \
     > "$out/$target.log" 2>&1 || status=1
   grep -E "^stat::number_of_executed_units|^#[0-9]+.*DONE|ERROR|SUMMARY" "$out/$target.log" | head -5 || true

@@ -169,13 +169,25 @@ std::string chooseDataset(hid_t file, const std::string& asked, const std::strin
          ":/path/to/dataset (datasets: ", listed(d.described), ")");
 }
 
-/// The dataset's creation properties checked: every filter available in this library. Returns
-/// the chunk dims (rank 0 when contiguous).
-DatasetShape chunkShape(hid_t dataset, const std::string& where) {
-    DatasetShape chunk;
+/// How a dataset is stored, as far as volcast checks it: HDF5 1.10 copies a chunk or compact
+/// block of the size the dataset's shape says out of a buffer of the size the file says, so a
+/// damaged size reads past HDF5's buffer (found by FuzzHdf5) unless it is checked first.
+struct Storage {
+    DatasetShape shape, chunk;  ///< chunk.rank 0: not chunked
+    size_t valueBytes = 0;      ///< of the file's type
+    int filters = 0;
+};
+
+/// The dataset's storage, checked: every filter available in this library, and a compact or
+/// contiguous block stored in at least the bytes it holds (0: never written, fill values).
+Storage storageOf(hid_t dataset, const DatasetShape& shape, hid_t type, const std::string& where) {
+    Storage st;
+    st.shape = shape;
+    st.valueBytes = H5Tget_size(type);
     Hid dcpl(H5Dget_create_plist(dataset), H5Pclose);
     if (!dcpl.valid()) fail(ErrorCategory::Input, where, ": unreadable dataset properties", why());
-    for (int i = 0, n = H5Pget_nfilters(dcpl.get()); i < n; ++i) {
+    st.filters = std::max(0, H5Pget_nfilters(dcpl.get()));
+    for (int i = 0; i < st.filters; ++i) {
         unsigned flags = 0, config = 0;
         size_t values = 0;
         char name[128] = {};
@@ -186,14 +198,46 @@ DatasetShape chunkShape(hid_t dataset, const std::string& where) {
                  "), which this HDF5 library cannot decode (HDF5_PLUGIN_PATH may name a plugin "
                  "for it)");
     }
-    if (H5Pget_layout(dcpl.get()) == H5D_CHUNKED)
-        chunk.rank = H5Pget_chunk(dcpl.get(), H5S_MAX_RANK, chunk.dims);
-    return chunk;
+    const H5D_layout_t layout = H5Pget_layout(dcpl.get());
+    if (layout == H5D_CHUNKED) {
+        st.chunk.rank = H5Pget_chunk(dcpl.get(), H5S_MAX_RANK, st.chunk.dims);
+        if (st.chunk.rank != 3 || !st.chunk.dims[0] || !st.chunk.dims[1] || !st.chunk.dims[2])
+            fail(ErrorCategory::Input, where, ": chunks of rank ", st.chunk.rank);
+        return st;
+    }
+    const double need = double(shape.dims[0]) * double(shape.dims[1]) * double(shape.dims[2]) *
+                        double(st.valueBytes);
+    const hsize_t stored = H5Dget_storage_size(dataset);
+    if (stored != 0 && double(stored) < need)
+        fail(ErrorCategory::Input, where, ": stored in ", stored, " bytes but holds ", need);
+    return st;
+}
+
+/// Every chunk of z-layer @p layer that is stored unfiltered (no filters, or all skipped) must
+/// be stored in at least the chunk's bytes.
+void checkChunkLayer(hid_t dataset, const Storage& st, hsize_t layer, const std::string& where) {
+    const hsize_t* c = st.chunk.dims;
+    const hsize_t chunkBytes = c[0] * c[1] * c[2] * st.valueBytes;
+    const unsigned allSkipped = st.filters >= 32 ? ~0u : (1u << st.filters) - 1;
+    for (hsize_t y = 0; y < st.shape.dims[1]; y += c[1])
+        for (hsize_t x = 0; x < st.shape.dims[2]; x += c[2]) {
+            const hsize_t offset[3] = {layer * c[0], y, x};
+            unsigned mask = 0;
+            haddr_t address = HADDR_UNDEF;
+            hsize_t size = 0;
+            if (H5Dget_chunk_info_by_coord(dataset, offset, &mask, &address, &size) < 0)
+                fail(ErrorCategory::Input, where, ": the chunk index is damaged", why());
+            const bool raw = st.filters == 0 || (mask & allSkipped) == allSkipped;
+            if (address != HADDR_UNDEF && raw && size < chunkBytes)
+                fail(ErrorCategory::Input, where, ": the chunk at (", offset[0], ", ", y, ", ", x,
+                     ") is stored in ", size, " bytes but holds ", chunkBytes);
+        }
 }
 
 /// Dataset access with a chunk cache that holds one z-layer of chunks, so that reading plane
 /// by plane decodes each chunk once (bounded: an eighth of the memory, at least 64 MiB).
-Hid accessProperties(const DatasetShape& shape, const DatasetShape& chunk, size_t valueBytes) {
+Hid accessProperties(const Storage& st, size_t valueBytes) {
+    const DatasetShape &shape = st.shape, &chunk = st.chunk;
     Hid dapl(H5Pcreate(H5P_DATASET_ACCESS), H5Pclose);
     if (chunk.rank == 3) {
         const double layer = std::ceil(double(shape.dims[1]) / double(chunk.dims[1])) *
@@ -225,11 +269,13 @@ std::optional<std::array<double, 3>> statedSpacing(hid_t dataset, const std::str
 
 class Hdf5Source final : public VolumeSource {
 public:
-    Hdf5Source(VolumeInfo info, Hid file, Hid dataset, ReadType type, std::string where)
+    Hdf5Source(VolumeInfo info, Hid file, Hid dataset, ReadType type, Storage storage,
+               std::string where)
         : mInfo(std::move(info)),
           mFile(std::move(file)),
           mDataset(std::move(dataset)),
           mType(type),
+          mStorage(storage),
           mWhere(std::move(where)),
           mSpace(H5Dget_space(mDataset.get()), H5Sclose) {}
 
@@ -249,6 +295,9 @@ public:
         Hid memory(H5Screate_simple(3, planeCount, nullptr), H5Sclose);
         for (int64_t p = 0; p < count; ++p, ++mNext) {
             const hsize_t start[3] = {hsize_t(mNext), 0, 0};
+            if (mStorage.chunk.rank == 3 && hsize_t(mNext) % mStorage.chunk.dims[0] == 0)
+                checkChunkLayer(mDataset.get(), mStorage, hsize_t(mNext) / mStorage.chunk.dims[0],
+                                mWhere);
             if (H5Sselect_hyperslab(mSpace.get(), H5S_SELECT_SET, start, nullptr, planeCount,
                                     nullptr) < 0 ||
                 H5Dread(mDataset.get(), mType.memory, memory.get(), mSpace.get(), H5P_DEFAULT,
@@ -262,6 +311,7 @@ private:
     VolumeInfo mInfo;
     Hid mFile, mDataset;
     ReadType mType;
+    Storage mStorage;
     std::string mWhere;
     Hid mSpace;
     int64_t mNext = 0;
@@ -297,11 +347,11 @@ std::unique_ptr<VolumeSource> openHdf5(const std::string& input, const RawOption
              "; volcast reads 3D datasets (z, y, x)");
     Hid type(H5Dget_type(probe.get()), H5Tclose);
     const ReadType read = readType(type.get(), where);
-    const DatasetShape chunk = chunkShape(probe.get(), where);
+    const Storage storage = storageOf(probe.get(), shape, type.get(), where);
     const auto stated = statedSpacing(probe.get(), where);
     probe = Hid();
     Hid dataset(H5Dopen2(file.get(), name.c_str(),
-                         accessProperties(shape, chunk, size_t(dtypeSize(read.dtype))).get()),
+                         accessProperties(storage, size_t(dtypeSize(read.dtype))).get()),
                 H5Dclose);
     if (!dataset.valid()) fail(ErrorCategory::Input, where, ": cannot be opened", why());
 
@@ -324,7 +374,7 @@ std::unique_ptr<VolumeSource> openHdf5(const std::string& input, const RawOption
     info.metadata["hdf5Dataset"] = name;
     applyModality(info, options.modality);
     return std::make_unique<Hdf5Source>(std::move(info), std::move(file), std::move(dataset), read,
-                                        where);
+                                        storage, where);
 }
 
 }  // namespace volcast

@@ -131,6 +131,27 @@ TEST(Hdf5, DamagedFilesAndUnsupportedTypesGiveErrorsThatNameThem) {
                 }),
                 HasSubstr("damaged.h5:/v: plane "));
 
+    // A chunk stored unfiltered in fewer bytes than it holds: HDF5 1.10 would copy the chunk's
+    // size out of the shorter buffer (found by FuzzHdf5 with the filter message gone). Written
+    // here as a direct chunk write that skips the dataset's gzip filter (filter mask 1).
+    const fs::path shortChunk = dir / "short-chunk.h5";
+    writeHdf5<uint16_t>(shortChunk, {{"/v", H5T_NATIVE_USHORT, {4, 6, 8}, {2, 3, 4}, 6, {}}});
+    {
+        const hid_t file = H5Fopen(shortChunk.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+        const hid_t ds = H5Dopen2(file, "/v", H5P_DEFAULT);
+        const hsize_t offset[3] = {2, 3, 4};
+        const uint16_t few[5] = {1, 2, 3, 4, 5};
+        EXPECT_GE(H5Dwrite_chunk(ds, H5P_DEFAULT, 1, offset, sizeof few, few), 0);
+        H5Dclose(ds);
+        H5Fclose(file);
+    }
+    EXPECT_THAT(test::errorOf([&] {
+                    auto src = open(shortChunk.string());
+                    test::readAllPlanes(*src);
+                }),
+                HasSubstr("short-chunk.h5:/v: the chunk at (2, 3, 4) is stored in 10 bytes but "
+                          "holds 48"));
+
     const fs::path strings = dir / "strings.h5";
     {
         const hid_t file = H5Fcreate(strings.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
