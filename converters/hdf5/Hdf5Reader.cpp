@@ -203,6 +203,18 @@ Storage storageOf(hid_t dataset, const DatasetShape& shape, hid_t type, const st
         st.chunk.rank = H5Pget_chunk(dcpl.get(), H5S_MAX_RANK, st.chunk.dims);
         if (st.chunk.rank != 3 || !st.chunk.dims[0] || !st.chunk.dims[1] || !st.chunk.dims[2])
             fail(ErrorCategory::Input, where, ": chunks of rank ", st.chunk.rank);
+        // HDF5 allocates a whole chunk to read one, whatever the dataset's extent: a damaged
+        // chunk size must not cost more than the part of it inside the dataset (twice, plus
+        // room for small datasets in large chunks).
+        double whole = double(st.valueBytes), inside = double(st.valueBytes);
+        for (int a = 0; a < 3; ++a) {
+            whole *= double(st.chunk.dims[a]);
+            inside *= double(std::min(st.chunk.dims[a], shape.dims[a]));
+        }
+        if (whole > 2 * inside + double(64 << 20))
+            fail(ErrorCategory::Input, where, ": chunks of ", st.chunk.dims[0], " x ",
+                 st.chunk.dims[1], " x ", st.chunk.dims[2], " for a dataset of ", shape.dims[0],
+                 " x ", shape.dims[1], " x ", shape.dims[2]);
         return st;
     }
     const double need = double(shape.dims[0]) * double(shape.dims[1]) * double(shape.dims[2]) *

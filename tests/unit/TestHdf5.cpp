@@ -152,6 +152,28 @@ TEST(Hdf5, DamagedFilesAndUnsupportedTypesGiveErrorsThatNameThem) {
                 HasSubstr("short-chunk.h5:/v: the chunk at (2, 3, 4) is stored in 10 bytes but "
                           "holds 48"));
 
+    // Chunks far larger than the dataset: HDF5 would allocate a whole chunk (1.6 GB) to read
+    // one (found by FuzzHdf5). Created without data, so that nothing here allocates it either.
+    const fs::path hugeChunks = dir / "huge-chunks.h5";
+    {
+        const hid_t file = H5Fcreate(hugeChunks.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+        const hsize_t dims[3] = {4, 6, 8}, chunk[3] = {1, 40000, 40000};
+        const hsize_t growable[3] = {H5S_UNLIMITED, H5S_UNLIMITED, H5S_UNLIMITED};
+        const hid_t space = H5Screate_simple(3, dims, growable);  // chunks may exceed the dims
+        const hid_t dcpl = H5Pcreate(H5P_DATASET_CREATE);
+        H5Pset_chunk(dcpl, 3, chunk);
+        const hid_t ds =
+            H5Dcreate2(file, "/v", H5T_NATIVE_UCHAR, space, H5P_DEFAULT, dcpl, H5P_DEFAULT);
+        EXPECT_GE(ds, 0);
+        H5Dclose(ds);
+        H5Pclose(dcpl);
+        H5Sclose(space);
+        H5Fclose(file);
+    }
+    EXPECT_THAT(
+        test::errorOf([&] { open(hugeChunks.string()); }),
+        HasSubstr("huge-chunks.h5:/v: chunks of 1 x 40000 x 40000 for a dataset of 4 x 6 x 8"));
+
     const fs::path strings = dir / "strings.h5";
     {
         const hid_t file = H5Fcreate(strings.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
