@@ -5,6 +5,7 @@
 #include "core/System.h"
 
 #include <hdf5.h>
+#include <zlib.h>
 
 #include <algorithm>
 #include <cmath>
@@ -176,6 +177,7 @@ struct Storage {
     DatasetShape shape, chunk;  ///< chunk.rank 0: not chunked
     size_t valueBytes = 0;      ///< of the file's type
     int filters = 0;
+    std::vector<H5Z_filter_t> filterIds;  ///< in the order they were applied when writing
 };
 
 /// The dataset's storage, checked: every filter available in this library, and a compact or
@@ -197,6 +199,7 @@ Storage storageOf(hid_t dataset, const DatasetShape& shape, hid_t type, const st
             fail(ErrorCategory::Input, where, ": compressed with filter ", id, " (", name,
                  "), which this HDF5 library cannot decode (HDF5_PLUGIN_PATH may name a plugin "
                  "for it)");
+        st.filterIds.push_back(id);
     }
     const H5D_layout_t layout = H5Pget_layout(dcpl.get());
     if (layout == H5D_CHUNKED) {
@@ -225,12 +228,57 @@ Storage storageOf(hid_t dataset, const DatasetShape& shape, hid_t type, const st
     return st;
 }
 
-/// Every chunk of z-layer @p layer that is stored unfiltered (no filters, or all skipped) must
-/// be stored in at least the chunk's bytes.
+/// How many bytes zlib data @p in inflates to, counting at most @p limit.
+uint64_t inflatedSize(const std::vector<uint8_t>& in, uint64_t limit) {
+    z_stream z{};
+    if (inflateInit(&z) != Z_OK) return 0;
+    std::vector<uint8_t> out(size_t(std::min<uint64_t>(limit, 1 << 20)));
+    uint64_t total = 0;
+    z.next_in = const_cast<Bytef*>(in.data());
+    z.avail_in = uInt(in.size());
+    int rc = Z_OK;
+    while (rc == Z_OK && total < limit) {
+        z.next_out = out.data();
+        z.avail_out = uInt(std::min<uint64_t>(out.size(), limit - total));
+        rc = inflate(&z, Z_NO_FLUSH);
+        total += z.next_out - out.data();
+        if (rc == Z_BUF_ERROR && z.avail_in == 0) break;  // the data ends early
+    }
+    inflateEnd(&z);
+    return total;
+}
+
+/// The size the stored bytes @p raw of a chunk decode to through the filters @p mask did not
+/// skip, for pipelines of deflate, shuffle and Fletcher-32; nullopt with any other filter
+/// (whose output size only HDF5 knows).
+std::optional<uint64_t> decodedSize(const std::vector<uint8_t>& raw, const Storage& st,
+                                    unsigned mask, uint64_t chunkBytes) {
+    uint64_t size = raw.size();
+    bool inflated = false;
+    for (int i = int(st.filterIds.size()) - 1; i >= 0; --i) {
+        if (mask & (1u << i)) continue;
+        const H5Z_filter_t id = st.filterIds[size_t(i)];
+        if (id == H5Z_FILTER_SHUFFLE) continue;
+        if (id == H5Z_FILTER_FLETCHER32 && !inflated) {
+            size = size < 4 ? 0 : size - 4;
+            continue;
+        }
+        if (id != H5Z_FILTER_DEFLATE || inflated) return std::nullopt;
+        std::vector<uint8_t> stream(raw.begin(), raw.begin() + std::ptrdiff_t(size));
+        size = inflatedSize(stream, chunkBytes + 1);
+        inflated = true;
+    }
+    return size;
+}
+
+/// Every chunk of z-layer @p layer must hold exactly the chunk's bytes once decoded: stored
+/// unfiltered (no filters, or all skipped), in at least that many bytes; deflated, inflating
+/// to exactly that many (HDF5 1.10 copies the chunk's size out of whatever the filters made).
 void checkChunkLayer(hid_t dataset, const Storage& st, hsize_t layer, const std::string& where) {
     const hsize_t* c = st.chunk.dims;
     const hsize_t chunkBytes = c[0] * c[1] * c[2] * st.valueBytes;
     const unsigned allSkipped = st.filters >= 32 ? ~0u : (1u << st.filters) - 1;
+    std::vector<uint8_t> raw;
     for (hsize_t y = 0; y < st.shape.dims[1]; y += c[1])
         for (hsize_t x = 0; x < st.shape.dims[2]; x += c[2]) {
             const hsize_t offset[3] = {layer * c[0], y, x};
@@ -239,10 +287,29 @@ void checkChunkLayer(hid_t dataset, const Storage& st, hsize_t layer, const std:
             hsize_t size = 0;
             if (H5Dget_chunk_info_by_coord(dataset, offset, &mask, &address, &size) < 0)
                 fail(ErrorCategory::Input, where, ": the chunk index is damaged", why());
-            const bool raw = st.filters == 0 || (mask & allSkipped) == allSkipped;
-            if (address != HADDR_UNDEF && raw && size < chunkBytes)
-                fail(ErrorCategory::Input, where, ": the chunk at (", offset[0], ", ", y, ", ", x,
-                     ") is stored in ", size, " bytes but holds ", chunkBytes);
+            if (address == HADDR_UNDEF) continue;  // never written: fill values
+            const std::string chunk = str("the chunk at (", offset[0], ", ", y, ", ", x, ")");
+            if (st.filters == 0 || (mask & allSkipped) == allSkipped) {
+                if (size < chunkBytes)
+                    fail(ErrorCategory::Input, where, ": ", chunk, " is stored in ", size,
+                         " bytes but holds ", chunkBytes);
+                continue;
+            }
+            // Compressed data is at most slightly larger than what it holds.
+            if (size > 2 * chunkBytes + 4096)
+                fail(ErrorCategory::Input, where, ": ", chunk, " is stored in ", size,
+                     " bytes for ", chunkBytes);
+            raw.resize(size_t(size));
+            uint32_t readMask = 0;
+            if (H5Dread_chunk(dataset, H5P_DEFAULT, offset, &readMask, raw.data()) < 0)
+                fail(ErrorCategory::Input, where, ": ", chunk, " cannot be read", why());
+            const auto decoded = decodedSize(raw, st, readMask, chunkBytes);
+            if (decoded && *decoded > chunkBytes)
+                fail(ErrorCategory::Input, where, ": ", chunk, " decodes to more than the ",
+                     chunkBytes, " bytes it holds");
+            if (decoded && *decoded < chunkBytes)
+                fail(ErrorCategory::Input, where, ": ", chunk, " decodes to ", *decoded,
+                     " bytes but holds ", chunkBytes);
         }
 }
 

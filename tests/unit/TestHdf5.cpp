@@ -8,6 +8,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 #include <hdf5.h>
+#include <zlib.h>
 
 namespace volcast {
 namespace {
@@ -121,7 +122,7 @@ TEST(Hdf5, DamagedFilesAndUnsupportedTypesGiveErrorsThatNameThem) {
     });
     EXPECT_THAT(cut, HasSubstr("cut.h5"));
 
-    // A damaged chunk: gzip fails to inflate it.
+    // A damaged chunk: it does not inflate to the chunk's bytes.
     std::string damaged = bytes;
     for (size_t i = bytes.size() - 2000; i < bytes.size() - 1000; ++i) damaged[i] = char(i);
     test::writeBytes(dir / "damaged.h5", damaged);
@@ -129,7 +130,7 @@ TEST(Hdf5, DamagedFilesAndUnsupportedTypesGiveErrorsThatNameThem) {
                     auto src = open((dir / "damaged.h5").string());
                     test::readAllPlanes(*src);
                 }),
-                HasSubstr("damaged.h5:/v: plane "));
+                HasSubstr("damaged.h5:/v: the chunk at ("));
 
     // A chunk stored unfiltered in fewer bytes than it holds: HDF5 1.10 would copy the chunk's
     // size out of the shorter buffer (found by FuzzHdf5 with the filter message gone). Written
@@ -173,6 +174,31 @@ TEST(Hdf5, DamagedFilesAndUnsupportedTypesGiveErrorsThatNameThem) {
     EXPECT_THAT(
         test::errorOf([&] { open(hugeChunks.string()); }),
         HasSubstr("huge-chunks.h5:/v: chunks of 1 x 40000 x 40000 for a dataset of 4 x 6 x 8"));
+
+    // A deflated chunk that inflates to fewer bytes than the chunk holds: HDF5 1.10 copies the
+    // chunk's size out of the shorter result (found by FuzzHdf5).
+    const fs::path shortDeflate = dir / "short-deflate.h5";
+    writeHdf5<uint16_t>(shortDeflate, {{"/v", H5T_NATIVE_USHORT, {4, 6, 8}, {2, 3, 4}, 6, {}}});
+    {
+        const hid_t file = H5Fopen(shortDeflate.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+        const hid_t ds = H5Dopen2(file, "/v", H5P_DEFAULT);
+        const uint16_t few[5] = {1, 2, 3, 4, 5};
+        uLongf size = compressBound(sizeof few);
+        std::vector<Bytef> deflated(size);
+        ASSERT_EQ(
+            compress2(deflated.data(), &size, reinterpret_cast<const Bytef*>(few), sizeof few, 6),
+            Z_OK);
+        const hsize_t offset[3] = {0, 3, 0};
+        EXPECT_GE(H5Dwrite_chunk(ds, H5P_DEFAULT, 0, offset, size, deflated.data()), 0);
+        H5Dclose(ds);
+        H5Fclose(file);
+    }
+    EXPECT_THAT(test::errorOf([&] {
+                    auto src = open(shortDeflate.string());
+                    test::readAllPlanes(*src);
+                }),
+                HasSubstr("short-deflate.h5:/v: the chunk at (0, 3, 0) decodes to 10 bytes but "
+                          "holds 48"));
 
     const fs::path strings = dir / "strings.h5";
     {
