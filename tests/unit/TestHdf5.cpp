@@ -37,6 +37,14 @@ std::unique_ptr<VolumeSource> open(const std::string& input, RawOptions raw = {}
 
 /// @p type is the file's type; @p memory the native type of T when the file's differs
 /// (big-endian files).
+/// The error of opening and reading all of @p input ("" when there is none).
+std::string readError(const std::string& input) {
+    return test::errorOf([&] {
+        auto src = open(input);
+        test::readAllPlanes(*src);
+    });
+}
+
 template <typename T>
 void expectRoundTrip(const fs::path& dir, const std::string& label, hid_t type, DType dtype,
                      std::vector<hsize_t> chunk, int gzip, hid_t memory = -1) {
@@ -116,20 +124,14 @@ TEST(Hdf5, DamagedFilesAndUnsupportedTypesGiveErrorsThatNameThem) {
     std::string bytes = test::fileBytes(whole);
     // Cut short: the header survives, the chunks at the end are gone.
     test::writeBytes(dir / "cut.h5", bytes.substr(0, bytes.size() / 2));
-    const std::string cut = test::errorOf([&] {
-        auto src = open((dir / "cut.h5").string());
-        test::readAllPlanes(*src);
-    });
+    const std::string cut = readError((dir / "cut.h5").string());
     EXPECT_THAT(cut, HasSubstr("cut.h5"));
 
     // A damaged chunk: it does not inflate to the chunk's bytes.
     std::string damaged = bytes;
     for (size_t i = bytes.size() - 2000; i < bytes.size() - 1000; ++i) damaged[i] = char(i);
     test::writeBytes(dir / "damaged.h5", damaged);
-    EXPECT_THAT(test::errorOf([&] {
-                    auto src = open((dir / "damaged.h5").string());
-                    test::readAllPlanes(*src);
-                }),
+    EXPECT_THAT(readError((dir / "damaged.h5").string()),
                 HasSubstr("damaged.h5:/v: the chunk at ("));
 
     // A chunk stored unfiltered in fewer bytes than it holds: HDF5 1.10 would copy the chunk's
@@ -146,10 +148,7 @@ TEST(Hdf5, DamagedFilesAndUnsupportedTypesGiveErrorsThatNameThem) {
         H5Dclose(ds);
         H5Fclose(file);
     }
-    EXPECT_THAT(test::errorOf([&] {
-                    auto src = open(shortChunk.string());
-                    test::readAllPlanes(*src);
-                }),
+    EXPECT_THAT(readError(shortChunk.string()),
                 HasSubstr("short-chunk.h5:/v: the chunk at (2, 3, 4) is stored in 10 bytes but "
                           "holds 48"));
 
@@ -193,10 +192,7 @@ TEST(Hdf5, DamagedFilesAndUnsupportedTypesGiveErrorsThatNameThem) {
         H5Dclose(ds);
         H5Fclose(file);
     }
-    EXPECT_THAT(test::errorOf([&] {
-                    auto src = open(shortDeflate.string());
-                    test::readAllPlanes(*src);
-                }),
+    EXPECT_THAT(readError(shortDeflate.string()),
                 HasSubstr("short-deflate.h5:/v: the chunk at (0, 3, 0) decodes to 10 bytes but "
                           "holds 48"));
 
