@@ -7,8 +7,13 @@
 #include <hdf5.h>
 #include <zlib.h>
 
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <mutex>
 #include <vector>
@@ -397,6 +402,81 @@ private:
     std::vector<uint8_t> mBytes;
 };
 
+/// A dataset opened and checked, with what volcast needs of it.
+struct Opened {
+    Hid file, dataset;
+    std::string name, where;
+    DatasetShape shape;
+    ReadType read{DType::UInt8, H5T_NATIVE_UCHAR};
+    Storage storage;
+    std::optional<std::array<double, 3>> stated;
+};
+
+Opened openDataset(const std::string& path, const std::string& asked) {
+    Opened o;
+    o.file = Hid(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
+    if (!o.file.valid()) fail(ErrorCategory::Input, path, ": not a readable HDF5 file", why());
+    o.name = chooseDataset(o.file.get(), asked, path);
+    o.where = path + ":" + o.name;
+    Hid probe(H5Dopen2(o.file.get(), o.name.c_str(), H5P_DEFAULT), H5Dclose);
+    if (!probe.valid())
+        fail(ErrorCategory::Input, o.where,
+             ": no such dataset (datasets: ", listed(datasetsOf(o.file.get()).described), ")");
+    o.shape = shapeOf(probe.get());
+    if (o.shape.rank != 3)
+        fail(ErrorCategory::Input, o.where, ": a dataset of rank ", o.shape.rank,
+             "; volcast reads 3D datasets (z, y, x)");
+    Hid type(H5Dget_type(probe.get()), H5Tclose);
+    o.read = readType(type.get(), o.where);
+    o.storage = storageOf(probe.get(), o.shape, type.get(), o.where);
+    o.stated = statedSpacing(probe.get(), o.where);
+    probe = Hid();
+    o.dataset = Hid(H5Dopen2(o.file.get(), o.name.c_str(),
+                             accessProperties(o.storage, size_t(dtypeSize(o.read.dtype))).get()),
+                    H5Dclose);
+    if (!o.dataset.valid()) fail(ErrorCategory::Input, o.where, ": cannot be opened", why());
+    return o;
+}
+
+/// HDF5 1.10 allocates what damaged sizes in a file's metadata say and dereferences the null
+/// of a failed allocation (found by FuzzHdf5: SIGSEGV in its metadata cache), and it takes no
+/// allocator. So a child process first opens the file, walks to the dataset and reads its
+/// whole chunk index: a crash there refuses the file; errors are left to the real open, which
+/// reports them itself.
+void probeInChild(const std::string& path, const std::string& asked) {
+    std::fflush(nullptr);
+    const pid_t pid = fork();
+    if (pid < 0) return;  // no child: the open goes on unprobed
+    if (pid == 0) {
+        try {
+            const Opened o = openDataset(path, asked);
+            if (o.storage.chunk.rank == 3)
+                for (hsize_t z = 0; z < o.shape.dims[0]; z += o.storage.chunk.dims[0])
+                    for (hsize_t y = 0; y < o.shape.dims[1]; y += o.storage.chunk.dims[1])
+                        for (hsize_t x = 0; x < o.shape.dims[2]; x += o.storage.chunk.dims[2]) {
+                            const hsize_t offset[3] = {z, y, x};
+                            unsigned mask = 0;
+                            haddr_t address = 0;
+                            hsize_t size = 0;
+                            H5Dget_chunk_info_by_coord(o.dataset.get(), offset, &mask, &address,
+                                                       &size);
+                        }
+        } catch (...) {
+        }
+        _exit(0);
+    }
+    int status = 0;
+    while (waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+    }
+    // The child exits 0 unless HDF5 crashed it (a signal, or a sanitizer's exit code).
+    if (WIFSIGNALED(status))
+        fail(ErrorCategory::Input, path, ": damaged: the HDF5 library crashed reading it (signal ",
+             WTERMSIG(status), ")");
+    if (WIFEXITED(status) && WEXITSTATUS(status) != 0)
+        fail(ErrorCategory::Input, path, ": damaged: the HDF5 library failed reading it (exit ",
+             WEXITSTATUS(status), ")");
+}
+
 }  // namespace
 
 bool isHdf5Input(const std::string& input) {
@@ -412,48 +492,28 @@ bool isHdf5Input(const std::string& input) {
 std::unique_ptr<VolumeSource> openHdf5(const std::string& input, const RawOptions& options) {
     quietErrors();
     const auto [path, asked] = splitInput(input);
-    Hid file(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
-    if (!file.valid()) fail(ErrorCategory::Input, path, ": not a readable HDF5 file", why());
-    const std::string name = chooseDataset(file.get(), asked, path);
-    const std::string where = path + ":" + name;
-    Hid probe(H5Dopen2(file.get(), name.c_str(), H5P_DEFAULT), H5Dclose);
-    if (!probe.valid())
-        fail(ErrorCategory::Input, where,
-             ": no such dataset (datasets: ", listed(datasetsOf(file.get()).described), ")");
-    const DatasetShape shape = shapeOf(probe.get());
-    if (shape.rank != 3)
-        fail(ErrorCategory::Input, where, ": a dataset of rank ", shape.rank,
-             "; volcast reads 3D datasets (z, y, x)");
-    Hid type(H5Dget_type(probe.get()), H5Tclose);
-    const ReadType read = readType(type.get(), where);
-    const Storage storage = storageOf(probe.get(), shape, type.get(), where);
-    const auto stated = statedSpacing(probe.get(), where);
-    probe = Hid();
-    Hid dataset(H5Dopen2(file.get(), name.c_str(),
-                         accessProperties(storage, size_t(dtypeSize(read.dtype))).get()),
-                H5Dclose);
-    if (!dataset.valid()) fail(ErrorCategory::Input, where, ": cannot be opened", why());
-
+    probeInChild(path, asked);
+    Opened o = openDataset(path, asked);
     VolumeInfo info;
-    info.dims = {int64_t(shape.dims[2]), int64_t(shape.dims[1]), int64_t(shape.dims[0])};
-    checkedVoxelCount(info.dims, where);
-    info.dtype = read.dtype;
-    if (stated) {
-        info.spacingMm = *stated;
+    info.dims = {int64_t(o.shape.dims[2]), int64_t(o.shape.dims[1]), int64_t(o.shape.dims[0])};
+    checkedVoxelCount(info.dims, o.where);
+    info.dtype = o.read.dtype;
+    if (o.stated) {
+        info.spacingMm = *o.stated;
         if (options.spacingMm)
-            logWarning(str(where, ": element_size_um states the spacing; --spacing is ignored"));
+            logWarning(str(o.where, ": element_size_um states the spacing; --spacing is ignored"));
     } else if (options.spacingMm) {
         info.spacingMm = *options.spacingMm;
     } else {
-        logWarning(str(where, ": no spacing stated: 1 mm assumed (pass --spacing X,Y,Z)"));
+        logWarning(str(o.where, ": no spacing stated: 1 mm assumed (pass --spacing X,Y,Z)"));
     }
     info.source = input;
-    info.name = fs::path(path).filename().string() + ":" + name;
+    info.name = fs::path(path).filename().string() + ":" + o.name;
     info.format = "hdf5";
-    info.metadata["hdf5Dataset"] = name;
+    info.metadata["hdf5Dataset"] = o.name;
     applyModality(info, options.modality);
-    return std::make_unique<Hdf5Source>(std::move(info), std::move(file), std::move(dataset), read,
-                                        storage, where);
+    return std::make_unique<Hdf5Source>(std::move(info), std::move(o.file), std::move(o.dataset),
+                                        o.read, o.storage, o.where);
 }
 
 }  // namespace volcast

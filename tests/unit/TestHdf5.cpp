@@ -213,6 +213,13 @@ TEST(Hdf5, DamagedFilesAndUnsupportedTypesGiveErrorsThatNameThem) {
     EXPECT_THAT(test::errorOf([&] { open(strings.string()); }),
                 HasSubstr("strings.h5:/names: a 4-byte non-numeric type"));
 
+    // Found by FuzzHdf5: a damaged local heap whose size HDF5 1.10 allocates, then uses the
+    // null of the failed allocation (SIGSEGV). The file is probed in a child process first.
+    const fs::path crasher =
+        fs::path(VOLCAST_SOURCE_DIR) / "tests/fuzz/regressions" / "hdf5-metadata-cache-null.h5";
+    EXPECT_THAT(test::errorOf([&] { openInput({crasher.string()}, InputOptions{}); }),
+                HasSubstr("hdf5-metadata-cache-null.h5: damaged: the HDF5 library crashed"));
+
     // Through the binary: a clear error, a non-zero exit, nothing written.
     test::expectConvertRefused(strings, dir / "s.volcast",
                                "strings.h5:/names: a 4-byte non-numeric type");
