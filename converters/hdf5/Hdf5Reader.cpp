@@ -175,6 +175,9 @@ std::string chooseDataset(hid_t file, const std::string& asked, const std::strin
          ":/path/to/dataset (datasets: ", listed(d.described), ")");
 }
 
+/// The most chunks a dataset may have (2^24: a 4096^3 volume in 16^3 chunks).
+constexpr double MAX_CHUNKS = double(1 << 24);
+
 /// How a dataset is stored, as far as volcast checks it: HDF5 1.10 copies a chunk or compact
 /// block of the size the dataset's shape says out of a buffer of the size the file says, so a
 /// damaged size reads past HDF5's buffer (found by FuzzHdf5) unless it is checked first.
@@ -219,7 +222,12 @@ Storage storageOf(hid_t dataset, const DatasetShape& shape, hid_t type, const st
             whole *= double(st.chunk.dims[a]);
             inside *= double(std::min(st.chunk.dims[a], shape.dims[a]));
         }
-        if (whole > 2 * inside + double(64 << 20))
+        // Every chunk is checked before it is read (checkChunkLayer): a damaged chunk shape
+        // must not make that billions of checks.
+        double chunks = 1;
+        for (int a = 0; a < 3; ++a)
+            chunks *= std::ceil(double(shape.dims[a]) / double(st.chunk.dims[a]));
+        if (whole > 2 * inside + double(64 << 20) || chunks > double(MAX_CHUNKS))
             fail(ErrorCategory::Input, where, ": chunks of ", st.chunk.dims[0], " x ",
                  st.chunk.dims[1], " x ", st.chunk.dims[2], " for a dataset of ", shape.dims[0],
                  " x ", shape.dims[1], " x ", shape.dims[2]);
@@ -450,17 +458,11 @@ void probeInChild(const std::string& path, const std::string& asked) {
     if (pid == 0) {
         try {
             const Opened o = openDataset(path, asked);
-            if (o.storage.chunk.rank == 3)
-                for (hsize_t z = 0; z < o.shape.dims[0]; z += o.storage.chunk.dims[0])
-                    for (hsize_t y = 0; y < o.shape.dims[1]; y += o.storage.chunk.dims[1])
-                        for (hsize_t x = 0; x < o.shape.dims[2]; x += o.storage.chunk.dims[2]) {
-                            const hsize_t offset[3] = {z, y, x};
-                            unsigned mask = 0;
-                            haddr_t address = 0;
-                            hsize_t size = 0;
-                            H5Dget_chunk_info_by_coord(o.dataset.get(), offset, &mask, &address,
-                                                       &size);
-                        }
+            if (o.storage.chunk.rank == 3) {  // counting the chunks walks the whole index
+                Hid space(H5Dget_space(o.dataset.get()), H5Sclose);
+                hsize_t count = 0;
+                H5Dget_num_chunks(o.dataset.get(), space.get(), &count);
+            }
         } catch (...) {
         }
         _exit(0);
