@@ -312,6 +312,10 @@ void checkChunkLayer(hid_t dataset, const Storage& st, hsize_t layer, const std:
             if (size > 2 * chunkBytes + 4096)
                 fail(ErrorCategory::Input, where, ": ", chunk, " is stored in ", size,
                      " bytes for ", chunkBytes);
+            // H5Dread_chunk sizes its copy by its own lookup: it must agree with the index's.
+            hsize_t readSize = 0;
+            if (H5Dget_chunk_storage_size(dataset, offset, &readSize) < 0 || readSize != size)
+                fail(ErrorCategory::Input, where, ": the chunk index is damaged at ", chunk, why());
             raw.resize(size_t(size));
             uint32_t readMask = 0;
             if (H5Dread_chunk(dataset, H5P_DEFAULT, offset, &readMask, raw.data()) < 0)
