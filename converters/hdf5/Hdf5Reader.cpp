@@ -285,7 +285,7 @@ std::optional<uint64_t> decodedSize(const std::vector<uint8_t>& raw, const Stora
 }
 
 /// Every chunk of z-layer @p layer must hold exactly the chunk's bytes once decoded: stored
-/// unfiltered (no filters, or all skipped), in at least that many bytes; deflated, inflating
+/// unfiltered (no filters, or all skipped), in exactly that many bytes; deflated, inflating
 /// to exactly that many (HDF5 1.10 copies the chunk's size out of whatever the filters made).
 void checkChunkLayer(hid_t dataset, const Storage& st, hsize_t layer, const std::string& where) {
     const hsize_t* c = st.chunk.dims;
@@ -303,7 +303,7 @@ void checkChunkLayer(hid_t dataset, const Storage& st, hsize_t layer, const std:
             if (address == HADDR_UNDEF) continue;  // never written: fill values
             const std::string chunk = str("the chunk at (", offset[0], ", ", y, ", ", x, ")");
             if (st.filters == 0 || (mask & allSkipped) == allSkipped) {
-                if (size < chunkBytes)
+                if (size != chunkBytes)  // HDF5 would allocate and read what the index says
                     fail(ErrorCategory::Input, where, ": ", chunk, " is stored in ", size,
                          " bytes but holds ", chunkBytes);
                 continue;
