@@ -199,6 +199,7 @@ volcast_module(converters
             converters/dicom/DicomReader.cpp converters/dicom/DicomFile.cpp converters/dicom/Csa.cpp
             converters/dicom/ElementWalk.cpp converters/dicom/Rle.cpp
             converters/dicom/Fragments.cpp converters/dicom/Codestream.cpp
+            converters/dicom/VolumeSplit.cpp
             converters/tiff/TiffReader.cpp converters/tiff/TiffMetadata.cpp
             converters/hdf5/Hdf5Reader.cpp
     PUBLIC volcast::store volcast::classify

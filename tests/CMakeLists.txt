@@ -9,6 +9,7 @@ add_executable(volcast_tests
     unit/TestTiff.cpp
     unit/TestHdf5.cpp
     unit/TestDicom.cpp
+    unit/TestDicom4D.cpp
     unit/TestStore.cpp
     unit/TestIntegrity.cpp
     unit/TestLeafFile.cpp

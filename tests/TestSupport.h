@@ -11,7 +11,9 @@
 #include <sys/wait.h>
 #include <unistd.h>
 #include <algorithm>
+#include <array>
 #include <atomic>
+#include <cmath>
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
@@ -122,6 +124,59 @@ inline std::vector<float> readAllPlanes(VolumeSource& source) {
     const auto& d = source.info().dims;
     std::vector<float> out(size_t(d[0] * d[1] * (d[2] - source.nextPlane())));
     source.readPlanes(d[2] - source.nextPlane(), out.data());
+    return out;
+}
+
+/// The world position (mm) of voxel (i, j, k): origin + direction * (spacing .* index).
+inline std::array<double, 3> worldPosition(const VolumeInfo& info, double i, double j, double k) {
+    const double idx[3] = {i * info.spacingMm[0], j * info.spacingMm[1], k * info.spacingMm[2]};
+    std::array<double, 3> p = info.originMm;
+    for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c) p[size_t(r)] += info.direction[size_t(r * 3 + c)] * idx[c];
+    return p;
+}
+
+/// How two volumes agree voxel by voxel at the same world positions.
+struct WorldComparison {
+    int64_t voxels = 0;       ///< voxels of a
+    double maxOffGridMm = 0;  ///< largest distance of a voxel of a from the nearest one of b
+    int64_t outside = 0;      ///< voxels of a whose nearest voxel is outside b
+    int64_t differing = 0;    ///< voxels where same(value in a, value in b) is false
+};
+
+/// Reads both sources whole and looks each voxel of @p a up at the nearest voxel of @p b (its
+/// index there from the inverse of b's direction x spacing, orthogonal up to rounding).
+inline WorldComparison compareAtWorldPositions(VolumeSource& a, VolumeSource& b,
+                                               const std::function<bool(float, float)>& same) {
+    const VolumeInfo& ia = a.info();
+    const VolumeInfo& ib = b.info();
+    const std::vector<float> va = readAllPlanes(a), vb = readAllPlanes(b);
+    WorldComparison out;
+    for (int64_t k = 0; k < ia.dims[2]; ++k)
+        for (int64_t j = 0; j < ia.dims[1]; ++j)
+            for (int64_t i = 0; i < ia.dims[0]; ++i, ++out.voxels) {
+                const auto p = worldPosition(ia, double(i), double(j), double(k));
+                int64_t idx[3];
+                bool inside = true;
+                for (int c = 0; c < 3; ++c) {
+                    double t = 0;
+                    for (int r = 0; r < 3; ++r)
+                        t += ib.direction[size_t(r * 3 + c)] *
+                             (p[size_t(r)] - ib.originMm[size_t(r)]);
+                    t /= ib.spacingMm[size_t(c)];
+                    idx[c] = std::llround(t);
+                    out.maxOffGridMm = std::max(
+                        out.maxOffGridMm, std::fabs(t - double(idx[c])) * ib.spacingMm[size_t(c)]);
+                    inside &= idx[c] >= 0 && idx[c] < ib.dims[size_t(c)];
+                }
+                if (!inside) {
+                    ++out.outside;
+                    continue;
+                }
+                const size_t na = size_t((k * ia.dims[1] + j) * ia.dims[0] + i);
+                const size_t nb = size_t((idx[2] * ib.dims[1] + idx[1]) * ib.dims[0] + idx[0]);
+                if (!same(va[na], vb[nb])) ++out.differing;
+            }
     return out;
 }
 

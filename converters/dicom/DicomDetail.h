@@ -15,6 +15,33 @@ namespace volcast::dicomdetail {
 
 using Vec3 = std::array<double, 3>;
 
+/// The tags that may tell the volumes of a multi-volume series apart (VolumeSplit.h), in the
+/// priority the split tries them. Classic images take them from the data set, enhanced
+/// multi-frame images from each frame's functional groups (the data set otherwise):
+///  - TemporalPosition: TemporalPositionIdentifier (0020,0100); TemporalPositionIndex
+///    (0020,9128) of the FrameContentSequence;
+///  - AcquisitionNumber: (0020,0012); FrameAcquisitionNumber (0020,9156);
+///  - Echo: EchoNumbers (0018,0086); EffectiveEchoTime (0018,9082) of the MREchoSequence;
+///  - BValue: DiffusionBValue (0018,9087), in the MRDiffusionSequence for enhanced images;
+///    else Siemens (0019,100C) or GE (0043,1039, first value, less its 10^9 flag);
+///  - GradientDirection: DiffusionGradientOrientation (0018,9089); else Siemens (0019,100E);
+///  - PhilipsPhase: Philips PhaseNumber (2001,1008) (multi-phase ASL);
+///  - PhilipsLabel: Philips label type (2005,1429) (ASL CONTROL and LABEL);
+///  - StackId: StackID (0020,9056).
+enum class VolumeTag : size_t {
+    TemporalPosition,
+    AcquisitionNumber,
+    Echo,
+    BValue,
+    GradientDirection,
+    PhilipsPhase,
+    PhilipsLabel,
+    StackId,
+    Count
+};
+/// The name of a volume tag in messages: "temporal position", "b-value", ...
+const char* volumeTagName(VolumeTag tag);
+
 /// The per-frame facts (one entry for a single-frame file). Enhanced multi-frame files take
 /// them from their per-frame, then shared functional groups, then the top-level data set.
 struct FrameInfo {
@@ -25,6 +52,10 @@ struct FrameInfo {
     double intercept = 0.0;
     std::string windowCenter;
     std::string windowWidth;
+    /// The values of the VolumeTag tags ("" when absent; several values joined by '\\').
+    std::array<std::string, size_t(VolumeTag::Count)> volumeTags;
+    /// DimensionIndexValues (0020,9157) of an enhanced frame, one entry per dimension.
+    std::vector<std::string> dimensionIndex;
 };
 
 enum class FileKind {
@@ -71,6 +102,9 @@ struct DicomFileHeader {
     /// enhanced per-frame PlanePositionSequence, or RTDOSE GridFrameOffsetVector).
     bool framePositionsKnown = false;
     std::vector<FrameInfo> frameInfo;  ///< frames entries
+    /// What each DimensionIndexValues entry indexes: the DimensionIndexPointer (0020,9165) of
+    /// the DimensionIndexSequence, "(2005,1429)"; "" when not given.
+    std::vector<std::string> dimensionPointers;
 
     /// Siemens mosaic (ImageType MOSAIC): the stored mosaicRows x mosaicColumns image holds
     /// frames tiles of rows x columns, mosaicGrid per row, left to right, top to bottom; each

@@ -41,6 +41,7 @@
 #include <mutex>
 #include <set>
 #include <streambuf>
+#include <type_traits>
 
 namespace fs = std::filesystem;
 
@@ -215,11 +216,14 @@ std::string trim(std::string s) {
 }
 
 /// The value of a text element, trimmed; "" when absent or empty.
-std::string text(const gdcm::DataSet& ds, uint16_t g, uint16_t e) {
-    const gdcm::DataElement* de = findElement(ds, g, e);
+std::string valueText(const gdcm::DataElement* de) {
     if (!de || !de->GetByteValue()) return "";
     const gdcm::ByteValue* bv = de->GetByteValue();
     return trim(std::string(bv->GetPointer(), bv->GetLength()));
+}
+
+std::string text(const gdcm::DataSet& ds, uint16_t g, uint16_t e) {
+    return valueText(findElement(ds, g, e));
 }
 
 /// A US/SS element (GDCM has already swapped big-endian files to native order).
@@ -429,6 +433,122 @@ void checkImageFitsFile(const DicomFileHeader& h) {
                     h.deflated ? " deflated" : ""));
 }
 
+// --- the tags that tell the volumes of a series apart (DicomDetail.h VolumeTag) -----------------
+
+const gdcm::DataElement* findPrivate(const gdcm::DataSet& ds, uint16_t g, uint16_t e,
+                                     const char* creator) {
+    const gdcm::PrivateTag t(g, e, creator);
+    if (!ds.FindDataElement(t)) return nullptr;
+    const gdcm::DataElement& de = ds.GetDataElement(t);
+    return de.IsEmpty() ? nullptr : &de;
+}
+
+/// A binary element of T values (FD, UL, US) as text, joined by '\\'; "" when absent or not
+/// a whole number of values.
+template <typename T>
+std::string binaryText(const gdcm::DataElement* de) {
+    if (!de || !de->GetByteValue()) return "";
+    const gdcm::ByteValue* bv = de->GetByteValue();
+    const size_t n = bv->GetLength() / sizeof(T);
+    if (n == 0 || bv->GetLength() % sizeof(T) != 0 || n > 64) return "";
+    std::string out;
+    for (size_t i = 0; i < n; ++i) {
+        T v;
+        std::memcpy(&v, bv->GetPointer() + i * sizeof(T), sizeof(T));
+        char buf[32];
+        if constexpr (std::is_floating_point_v<T>)
+            std::snprintf(buf, sizeof buf, "%.10g", double(v));
+        else
+            std::snprintf(buf, sizeof buf, "%llu", static_cast<unsigned long long>(v));
+        out += (i ? "\\" : "") + std::string(buf);
+    }
+    return out;
+}
+
+/// GE's b-value: the first value of (0043,1039), which may carry 10^9 as a flag.
+std::string geBValue(const gdcm::DataSet& ds) {
+    const std::string first =
+        splitValues(valueText(findPrivate(ds, 0x0043, 0x39, "GEMS_PARM_01")))[0];
+    double b = 0;
+    if (!parseDouble(first, b)) return first;
+    return std::to_string(int64_t(std::fmod(b, 1e9)));
+}
+
+/// The volume tags of a classic image (and the fallback for every frame of an enhanced one).
+void readVolumeTags(const gdcm::DataSet& ds, FrameInfo& fi) {
+    auto& t = fi.volumeTags;
+    t[size_t(VolumeTag::TemporalPosition)] = text(ds, 0x0020, 0x0100);
+    t[size_t(VolumeTag::AcquisitionNumber)] = text(ds, 0x0020, 0x0012);
+    t[size_t(VolumeTag::Echo)] = text(ds, 0x0018, 0x0086);
+    std::string& b = t[size_t(VolumeTag::BValue)];
+    b = binaryText<double>(findElement(ds, 0x0018, 0x9087));
+    if (b.empty()) b = valueText(findPrivate(ds, 0x0019, 0x0C, "SIEMENS MR HEADER"));
+    if (b.empty()) b = geBValue(ds);
+    std::string& g = t[size_t(VolumeTag::GradientDirection)];
+    g = binaryText<double>(findElement(ds, 0x0018, 0x9089));
+    if (g.empty()) g = binaryText<double>(findPrivate(ds, 0x0019, 0x0E, "SIEMENS MR HEADER"));
+    t[size_t(VolumeTag::PhilipsPhase)] =
+        valueText(findPrivate(ds, 0x2001, 0x08, "Philips Imaging DD 001"));
+    t[size_t(VolumeTag::PhilipsLabel)] =
+        valueText(findPrivate(ds, 0x2005, 0x29, "Philips MR Imaging DD 005"));
+    t[size_t(VolumeTag::StackId)] = text(ds, 0x0020, 0x9056);
+}
+
+void setIfGiven(std::string& tag, std::string value) {
+    if (!value.empty()) tag = std::move(value);
+}
+
+/// The volume tags an enhanced frame's functional group items give (own before shared).
+template <typename Macro>
+void readFrameVolumeTags(const Macro& macro,
+                         std::vector<gdcm::SmartPointer<gdcm::SequenceOfItems>>& keep,
+                         FrameInfo& fi) {
+    auto& t = fi.volumeTags;
+    for (const gdcm::DataSet* m : macro(0x0020, 0x9111))  // FrameContentSequence
+        if (m) {
+            setIfGiven(t[size_t(VolumeTag::TemporalPosition)],
+                       binaryText<uint32_t>(findElement(*m, 0x0020, 0x9128)));
+            setIfGiven(t[size_t(VolumeTag::AcquisitionNumber)],
+                       binaryText<uint16_t>(findElement(*m, 0x0020, 0x9156)));
+            setIfGiven(t[size_t(VolumeTag::StackId)], text(*m, 0x0020, 0x9056));
+            const std::string index = binaryText<uint32_t>(findElement(*m, 0x0020, 0x9157));
+            if (!index.empty()) fi.dimensionIndex = splitValues(index);
+            break;
+        }
+    for (const gdcm::DataSet* m : macro(0x0018, 0x9114))  // MREchoSequence
+        if (m) {
+            setIfGiven(t[size_t(VolumeTag::Echo)],
+                       binaryText<double>(findElement(*m, 0x0018, 0x9082)));
+            break;
+        }
+    for (const gdcm::DataSet* m : macro(0x0018, 0x9117))  // MRDiffusionSequence
+        if (m) {
+            setIfGiven(t[size_t(VolumeTag::BValue)],
+                       binaryText<double>(findElement(*m, 0x0018, 0x9087)));
+            if (const gdcm::DataSet* d = firstItem(m, 0x0018, 0x9076, keep))  // gradient direction
+                setIfGiven(t[size_t(VolumeTag::GradientDirection)],
+                           binaryText<double>(findElement(*d, 0x0018, 0x9089)));
+            break;
+        }
+}
+
+/// What each DimensionIndexValues entry indexes, from the DimensionIndexSequence.
+std::vector<std::string> dimensionPointers(
+    const gdcm::DataSet& ds, std::vector<gdcm::SmartPointer<gdcm::SequenceOfItems>>& keep) {
+    std::vector<std::string> out;
+    for (const gdcm::DataSet* item : items(ds, 0x0020, 0x9222, keep)) {
+        const gdcm::DataElement* de = findElement(*item, 0x0020, 0x9165);
+        uint16_t ge[2] = {0, 0};
+        if (de && de->GetByteValue() && de->GetByteValue()->GetLength() == 4) {
+            std::memcpy(ge, de->GetByteValue()->GetPointer(), 4);
+            out.push_back(tagName(ge[0], ge[1]));
+        } else {
+            out.emplace_back();
+        }
+    }
+    return out;
+}
+
 /// Fills the per-frame facts of @p h from the data set: enhanced functional groups first,
 /// then the top level (and GridFrameOffsetVector for RT Dose).
 void readFrames(DicomFileHeader& h, const gdcm::DataSet& ds) {
@@ -451,10 +571,12 @@ void readFrames(DicomFileHeader& h, const gdcm::DataSet& ds) {
         if (auto s = decimal(ds, 0x3004, 0x000E, "DoseGridScaling")) top.slope = *s;
     top.windowCenter = text(ds, 0x0028, 0x1050);
     top.windowWidth = text(ds, 0x0028, 0x1051);
+    readVolumeTags(ds, top);
     h.rescaleType = text(ds, 0x0028, 0x1054);
 
     h.frameInfo.assign(size_t(h.frames), top);
     if (enhanced) {
+        h.dimensionPointers = dimensionPointers(ds, keep);
         bool allPositions = true;
         for (int64_t f = 0; f < h.frames; ++f) {
             const gdcm::DataSet* own = perFrame.empty() ? nullptr : perFrame[size_t(f)];
@@ -463,6 +585,7 @@ void readFrames(DicomFileHeader& h, const gdcm::DataSet& ds) {
             auto macro = [&](uint16_t g, uint16_t e) -> std::array<const gdcm::DataSet*, 2> {
                 return {firstItem(own, g, e, keep), firstItem(shared, g, e, keep)};
             };
+            readFrameVolumeTags(macro, keep, fi);
             bool framePosition = false;
             for (const gdcm::DataSet* m : macro(0x0020, 0x9113))  // PlanePositionSequence
                 if (m && !framePosition)

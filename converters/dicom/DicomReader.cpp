@@ -3,6 +3,7 @@
 
 #include "converters/dicom/DicomReader.h"
 #include "converters/dicom/DicomDetail.h"
+#include "converters/dicom/VolumeSplit.h"
 
 #include "core/Error.h"
 #include "core/Log.h"
@@ -22,6 +23,7 @@
 #include <limits>
 #include <map>
 #include <numbers>
+#include <set>
 #include <sstream>
 
 namespace fs = std::filesystem;
@@ -85,14 +87,25 @@ bool sameOrientation(const std::optional<std::array<double, 6>>& a,
 
 // --- scan ----------------------------------------------------------------------------------------
 
-/// One image group: the files (or the frames of one file) of one volume.
+/// One slice of a volume: a frame of a file; file -1 is a filled gap.
+struct SliceRef {
+    int64_t file = -1;  // index into ScanData::headers
+    int64_t frame = 0;
+};
+
+/// One image group: the images of one series, orientation and matrix size, and the volumes
+/// they form (one, unless images share positions; VolumeSplit.h).
 struct VolumeGroup {
     std::string seriesUid;
     std::optional<std::array<double, 6>> orientation;
     int64_t rows = 0;
     int64_t columns = 0;
-    bool multiFrame = false;
+    /// A multi-frame file without frame positions: a group of its own, slices in file order.
+    bool framesInFileOrder = false;
     std::vector<size_t> headers;  // indices into ScanData::headers
+    std::vector<std::vector<SliceRef>> volumes;
+    std::vector<std::string> volumeLabels;  // each volume's key ("" for a single volume)
+    std::vector<std::string> splitBy;       // what tells the volumes apart
 };
 
 struct ScanData {
@@ -101,12 +114,6 @@ struct ScanData {
     std::map<std::string, std::vector<std::string>> badBySeries;
     std::vector<std::string> unknownSeriesBad;  // broken files that block every volume
     DicomScanResult result;
-};
-
-/// One slice of a volume: a frame of a file; file -1 is a filled gap.
-struct SliceRef {
-    int64_t file = -1;  // index into ScanData::headers
-    int64_t frame = 0;
 };
 
 struct Geometry {
@@ -158,13 +165,10 @@ struct SliceEntry {
     double s = 0.0;  // position along the normal
 };
 
-std::vector<SliceEntry> sliceEntries(const ScanData& sd, const VolumeGroup& g) {
+std::vector<SliceEntry> sliceEntries(const ScanData& sd, const VolumeGroup& g, size_t volume) {
     std::vector<SliceEntry> entries;
-    for (size_t hi : g.headers) {
-        const DicomFileHeader& h = sd.headers[hi];
-        for (int64_t f = 0; f < h.frames; ++f)
-            entries.push_back({SliceRef{int64_t(hi), f}, &h.frameInfo[size_t(f)], 0.0});
-    }
+    for (const SliceRef& s : g.volumes[volume])
+        entries.push_back({s, &sd.headers[size_t(s.file)].frameInfo[size_t(s.frame)], 0.0});
     return entries;
 }
 
@@ -278,7 +282,8 @@ std::vector<double> normalSteps(const ScanData& sd, const std::vector<SliceEntry
             fail(ErrorCategory::Input, label(sd, entries[k + 1].ref),
                  ": duplicate position: same slice position as ", label(sd, entries[k].ref), " ",
                  fmt(*entries[k].info->positionMm),
-                 " (several acquisitions, echoes or phases in one series?)");
+                 " (several acquisitions, echoes or phases in one series that no tag tells "
+                 "apart?)");
         ds.push_back(d);
     }
     return ds;
@@ -383,20 +388,152 @@ void placeVolume(const VolumeGroup& g, const SliceFrame& frame, const SliceAxis&
     if (geo.tiltDeg < 1e-4) geo.tiltDeg = 0.0;
 }
 
-/// The geometry of @p g (DICOM PS3.3 C.7.6.2); throws Error(Input) naming the files.
-Geometry computeGeometry(const ScanData& sd, const VolumeGroup& g, bool fillMissing) {
+/// The geometry of volume @p volume of @p g (DICOM PS3.3 C.7.6.2); throws Error(Input)
+/// naming the files.
+Geometry computeGeometry(const ScanData& sd, const VolumeGroup& g, size_t volume,
+                         bool fillMissing) {
     Geometry geo;
-    std::vector<SliceEntry> entries = sliceEntries(sd, g);
+    std::vector<SliceEntry> entries = sliceEntries(sd, g, volume);
     CHECK(!entries.empty());
     const DicomFileHeader& first = sd.headers[size_t(entries[0].ref.file)];
     setPixelSpacing(sd, entries, first, geo);
     const SliceFrame frame = sliceFrame(sd, entries, first, geo);
-    const bool multiFrameWithoutPositions = g.multiFrame && !first.framePositionsKnown;
-    const SliceAxis axis = (entries.size() == 1 || multiFrameWithoutPositions)
+    const SliceAxis axis = (entries.size() == 1 || g.framesInFileOrder)
                                ? axisFromHeader(entries, first, frame.normal, geo)
                                : axisFromPositions(sd, entries, frame.normal, fillMissing, geo);
     placeVolume(g, frame, axis, geo);
     return geo;
+}
+
+}  // namespace
+
+const char* dicomdetail::volumeTagName(VolumeTag tag) {
+    switch (tag) {
+        case VolumeTag::TemporalPosition:
+            return "temporal position";
+        case VolumeTag::AcquisitionNumber:
+            return "acquisition number";
+        case VolumeTag::Echo:
+            return "echo";
+        case VolumeTag::BValue:
+            return "b-value";
+        case VolumeTag::GradientDirection:
+            return "gradient direction";
+        case VolumeTag::PhilipsPhase:
+            return "Philips phase number";
+        case VolumeTag::PhilipsLabel:
+            return "Philips label type";
+        case VolumeTag::StackId:
+            return "stack ID";
+        case VolumeTag::Count:
+            break;
+    }
+    return "?";
+}
+
+namespace {
+
+/// The tags that may tell the images of @p images apart, in the order VolumeSplit.h tries
+/// them: the VolumeTag tags, each DimensionIndexValues entry, then the file of a multi-frame
+/// image (a multi-frame file that nothing else distinguishes is a volume of its own).
+std::vector<VolumeCandidate> volumeCandidates(const ScanData& sd,
+                                              const std::vector<SliceRef>& images) {
+    std::vector<VolumeCandidate> out;
+    auto frame = [&](const SliceRef& s) -> const FrameInfo& {
+        return sd.headers[size_t(s.file)].frameInfo[size_t(s.frame)];
+    };
+    for (size_t t = 0; t < size_t(VolumeTag::Count); ++t) {
+        VolumeCandidate c{volumeTagName(VolumeTag(t)), {}};
+        for (const SliceRef& s : images) c.values.push_back(frame(s).volumeTags[t]);
+        out.push_back(std::move(c));
+    }
+    size_t dimensions = 0;
+    for (const SliceRef& s : images)
+        dimensions = std::max(dimensions, frame(s).dimensionIndex.size());
+    for (size_t d = 0; d < dimensions; ++d) {
+        const auto& pointers = sd.headers[size_t(images[0].file)].dimensionPointers;
+        VolumeCandidate c{str("dimension index ", d + 1), {}};
+        if (d < pointers.size() && !pointers[d].empty()) c.name += " " + pointers[d];
+        for (const SliceRef& s : images) {
+            const auto& index = frame(s).dimensionIndex;
+            c.values.push_back(d < index.size() ? index[d] : "");
+        }
+        out.push_back(std::move(c));
+    }
+    VolumeCandidate file{"file", {}};
+    for (const SliceRef& s : images) {
+        const DicomFileHeader& h = sd.headers[size_t(s.file)];
+        file.values.push_back(h.frames > 1 ? fs::path(h.path).filename().string() : "");
+    }
+    out.push_back(std::move(file));
+    return out;
+}
+
+/// The volumes of @p g (VolumeSplit.h): one unless images share slice positions and tags tell
+/// them apart.
+void splitGroup(const ScanData& sd, VolumeGroup& g) {
+    std::vector<SliceRef> images;
+    for (size_t hi : g.headers)
+        for (int64_t f = 0; f < sd.headers[hi].frames; ++f) images.push_back({int64_t(hi), f});
+    const bool positions = std::all_of(images.begin(), images.end(), [&](const SliceRef& s) {
+        return bool(sd.headers[size_t(s.file)].frameInfo[size_t(s.frame)].positionMm);
+    });
+    if (g.framesInFileOrder || !positions || images.size() < 2) {
+        g.volumes = {images};
+        g.volumeLabels = {""};
+        return;
+    }
+    const auto o = g.orientation.value_or(std::array<double, 6>{1, 0, 0, 0, 1, 0});
+    const Vec3 normal = cross({o[0], o[1], o[2]}, {o[3], o[4], o[5]});
+    std::vector<double> along;
+    for (const SliceRef& s : images)
+        along.push_back(
+            dot(*sd.headers[size_t(s.file)].frameInfo[size_t(s.frame)].positionMm, normal));
+    const VolumeSplit split =
+        splitVolumes(along, volumeCandidates(sd, images), SPACING_ABSOLUTE_TOLERANCE_MM);
+    g.volumes.clear();
+    for (const auto& volume : split.volumes) {
+        g.volumes.emplace_back();
+        for (size_t i : volume) g.volumes.back().push_back(images[i]);
+    }
+    g.volumeLabels = split.labels;
+    g.splitBy = split.by;
+}
+
+/// What the scan reports of @p g: the dims of its first volume, the files of all, and the
+/// first geometry problem of any volume.
+DicomSeriesSummary summarize(const ScanData& sd, const VolumeGroup& g) {
+    const DicomFileHeader& h0 = sd.headers[g.headers[0]];
+    DicomSeriesSummary v;
+    v.seriesUid = g.seriesUid;
+    v.seriesNumber = h0.seriesNumber;
+    v.description = h0.seriesDescription;
+    v.modality = h0.modality;
+    v.orientation = g.orientation ? joinValues(g.orientation->data(), 6) : "";
+    if (auto it = sd.badBySeries.find(g.seriesUid); it != sd.badBySeries.end())
+        v.badFiles = it->second;
+    for (size_t hi : g.headers) v.slices += sd.headers[hi].frames;
+    v.volumeLabels = g.volumeLabels;
+    v.splitBy = g.splitBy;
+    std::set<std::string> listed;
+    for (size_t t = 0; t < g.volumes.size(); ++t) {
+        try {
+            const Geometry geo = computeGeometry(sd, g, t, false);
+            if (t == 0) v.dims = geo.dims;
+            for (const SliceRef& s : geo.slices)
+                if (s.file >= 0 && listed.insert(sd.headers[size_t(s.file)].path).second)
+                    v.files.push_back(sd.headers[size_t(s.file)].path);
+        } catch (const Error& e) {
+            if (v.problem.empty())
+                v.problem =
+                    g.volumes.size() > 1 ? str("volume ", t, ": ", e.message()) : e.message();
+            if (t == 0) v.dims = {g.columns, g.rows, int64_t(g.volumes[0].size())};
+            for (const SliceRef& s : g.volumes[t])
+                if (listed.insert(sd.headers[size_t(s.file)].path).second)
+                    v.files.push_back(sd.headers[size_t(s.file)].path);
+        }
+    }
+    return v;
 }
 
 ScanData scanInternal(const std::vector<std::string>& paths) {
@@ -430,17 +567,19 @@ ScanData scanInternal(const std::vector<std::string>& paths) {
                 break;
             case FileKind::Image: {
                 const auto& iop = h.frameInfo[0].orientation;
+                const bool inFileOrder = h.frames > 1 && !h.framePositionsKnown;
                 VolumeGroup* target = nullptr;
-                if (h.frames == 1)
+                if (!inFileOrder)
                     for (VolumeGroup& g : sd.groups)
-                        if (!g.multiFrame && g.seriesUid == h.seriesUid && g.rows == h.rows &&
-                            g.columns == h.columns && sameOrientation(g.orientation, iop)) {
+                        if (!g.framesInFileOrder && g.seriesUid == h.seriesUid &&
+                            g.rows == h.rows && g.columns == h.columns &&
+                            sameOrientation(g.orientation, iop)) {
                             target = &g;
                             break;
                         }
                 if (!target) {
-                    sd.groups.push_back(
-                        VolumeGroup{h.seriesUid, iop, h.rows, h.columns, h.frames > 1, {}});
+                    sd.groups.push_back(VolumeGroup{
+                        h.seriesUid, iop, h.rows, h.columns, inFileOrder, {}, {}, {}, {}});
                     target = &sd.groups.back();
                 }
                 target->headers.push_back(i);
@@ -471,30 +610,9 @@ ScanData scanInternal(const std::vector<std::string>& paths) {
                          return sd.headers[a.headers[0]].path < sd.headers[b.headers[0]].path;
                      });
 
-    for (const VolumeGroup& g : sd.groups) {
-        const DicomFileHeader& h0 = sd.headers[g.headers[0]];
-        DicomSeriesSummary v;
-        v.seriesUid = g.seriesUid;
-        v.seriesNumber = h0.seriesNumber;
-        v.description = h0.seriesDescription;
-        v.modality = h0.modality;
-        v.orientation = g.orientation ? joinValues(g.orientation->data(), 6) : "";
-        if (auto it = sd.badBySeries.find(g.seriesUid); it != sd.badBySeries.end())
-            v.badFiles = it->second;
-        for (size_t hi : g.headers) v.slices += sd.headers[hi].frames;
-        try {
-            const Geometry geo = computeGeometry(sd, g, false);
-            v.dims = geo.dims;
-            for (const SliceRef& s : geo.slices)
-                if (s.file >= 0 &&
-                    (v.files.empty() || v.files.back() != sd.headers[size_t(s.file)].path))
-                    v.files.push_back(sd.headers[size_t(s.file)].path);
-        } catch (const Error& e) {
-            v.problem = e.message();
-            v.dims = {g.columns, g.rows, v.slices};
-            for (size_t hi : g.headers) v.files.push_back(sd.headers[hi].path);
-        }
-        r.volumes.push_back(std::move(v));
+    for (VolumeGroup& g : sd.groups) {
+        splitGroup(sd, g);
+        r.volumes.push_back(summarize(sd, g));
     }
     return sd;
 }
@@ -718,6 +836,35 @@ bool looksLikeDicom(const std::string& path) {
     return in.read(buf, sizeof buf) && std::memcmp(buf + 128, "DICM", 4) == 0;
 }
 
+namespace {
+
+std::string joined(const std::vector<std::string>& parts, const char* separator) {
+    std::string out;
+    for (const auto& p : parts) out += (out.empty() ? "" : separator) + p;
+    return out;
+}
+
+std::string dimsText(const std::array<int64_t, 3>& d) {
+    return str(d[0], "x", d[1], "x", d[2]);
+}
+
+/// "4D: 16 volumes of 64x64x8 by temporal position (0: temporal position 1, ...)".
+std::string fourDLine(const DicomSeriesSummary& v) {
+    const size_t n = v.volumeCount();
+    std::string which;
+    for (size_t t = 0; t < n; ++t) {
+        if (t == 4 && n > 6) {
+            which += ", ...";
+            t = n - 1;
+        }
+        which += str(t ? "; " : "", t, ": ", v.volumeLabels[t]);
+    }
+    return str("4D: ", n, " volumes of ", dimsText(v.dims), " by ", joined(v.splitBy, " and "),
+               " (", which, ")");
+}
+
+}  // namespace
+
 std::string describeDicomScan(const DicomScanResult& scan) {
     std::ostringstream os;
     if (!scan.volumes.empty()) {
@@ -731,17 +878,23 @@ std::string describeDicomScan(const DicomScanResult& scan) {
             const auto& v = scan.volumes[i];
             os << std::left << std::setw(4) << i << std::setw(int(uidWidth) + 2) << v.seriesUid
                << std::setw(8) << (v.seriesNumber.empty() ? "-" : v.seriesNumber) << std::setw(10)
-               << (v.modality.empty() ? "-" : v.modality) << std::setw(16)
-               << str(v.dims[0], "x", v.dims[1], "x", v.dims[2]) << std::setw(8) << v.slices
-               << v.description << "\n";
+               << (v.modality.empty() ? "-" : v.modality) << std::setw(16) << dimsText(v.dims)
+               << std::setw(8) << v.slices << v.description << "\n";
+            if (v.volumeCount() > 1) os << "    " << fourDLine(v) << "\n";
             if (!v.problem.empty()) os << "    problem: " << v.problem << "\n";
             for (const auto& b : v.badFiles) os << "    bad slice: " << b << "\n";
         }
     }
-    os << scan.files << (scan.files == 1 ? " file: " : " files: ") << scan.volumes.size()
-       << " volume" << (scan.volumes.size() == 1 ? "" : "s") << ", " << scan.nonDicomFiles
-       << " not DICOM, " << scan.nonImageObjects << " without pixel data (SR, RTSTRUCT, ...), "
-       << scan.skipped.size() << " unsupported, " << scan.broken.size() << " broken\n";
+    size_t volumes = 0, fourD = 0;
+    for (const auto& v : scan.volumes) {
+        volumes += v.volumeCount();
+        fourD += v.volumeCount() > 1;
+    }
+    os << scan.files << (scan.files == 1 ? " file: " : " files: ") << volumes << " volume"
+       << (volumes == 1 ? "" : "s") << (fourD ? str(" (", fourD, " 4D series)") : "") << ", "
+       << scan.nonDicomFiles << " not DICOM, " << scan.nonImageObjects
+       << " without pixel data (SR, RTSTRUCT, ...), " << scan.skipped.size() << " unsupported, "
+       << scan.broken.size() << " broken\n";
     for (const auto& s : scan.skipped) os << "  unsupported: " << s << "\n";
     for (const auto& s : scan.broken) os << "  broken: " << s << "\n";
     return os.str();
@@ -794,6 +947,21 @@ size_t chooseVolume(const std::vector<std::string>& paths, const DicomScanResult
              " volumes (mixed orientations or matrix sizes); choose one by #:\n",
              describeDicomScan(r));
     return matches[0];
+}
+
+/// The volume of a 4D series to open: the one --volume names; none is needed for a 3D one.
+size_t chooseTimePoint(const std::vector<std::string>& paths, const DicomSeriesSummary& v,
+                       std::optional<int64_t> volume) {
+    const int64_t n = int64_t(v.volumeCount());
+    if (!volume && n > 1)
+        fail(ErrorCategory::Usage, joinPaths(paths), ": series ",
+             v.seriesNumber.empty() ? v.seriesUid : v.seriesNumber, " is ", fourDLine(v),
+             ": pick one with ", optionName("volume"), " T (0..", n - 1, ")");
+    const int64_t t = volume.value_or(0);
+    if (t < 0 || t >= n)
+        fail(ErrorCategory::Usage, joinPaths(paths), ": ", optionName("volume"), " ", t,
+             " is not one of its ", n, n == 1 ? " volume" : " volumes", " (0..", n - 1, ")");
+    return size_t(t);
 }
 
 std::string countOf(size_t n, const char* one, const char* many) {
@@ -1005,8 +1173,9 @@ std::unique_ptr<VolumeSource> openDicom(const std::vector<std::string>& paths,
     const VolumeGroup& group = sd.groups[chosen];
     logIgnored(paths, r);
     checkBadSlices(sd, summary, options.skipBadSlices);
+    const size_t volume = chooseTimePoint(paths, summary, options.volume);
 
-    const Geometry geo = computeGeometry(sd, group, options.fillMissingSlices);
+    const Geometry geo = computeGeometry(sd, group, volume, options.fillMissingSlices);
     for (const auto& w : geo.warnings) logWarning(w);
     if (geo.filled > 0)
         logWarning(str(summary.files.front(), ": ", geo.filled,
@@ -1016,6 +1185,9 @@ std::unique_ptr<VolumeSource> openDicom(const std::vector<std::string>& paths,
     const DType dtype = outputDType(values);
     const OutputMapping mapping = outputMapping(dtype, values);
     VolumeInfo info = volumeInfo(paths, group, geo, values, dtype);
+    if (group.volumes.size() > 1)
+        info.metadata["volume"] =
+            str(volume, " of ", group.volumes.size(), " (4D: ", group.volumeLabels[volume], ")");
     return makeSource(sd, geo, std::move(info), mapping, values.fillValue, options);
 }
 

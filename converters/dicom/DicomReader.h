@@ -59,28 +59,36 @@
 #include <array>
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
 namespace volcast {
 
-/// One volume found by scanDicom: the images of one series with one orientation and matrix
-/// size (a multi-frame file is a volume of its own).
+/// What scanDicom found of one series with one orientation and matrix size (a multi-frame file
+/// without frame positions is one of its own): a volume, or the volumes of a 4D series.
 struct DicomSeriesSummary {
     std::string seriesUid;
     std::string seriesNumber;
     std::string description;  ///< SeriesDescription
     std::string modality;
-    std::array<int64_t, 3> dims{0, 0, 0};  ///< columns, rows, slices (missing slices included
-                                           ///< only when filled)
-    int64_t slices = 0;                    ///< images (files, or frames of a multi-frame file)
-    std::vector<std::string> files;        ///< in slice order; a multi-frame file once
+    std::array<int64_t, 3> dims{0, 0, 0};  ///< columns, rows, slices of the (first) volume
+                                           ///< (missing slices included only when filled)
+    int64_t slices = 0;                    ///< images (files, or frames of multi-frame files)
+    std::vector<std::string> files;        ///< in volume, then slice order; each file once
+    /// One entry per volume: its key, "temporal position 3" ("" when there is one volume).
+    std::vector<std::string> volumeLabels;
+    /// What tells the volumes apart ("temporal position", "Philips label type"); empty when
+    /// there is one volume.
+    std::vector<std::string> splitBy;
     std::string orientation;               ///< ImageOrientationPatient, "1\0\0\0\1\0"
     /// Files of this series that are corrupt or inconsistent ("file: reason"); openDicom
     /// refuses the volume while there are any, unless DicomOptions::skipBadSlices.
     std::vector<std::string> badFiles;
-    /// The geometry problem openDicom would report with default options, "" when none.
+    /// The geometry problem openDicom would report with default options, "" when none
+    /// ("volume T: ..." for the first volume of a 4D series that has one).
     std::string problem;
+    size_t volumeCount() const { return volumeLabels.empty() ? 1 : volumeLabels.size(); }
 };
 
 /// What scanDicom found. Unsupported and non-image objects never stop a conversion.
@@ -97,14 +105,21 @@ struct DicomScanResult {
 };
 
 /// Scans files and folders (recursively, in parallel, headers only); groups images by
-/// SeriesInstanceUID, then by ImageOrientationPatient and Rows/Columns. Never throws for bad
-/// content (that lands in the result); throws Error(Io) when a path does not exist.
+/// SeriesInstanceUID, then by ImageOrientationPatient and Rows/Columns. Images of a group that
+/// share slice positions form several volumes when their tags tell them apart (a 4D series:
+/// time points, ASL label and control, echoes, diffusion directions; the rule and the tags are
+/// in dicom/VolumeSplit.h and dicom/DicomDetail.h VolumeTag), ordered by those tags. Never
+/// throws for bad content (that lands in the result); throws Error(Io) when a path does not
+/// exist.
 DicomScanResult scanDicom(const std::vector<std::string>& paths);
 
 struct DicomOptions {
     /// SeriesInstanceUID, or an index into DicomScanResult::volumes (as describeDicomScan
     /// numbers them); empty: the only volume found.
     std::string series;
+    /// The volume of a 4D series (0 is the first, in the order of its tags); required when the
+    /// series has several. A 3D series has volume 0 only.
+    std::optional<int64_t> volume;
     /// Leave out bad slices (logWarning names each) instead of failing. Files bad in their
     /// header or truncated are dropped before the geometry checks, so a dropped interior
     /// slice is then a missing slice; a slice whose pixel data fails to decode while streaming
@@ -121,10 +136,12 @@ struct DicomOptions {
 };
 
 /// Opens one volume for streaming. Throws Error(Input) naming the file and the problem: no
-/// images (with the reason of a single unsupported or broken file), several volumes and none
-/// chosen (listing them), bad slices (unless skipBadSlices), geometry problems; Error(Io) when
-/// a path does not exist. readPlanes() throws Error(Input) naming the file whose pixel data
-/// cannot be decoded (unless skipBadSlices).
+/// images (with the reason of a single unsupported or broken file), several series or groups
+/// and none chosen (listing them), bad slices (unless skipBadSlices), geometry problems;
+/// Error(Usage) for a 4D series without DicomOptions::volume, or a volume it does not have
+/// (saying how many there are); Error(Io) when a path does not exist. A volume of a 4D series
+/// has the metadata "volume" = "T of N (4D: LABEL)". readPlanes() throws Error(Input) naming the
+/// file whose pixel data cannot be decoded (unless skipBadSlices).
 std::unique_ptr<VolumeSource> openDicom(const std::vector<std::string>& paths,
                                         const DicomOptions& options = {});
 

@@ -105,14 +105,7 @@ void writeFixture(const fs::path& path, const Fixture& f) {
     ASSERT_TRUE(fs::exists(path)) << path;
 }
 
-/// The world position (mm, LPS) of voxel (i, j, k) of @p info.
-std::array<double, 3> world(const VolumeInfo& info, double i, double j, double k) {
-    const double idx[3] = {i * info.spacingMm[0], j * info.spacingMm[1], k * info.spacingMm[2]};
-    std::array<double, 3> p = info.originMm;
-    for (int r = 0; r < 3; ++r)
-        for (int c = 0; c < 3; ++c) p[size_t(r)] += info.direction[size_t(r * 3 + c)] * idx[c];
-    return p;
-}
+constexpr auto world = test::worldPosition;
 
 void expectFixture(const fs::path& path, const Fixture& f, int64_t volume = 0) {
     SCOPED_TRACE(path.string());
@@ -311,37 +304,13 @@ void expectDcm2niixMatchesDicom(const std::string& series) {
     ASSERT_EQ(r.exitCode, 0) << "dcm2niix (tools/setup.sh installs it): " << r.output;
     auto nifti = openInput({(dir / "out.nii.gz").string()}, {});
     auto dicom = openInput({(test::dataDir() / series).string()}, {});
-    const VolumeInfo& a = dicom->info();
-    const VolumeInfo& b = nifti->info();
-    ASSERT_EQ(a.dims[0] * a.dims[1] * a.dims[2], b.dims[0] * b.dims[1] * b.dims[2]);
-    const std::vector<float> va = test::readAllPlanes(*dicom), vb = test::readAllPlanes(*nifti);
-    // Voxel (i, j, k) of the DICOM volume lies at a voxel of the NIfTI one: its index there
-    // from the inverse of b's (direction x spacing), which is orthogonal up to rounding.
-    double maxOffGrid = 0;
-    int64_t differing = 0;
-    for (int64_t k = 0; k < a.dims[2]; ++k)
-        for (int64_t j = 0; j < a.dims[1]; ++j)
-            for (int64_t i = 0; i < a.dims[0]; ++i) {
-                const auto p = world(a, double(i), double(j), double(k));
-                int64_t idx[3];
-                for (int c = 0; c < 3; ++c) {
-                    double t = 0;
-                    for (int r = 0; r < 3; ++r)
-                        t +=
-                            b.direction[size_t(r * 3 + c)] * (p[size_t(r)] - b.originMm[size_t(r)]);
-                    t /= b.spacingMm[size_t(c)];
-                    idx[c] = std::llround(t);
-                    maxOffGrid = std::max(maxOffGrid,
-                                          std::fabs(t - double(idx[c])) * b.spacingMm[size_t(c)]);
-                    ASSERT_GE(idx[c], 0);
-                    ASSERT_LT(idx[c], b.dims[size_t(c)]);
-                }
-                const size_t na = size_t((k * a.dims[1] + j) * a.dims[0] + i);
-                const size_t nb = size_t((idx[2] * b.dims[1] + idx[1]) * b.dims[0] + idx[0]);
-                if (va[na] != vb[nb]) ++differing;
-            }
-    EXPECT_LT(maxOffGrid, 1e-3);  // mm
-    EXPECT_EQ(differing, 0);
+    ASSERT_EQ(dicom->info().dims[0] * dicom->info().dims[1] * dicom->info().dims[2],
+              nifti->info().dims[0] * nifti->info().dims[1] * nifti->info().dims[2]);
+    const test::WorldComparison c =
+        test::compareAtWorldPositions(*dicom, *nifti, [](float x, float y) { return x == y; });
+    EXPECT_EQ(c.outside, 0);
+    EXPECT_LT(c.maxOffGridMm, 1e-3);
+    EXPECT_EQ(c.differing, 0);
 }
 
 TEST(Nifti, Dcm2niixOutputOfRealSeriesMatchesTheDicomFiles) {

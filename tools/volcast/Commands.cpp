@@ -100,6 +100,7 @@ DicomOptions dicomOptions(const Args& a) {
     o.series = a.getOr("series", "");
     o.skipBadSlices = a.has("skip-bad-slices");
     o.fillMissingSlices = a.has("fill-missing-slices");
+    if (a.has("volume")) o.volume = parseInteger(a.get("volume"), "--volume");
     return o;
 }
 
@@ -819,7 +820,7 @@ const std::vector<CommandSpec>& commands() {
              {"slice-range", 0, "FIRST:LAST",
               "slice stack, TIFF pattern: file numbers (default: detected)"},
              {"modality", 0, "CT|MR|...", "raw, TIFF, HDF5: modality metadata (CT implies HU)"},
-             {"volume", 0, "T", "4D NIfTI: the volume to convert (0 is the first)"},
+             {"volume", 0, "T", "4D NIfTI or DICOM series: the volume to convert (0 is the first)"},
              {"series", 0, "UID|N", "DICOM: the volume to convert when several are found"},
              {"skip-bad-slices", 0, "", "DICOM: leave out corrupt slices (reported)"},
              {"fill-missing-slices", 0, "", "DICOM: fill missing slices with the background"},
@@ -851,7 +852,7 @@ const std::vector<CommandSpec>& commands() {
          "Describe a brick store, an input file (MetaImage, NRRD, NIfTI, TIFF, HDF5) before "
          "conversion, "
          "or "
-         "list the volumes of a DICOM folder.",
+         "list the volumes of a DICOM folder (4D series: their count and what tells them apart).",
          "volcast info STORE|FILE|DICOM_DIR [--json]",
          withCommon({{"json", 0, "", "machine-readable output (the manifest, without chunk lists)"},
                      {"volume", 0, "T", "4D NIfTI: the volume to describe (default 0)"}}),

@@ -1,0 +1,149 @@
+// Splitting a series' images into volumes by the tags that tell them apart (VolumeSplit.h).
+
+#include "converters/dicom/VolumeSplit.h"
+
+#include <algorithm>
+#include <cerrno>
+#include <cmath>
+#include <cstdlib>
+#include <map>
+#include <numeric>
+#include <optional>
+#include <unordered_map>
+#include <unordered_set>
+
+namespace volcast::dicomdetail {
+
+namespace {
+
+std::optional<double> number(const std::string& s) {
+    if (s.empty()) return std::nullopt;
+    char* end = nullptr;
+    errno = 0;
+    const double v = std::strtod(s.c_str(), &end);
+    if (end != s.c_str() + s.size() || errno != 0 || !std::isfinite(v)) return std::nullopt;
+    return v;
+}
+
+std::vector<std::string> components(const std::string& s) {
+    std::vector<std::string> out;
+    size_t start = 0;
+    while (true) {
+        const size_t end = s.find('\\', start);
+        out.push_back(s.substr(start, end == std::string::npos ? end : end - start));
+        if (end == std::string::npos) return out;
+        start = end + 1;
+    }
+}
+
+int compareComponent(const std::string& a, const std::string& b) {
+    const auto na = number(a), nb = number(b);
+    if (na && nb) return *na < *nb ? -1 : *na > *nb ? 1 : 0;
+    if (na || nb) return na ? -1 : 1;  // numbers first
+    return a.compare(b) < 0 ? -1 : a.compare(b) > 0 ? 1 : 0;
+}
+
+/// Cluster index of each image: positions within the tolerance of their neighbour share one.
+std::vector<size_t> positionClusters(const std::vector<double>& positions, double tolerance) {
+    std::vector<size_t> order(positions.size());
+    std::iota(order.begin(), order.end(), size_t(0));
+    std::stable_sort(order.begin(), order.end(),
+                     [&](size_t a, size_t b) { return positions[a] < positions[b]; });
+    std::vector<size_t> cluster(positions.size(), 0);
+    size_t id = 0;
+    for (size_t r = 1; r < order.size(); ++r) {
+        if (!(positions[order[r]] - positions[order[r - 1]] < tolerance)) ++id;
+        cluster[order[r]] = id;
+    }
+    return cluster;
+}
+
+/// Distinct (cluster, key) pairs and distinct keys.
+std::pair<size_t, size_t> distinctCounts(const std::vector<size_t>& cluster,
+                                         const std::vector<std::string>& keys) {
+    std::unordered_set<std::string> pairs, distinctKeys;
+    for (size_t i = 0; i < keys.size(); ++i) {
+        pairs.insert(std::to_string(cluster[i]) + '\x1f' + keys[i]);
+        distinctKeys.insert(keys[i]);
+    }
+    return {pairs.size(), distinctKeys.size()};
+}
+
+size_t largestCluster(const std::vector<size_t>& cluster) {
+    std::unordered_map<size_t, size_t> count;
+    size_t most = 0;
+    for (size_t c : cluster) most = std::max(most, ++count[c]);
+    return most;
+}
+
+/// The chosen candidates' indices (in priority order), or none when they cannot separate
+/// every shared position.
+std::vector<size_t> chooseKey(const std::vector<size_t>& cluster,
+                              const std::vector<VolumeCandidate>& candidates) {
+    const size_t n = cluster.size();
+    const size_t mostAtOnePosition = largestCluster(cluster);
+    std::vector<std::string> keys(n);
+    size_t separated = distinctCounts(cluster, keys).first;
+    std::vector<size_t> chosen;
+    for (size_t c = 0; c < candidates.size() && separated < n; ++c) {
+        std::vector<std::string> trial = keys;
+        for (size_t i = 0; i < n; ++i) trial[i] += '\x1e' + candidates[c].values[i];
+        const auto [pairs, volumes] = distinctCounts(cluster, trial);
+        if (pairs <= separated || volumes > mostAtOnePosition) continue;
+        keys = std::move(trial);
+        separated = pairs;
+        chosen.push_back(c);
+    }
+    if (separated < n) chosen.clear();
+    return chosen;
+}
+
+}  // namespace
+
+int compareKeyValues(const std::string& a, const std::string& b) {
+    const auto ca = components(a), cb = components(b);
+    for (size_t i = 0; i < ca.size() && i < cb.size(); ++i)
+        if (const int c = compareComponent(ca[i], cb[i])) return c;
+    return ca.size() < cb.size() ? -1 : ca.size() > cb.size() ? 1 : 0;
+}
+
+VolumeSplit splitVolumes(const std::vector<double>& positionMm,
+                         const std::vector<VolumeCandidate>& candidates, double toleranceMm) {
+    const size_t n = positionMm.size();
+    VolumeSplit out;
+    const std::vector<size_t> cluster = positionClusters(positionMm, toleranceMm);
+    const std::vector<size_t> chosen =
+        largestCluster(cluster) > 1 ? chooseKey(cluster, candidates) : std::vector<size_t>{};
+    if (chosen.empty()) {
+        out.volumes.emplace_back(n);
+        std::iota(out.volumes[0].begin(), out.volumes[0].end(), size_t(0));
+        out.labels.emplace_back();
+        return out;
+    }
+    for (size_t c : chosen) out.by.push_back(candidates[c].name);
+
+    // Images of one key, in image order; volumes ordered by their key values.
+    std::map<std::vector<std::string>, std::vector<size_t>> byKey;
+    for (size_t i = 0; i < n; ++i) {
+        std::vector<std::string> key;
+        for (size_t c : chosen) key.push_back(candidates[c].values[i]);
+        byKey[key].push_back(i);
+    }
+    std::vector<std::pair<std::vector<std::string>, std::vector<size_t>>> volumes(byKey.begin(),
+                                                                                  byKey.end());
+    std::stable_sort(volumes.begin(), volumes.end(), [](const auto& a, const auto& b) {
+        for (size_t k = 0; k < a.first.size(); ++k)
+            if (const int c = compareKeyValues(a.first[k], b.first[k])) return c < 0;
+        return false;
+    });
+    for (auto& [key, images] : volumes) {
+        std::string label;
+        for (size_t k = 0; k < key.size(); ++k)
+            label += (k ? ", " : "") + out.by[k] + " " + (key[k].empty() ? "(none)" : key[k]);
+        out.labels.push_back(std::move(label));
+        out.volumes.push_back(std::move(images));
+    }
+    return out;
+}
+
+}  // namespace volcast::dicomdetail
