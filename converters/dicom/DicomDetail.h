@@ -121,6 +121,11 @@ struct DicomFileHeader {
     int64_t storedMax() const;
 };
 
+/// The values of a multi-valued DICOM string (split at '\\', each trimmed; one "" for "").
+std::vector<std::string> splitValues(const std::string& s);
+/// A whole string as a finite number.
+bool parseDouble(const std::string& s, double& out);
+
 /// Routes gdcm::Trace into our log (verbose, prefixed with the file being read) once per
 /// process, so that GDCM's warnings never reach stderr directly. Idempotent, thread-safe.
 void installGdcmTrace();

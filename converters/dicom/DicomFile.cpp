@@ -235,6 +235,8 @@ std::optional<int64_t> binary16(const gdcm::DataSet& ds, uint16_t g, uint16_t e,
     return isSigned ? int64_t(int16_t(u)) : int64_t(u);
 }
 
+}  // namespace
+
 std::vector<std::string> splitValues(const std::string& s) {
     std::vector<std::string> out;
     size_t start = 0;
@@ -254,6 +256,8 @@ bool parseDouble(const std::string& s, double& out) {
     out = std::strtod(s.c_str(), &end);
     return end == s.c_str() + s.size() && errno == 0 && std::isfinite(out);
 }
+
+namespace {
 
 /// A DS element with exactly @p N values; nullopt when absent or empty, Bad otherwise.
 template <size_t N>
@@ -443,14 +447,24 @@ const gdcm::DataElement* findPrivate(const gdcm::DataSet& ds, uint16_t g, uint16
     return de.IsEmpty() ? nullptr : &de;
 }
 
-/// A binary element of T values (FD, UL, US) as text, joined by '\\'; "" when absent or not
-/// a whole number of values.
+/// Volume tag values longer than this count as absent: real ones are short (a number, a
+/// direction, CONTROL), and every frame keeps a copy of its values.
+constexpr size_t VOLUME_TAG_MAX_BYTES = 64;
+constexpr size_t VOLUME_TAG_MAX_VALUES = 16;
+
+std::string volumeTagText(const gdcm::DataElement* de) {
+    std::string v = valueText(de);
+    return v.size() <= VOLUME_TAG_MAX_BYTES ? v : "";
+}
+
+/// A binary element of T values (FD, UL, US) as text, joined by '\\'; "" when absent, not a
+/// whole number of values or more than VOLUME_TAG_MAX_VALUES.
 template <typename T>
 std::string binaryText(const gdcm::DataElement* de) {
     if (!de || !de->GetByteValue()) return "";
     const gdcm::ByteValue* bv = de->GetByteValue();
     const size_t n = bv->GetLength() / sizeof(T);
-    if (n == 0 || bv->GetLength() % sizeof(T) != 0 || n > 64) return "";
+    if (n == 0 || bv->GetLength() % sizeof(T) != 0 || n > VOLUME_TAG_MAX_VALUES) return "";
     std::string out;
     for (size_t i = 0; i < n; ++i) {
         T v;
@@ -468,7 +482,7 @@ std::string binaryText(const gdcm::DataElement* de) {
 /// GE's b-value: the first value of (0043,1039), which may carry 10^9 as a flag.
 std::string geBValue(const gdcm::DataSet& ds) {
     const std::string first =
-        splitValues(valueText(findPrivate(ds, 0x0043, 0x39, "GEMS_PARM_01")))[0];
+        splitValues(volumeTagText(findPrivate(ds, 0x0043, 0x39, "GEMS_PARM_01")))[0];
     double b = 0;
     if (!parseDouble(first, b)) return first;
     return std::to_string(int64_t(std::fmod(b, 1e9)));
@@ -477,21 +491,21 @@ std::string geBValue(const gdcm::DataSet& ds) {
 /// The volume tags of a classic image (and the fallback for every frame of an enhanced one).
 void readVolumeTags(const gdcm::DataSet& ds, FrameInfo& fi) {
     auto& t = fi.volumeTags;
-    t[size_t(VolumeTag::TemporalPosition)] = text(ds, 0x0020, 0x0100);
-    t[size_t(VolumeTag::AcquisitionNumber)] = text(ds, 0x0020, 0x0012);
-    t[size_t(VolumeTag::Echo)] = text(ds, 0x0018, 0x0086);
+    t[size_t(VolumeTag::TemporalPosition)] = volumeTagText(findElement(ds, 0x0020, 0x0100));
+    t[size_t(VolumeTag::AcquisitionNumber)] = volumeTagText(findElement(ds, 0x0020, 0x0012));
+    t[size_t(VolumeTag::Echo)] = volumeTagText(findElement(ds, 0x0018, 0x0086));
     std::string& b = t[size_t(VolumeTag::BValue)];
     b = binaryText<double>(findElement(ds, 0x0018, 0x9087));
-    if (b.empty()) b = valueText(findPrivate(ds, 0x0019, 0x0C, "SIEMENS MR HEADER"));
+    if (b.empty()) b = volumeTagText(findPrivate(ds, 0x0019, 0x0C, "SIEMENS MR HEADER"));
     if (b.empty()) b = geBValue(ds);
     std::string& g = t[size_t(VolumeTag::GradientDirection)];
     g = binaryText<double>(findElement(ds, 0x0018, 0x9089));
     if (g.empty()) g = binaryText<double>(findPrivate(ds, 0x0019, 0x0E, "SIEMENS MR HEADER"));
     t[size_t(VolumeTag::PhilipsPhase)] =
-        valueText(findPrivate(ds, 0x2001, 0x08, "Philips Imaging DD 001"));
+        volumeTagText(findPrivate(ds, 0x2001, 0x08, "Philips Imaging DD 001"));
     t[size_t(VolumeTag::PhilipsLabel)] =
-        valueText(findPrivate(ds, 0x2005, 0x29, "Philips MR Imaging DD 005"));
-    t[size_t(VolumeTag::StackId)] = text(ds, 0x0020, 0x9056);
+        volumeTagText(findPrivate(ds, 0x2005, 0x29, "Philips MR Imaging DD 005"));
+    t[size_t(VolumeTag::StackId)] = volumeTagText(findElement(ds, 0x0020, 0x9056));
 }
 
 void setIfGiven(std::string& tag, std::string value) {
@@ -510,7 +524,8 @@ void readFrameVolumeTags(const Macro& macro,
                        binaryText<uint32_t>(findElement(*m, 0x0020, 0x9128)));
             setIfGiven(t[size_t(VolumeTag::AcquisitionNumber)],
                        binaryText<uint16_t>(findElement(*m, 0x0020, 0x9156)));
-            setIfGiven(t[size_t(VolumeTag::StackId)], text(*m, 0x0020, 0x9056));
+            setIfGiven(t[size_t(VolumeTag::StackId)],
+                       volumeTagText(findElement(*m, 0x0020, 0x9056)));
             const std::string index = binaryText<uint32_t>(findElement(*m, 0x0020, 0x9157));
             if (!index.empty()) fi.dimensionIndex = splitValues(index);
             break;
@@ -585,7 +600,12 @@ void readFrames(DicomFileHeader& h, const gdcm::DataSet& ds) {
             auto macro = [&](uint16_t g, uint16_t e) -> std::array<const gdcm::DataSet*, 2> {
                 return {firstItem(own, g, e, keep), firstItem(shared, g, e, keep)};
             };
-            readFrameVolumeTags(macro, keep, fi);
+            try {
+                readFrameVolumeTags(macro, keep, fi);
+            } catch (const HeaderProblem&) {
+                // A damaged sequence among these leaves the frame the data set's volume tags:
+                // they only tell volumes apart, the image is readable without them.
+            }
             bool framePosition = false;
             for (const gdcm::DataSet* m : macro(0x0020, 0x9113))  // PlanePositionSequence
                 if (m && !framePosition)

@@ -463,7 +463,7 @@ std::vector<VolumeCandidate> volumeCandidates(const ScanData& sd,
     VolumeCandidate file{"file", {}};
     for (const SliceRef& s : images) {
         const DicomFileHeader& h = sd.headers[size_t(s.file)];
-        file.values.push_back(h.frames > 1 ? fs::path(h.path).filename().string() : "");
+        file.values.push_back(h.frames > 1 ? h.path : "");
     }
     out.push_back(std::move(file));
     return out;
@@ -484,7 +484,14 @@ void splitGroup(const ScanData& sd, VolumeGroup& g) {
         return;
     }
     const auto o = g.orientation.value_or(std::array<double, 6>{1, 0, 0, 0, 1, 0});
-    const Vec3 normal = cross({o[0], o[1], o[2]}, {o[3], o[4], o[5]});
+    Vec3 normal = cross({o[0], o[1], o[2]}, {o[3], o[4], o[5]});
+    const double length = norm(normal);
+    if (!(length > 1e-6 && std::isfinite(length))) {  // the geometry reports the orientation
+        g.volumes = {images};
+        g.volumeLabels = {""};
+        return;
+    }
+    normal = scale(normal, 1.0 / length);
     std::vector<double> along;
     for (const SliceRef& s : images)
         along.push_back(
@@ -516,21 +523,22 @@ DicomSeriesSummary summarize(const ScanData& sd, const VolumeGroup& g) {
     v.volumeLabels = g.volumeLabels;
     v.splitBy = g.splitBy;
     std::set<std::string> listed;
+    auto list = [&](const std::vector<SliceRef>& slices) {
+        for (const SliceRef& s : slices)
+            if (s.file >= 0 && listed.insert(sd.headers[size_t(s.file)].path).second)
+                v.files.push_back(sd.headers[size_t(s.file)].path);
+    };
     for (size_t t = 0; t < g.volumes.size(); ++t) {
         try {
             const Geometry geo = computeGeometry(sd, g, t, false);
             if (t == 0) v.dims = geo.dims;
-            for (const SliceRef& s : geo.slices)
-                if (s.file >= 0 && listed.insert(sd.headers[size_t(s.file)].path).second)
-                    v.files.push_back(sd.headers[size_t(s.file)].path);
+            list(geo.slices);
         } catch (const Error& e) {
             if (v.problem.empty())
                 v.problem =
                     g.volumes.size() > 1 ? str("volume ", t, ": ", e.message()) : e.message();
             if (t == 0) v.dims = {g.columns, g.rows, int64_t(g.volumes[0].size())};
-            for (const SliceRef& s : g.volumes[t])
-                if (listed.insert(sd.headers[size_t(s.file)].path).second)
-                    v.files.push_back(sd.headers[size_t(s.file)].path);
+            list(g.volumes[t]);
         }
     }
     return v;
@@ -851,14 +859,12 @@ std::string dimsText(const std::array<int64_t, 3>& d) {
 /// "4D: 16 volumes of 64x64x8 by temporal position (0: temporal position 1, ...)".
 std::string fourDLine(const DicomSeriesSummary& v) {
     const size_t n = v.volumeCount();
-    std::string which;
-    for (size_t t = 0; t < n; ++t) {
-        if (t == 4 && n > 6) {
-            which += ", ...";
-            t = n - 1;
-        }
-        which += str(t ? "; " : "", t, ": ", v.volumeLabels[t]);
-    }
+    // The first four and the last when there are more than six.
+    std::vector<std::string> shown;
+    for (size_t t = 0; t < n; ++t)
+        if (n <= 6 || t < 4 || t == n - 1) shown.push_back(str(t, ": ", v.volumeLabels[t]));
+    if (n > 6) shown.insert(shown.end() - 1, "...");
+    const std::string which = joined(shown, "; ");
     return str("4D: ", n, " volumes of ", dimsText(v.dims), " by ", joined(v.splitBy, " and "),
                " (", which, ")");
 }
@@ -1178,8 +1184,9 @@ std::unique_ptr<VolumeSource> openDicom(const std::vector<std::string>& paths,
     const Geometry geo = computeGeometry(sd, group, volume, options.fillMissingSlices);
     for (const auto& w : geo.warnings) logWarning(w);
     if (geo.filled > 0)
-        logWarning(str(summary.files.front(), ": ", geo.filled,
-                       " missing slice(s) filled with the fill value"));
+        logWarning(str(label(sd, *std::find_if(geo.slices.begin(), geo.slices.end(),
+                                               [](const SliceRef& s) { return s.file >= 0; })),
+                       ": ", geo.filled, " missing slice(s) filled with the fill value"));
 
     SliceValues values = sliceValues(sd, geo);
     const DType dtype = outputDType(values);

@@ -1,39 +1,23 @@
 // Splitting a series' images into volumes by the tags that tell them apart (VolumeSplit.h).
 
 #include "converters/dicom/VolumeSplit.h"
+#include "converters/dicom/DicomDetail.h"
 
 #include <algorithm>
-#include <cerrno>
-#include <cmath>
-#include <cstdlib>
 #include <map>
 #include <numeric>
 #include <optional>
+#include <set>
+#include <string_view>
 #include <unordered_map>
-#include <unordered_set>
 
 namespace volcast::dicomdetail {
 
 namespace {
 
 std::optional<double> number(const std::string& s) {
-    if (s.empty()) return std::nullopt;
-    char* end = nullptr;
-    errno = 0;
-    const double v = std::strtod(s.c_str(), &end);
-    if (end != s.c_str() + s.size() || errno != 0 || !std::isfinite(v)) return std::nullopt;
-    return v;
-}
-
-std::vector<std::string> components(const std::string& s) {
-    std::vector<std::string> out;
-    size_t start = 0;
-    while (true) {
-        const size_t end = s.find('\\', start);
-        out.push_back(s.substr(start, end == std::string::npos ? end : end - start));
-        if (end == std::string::npos) return out;
-        start = end + 1;
-    }
+    double v = 0;
+    return parseDouble(s, v) ? std::optional<double>(v) : std::nullopt;
 }
 
 int compareComponent(const std::string& a, const std::string& b) {
@@ -58,22 +42,34 @@ std::vector<size_t> positionClusters(const std::vector<double>& positions, doubl
     return cluster;
 }
 
-/// Distinct (cluster, key) pairs and distinct keys.
-std::pair<size_t, size_t> distinctCounts(const std::vector<size_t>& cluster,
-                                         const std::vector<std::string>& keys) {
-    std::unordered_set<std::string> pairs, distinctKeys;
-    for (size_t i = 0; i < keys.size(); ++i) {
-        pairs.insert(std::to_string(cluster[i]) + '\x1f' + keys[i]);
-        distinctKeys.insert(keys[i]);
-    }
-    return {pairs.size(), distinctKeys.size()};
-}
-
 size_t largestCluster(const std::vector<size_t>& cluster) {
     std::unordered_map<size_t, size_t> count;
     size_t most = 0;
     for (size_t c : cluster) most = std::max(most, ++count[c]);
     return most;
+}
+
+/// Each image's key with @p values appended, as a dense id: (key, value) pairs numbered in
+/// order of appearance, so that no joined text can make two keys collide.
+std::vector<size_t> extendKeys(const std::vector<size_t>& keys,
+                               const std::vector<std::string>& values) {
+    std::map<std::pair<size_t, std::string_view>, size_t> ids;
+    std::vector<size_t> out(keys.size());
+    for (size_t i = 0; i < keys.size(); ++i)
+        out[i] = ids.try_emplace({keys[i], values[i]}, ids.size()).first->second;
+    return out;
+}
+
+/// Distinct (cluster, key) pairs and distinct keys.
+std::pair<size_t, size_t> distinctCounts(const std::vector<size_t>& cluster,
+                                         const std::vector<size_t>& keys) {
+    std::set<std::pair<size_t, size_t>> pairs;
+    std::set<size_t> distinctKeys;
+    for (size_t i = 0; i < keys.size(); ++i) {
+        pairs.insert({cluster[i], keys[i]});
+        distinctKeys.insert(keys[i]);
+    }
+    return {pairs.size(), distinctKeys.size()};
 }
 
 /// The chosen candidates' indices (in priority order), or none when they cannot separate
@@ -82,12 +78,11 @@ std::vector<size_t> chooseKey(const std::vector<size_t>& cluster,
                               const std::vector<VolumeCandidate>& candidates) {
     const size_t n = cluster.size();
     const size_t mostAtOnePosition = largestCluster(cluster);
-    std::vector<std::string> keys(n);
+    std::vector<size_t> keys(n, 0);
     size_t separated = distinctCounts(cluster, keys).first;
     std::vector<size_t> chosen;
     for (size_t c = 0; c < candidates.size() && separated < n; ++c) {
-        std::vector<std::string> trial = keys;
-        for (size_t i = 0; i < n; ++i) trial[i] += '\x1e' + candidates[c].values[i];
+        std::vector<size_t> trial = extendKeys(keys, candidates[c].values);
         const auto [pairs, volumes] = distinctCounts(cluster, trial);
         if (pairs <= separated || volumes > mostAtOnePosition) continue;
         keys = std::move(trial);
@@ -101,7 +96,7 @@ std::vector<size_t> chooseKey(const std::vector<size_t>& cluster,
 }  // namespace
 
 int compareKeyValues(const std::string& a, const std::string& b) {
-    const auto ca = components(a), cb = components(b);
+    const auto ca = splitValues(a), cb = splitValues(b);
     for (size_t i = 0; i < ca.size() && i < cb.size(); ++i)
         if (const int c = compareComponent(ca[i], cb[i])) return c;
     return ca.size() < cb.size() ? -1 : ca.size() > cb.size() ? 1 : 0;

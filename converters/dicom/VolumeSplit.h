@@ -8,7 +8,8 @@
 /// candidates (tags that may tell volumes apart, in priority order) are added to the volume
 /// key one at a time; a candidate joins when it separates images at a shared position that
 /// the key so far does not, and does not make more volumes than the most images found at one
-/// position (a tag unique to every image, or a function of the position, never splits). It
+/// position (so a tag unique to every image splits only a single-position series, a cine, and
+/// a function of the position never splits). It
 /// stops when no two images of one volume share a position; when the candidates run out
 /// first, the series stays one volume and its geometry reports the duplicate position.
 /// Volumes are ordered by their key values, component by component: numbers numerically and

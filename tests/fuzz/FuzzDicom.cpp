@@ -1,7 +1,7 @@
 // libFuzzer target: one DICOM file, opened and read as the converter does (GDCM's parse plus
-// volcast's tags, frames, mosaics and the CSA header), and the CSA header reader on its own.
-// Any input must end in a volume or in volcast::Error, never a crash, an abort, a hang or an
-// allocation beyond what the file can back. The first byte picks the target.
+// volcast's tags, frames, mosaics, volume split and the CSA header), and the CSA header reader on
+// its own. Any input must end in a volume or in volcast::Error, never a crash, an abort, a hang or
+// an allocation beyond what the file can back. The first byte picks the target.
 #include "FuzzSupport.h"
 
 #include "converters/dicom/Csa.h"
@@ -19,8 +19,10 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     }
     static const std::filesystem::path path = fuzz::scratch("in.dcm");
     fuzz::writeFile(path, data + 1, size - 1);
+    DicomOptions options;
+    options.volume = 0;  // a multi-volume file reads its first volume
     try {
-        auto source = openDicom({path.string()});
+        auto source = openDicom({path.string()}, options);
         fuzz::readFirstPlanes(*source);
     } catch (const Error&) {
     }

@@ -156,6 +156,63 @@ TEST_F(Dicom4D, ATagUniqueToEveryImageDoesNotSplitTheSeries) {
     expectVolume({dir.path().string()}, 1, 1);
 }
 
+TEST_F(Dicom4D, VendorPrivateTagsTellVolumesApart) {
+    // Philips multi-phase ASL: PhaseNumber (2001,1008) under "Philips Imaging DD 001"; Siemens
+    // diffusion: the b-value (0019,100C) under "SIEMENS MR HEADER", an odd-length creator that
+    // is written padded with a space. Tags of another creator in the same block do not count.
+    struct Vendor {
+        uint16_t group, element;
+        const char* creator;
+        const char* splitBy;
+    };
+    for (const Vendor& v :
+         {Vendor{0x2001, 0x1008, "Philips Imaging DD 001", "Philips phase number"},
+          Vendor{0x0019, 0x100C, "SIEMENS MR HEADER", "b-value"}}) {
+        SCOPED_TRACE(v.creator);
+        for (const bool ownCreator : {true, false}) {
+            TempDir dir;
+            Series s;
+            s.modality = "MR";
+            writeClassic4D(dir.path(), s, 2, [&](gdcm::DataSet& ds, int t, int) {
+                putText(ds, v.group, 0x0010, gdcm::VR::LO, ownCreator ? v.creator : "OTHER VENDOR");
+                putText(ds, v.group, v.element, gdcm::VR::IS, std::to_string(100 * t + 1));
+            });
+            const DicomScanResult scan = scanDicom({dir.path().string()});
+            ASSERT_EQ(scan.volumes.size(), 1u);
+            if (!ownCreator) {
+                EXPECT_EQ(scan.volumes[0].volumeCount(), 1u);
+                EXPECT_THAT(scan.volumes[0].problem, HasSubstr("duplicate position"));
+                continue;
+            }
+            EXPECT_THAT(scan.volumes[0].splitBy, ElementsAre(v.splitBy));
+            expectVolume({dir.path().string()}, 0, 0);
+            expectVolume({dir.path().string()}, 1, 1);
+        }
+    }
+}
+
+TEST_F(Dicom4D, ASinglePositionSeriesIsACineOfOneSliceVolumes) {
+    TempDir dir;
+    Series s;
+    s.modality = "MR";
+    for (int t = 0; t < 3; ++t) {
+        Slice sl;
+        sl.instance = t + 1;
+        gdcm::DataSet ds = sliceDataSet(s, sl, planeOf(s, 0, t));
+        putText(ds, 0x0020, 0x0012, gdcm::VR::IS, std::to_string(3 - t));
+        writeDataSet(dir / ("c" + std::to_string(t) + ".dcm"), ds);
+    }
+    const DicomScanResult scan = scanDicom({dir.path().string()});
+    ASSERT_EQ(scan.volumes.size(), 1u);
+    EXPECT_THAT(scan.volumes[0].splitBy, ElementsAre("acquisition number"));
+    ASSERT_EQ(scan.volumes[0].volumeCount(), 3u);
+    EXPECT_EQ(scan.volumes[0].dims, (std::array<int64_t, 3>{5, 6, 1}));
+    DicomOptions o;
+    o.volume = 0;  // acquisition number 1: the image written last
+    const std::vector<float> v = test::readAllPlanes(*openDicom({dir.path().string()}, o));
+    EXPECT_EQ(v[7], float(voxel(2, 1, 0, 2)));
+}
+
 TEST_F(Dicom4D, DuplicatePositionsThatNoTagTellsApartStayAnError) {
     TempDir dir;
     Series s;
@@ -232,7 +289,8 @@ TEST_F(Dicom4D, MultiFrameFilesThatNothingElseTellsApartAreVolumesByFile) {
     const DicomScanResult scan = scanDicom({dir.path().string()});
     ASSERT_EQ(scan.volumes.size(), 1u);
     EXPECT_THAT(scan.volumes[0].splitBy, ElementsAre("file"));
-    EXPECT_THAT(scan.volumes[0].volumeLabels, ElementsAre("file a.dcm", "file b.dcm"));
+    EXPECT_THAT(scan.volumes[0].volumeLabels, ElementsAre("file " + (dir / "a.dcm").string(),
+                                                          "file " + (dir / "b.dcm").string()));
     expectVolume({dir.path().string()}, 0, 1);
     expectVolume({dir.path().string()}, 1, 0);
     // Each file on its own is a 3D volume.
@@ -247,12 +305,26 @@ TEST(DicomVolumeSplit, KeyValuesHaveATotalOrder) {
     EXPECT_LT(compareKeyValues("0\\1\\0", "1\\0\\0"), 0);  // component by component
     EXPECT_LT(compareKeyValues("1\\0", "1\\0\\0"), 0);
     EXPECT_EQ(compareKeyValues("1000", "1000.0"), 0);
-    // Comparing numbers numerically and everything else as text would make a cycle here.
     std::vector<std::string> v{"1a", "10", "2", "", "-3"};
     std::sort(v.begin(), v.end(), [](const std::string& a, const std::string& b) {
         return compareKeyValues(a, b) < 0;
     });
     EXPECT_THAT(v, ElementsAre("-3", "2", "10", "", "1a"));
+    // A strict weak order over every triple of mixed values (comparing numbers numerically and
+    // all else as text would make cycles such as 2 < 10 < 1a < 2), so std::sort is defined.
+    const std::vector<std::string> values{"",     "0",    "-0",  "2",       "10",      "1a",
+                                          "a",    "B",    "1e3", "1000",    "nan",     "inf",
+                                          "1\\0", "1\\2", "1\\", "0\\1\\0", "CONTROL", " 5"};
+    auto sign = [](int c) { return (c > 0) - (c < 0); };
+    for (const auto& a : values)
+        for (const auto& b : values) {
+            ASSERT_EQ(sign(compareKeyValues(a, b)), -sign(compareKeyValues(b, a))) << a << " " << b;
+            for (const auto& c : values) {
+                if (compareKeyValues(a, b) <= 0 && compareKeyValues(b, c) <= 0) {
+                    ASSERT_LE(compareKeyValues(a, c), 0) << a << " " << b << " " << c;
+                }
+            }
+        }
 }
 
 TEST(DicomVolumeSplit, OnlyCandidatesThatSeparateSharedPositionsJoinTheKey) {
