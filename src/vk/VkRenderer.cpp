@@ -208,6 +208,16 @@ struct VolumeRenderer::Impl : stream::AtlasBackend {
     };
     Frame frame;
     int previewLevels = 0;  ///< levels coarser than chooseLevel's (interaction preview)
+    /// What the rays buffer and the frustum count were last set up for: a frame of the same
+    /// camera, level and step reuses them (ray setup is W x H intersections in double).
+    struct RaySetup {
+        bool valid = false;
+        Camera camera;
+        int level = 0;
+        double stepMm = 0;
+        int64_t inFrustum = 0;
+    };
+    RaySetup rays0;
 };
 
 namespace {
@@ -726,9 +736,14 @@ void VolumeRenderer::Impl::startFrame(const Camera& camera) {
         std::min(stream::chooseLevel(camera, s.width, s.height, geometry, s.lod) + previewLevels,
                  int(m.levels.size()) - 1);
     setLevel(frame.level);
-    setCamera(camera, frame.level);
-    // Once per frame, not per step.
-    frame.inFrustum = stream::bricksInFrustum(camera, s.width, s.height, m, frame.level);
+    if (!(rays0.valid && rays0.camera == camera && rays0.level == frame.level &&
+          rays0.stepMm == sampling.stepMm)) {
+        setCamera(camera, frame.level);
+        // Once per frame, not per step.
+        rays0 = {true, camera, frame.level, sampling.stepMm,
+                 stream::bricksInFrustum(camera, s.width, s.height, m, frame.level)};
+    }
+    frame.inFrustum = rays0.inFrustum;
 }
 
 void VolumeRenderer::Impl::runPass(int level, RenderStats& st) {

@@ -143,6 +143,44 @@ TEST(Bench, BricksReadsEveryNonEmptyBrickOfEachStore) {
     }
 }
 
+TEST(Bench, RenderOnAStoreMeasuresFirstAndLaterFramesAgainstAConvergedReference) {
+    test::TempDir dir;
+    const fs::path store = dir / "s.volcast";
+    ASSERT_EQ(
+        test::volcastCommand("convert synthetic:shepp-logan:48 -q -o " + test::q(store)).exitCode,
+        0);
+    auto run = [&](const char* step) {
+        const test::CommandResult r = test::volcastCommand(
+            "bench render " + test::q(store) +
+            " --width 40 --height 32 --repeat 2 --json --lod 0 --step " + step);
+        EXPECT_EQ(r.exitCode, 0) << r.output;
+        const auto doc = nlohmann::json::parse(r.output.substr(r.output.find("\n[")));
+        EXPECT_EQ(doc.size(), 1u);
+        return doc.at(0);
+    };
+    const auto coarse = run("2"), fine = run("0.25");
+    for (const auto& row : {coarse, fine}) {
+        EXPECT_EQ(row.at("width"), 40);
+        EXPECT_EQ(row.at("height"), 32);
+        const auto& v = row.at("volcast");
+        // The first frame streams the bricks in, later ones find them resident: the same image.
+        EXPECT_EQ(v.at("firstError"), v.at("laterError"));
+        EXPECT_EQ(v.at("firstStats").at("bricks").at("uploaded"),
+                  v.at("firstStats").at("bricks").at("requested"));
+        const auto& later = v.at("later");
+        EXPECT_LE(later.at("minMs").get<double>(), later.at("medianMs").get<double>());
+        EXPECT_LE(later.at("medianMs").get<double>(), later.at("maxMs").get<double>());
+        EXPECT_GT(v.at("samples").get<int64_t>(), 0);
+        EXPECT_TRUE(row.at("vtk").empty());
+    }
+    // Against the converged image, not one at the same settings: the error falls with the step
+    // (at level 0: --lod auto takes level 1 for so small an image, whose error would dominate).
+    const double coarseRmse = coarse.at("volcast").at("laterError").at("rmse").get<double>();
+    const double fineRmse = fine.at("volcast").at("laterError").at("rmse").get<double>();
+    EXPECT_GT(coarseRmse, 0);
+    EXPECT_LT(fineRmse, 0.5 * coarseRmse);
+}
+
 namespace {
 /// Mean absolute difference of two panels of a contact sheet (all four channels).
 double panelDifference(const Image& sheet, int panelWidth, int a, int b) {

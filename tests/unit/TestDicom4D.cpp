@@ -436,6 +436,12 @@ TEST_F(Dicom4D, CliInfoListsTheVolumesAndConvertNeedsOne) {
     EXPECT_EQ(info.exitCode, 0) << info.output;
     EXPECT_THAT(info.output, HasSubstr("4D: 16 volumes of 64x64x8 by temporal position"));
     EXPECT_THAT(info.output, HasSubstr("128 files: 16 volumes (1 4D series)"));
+    // ... and describes volume 0 as convert reads it.
+    EXPECT_THAT(info.output, HasSubstr("(dicom, int16)"));
+    EXPECT_THAT(info.output, HasSubstr("dims:         64 x 64 x 8 voxels"));
+    EXPECT_THAT(info.output, HasSubstr("volume: 0 of 16 (4D: temporal position 1)"));
+    const test::CommandResult last = test::volcastCommand("info " + q(dir) + " --volume 15");
+    EXPECT_THAT(last.output, HasSubstr("volume: 15 of 16 (4D: temporal position 16)"));
 
     TempDir out;
     test::expectConvertRefused(dir, out / "s.volcast", "pick one with --volume T (0..15)");

@@ -3,8 +3,9 @@
 
 Renders a raw float32 volume with vtkFixedPointVolumeRayCastMapper (CPU) or
 vtkGPUVolumeRayCastMapper (OpenGL, here Mesa llvmpipe under Xvfb) with the same camera, image
-size, sample distance and 1D transfer function as volcast, and reports the median frame time
-of 5 frames after a warm-up frame. Made to sample as volcast does (PLATFORM.md): no automatic
+size, sample distance and 1D transfer function as volcast, and reports the time of the first
+frame (from the volume in memory to the image: mapper set-up, upload, shader compilation) and
+the median of `frames` (default 5) later frames. Made to sample as volcast does (PLATFORM.md): no automatic
 sample distances, no jitter, image sample distance 1, no interactive adjustment; the scalar
 opacity unit distance is volcast's (the transfer function's unitDistanceMm, by default the
 shortest voxel edge), so both take opacity per the same world length.
@@ -15,8 +16,8 @@ Run under Xvfb (VTK renders only through X here), e.g.
     tools/bench/vtk_peer.py scene.json
 where scene.json holds: raw, dims, spacing, origin, mapper ("fixed" | "gpu"), width, height, eye,
 target, up, fovYDeg, stepMm, unitDistanceMm, points [[x, r, g, b, a], ...], shading {ambient,
-diffuse, specular, shininess} or null, output (PNG, linear 8-bit RGB over black as VTK writes it).
-Prints one JSON line: {"mapper", "medianSeconds", "seconds": [...]}.
+diffuse, specular, shininess} or null, output (PNG, linear 8-bit RGB over black as VTK writes it),
+frames (optional). Prints one JSON line: {"mapper", "firstSeconds", "medianSeconds", "seconds"}.
 """
 import json
 import statistics
@@ -106,9 +107,11 @@ def main():
     window.SetSize(scene["width"], scene["height"])
     window.AddRenderer(renderer)
 
-    window.Render()  # warm-up (uploads, shader compilation)
+    t0 = time.perf_counter()
+    window.Render()  # the first frame: uploads, shader compilation
+    first = time.perf_counter() - t0
     seconds = []
-    for _ in range(5):
+    for _ in range(scene.get("frames", 5)):
         # Touch the camera and volume so that every Render() really renders (otherwise a
         # mapper may hand back its last image).
         cam.Modified()
@@ -125,8 +128,8 @@ def main():
     writer.SetFileName(scene["output"])
     writer.SetInputConnection(grab.GetOutputPort())
     writer.Write()
-    print(json.dumps({"mapper": scene["mapper"], "medianSeconds": statistics.median(seconds),
-                      "seconds": seconds}))
+    print(json.dumps({"mapper": scene["mapper"], "firstSeconds": first,
+                      "medianSeconds": statistics.median(seconds), "seconds": seconds}))
 
 
 if __name__ == "__main__":

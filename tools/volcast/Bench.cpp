@@ -1,4 +1,5 @@
 #include "Bench.h"
+#include "Commands.h"
 #include "bench/Resources.h"
 
 #include "converters/Convert.h"
@@ -303,7 +304,9 @@ int benchDicom(const Args& a) {
 }
 
 struct PeerResult {
-    double medianSeconds = 0;
+    double firstSeconds = 0;   ///< volume in memory to the first image
+    double medianSeconds = 0;  ///< later frames
+    std::vector<double> seconds;
     Image image;
 };
 
@@ -325,7 +328,7 @@ Image quantised8(Image i) {
 /// Xvfb); nothing when VTK or Xvfb is missing.
 std::optional<PeerResult> runVtkPeer(const fs::path& dir, store::StoreReader& reader,
                                      const TransferFunction& tf, const RenderSettings& s,
-                                     const std::string& mapper) {
+                                     const std::string& mapper, int frames = 5) {
     static const bool available =
         std::system("command -v xvfb-run >/dev/null 2>&1 && /usr/bin/python3 -c "
                     "'import vtkmodules.vtkRenderingVolumeOpenGL2' >/dev/null 2>&1") == 0;
@@ -348,13 +351,22 @@ std::optional<PeerResult> runVtkPeer(const fs::path& dir, store::StoreReader& re
     nlohmann::json points = nlohmann::json::array();
     for (const auto& p : bound.data.points())
         points.push_back({p.x, p.rgba.r, p.rgba.g, p.rgba.b, p.rgba.a});
-    nlohmann::json scene = {
-        {"raw", raw.string()}, {"dims", m.dims}, {"spacing", m.spacingMm}, {"origin", m.originMm},
-        {"mapper", mapper}, {"width", s.width}, {"height", s.height}, {"eye", s.camera.eye},
-        {"target", s.camera.target}, {"up", s.camera.up}, {"fovYDeg", s.camera.fovYDeg},
-        {"stepMm", raySampling(s, base, 0, tf.unitDistanceMm).stepMm},
-        {"unitDistanceMm", tf.unitDistanceMm.value_or(base)},
-        {"points", points}, {"output", (dir / "peer.png").string()}};
+    nlohmann::json scene = {{"raw", raw.string()},
+                            {"dims", m.dims},
+                            {"spacing", m.spacingMm},
+                            {"origin", m.originMm},
+                            {"mapper", mapper},
+                            {"width", s.width},
+                            {"height", s.height},
+                            {"eye", s.camera.eye},
+                            {"target", s.camera.target},
+                            {"up", s.camera.up},
+                            {"fovYDeg", s.camera.fovYDeg},
+                            {"stepMm", raySampling(s, base, 0, tf.unitDistanceMm).stepMm},
+                            {"unitDistanceMm", tf.unitDistanceMm.value_or(base)},
+                            {"points", points},
+                            {"output", (dir / "peer.png").string()},
+                            {"frames", frames}};
     if (tf.usesShading())
         scene["shading"] = {{"ambient", tf.shading.ambient}, {"diffuse", tf.shading.diffuse},
                             {"specular", tf.shading.specular}, {"shininess", tf.shading.shininess}};
@@ -376,10 +388,26 @@ std::optional<PeerResult> runVtkPeer(const fs::path& dir, store::StoreReader& re
     while (std::getline(in, line))
         if (!line.empty() && line[0] == '{') last = line;
     PeerResult r;
-    r.medianSeconds = nlohmann::json::parse(last).at("medianSeconds").get<double>();
+    const auto j = nlohmann::json::parse(last);
+    r.firstSeconds = j.at("firstSeconds").get<double>();
+    r.medianSeconds = j.at("medianSeconds").get<double>();
+    r.seconds = j.at("seconds").get<std::vector<double>>();
     r.image = readImage(dir / "peer.png", /*pngIsLinear=*/true);
     return r;
 }
+
+/// The converged image's settings: the CPU reference at level 0, an eighth of the step, no
+/// early termination (the image the benchmarks measure every renderer's error against).
+RenderSettings convergedSettings(RenderSettings s) {
+    s.lod = 0;
+    s.stepVoxels /= 8;
+    s.ertThreshold = 1.0;
+    return s;
+}
+
+/// Unshaded samples per second (millions) of a bare sampling loop on lavapipe with 2 threads
+/// (../shared/PLATFORM.md): the platform's floor the store benchmark reports its rate against.
+constexpr double LAVAPIPE_FLOOR_MSAMPLES = 147.0;
 
 struct Timed {
     double medianMs = 0, minMs = 0, maxMs = 0;  ///< GPU time (timestamps)
@@ -426,10 +454,8 @@ Timed timeVolcast(vk::Context& context, store::StoreReader& reader, const Render
 void compareWithVtk(vk::Context& context, const fs::path& dir, store::StoreReader& reader,
                     const TransferFunction& tf, const RenderSettings& s, const Timed& t, int frames,
                     const std::string& volume, const char* tfName, nlohmann::json& results) {
-    RenderSettings sc = s;
+    RenderSettings sc = convergedSettings(s);
     sc.background = {0, 0, 0, 1};
-    sc.stepVoxels = s.stepVoxels / 8;
-    sc.ertThreshold = 1.0;
     const Image converged = renderReference(reader, tf, sc);
     struct Row {
         std::string name;
@@ -477,6 +503,170 @@ void compareWithVtk(vk::Context& context, const fs::path& dir, store::StoreReade
                         peer.name.c_str(), peer.rmse);
     }
     std::fflush(stdout);
+}
+
+// --- bench render STORE: the defaults on real scans ------------------------------------------
+
+struct Spread {
+    double median = 0, min = 0, max = 0;
+};
+
+Spread spreadOf(std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    return v.empty() ? Spread{} : Spread{v[v.size() / 2], v.front(), v.back()};
+}
+
+/// volcast on one store at the scene options' settings.
+struct StoreRun {
+    RenderSettings settings;
+    double firstMs = 0;  ///< store opened to the first image in memory, in process
+    RenderStats first;   ///< the first frame's account
+    Image firstImage, lastImage;
+    Spread wallMs, gpuMs;  ///< later frames (same camera)
+    int64_t samples = 0;   ///< of a later frame
+};
+
+StoreRun runStore(vk::Context& context, const std::string& path, const Args& a,
+                  const TransferFunction& tf, int frames) {
+    StoreRun r;
+    const double t0 = now();
+    store::StoreReader reader(path);
+    r.settings = renderSettings(a, reader.manifest());
+    vk::VolumeRenderer renderer(context, reader, tf, r.settings, streamingOptions(a));
+    r.firstImage = renderer.render(r.settings.camera, &r.first);
+    r.firstMs = (now() - t0) * 1e3;
+    std::vector<double> wall, gpu;
+    RenderStats st;
+    for (int f = 0; f < frames; ++f) {
+        r.lastImage = renderer.render(r.settings.camera, &st);
+        wall.push_back(st.totalMs);
+        gpu.push_back(st.gpuMs);
+    }
+    r.wallMs = spreadOf(wall);
+    r.gpuMs = spreadOf(gpu);
+    r.samples = st.samples;
+    return r;
+}
+
+/// Null without a converged image (--no-reference).
+nlohmann::json errorJson(const Image& image, const Image& converged) {
+    if (converged.rgba.empty()) return nullptr;
+    const ImageDifference d = compareImages(image, converged);
+    const ImageDifference d8 = compareRgb(quantised8(image), converged);
+    return {
+        {"rmse", d.rmse}, {"maxAbs", d.maxAbs}, {"rmseRgb8", d8.rmse}, {"maxAbsRgb8", d8.maxAbs}};
+}
+
+nlohmann::json spreadJson(const Spread& s) {
+    return {{"medianMs", s.median}, {"minMs", s.min}, {"maxMs", s.max}};
+}
+
+/// volcast's row of the store benchmark: its first and later frames, their error, its rate.
+nlohmann::json volcastJson(const StoreRun& r, const Image& converged) {
+    const double msps = double(r.samples) / (r.gpuMs.median * 1e3);
+    nlohmann::json j = {{"firstMs", r.firstMs},
+                        {"firstStats", statsJson(r.first, r.settings)},
+                        {"firstError", errorJson(r.firstImage, converged)},
+                        {"later", spreadJson(r.wallMs)},
+                        {"laterGpu", spreadJson(r.gpuMs)},
+                        {"laterError", errorJson(r.lastImage, converged)},
+                        {"samples", r.samples},
+                        {"msamplesPerSecond", msps}};
+    if (r.first.device.find("llvmpipe") != std::string::npos)
+        j["floorRatio"] = msps / LAVAPIPE_FLOOR_MSAMPLES;
+    return j;
+}
+
+/// VTK's fixed-point and GPU mappers on the same level-0 volume, camera, size, step and TF.
+nlohmann::json vtkJson(const fs::path& dir, store::StoreReader& reader, const TransferFunction& tf,
+                       const RenderSettings& s, int frames, const Image& converged) {
+    nlohmann::json rows = nlohmann::json::array();
+    for (const char* mapper : {"fixed", "gpu"}) {
+        const auto peer = runVtkPeer(dir, reader, tf, s, mapper, frames);
+        if (!peer) continue;
+        std::vector<double> ms;
+        for (double sec : peer->seconds) ms.push_back(sec * 1e3);
+        nlohmann::json error = nullptr;
+        if (!converged.rgba.empty()) {
+            const ImageDifference d = compareRgb(peer->image, converged);
+            error = {{"rmseRgb8", d.rmse}, {"maxAbsRgb8", d.maxAbs}};
+        }
+        rows.push_back({{"mapper", mapper},
+                        {"firstMs", peer->firstSeconds * 1e3},
+                        {"later", spreadJson(spreadOf(ms))},
+                        {"error", error}});
+    }
+    return rows;
+}
+
+void printStoreRows(const std::string& store, const nlohmann::json& row) {
+    auto line = [&](const std::string& who, double first, const nlohmann::json& later,
+                    const nlohmann::json& error) {
+        std::printf("%-28s %-16s %10.1f %10.1f %8.1f-%-8.1f %10.2g %10.2g\n", store.c_str(),
+                    who.c_str(), first, later.at("medianMs").get<double>(),
+                    later.at("minMs").get<double>(), later.at("maxMs").get<double>(),
+                    error.is_null() ? NAN : error.at("rmseRgb8").get<double>(),
+                    error.is_null() ? NAN : error.at("maxAbsRgb8").get<double>());
+    };
+    const auto& v = row.at("volcast");
+    line("volcast", v.at("firstMs"), v.at("later"), v.at("laterError"));
+    for (const auto& p : row.at("vtk"))
+        line(p.at("mapper") == "fixed" ? "VTK fixed-point" : "VTK GPU", p.at("firstMs"),
+             p.at("later"), p.at("error"));
+    std::printf("%-28s %.1f Msamples/s (GPU time)%s; converged reference %.1f s\n", "",
+                v.at("msamplesPerSecond").get<double>(),
+                v.contains("floorRatio")
+                    ? str(", ", v.at("floorRatio").get<double>(), "x the lavapipe floor").c_str()
+                    : "",
+                row.at("referenceSeconds").get<double>());
+    std::fflush(stdout);
+}
+
+/// volcast bench render STORE...: the scene options' settings (render's defaults unless
+/// given) on each store: the first image from opening the store, later frames, and each one's
+/// error against the converged reference; with --vtk, VTK's mappers on the same scene.
+int benchRenderStores(const Args& a) {
+    vk::Context context(vk::DeviceChoice{a.getOr("device", "")}, false);
+    const TransferFunction tf = sceneTransferFunction(a);
+    const int frames = repeatCount(a, 5);
+    const fs::path dir = scratchDir(a) / str("volcast-bench-render-", getpid());
+    fs::create_directories(dir);
+    std::printf("device: %s\n%-28s %-16s %10s %10s %17s %10s %10s\n", context.deviceName().c_str(),
+                "store", "renderer", "first ms", "later ms", "later min-max", "rmse rgb8",
+                "max rgb8");
+    nlohmann::json results = nlohmann::json::array();
+    for (size_t i = 1; i < a.positional.size(); ++i) {
+        const std::string& path = a.positional[i];
+        const StoreRun run = runStore(context, path, a, tf, frames);
+        store::StoreReader reader(path);
+        const double t0 = now();
+        const Image converged = a.has("no-reference")
+                                    ? Image{}
+                                    : renderReference(reader, tf, convergedSettings(run.settings));
+        nlohmann::json row = {{"store", path},
+                              {"device", run.first.device},
+                              {"width", run.settings.width},
+                              {"height", run.settings.height},
+                              {"tf", a.getOr("tf", "built-in CT TF")},
+                              {"referenceSeconds", now() - t0},
+                              {"volcast", volcastJson(run, converged)},
+                              {"vtk", nlohmann::json::array()}};
+        if (a.has("vtk") && tf.kind != TfKind::Data1D)
+            logWarning("VTK peer skipped: its mappers take a 1D data TF only");
+        if (a.has("vtk") && tf.kind == TfKind::Data1D) {
+            RenderSettings level0 = run.settings;
+            level0.lod = 0;  // VTK renders the full-resolution volume
+            row["vtk"] = vtkJson(dir, reader, tf, level0, frames, converged);
+        }
+        printStoreRows(path, row);
+        results.push_back(std::move(row));
+    }
+    if (a.has("keep"))
+        std::printf("kept %s\n", dir.c_str());
+    else
+        fs::remove_all(dir);
+    if (a.has("json")) std::cout << results.dump(2) << "\n";
+    return 0;
 }
 
 /// volcast bench render: frame time (median of --repeat frames after a warm-up frame) and samples/s of the
@@ -728,7 +918,8 @@ int runBench(const Args& a) {
     if (!a.positional.empty() && a.positional[0] == "estimators") return benchEstimators(a);
     if (!a.positional.empty() && a.positional[0] == "sweep") return benchSweep(a);
     if (!a.positional.empty() && a.positional[0] == "dicom") return benchDicom(a);
-    if (!a.positional.empty() && a.positional[0] == "render") return benchRender(a);
+    if (!a.positional.empty() && a.positional[0] == "render")
+        return a.positional.size() > 1 ? benchRenderStores(a) : benchRender(a);
     if (!a.positional.empty() && a.positional[0] == "stream") return benchStream(a);
     if (!a.positional.empty() && a.positional[0] == "bricks") return benchBricks(a);
     if (a.positional.empty() || a.positional[0] != "convert")

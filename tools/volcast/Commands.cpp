@@ -21,6 +21,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -288,6 +289,20 @@ void describeInput(const VolumeInfo& info) {
         std::cout << "  " << key << ": " << value << "\n";
 }
 
+/// A DICOM folder or file: the volumes it holds, then what the converter reads of the only one
+/// (or of the one --series names; volume --volume, else 0, of a 4D series) when it can be read.
+void describeDicom(const std::string& path, const Args& a) {
+    const DicomScanResult scan = scanDicom({path});
+    std::cout << describeDicomScan(scan);
+    DicomOptions o = dicomOptions(a);
+    if (!o.volume) o.volume = 0;
+    const bool readable = scan.volumes.size() == 1 && scan.volumes[0].problem.empty() &&
+                          scan.volumes[0].badFiles.empty() && scan.broken.empty();
+    if (!readable && o.series.empty()) return;
+    std::cout << "\n";
+    describeInput(openDicom({path}, o)->info());
+}
+
 int runInfo(const Args& a) {
     applyVerbosity(a);
     if (a.positional.size() != 1)
@@ -303,8 +318,7 @@ int runInfo(const Args& a) {
         return 0;
     }
     if (kind == InputKind::Dicom) {
-        // A DICOM folder or file: list the volumes it holds.
-        std::cout << describeDicomScan(scanDicom({path}));
+        describeDicom(path, a);
         return 0;
     }
     if (describedByHeader(path)) {
@@ -456,6 +470,8 @@ std::string number(double v) {
     return str(v);
 }
 
+}  // namespace
+
 RenderSettings renderSettings(const Args& a, const store::StoreManifest& m) {
     const RenderSettings d;  // the defaults
     RenderSettings s;
@@ -558,6 +574,13 @@ nlohmann::json statsJson(const RenderStats& st, const RenderSettings& s) {
     return j;
 }
 
+TransferFunction sceneTransferFunction(const Args& a) {
+    return a.has("tf") ? loadTransferFunction(a.get("tf"))
+                       : parseTransferFunction(DEMO_TF, "built-in CT TF");
+}
+
+namespace {
+
 int renderToFile(const std::string& storePath, const Args& a, const TransferFunction& tf) {
     store::StoreReader reader(storePath);
     const RenderSettings s = renderSettings(a, reader.manifest());
@@ -608,9 +631,7 @@ int runRender(const Args& a) {
     applyVerbosity(a);
     if (a.positional.size() != 1 || !a.has("output"))
         fail(ErrorCategory::Usage, "volcast render: expected STORE -o IMAGE (see 'volcast help render')");
-    const TransferFunction tf = a.has("tf") ? loadTransferFunction(a.get("tf"))
-                                            : parseTransferFunction(DEMO_TF, "built-in CT TF");
-    return renderToFile(a.positional[0], a, tf);
+    return renderToFile(a.positional[0], a, sceneTransferFunction(a));
 }
 
 int runView(const Args& a) {
@@ -619,7 +640,7 @@ int runView(const Args& a) {
         fail(ErrorCategory::Usage, "volcast view: expected STORE (see 'volcast help view')");
     view::ViewerOptions o;
     o.store = a.positional[0];
-    o.tf = a.has("tf") ? loadTransferFunction(a.get("tf")) : parseTransferFunction(DEMO_TF, "built-in CT TF");
+    o.tf = sceneTransferFunction(a);
     {
         store::StoreReader reader(o.store);
         o.settings = renderSettings(a, reader.manifest());
@@ -789,7 +810,11 @@ std::vector<OptionSpec> withScene(std::vector<OptionSpec> o) {
         {"host-budget", 0, "BYTES",
          "chunk and decoded-brick caches in RAM, e.g. 1GiB (default: RAM/4, <= 4 GiB)"},
     };
-    o.insert(o.end(), SCENE.begin(), SCENE.end());
+    // A command's own description of an option wins (bench's per-benchmark defaults).
+    for (const OptionSpec& scene : SCENE)
+        if (std::none_of(o.begin(), o.end(),
+                         [&](const OptionSpec& own) { return own.name == scene.name; }))
+            o.push_back(scene);
     return withCommon(o);
 }
 
@@ -854,8 +879,10 @@ const std::vector<CommandSpec>& commands() {
          "or "
          "list the volumes of a DICOM folder (4D series: their count and what tells them apart).",
          "volcast info STORE|FILE|DICOM_DIR [--json]",
-         withCommon({{"json", 0, "", "machine-readable output (the manifest, without chunk lists)"},
-                     {"volume", 0, "T", "4D NIfTI: the volume to describe (default 0)"}}),
+         withCommon(
+             {{"json", 0, "", "machine-readable output (the manifest, without chunk lists)"},
+              {"series", 0, "UID|N", "DICOM: the volume to describe when several are found"},
+              {"volume", 0, "T", "4D NIfTI or DICOM series: the volume to describe (default 0)"}}),
          {"volcast info scan.volcast", "volcast info scan.volcast --json",
           "volcast info bold.nii.gz"},
          runInfo},
@@ -931,20 +958,22 @@ const std::vector<CommandSpec>& commands() {
          "volcast bench convert [--sizes 512,1024] [--dir DIR] [--gradient cd6|cd27]\n"
          "       volcast bench dicom DICOM_DIR [--dir DIR]   (against dcm2niix)\n"
          "       volcast bench render [--quick] [--device N]  (Vulkan against the reference)\n"
+         "       volcast bench render STORE... [scene options] [--repeat N] [--vtk]  (first image\n"
+         "         and later frames at these settings, against a converged reference and VTK)\n"
          "       volcast bench stream [--extents 256,512,1024,2048] [--dir DIR]  (out of core)\n"
          "       volcast bench bricks STORE... [--json]  (single-brick reads, cold and warm)\n"
          "       volcast bench estimators [--sizes 41,64,128] [--noise 0,0.01,0.03]  (gradient "
          "accuracy)\n"
          "       volcast bench sweep [STORE] [--quick] [-o DIR] [--tf TF]  (run time against "
          "error, Pareto plots)",
-         withCommon(
+         withScene(withCommon(
              {{"sizes", 0, "N,N",
                "convert: cube edges of the generated uint16 volumes; estimators: Marschner-Lobb "
                "sizes (default 41,64,128)"},
               {"noise", 0, "S,S",
                "estimators: noise sigmas as fractions of the range (default 0,0.01,0.03)"},
               {"extents", 0, "N,N", "stream: cube edges of the generated sparse shells"},
-              {"width", 0, "N", "stream: image size (default 1024)"},
+              {"width", 0, "N", "stream: image size (default 1024); render STORE: image width"},
               {"dir", 0, "DIR", "scratch folder (default: the system temp folder)"},
               {"gradient", 0, "cd6|cd27|adaptive", "convert: gradient estimator (default cd6)"},
               {"quick", 0, "",
@@ -952,9 +981,11 @@ const std::vector<CommandSpec>& commands() {
               {"output", 'o', "DIR", "sweep: output folder (default volcast-sweep)"},
               {"force", 0, "", "sweep: replace an existing output folder"},
               {"tf", 0, "TF.json",
-               "sweep: transfer function for STORE (default: a shaded ramp over its range)"},
+               "sweep: transfer function for STORE (default: a shaded ramp over its range); "
+               "render STORE: as render's (default: the built-in CT TF)"},
               {"repeat", 0, "N",
-               "convert: runs per size (default 3); render: timed frames per case (default 5); "
+               "convert: runs per size (default 3); render: timed frames per case (default 5; "
+               "STORE: later frames, VTK's too); "
                "sweep: timed frames per setting (default 7, --quick 3)"},
               {"keep", 0, "", "render: keep the scratch folder (stores, peer images)"},
               {"vtk", 0, "",
@@ -972,9 +1003,11 @@ const std::vector<CommandSpec>& commands() {
               {"step", 0, "VOXELS", "render: sample spacing (default 0.5)"},
               {"atlas-format", 0, "r32f|r16f|r16|r8", "render: GPU density texels (default r32f)"},
               {"only", 0, "TEXT", "render: only cases whose 'volume tf estimator' contains TEXT"},
+              {"no-reference", 0, "",
+               "render STORE: no converged reference (times only; it takes the longest)"},
               {"no-cell-skipping", 0, "",
                "render: no empty-space skipping inside bricks (to measure it)"},
-              {"json", 0, "", "print results as JSON"}}),
+              {"json", 0, "", "print results as JSON"}})),
          {"volcast bench convert --sizes 512,1024",
           "volcast bench dicom ../shared/data/ct_atcm_phantom_ge"},
          runBench},
