@@ -16,6 +16,22 @@ namespace volcast {
 /// One frame's account, whichever backend rendered it (the first frame of a renderer includes
 /// setting it up). Both backends fill backend, device, level, samples and totalMs; the rest
 /// (streaming, budgets, io, upload and GPU times) is the Vulkan backend's, 0 for the reference.
+/// What a renderer allocated through Vulkan, in bytes of its allocations. Of it, only the
+/// atlases are bounded by the GPU budget; the rest follows the image size and the store's
+/// brick count and is reported here.
+struct RendererMemory {
+    int64_t atlas = 0;        ///< density and gradient atlases (device-local)
+    int64_t skipMap = 0;      ///< empty-space skip map (device-local)
+    int64_t pageTable = 0;    ///< device copy of the page table
+    int64_t rayStates = 0;    ///< per-pixel ray state between passes (device-local)
+    int64_t output = 0;       ///< the image (device-local)
+    int64_t tables = 0;       ///< TF lookup tables (device-local)
+    int64_t hostVisible = 0;  ///< staging, rays, read-back, page-table mirror, marks, parameters
+    int64_t deviceLocal() const {
+        return atlas + skipMap + pageTable + rayStates + output + tables;
+    }
+};
+
 struct RenderStats {
     std::string backend;            ///< "vulkan" or "reference"
     std::string device;             ///< the Vulkan device, or "cpu"
@@ -37,6 +53,7 @@ struct RenderStats {
     int passes = 0;                 ///< dispatches until no ray waited
     double ioMs = 0, uploadMs = 0, gpuMs = 0, totalMs = 0;
     int64_t atlasSlots = 0, atlasBytes = 0, gpuBudget = 0, hostBudget = 0;
+    RendererMemory memory;  ///< Vulkan backend only
 };
 
 class Renderer {

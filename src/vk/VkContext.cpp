@@ -339,6 +339,8 @@ Buffer createBuffer(const Context& c, VkDeviceSize size, VkBufferUsageFlags usag
     try {  // a failure past this point must not leak what was already created
         VkMemoryRequirements req;
         vkGetBufferMemoryRequirements(c.device(), b.buffer, &req);
+        b.memoryBytes = req.size;
+        b.hostVisible = hostVisible;
         b.memory = allocate(
             c, req,
             hostVisible ? VK_MEMORY_PROPERTY_HOST_VISIBLE_BIT | VK_MEMORY_PROPERTY_HOST_COHERENT_BIT
@@ -379,6 +381,7 @@ GpuImage createImage(const Context& c, VkImageType type, VkFormat format, VkExte
     try {  // a failure past this point must not leak what was already created
         VkMemoryRequirements req;
         vkGetImageMemoryRequirements(c.device(), img.image, &req);
+        img.memoryBytes = req.size;
         img.memory =
             allocate(c, req, VK_MEMORY_PROPERTY_DEVICE_LOCAL_BIT, "vkAllocateMemory (image)");
         check(vkBindImageMemory(c.device(), img.image, img.memory, 0), "vkBindImageMemory");

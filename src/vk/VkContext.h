@@ -94,6 +94,8 @@ struct Buffer {
     VkBuffer buffer = VK_NULL_HANDLE;
     VkDeviceMemory memory = VK_NULL_HANDLE;
     VkDeviceSize size = 0;
+    VkDeviceSize memoryBytes = 0;  ///< of its allocation (size rounded up by the driver)
+    bool hostVisible = false;
     void* mapped = nullptr;
     void destroy(VkDevice d);
 };
@@ -104,6 +106,7 @@ struct GpuImage {
     VkDeviceMemory memory = VK_NULL_HANDLE;
     VkImageView view = VK_NULL_HANDLE;
     VkExtent3D extent{};
+    VkDeviceSize memoryBytes = 0;  ///< of its allocation (device-local)
     void destroy(VkDevice d);
 };
 GpuImage createImage(const Context& c, VkImageType type, VkFormat format, VkExtent3D extent,

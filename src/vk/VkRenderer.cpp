@@ -178,6 +178,8 @@ struct VolumeRenderer::Impl : stream::AtlasBackend {
     void setLevel(int level);
     /// The rays of camera @p c at @p level; after setLevel(level).
     void setCamera(const Camera& c, int level);
+    /// What the images and buffers allocated (RendererMemory).
+    RendererMemory memory() const;
     /// Passes of a frame for @p camera: a new frame when @p restart or the camera changed,
     /// else the current one goes on; at most @p maxPasses (0: until no ray waits).
     Image render(const Camera& camera, RenderStats& st, bool restart, int maxPasses, bool& done);
@@ -279,7 +281,22 @@ VolumeRenderer::Impl::Impl(Context& context, store::StoreReader& store,
     setup.gpuBudget = budget.gpuBytes;
     setup.hostBudget = budget.hostBytes;
     setup.uploadBytes = int64_t(LUT_BYTES + tableBytes) + streamer->pageCount() * 4;
+    setup.memory = memory();
     setup.totalMs = 1e3 * seconds(start);
+}
+
+RendererMemory VolumeRenderer::Impl::memory() const {
+    RendererMemory mem;
+    auto bytes = [](const auto* r) { return int64_t(r->memoryBytes); };
+    mem.atlas = bytes(atlas) + bytes(gradAtlas);
+    mem.skipMap = bytes(skipImage);
+    mem.pageTable = bytes(pageTable);
+    mem.rayStates = bytes(states);
+    mem.output = bytes(output);
+    mem.tables = bytes(lutImage) + bytes(tableImage);
+    for (const Buffer& b : R.buffers)
+        if (b.hostVisible) mem.hostVisible += int64_t(b.memoryBytes);
+    return mem;
 }
 
 void VolumeRenderer::Impl::createImages() {

@@ -84,6 +84,27 @@ const char* FAINT = R"({"type": "data", "data": {"points": [{"x": -900, "rgba": 
 
 }  // namespace
 
+TEST(Streaming, StatsReportEveryDeviceAllocationBesideTheBudget) {
+    test::TempDir dir;
+    store::StoreReader reader(phantomStore(dir.path()));
+    const TransferFunction tf = parseTransferFunction(SCENES[0].tf, SCENES[0].name);
+    RenderSettings s = view(SCENES[0].gradient, 48);
+    s.height = 40;
+    RenderStats st;
+    vk::renderVulkan(context(), reader, tf, s, &st);
+    const RendererMemory& m = st.memory;
+    const int64_t pixels = 48 * 40;
+    EXPECT_GE(m.atlas, st.atlasBytes);      // the slots the budget counts, and the atlas' padding
+    EXPECT_GE(m.rayStates, pixels * 32);    // RayState: acc and next, 32 bytes
+    EXPECT_GE(m.output, pixels * 16);       // rgba32f
+    EXPECT_GE(m.pageTable, st.bricks * 4);  // every level's pages, level 0's among them
+    EXPECT_GE(m.skipMap, 8 * 8 * 8);        // 64^3 voxels in cells of 8^3, one byte each
+    EXPECT_GE(m.tables, 4096 * 3 * 16);     // the 1D LUT image
+    EXPECT_GE(m.hostVisible, pixels * (32 + 16));  // the rays and the read-back
+    EXPECT_EQ(m.deviceLocal(),
+              m.atlas + m.skipMap + m.pageTable + m.rayStates + m.output + m.tables);
+}
+
 TEST(Streaming, ImageDoesNotDependOnTheAtlasBudget) {
     test::TempDir dir;
     store::StoreReader reader(phantomStore(dir.path()));

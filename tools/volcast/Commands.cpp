@@ -571,6 +571,16 @@ nlohmann::json statsJson(const RenderStats& st, const RenderSettings& s) {
                   {"gpuBudget", st.gpuBudget},
                   {"hostBudget", st.hostBudget}};
     j["ms"] = {{"io", st.ioMs}, {"upload", st.uploadMs}, {"gpu", st.gpuMs}, {"total", st.totalMs}};
+    const RendererMemory& mem = st.memory;
+    if (st.backend == "vulkan")
+        j["memory"] = {{"atlas", mem.atlas},
+                       {"skipMap", mem.skipMap},
+                       {"pageTable", mem.pageTable},
+                       {"rayStates", mem.rayStates},
+                       {"output", mem.output},
+                       {"tables", mem.tables},
+                       {"deviceLocal", mem.deviceLocal()},
+                       {"hostVisible", mem.hostVisible}};
     return j;
 }
 
