@@ -44,6 +44,7 @@ struct RenderStats {
     int64_t bricksConstant = 0;     ///< background only: never read or uploaded
     int64_t bricksTransparent = 0;  ///< invisible under the TF: never requested
     int64_t bricksRequested = 0;    ///< distinct bricks that rays asked for
+    int64_t bricksPrefetched = 0;   ///< loaded for the view before its first pass
     int64_t bricksUploaded = 0;     ///< brick uploads into the atlas (a brick may come twice)
     int64_t bricksEvicted = 0;      ///< atlas slots given up for another brick
     int64_t bricksLoaded = 0;       ///< bricks decoded from the store (with apron neighbours)

@@ -95,12 +95,13 @@ int chooseLevel(const Camera& camera, int width, int height, const store::StoreM
     return chooseLevel(camera, width, height, levelGeometry(m), lod);
 }
 
-int64_t bricksInFrustum(const Camera& camera, int width, int height, const store::StoreManifest& m,
-                        int level) {
+std::vector<int64_t> bricksInFrustum(const Camera& camera, int width, int height,
+                                     const store::StoreManifest& m, int level) {
     const store::LevelInfo& info = m.levels[size_t(level)];
     const store::LevelLayout& L = info.layout;
     const int B = m.brickSize;
-    int64_t n = 0;
+    std::vector<int64_t> in;
+    int64_t index = 0;
     for (int64_t z = 0; z < L.bricks[2]; ++z)
         for (int64_t y = 0; y < L.bricks[1]; ++y)
             for (int64_t x = 0; x < L.bricks[0]; ++x) {
@@ -108,9 +109,11 @@ int64_t bricksInFrustum(const Camera& camera, int width, int height, const store
                 const Vec3d hi{double(std::min((x + 1) * B, L.dims[0])) - 0.5,
                                double(std::min((y + 1) * B, L.dims[1])) - 0.5,
                                double(std::min((z + 1) * B, L.dims[2])) - 0.5};
-                n += boxInFrustum(camera, width, height, info.indexToWorld, lo, hi) ? 1 : 0;
+                if (boxInFrustum(camera, width, height, info.indexToWorld, lo, hi))
+                    in.push_back(index);
+                ++index;
             }
-    return n;
+    return in;
 }
 
 }  // namespace volcast::stream

@@ -44,8 +44,9 @@ double pixelFootprint(const Camera& camera, int width, int height, double depth)
 bool boxInFrustum(const Camera& camera, int width, int height, const Affine& indexToWorld,
                   const Vec3d& lo, const Vec3d& hi);
 
-/// Bricks of @p level of @p m whose voxel boxes pass boxInFrustum.
-int64_t bricksInFrustum(const Camera& camera, int width, int height, const store::StoreManifest& m,
-                        int level);
+/// Bricks of @p level of @p m whose voxel boxes pass boxInFrustum: their indices in the level,
+/// (z * bricksY + y) * bricksX + x, ascending.
+std::vector<int64_t> bricksInFrustum(const Camera& camera, int width, int height,
+                                     const store::StoreManifest& m, int level);
 
 }  // namespace volcast::stream

@@ -185,6 +185,10 @@ struct VolumeRenderer::Impl : stream::AtlasBackend {
     Image render(const Camera& camera, RenderStats& st, bool restart, int maxPasses, bool& done);
     /// A new frame for @p camera: its level, parameters and rays.
     void startFrame(const Camera& camera);
+    /// StreamingOptions::prefetchView for the frame just started at @p level.
+    void prefetchView(int level, RenderStats& st);
+    /// Adds what a load() did to the frame's counts.
+    void addLoad(const stream::LoadStats& loaded, RenderStats& st);
     /// One pass of the frame at @p level: dispatch, then load the bricks its rays requested.
     void runPass(int level, RenderStats& st);
     /// dispatch(level) while the bricks left over from the last pass are decoded on the host.
@@ -217,7 +221,7 @@ struct VolumeRenderer::Impl : stream::AtlasBackend {
         Camera camera;
         int level = 0;
         double stepMm = 0;
-        int64_t inFrustum = 0;
+        std::vector<int64_t> inFrustum;  ///< bricks of the level in the view's frustum
     };
     RaySetup rays0;
 };
@@ -367,14 +371,17 @@ void VolumeRenderer::Impl::createBuffers() {
 
 void VolumeRenderer::Impl::clearAndUploadPages() {
     std::memcpy(pageHost->mapped, streamer->pages().data(), streamer->pages().size() * 4);
-    // Allocated once and pre-touched (first writes to fresh memory are slow on lavapipe).
     ctx.submitAndWait([&](VkCommandBuffer cmd) {
         const VkClearColorValue zero{};
         const VkImageSubresourceRange all{VK_IMAGE_ASPECT_COLOR_BIT, 0, 1, 0, 1};
-        for (GpuImage* img : {atlas, gradAtlas, skipImage}) {  // skip map 0: nothing skipped
+        // The atlases are not cleared: no texel of a slot is sampled before an upload fills
+        // the slot, aprons included (the page table says which slots hold bricks), and
+        // clearing would touch the whole atlas, sized for every level's visible bricks, where a
+        // view fills a part (first writes to fresh memory are slow on lavapipe: 0.6 s for the
+        // 197 MB atlas of a 512x512x169 CT). The skip map starts at 0: nothing skipped.
+        for (GpuImage* img : {atlas, gradAtlas, skipImage})
             transition(cmd, img->image, VK_IMAGE_LAYOUT_UNDEFINED, VK_IMAGE_LAYOUT_GENERAL);
-            vkCmdClearColorImage(cmd, img->image, VK_IMAGE_LAYOUT_GENERAL, &zero, 1, &all);
-        }
+        vkCmdClearColorImage(cmd, skipImage->image, VK_IMAGE_LAYOUT_GENERAL, &zero, 1, &all);
         transition(cmd, output->image, VK_IMAGE_LAYOUT_UNDEFINED, VK_IMAGE_LAYOUT_GENERAL);
         const VkBufferCopy pc{0, 0, VkDeviceSize(streamer->pageCount()) * 4};
         vkCmdCopyBuffer(cmd, pageHost->buffer, pageTable->buffer, 1, &pc);
@@ -723,7 +730,12 @@ Image VolumeRenderer::Impl::render(const Camera& camera, RenderStats& st, bool r
     const auto start = std::chrono::steady_clock::now();
     const int64_t read0 = processBytesRead();
     const stream::BrickCacheStats cache0 = streamer->cacheStats();
-    if (restart || !frame.active || !(frame.camera == camera)) startFrame(camera);
+    if (restart || !frame.active || !(frame.camera == camera)) {
+        startFrame(camera);
+        // A whole frame loads what the view needs at once; progressive steps (the viewer's)
+        // show each pass, so there rays ask for bricks as they reach them.
+        if (maxPasses <= 0) prefetchView(frame.level, st);
+    }
     const int level = frame.level;
     const stream::LevelPlan& plan = streamer->plan(level);
     st.level = level;
@@ -760,7 +772,34 @@ void VolumeRenderer::Impl::startFrame(const Camera& camera) {
         rays0 = {true, camera, frame.level, sampling.stepMm,
                  stream::bricksInFrustum(camera, s.width, s.height, m, frame.level)};
     }
-    frame.inFrustum = rays0.inFrustum;
+    frame.inFrustum = int64_t(rays0.inFrustum.size());
+}
+
+void VolumeRenderer::Impl::prefetchView(int level, RenderStats& st) {
+    if (!streaming.prefetchView || streaming.maxUploadsPerPass > 0) return;
+    const stream::LevelPlan& plan = streamer->plan(level);
+    const std::vector<uint32_t>& pages = streamer->pages();
+    std::vector<int64_t> missing;
+    int64_t visible = 0;
+    for (const int64_t i : rays0.inFrustum) {
+        const uint32_t code = pages[size_t(plan.offset + i)];
+        if (code & (gpu::PAGE_SKIP | gpu::PAGE_CONSTANT)) continue;
+        ++visible;
+        if ((code & gpu::PAGE_SLOT_MASK) == gpu::PAGE_NO_SLOT) missing.push_back(plan.offset + i);
+    }
+    if (missing.empty() || visible > streamer->shape().capacity) return;
+    stream::LoadStats loaded;
+    const std::vector<int64_t> left = streamer->load(level, missing, *this, loaded);
+    st.bricksPrefetched += int64_t(missing.size() - left.size());
+    addLoad(loaded, st);
+}
+
+void VolumeRenderer::Impl::addLoad(const stream::LoadStats& loaded, RenderStats& st) {
+    st.bricksUploaded += loaded.uploaded;
+    st.bricksEvicted += loaded.evicted;
+    st.uploadBytes += loaded.uploadBytes;
+    st.ioMs += loaded.ioMs;
+    st.uploadMs += loaded.uploadMs;
 }
 
 void VolumeRenderer::Impl::runPass(int level, RenderStats& st) {
@@ -799,11 +838,7 @@ void VolumeRenderer::Impl::runPass(int level, RenderStats& st) {
     frame.requested.insert(requested.begin(), requested.end());
     stream::LoadStats loaded;
     frame.leftover = streamer->load(level, requested, *this, loaded);
-    st.bricksUploaded += loaded.uploaded;
-    st.bricksEvicted += loaded.evicted;
-    st.uploadBytes += loaded.uploadBytes;
-    st.ioMs += loaded.ioMs;
-    st.uploadMs += loaded.uploadMs;
+    addLoad(loaded, st);
 }
 
 void VolumeRenderer::Impl::dispatchWithPrefetch(int level) {

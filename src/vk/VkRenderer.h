@@ -39,6 +39,12 @@ struct StreamingOptions {
     /// that no displayed frame waits for a large batch; the rest are decoded into the host
     /// cache during the next pass and uploaded after it. The image does not change.
     int64_t maxUploadsPerPass = 0;
+    /// Before a frame's first pass, when every brick the view may sample (in the frustum and
+    /// visible under the TF) fits the atlas, load the missing ones in one parallel batch: the
+    /// frame then takes one pass instead of one per brick along the longest ray. Off (and
+    /// whenever they do not fit, or maxUploadsPerPass is set), bricks load only as rays ask for
+    /// them, so none that rays never reach is read. The image does not change.
+    bool prefetchView = true;
 };
 
 /// A prepared scene: pages planned for every level, atlas and pipeline built once; then any

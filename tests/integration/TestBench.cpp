@@ -165,8 +165,11 @@ TEST(Bench, RenderOnAStoreMeasuresFirstAndLaterFramesAgainstAConvergedReference)
         const auto& v = row.at("volcast");
         // The first frame streams the bricks in, later ones find them resident: the same image.
         EXPECT_EQ(v.at("firstError"), v.at("laterError"));
-        EXPECT_EQ(v.at("firstStats").at("bricks").at("uploaded"),
-                  v.at("firstStats").at("bricks").at("requested"));
+        // Every upload was asked for, by the rays or for the view ahead of them, and once.
+        const auto& bricks = v.at("firstStats").at("bricks");
+        EXPECT_EQ(bricks.at("uploaded").get<int64_t>(),
+                  bricks.at("requested").get<int64_t>() + bricks.at("prefetched").get<int64_t>());
+        EXPECT_GT(bricks.at("uploaded").get<int64_t>(), 0);
         const auto& later = v.at("later");
         EXPECT_LE(later.at("minMs").get<double>(), later.at("medianMs").get<double>());
         EXPECT_LE(later.at("medianMs").get<double>(), later.at("maxMs").get<double>());

@@ -74,6 +74,14 @@ const Scene SCENES[] = {
      GradientMode::DynamicCd6},
 };
 
+/// Bricks load only as rays ask for them: the ray-guided streaming these tests measure (by
+/// default a view whose bricks fit the atlas has them loaded before its first pass).
+vk::StreamingOptions rayGuided() {
+    vk::StreamingOptions o;
+    o.prefetchView = false;
+    return o;
+}
+
 int64_t slotBytes(const RenderStats& s) {
     return s.atlasBytes / s.atlasSlots;
 }
@@ -105,6 +113,35 @@ TEST(Streaming, StatsReportEveryDeviceAllocationBesideTheBudget) {
               m.atlas + m.skipMap + m.pageTable + m.rayStates + m.output + m.tables);
 }
 
+TEST(Streaming, AViewThatFitsTheAtlasLoadsAtOnceAndRendersInOnePass) {
+    test::TempDir dir;
+    store::StoreReader reader(phantomStore(dir.path()));
+    for (const Scene& scene : SCENES) {
+        SCOPED_TRACE(scene.name);
+        const TransferFunction tf = parseTransferFunction(scene.tf, scene.name);
+        const RenderSettings s = view(scene.gradient);
+        RenderStats guided, fetched;
+        const Image a = vk::renderVulkan(context(), reader, tf, s, &guided, rayGuided());
+        const Image b = vk::renderVulkan(context(), reader, tf, s, &fetched);
+        EXPECT_EQ(compareImages(a, b).maxAbs, 0.0);
+        // The whole phantom is in view: every brick visible under the TF comes before the
+        // first pass, so no ray waits.
+        ASSERT_EQ(fetched.bricksInFrustum, fetched.bricks);
+        EXPECT_EQ(fetched.bricksPrefetched, fetched.bricksVisible);
+        EXPECT_EQ(fetched.bricksRequested, 0);
+        EXPECT_EQ(fetched.passes, 1);
+        EXPECT_GT(guided.passes, 2);
+        // An atlas smaller than the view: nothing ahead, the rays ask; the same image.
+        vk::StreamingOptions small;
+        small.gpuBudget = (fetched.bricksVisible / 2) * slotBytes(fetched);
+        RenderStats st;
+        EXPECT_EQ(compareImages(a, vk::renderVulkan(context(), reader, tf, s, &st, small)).maxAbs,
+                  0.0);
+        EXPECT_EQ(st.bricksPrefetched, 0);
+        EXPECT_GT(st.passes, 2);
+    }
+}
+
 TEST(Streaming, ImageDoesNotDependOnTheAtlasBudget) {
     test::TempDir dir;
     store::StoreReader reader(phantomStore(dir.path()));
@@ -113,7 +150,7 @@ TEST(Streaming, ImageDoesNotDependOnTheAtlasBudget) {
         const TransferFunction tf = parseTransferFunction(scene.tf, scene.name);
         const RenderSettings s = view(scene.gradient);
         RenderStats all;
-        const Image full = vk::renderVulkan(context(), reader, tf, s, &all);
+        const Image full = vk::renderVulkan(context(), reader, tf, s, &all, rayGuided());
         // Everything fitted: every requested brick uploaded once, nothing evicted. Rays stop
         // at each missing brick, so a cold frame takes as many passes as a ray crosses
         // non-transparent bricks (plus one that finds nothing missing).
@@ -362,9 +399,9 @@ TEST(Streaming, ZoomedInLoadsOnlyFrustumBricks) {
     const TransferFunction tf = parseTransferFunction(SCENES[0].tf, "data");
     RenderSettings s = view(GradientMode::DynamicCd6);
     RenderStats whole, zoomed;
-    vk::renderVulkan(context(), reader, tf, s, &whole);
+    vk::renderVulkan(context(), reader, tf, s, &whole, rayGuided());
     s.camera = orbitCamera({0, 0, 0}, 346, 30, 20, 5.0);  // close up on the centre
-    const Image img = vk::renderVulkan(context(), reader, tf, s, &zoomed);
+    const Image img = vk::renderVulkan(context(), reader, tf, s, &zoomed, rayGuided());
     EXPECT_EQ(whole.bricksInFrustum, whole.bricks);
     EXPECT_LT(zoomed.bricksInFrustum, zoomed.bricks / 2);
     EXPECT_LE(zoomed.bricksUploaded, zoomed.bricksInFrustum);
@@ -396,7 +433,7 @@ TEST(Streaming, BricksBehindAnOpaqueSlabAreNotLoaded) {
     s.camera.up = {0, 0, 1};
     s.camera.orthographicWidth = 64;
     RenderStats st;
-    const Image img = vk::renderVulkan(context(), reader, bone, s, &st);
+    const Image img = vk::renderVulkan(context(), reader, bone, s, &st, rayGuided());
     // Visible under the TF: the slab's bricks (y 0..1, neighbours to y 2) and the ball's.
     EXPECT_GT(st.bricksVisible, 8 * 8 * 3);
     // Loaded: only the slab's two brick layers (the rays terminate inside them).
@@ -588,7 +625,7 @@ TEST(Streaming, ProgressiveStepsConvergeToTheExactFrame) {
     const TransferFunction tf = parseTransferFunction(SCENES[2].tf, "curvature");
     const RenderSettings s = view(SCENES[2].gradient, 48);
     RenderStats whole;
-    const Image expected = vk::renderVulkan(context(), reader, tf, s, &whole);
+    const Image expected = vk::renderVulkan(context(), reader, tf, s, &whole, rayGuided());
     vk::VolumeRenderer renderer(context(), reader, tf, s);
     bool done = false;
     int steps = 0;

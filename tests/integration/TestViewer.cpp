@@ -49,7 +49,9 @@ protected:
 TEST_F(Viewer, ScreenshotAfterConvergenceEqualsRender) {
     // Orbit, converge, screenshot; then a new transfer function (the editor's path: resident
     // bricks kept) and a resize, converge, screenshot again. Each must be `volcast render`'s
-    // image for the camera and TF the viewer saved.
+    // image for the camera and TF the viewer saved. With the exact filter: the viewer loads
+    // bricks as its rays reach them, render the whole view at once, so bricks sit in other
+    // atlas slots, and lavapipe's texture unit (what auto takes) rounds differently per slot.
     const fs::path tf2 = fs::path(VOLCAST_SOURCE_DIR) / "tools" / "tf" / "ct-skin-bone-thresholded.json";
     script(R"({"actions": [{"orbit": [30, 15]}, {"saveCamera": ")" + (dir / "cam1.json").string() +
            R"("}, {"waitConverged": true}, {"screenshot": ")" + (dir / "view1.png").string() +
@@ -57,16 +59,17 @@ TEST_F(Viewer, ScreenshotAfterConvergenceEqualsRender) {
            {"frames": 3}, {"saveCamera": ")" + (dir / "cam2.json").string() +
            R"("}, {"saveTf": ")" + (dir / "tf2.json").string() + R"("}, {"waitConverged": true},
            {"screenshot": ")" + (dir / "view2.png").string() + R"("}, {"quit": true}]})");
-    const auto r = view(q(dir / "head.volcast") + " --width 120 --height 90 --tf " + q(tf) +
-                        " --script " + q(dir / "script.json"));
+    const auto r = view(q(dir / "head.volcast") + " --width 120 --height 90 --filter shader --tf " +
+                        q(tf) + " --script " + q(dir / "script.json"));
     ASSERT_EQ(r.exitCode, 0) << r.output;
     ASSERT_EQ(volcastCommand("render " + q(dir / "head.volcast") + " -o " + q(dir / "render1.png") +
-                             " --width 120 --height 90 --tf " + q(tf) + " --camera " + q(dir / "cam1.json"))
+                             " --width 120 --height 90 --filter shader --tf " + q(tf) +
+                             " --camera " + q(dir / "cam1.json"))
                   .exitCode,
               0);
     ASSERT_EQ(volcastCommand("render " + q(dir / "head.volcast") + " -o " + q(dir / "render2.png") +
-                             " --width 150 --height 110 --tf " + q(dir / "tf2.json") + " --camera " +
-                             q(dir / "cam2.json"))
+                             " --width 150 --height 110 --filter shader --tf " +
+                             q(dir / "tf2.json") + " --camera " + q(dir / "cam2.json"))
                   .exitCode,
               0);
     for (const char* n : {"1", "2"}) {
@@ -158,18 +161,20 @@ TEST_F(Viewer, WindowShowsTheImageWithThePanelDockedBesideIt) {
 
 TEST_F(Viewer, MovingPreviewIsOneLevelCoarserAndStillFramesAreExact) {
     // The interaction preview renders the next coarser level (what `volcast render --lod` of it
-    // gives); back to still, the exact level-0 image. Presets and the panel's TF stay out.
+    // gives); back to still, the exact level-0 image. Presets and the panel's TF stay out. The
+    // exact filter, as in ScreenshotAfterConvergenceEqualsRender.
     script(R"({"actions": [{"preview": 1}, {"waitConverged": true}, {"screenshot": ")" +
            (dir / "preview.png").string() + R"("}, {"preview": 0}, {"frames": 1}, {"waitConverged": true},
            {"screenshot": ")" + (dir / "still.png").string() + R"("}, {"saveCamera": ")" +
            (dir / "cam.json").string() + R"("}, {"quit": true}]})");
-    const auto r = view(q(dir / "head.volcast") + " --width 96 --height 96 --tf " + q(tf) + " --script " +
-                        q(dir / "script.json"));
+    const auto r = view(q(dir / "head.volcast") + " --width 96 --height 96 --filter shader --tf " +
+                        q(tf) + " --script " + q(dir / "script.json"));
     ASSERT_EQ(r.exitCode, 0) << r.output;
     for (const char* lod : {"0", "1"}) {
         const fs::path out = dir / (std::string("render-lod") + lod + ".png");
-        ASSERT_EQ(volcastCommand("render " + q(dir / "head.volcast") + " -o " + q(out) + " --width 96 --tf " +
-                                 q(tf) + " --camera " + q(dir / "cam.json") + " --lod " + lod)
+        ASSERT_EQ(volcastCommand("render " + q(dir / "head.volcast") + " -o " + q(out) +
+                                 " --width 96 --filter shader --tf " + q(tf) + " --camera " +
+                                 q(dir / "cam.json") + " --lod " + lod)
                       .exitCode,
                   0);
     }

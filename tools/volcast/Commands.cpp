@@ -553,6 +553,7 @@ nlohmann::json statsJson(const RenderStats& st, const RenderSettings& s) {
     j["filter"] = st.filter;
     j["bricks"] = {{"volume", st.bricks},
                    {"inFrustum", st.bricksInFrustum},
+                   {"prefetched", st.bricksPrefetched},
                    {"visibleUnderTf", st.bricksVisible},
                    {"constant", st.bricksConstant},
                    {"transparent", st.bricksTransparent},
