@@ -613,12 +613,15 @@ void printStoreRows(const std::string& store, const nlohmann::json& row) {
     for (const auto& p : row.at("vtk"))
         line(p.at("mapper") == "fixed" ? "VTK fixed-point" : "VTK GPU", p.at("firstMs"),
              p.at("later"), p.at("error"));
-    std::printf("%-28s %.1f Msamples/s (GPU time)%s; converged reference %.1f s\n", "",
-                v.at("msamplesPerSecond").get<double>(),
-                v.contains("floorRatio")
-                    ? str(", ", v.at("floorRatio").get<double>(), "x the lavapipe floor").c_str()
-                    : "",
-                row.at("referenceSeconds").get<double>());
+    const std::string floor = v.contains("floorRatio") ? str(", ", v.at("floorRatio").get<double>(),
+                                                             "x the lavapipe floor")
+                                                       : "";
+    const std::string reference =
+        v.at("laterError").is_null()
+            ? "no converged reference"
+            : str("converged reference ", row.at("referenceSeconds").get<double>(), " s");
+    std::printf("%-28s %.1f Msamples/s (GPU time)%s; %s\n", "",
+                v.at("msamplesPerSecond").get<double>(), floor.c_str(), reference.c_str());
     std::fflush(stdout);
 }
 
