@@ -771,10 +771,14 @@ private:
     std::vector<bool> mDecodeWarned;
 };
 
+std::string joined(const std::vector<std::string>& parts, const char* separator) {
+    std::string out;
+    for (const auto& p : parts) out += (out.empty() ? "" : separator) + p;
+    return out;
+}
+
 std::string joinPaths(const std::vector<std::string>& paths) {
-    std::string s;
-    for (const auto& p : paths) s += (s.empty() ? "" : ", ") + p;
-    return s;
+    return joined(paths, ", ");
 }
 
 /// The "nothing to open" error: the reason of a single file, or a summary.
@@ -845,12 +849,6 @@ bool looksLikeDicom(const std::string& path) {
 }
 
 namespace {
-
-std::string joined(const std::vector<std::string>& parts, const char* separator) {
-    std::string out;
-    for (const auto& p : parts) out += (out.empty() ? "" : separator) + p;
-    return out;
-}
 
 std::string dimsText(const std::array<int64_t, 3>& d) {
     return str(d[0], "x", d[1], "x", d[2]);

@@ -10,6 +10,8 @@
 #include <hdf5.h>
 #include <zlib.h>
 
+#include <array>
+
 namespace volcast {
 namespace {
 
@@ -38,6 +40,17 @@ std::unique_ptr<VolumeSource> open(const std::string& input, RawOptions raw = {}
 /// @p type is the file's type; @p memory the native type of T when the file's differs
 /// (big-endian files).
 /// The error of opening and reading all of @p input ("" when there is none).
+/// Writes @p bytes as the stored chunk at @p offset of "/v" in @p path, as they are: the
+/// filters of @p filterMask (bit set: that filter skipped) are not run on them.
+void writeRawChunk(const fs::path& path, std::array<hsize_t, 3> offset, uint32_t filterMask,
+                   const void* bytes, size_t size) {
+    const hid_t file = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+    const hid_t ds = H5Dopen2(file, "/v", H5P_DEFAULT);
+    EXPECT_GE(H5Dwrite_chunk(ds, H5P_DEFAULT, filterMask, offset.data(), size, bytes), 0);
+    H5Dclose(ds);
+    H5Fclose(file);
+}
+
 std::string readError(const std::string& input) {
     return test::errorOf([&] {
         auto src = open(input);
@@ -139,15 +152,8 @@ TEST(Hdf5, DamagedFilesAndUnsupportedTypesGiveErrorsThatNameThem) {
     // here as a direct chunk write that skips the dataset's gzip filter (filter mask 1).
     const fs::path shortChunk = dir / "short-chunk.h5";
     writeHdf5<uint16_t>(shortChunk, {{"/v", H5T_NATIVE_USHORT, {4, 6, 8}, {2, 3, 4}, 6, {}}});
-    {
-        const hid_t file = H5Fopen(shortChunk.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
-        const hid_t ds = H5Dopen2(file, "/v", H5P_DEFAULT);
-        const hsize_t offset[3] = {2, 3, 4};
-        const uint16_t few[5] = {1, 2, 3, 4, 5};
-        EXPECT_GE(H5Dwrite_chunk(ds, H5P_DEFAULT, 1, offset, sizeof few, few), 0);
-        H5Dclose(ds);
-        H5Fclose(file);
-    }
+    const uint16_t few[5] = {1, 2, 3, 4, 5};
+    writeRawChunk(shortChunk, {2, 3, 4}, 1, few, sizeof few);
     EXPECT_THAT(readError(shortChunk.string()),
                 HasSubstr("short-chunk.h5:/v: the chunk at (2, 3, 4) is stored in 10 bytes but "
                           "holds 48"));
@@ -178,20 +184,11 @@ TEST(Hdf5, DamagedFilesAndUnsupportedTypesGiveErrorsThatNameThem) {
     // chunk's size out of the shorter result (found by FuzzHdf5).
     const fs::path shortDeflate = dir / "short-deflate.h5";
     writeHdf5<uint16_t>(shortDeflate, {{"/v", H5T_NATIVE_USHORT, {4, 6, 8}, {2, 3, 4}, 6, {}}});
-    {
-        const hid_t file = H5Fopen(shortDeflate.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
-        const hid_t ds = H5Dopen2(file, "/v", H5P_DEFAULT);
-        const uint16_t few[5] = {1, 2, 3, 4, 5};
-        uLongf size = compressBound(sizeof few);
-        std::vector<Bytef> deflated(size);
-        ASSERT_EQ(
-            compress2(deflated.data(), &size, reinterpret_cast<const Bytef*>(few), sizeof few, 6),
-            Z_OK);
-        const hsize_t offset[3] = {0, 3, 0};
-        EXPECT_GE(H5Dwrite_chunk(ds, H5P_DEFAULT, 0, offset, size, deflated.data()), 0);
-        H5Dclose(ds);
-        H5Fclose(file);
-    }
+    uLongf size = compressBound(sizeof few);
+    std::vector<Bytef> deflated(size);
+    ASSERT_EQ(compress2(deflated.data(), &size, reinterpret_cast<const Bytef*>(few), sizeof few, 6),
+              Z_OK);
+    writeRawChunk(shortDeflate, {0, 3, 0}, 0, deflated.data(), size);
     EXPECT_THAT(readError(shortDeflate.string()),
                 HasSubstr("short-deflate.h5:/v: the chunk at (0, 3, 0) decodes to 10 bytes but "
                           "holds 48"));
