@@ -262,12 +262,41 @@ target_compile_options(volcast_view PRIVATE -Wno-missing-field-initializers)
 target_include_directories(volcast_view PRIVATE ${CMAKE_BINARY_DIR}/generated)
 
 # --- the one binary: volcast <command> -------------------------------------------------------
-add_executable(volcast tools/volcast/main.cpp tools/volcast/Cli.cpp tools/volcast/Commands.cpp
-    tools/volcast/Bench.cpp)
-target_link_libraries(volcast PRIVATE volcast::volcast volcast::view volcast::warnings TBB::tbb)
-target_include_directories(volcast PRIVATE ${CMAKE_BINARY_DIR}/generated)
-target_compile_definitions(volcast PRIVATE VOLCAST_VALIDATION_DEFAULT=$<IF:$<CONFIG:Debug>,1,0>)
+# The command table, its option parsers and the benchmarks: the binary's, and the Python
+# module's, whose keyword options are the commands' options (one definition of each).
+add_library(volcast_cli STATIC tools/volcast/Cli.cpp tools/volcast/Commands.cpp tools/volcast/Bench.cpp)
+target_link_libraries(volcast_cli PUBLIC volcast::volcast volcast::view PRIVATE volcast::warnings TBB::tbb)
+target_include_directories(volcast_cli PUBLIC ${PROJECT_SOURCE_DIR}/tools/volcast
+    PRIVATE ${CMAKE_BINARY_DIR}/generated)
+target_compile_definitions(volcast_cli PRIVATE VOLCAST_VALIDATION_DEFAULT=$<IF:$<CONFIG:Debug>,1,0>)
+add_executable(volcast tools/volcast/main.cpp)
+target_link_libraries(volcast PRIVATE volcast_cli volcast::warnings)
 set_target_properties(volcast PROPERTIES INSTALL_RPATH "$ORIGIN/../${CMAKE_INSTALL_LIBDIR}")
+
+# --- the Python module: import volcast ----------------------------------------------------------
+# Debian's interpreter, whose dist-packages hold python3-numpy, not one earlier on PATH.
+if(NOT DEFINED Python_EXECUTABLE AND EXISTS /usr/bin/python3)
+    set(Python_EXECUTABLE /usr/bin/python3)
+endif()
+set(PYBIND11_FINDPYTHON ON)
+find_package(pybind11 2.10 CONFIG REQUIRED)
+# The package as Python imports it: build/<preset>/python/volcast/ (PYTHONPATH=build/<preset>/python).
+set(VOLCAST_PYTHON_DIR ${PROJECT_BINARY_DIR}/python/volcast)
+pybind11_add_module(volcast_python MODULE python/Bindings.cpp)
+target_link_libraries(volcast_python PRIVATE volcast_cli volcast::warnings)
+set_target_properties(volcast_python PROPERTIES OUTPUT_NAME _volcast
+    LIBRARY_OUTPUT_DIRECTORY ${VOLCAST_PYTHON_DIR}
+    BUILD_RPATH "$ORIGIN/../../lib" INSTALL_RPATH "$ORIGIN/../../../../${CMAKE_INSTALL_LIBDIR}")
+foreach(file __init__.py __init__.pyi py.typed)
+    configure_file(python/volcast/${file} ${VOLCAST_PYTHON_DIR}/${file} COPYONLY)
+endforeach()
+# Installed where Debian's python3 looks under the prefix: lib/python3.11/dist-packages is on
+# its sys.path for /usr/local (and for /usr).
+set(VOLCAST_PYTHON_INSTALL_DIR
+    lib/python${Python_VERSION_MAJOR}.${Python_VERSION_MINOR}/dist-packages/volcast)
+install(TARGETS volcast_python LIBRARY DESTINATION ${VOLCAST_PYTHON_INSTALL_DIR})
+install(FILES python/volcast/__init__.py python/volcast/__init__.pyi python/volcast/py.typed
+    DESTINATION ${VOLCAST_PYTHON_INSTALL_DIR})
 
 # --- install: find_package(volcast) and volcast::volcast ---------------------------------------
 install(TARGETS volcast RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -368,7 +368,7 @@ ConvertSummary convertToStore(VolumeSource& source, const std::filesystem::path&
 
     int64_t totalVoxels = 0;
     for (const auto& l : m.levels) totalVoxels += l.layout.voxelCount();
-    Progress progress(totalVoxels, "converting");
+    Progress progress(totalVoxels, "converting", options.progress);
     store::StoreWriter writer(out.temp(), m);
     std::vector<std::unique_ptr<LevelBuilder>> builders(m.levels.size());
     for (size_t l = m.levels.size(); l-- > 0;)
@@ -388,8 +388,9 @@ ConvertSummary convertToStore(VolumeSource& source, const std::filesystem::path&
     scanner.finish(m);
     m.densityExactInFloat = dtypeExactInFloat(info.dtype);
     writer.finish(m);
+    progress.done();  // its callback may cancel: before the store appears
+    throwIfInterrupted();
     out.commit();
-    progress.done();
 
     ConvertSummary s;
     s.voxels = m.levels[0].layout.voxelCount();

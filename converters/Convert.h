@@ -4,6 +4,7 @@
 
 #include "classify/Gradient.h"
 #include "converters/VolumeSource.h"
+#include "core/Progress.h"
 #include "store/Manifest.h"
 #include "store/StoreSchema.h"
 
@@ -39,6 +40,9 @@ struct ConvertOptions {
     int formatVersion = store::FORMAT_VERSION;
     /// Bytes of planes the conversion may hold at once; 0: defaultConvertBudget().
     int64_t hostBudget = 0;
+    /// Told the fraction of the voxels written (of every level), ending with 1 on success.
+    /// An exception it throws ends the conversion (nothing is left behind).
+    ProgressCallback progress;
 };
 
 /// Half of this machine's memory: the planes a conversion holds are its only large buffers.

@@ -58,3 +58,14 @@ add_test(NAME Consumer.BuildsAndRendersAgainstTheInstalledLibrary
             ${CMAKE_CURRENT_BINARY_DIR}/consumer)
 set_tests_properties(Consumer.BuildsAndRendersAgainstTheInstalledLibrary PROPERTIES
     LABELS slow TIMEOUT 600)
+
+# The Python module (pytest), one test per file: the built package and the volcast binary it
+# is compared with. Data tests find ../shared/data as the C++ ones do (VOLCAST_DATA).
+file(GLOB PYTHON_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/python/test_*.py)
+foreach(file ${PYTHON_TESTS})
+    get_filename_component(name ${file} NAME_WE)
+    add_test(NAME Python.${name}
+        COMMAND ${Python_EXECUTABLE} -m pytest -q -p no:cacheprovider ${file})
+    set_tests_properties(Python.${name} PROPERTIES LABELS gpu TIMEOUT 300
+        ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python;VOLCAST_BIN=$<TARGET_FILE:volcast>;VOLCAST_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
+endforeach()

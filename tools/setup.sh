@@ -18,6 +18,7 @@ packages=(
   libgdcm-dev libgdcm-tools libnifti2-dev dcm2niix libtiff-dev libhdf5-dev
   gnuplot-nox
   libglfw3-dev libimgui-dev xvfb xauth
+  pybind11-dev python3-dev python3-numpy python3-pytest
   time
 )
 

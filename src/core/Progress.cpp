@@ -8,10 +8,13 @@
 
 namespace volcast {
 
-Progress::Progress(int64_t total, std::string title)
-    : mTotal(std::max<int64_t>(total, 1)), mTitle(std::move(title)),
+Progress::Progress(int64_t total, std::string title, ProgressCallback callback)
+    : mTotal(std::max<int64_t>(total, 1)),
+      mTitle(std::move(title)),
+      mCallback(std::move(callback)),
       mEnabled(verbosity() != Verbosity::Quiet && ::isatty(STDERR_FILENO)),
-      mStart(std::chrono::steady_clock::now()), mLastDraw(mStart) {}
+      mStart(std::chrono::steady_clock::now()),
+      mLastDraw(mStart) {}
 
 Progress::~Progress() {
     // A bar left mid-line (on an exception) must not swallow the error message that follows.
@@ -24,20 +27,22 @@ double Progress::elapsedSeconds() const {
 
 void Progress::update(int64_t units) {
     mDone += units;
-    if (!mEnabled) return;
+    if (!mEnabled && !mCallback) return;
     auto now = std::chrono::steady_clock::now();
     std::unique_lock<std::mutex> lock(mMutex, std::try_to_lock);
     if (!lock.owns_lock() || now - mLastDraw < std::chrono::milliseconds(100)) return;
     mLastDraw = now;
-    draw(false);
+    if (mEnabled) draw(false);
+    if (mCallback) mCallback(std::clamp(double(mDone.load()) / double(mTotal), 0.0, 1.0));
 }
 
 void Progress::done() {
-    if (!mEnabled || mFinished) return;
+    if (mFinished) return;
     std::lock_guard<std::mutex> lock(mMutex);
     mDone = mTotal;
-    draw(true);
+    if (mEnabled) draw(true);
     mFinished = true;
+    if (mCallback) mCallback(1.0);
 }
 
 void Progress::draw(bool final) {

@@ -6,15 +6,21 @@
 #include <atomic>
 #include <chrono>
 #include <cstdint>
+#include <functional>
 #include <mutex>
 #include <string>
 
 namespace volcast {
 
+/// The fraction of the work done, in [0, 1]: called at most ~10 times a second from one
+/// thread at a time, and with 1 at the end.
+using ProgressCallback = std::function<void(double fraction)>;
+
 class Progress {
 public:
-    /// @p total work units (e.g. voxels); @p title shown before the bar.
-    Progress(int64_t total, std::string title);
+    /// @p total work units (e.g. voxels); @p title shown before the bar; @p callback, when
+    /// set, is told the fraction done as well.
+    Progress(int64_t total, std::string title, ProgressCallback callback = {});
     ~Progress();
     Progress(const Progress&) = delete;
     Progress& operator=(const Progress&) = delete;
@@ -30,6 +36,7 @@ private:
 
     int64_t mTotal;
     std::string mTitle;
+    ProgressCallback mCallback;
     std::atomic<int64_t> mDone{0};
     bool mEnabled;
     bool mFinished = false;

@@ -124,6 +124,30 @@ void installInterruptHandler() {
 
 bool interruptRequested() { return gInterrupted != 0; }
 
+void requestInterrupt() {
+    gInterrupted = 1;
+}
+
+namespace {
+struct sigaction gHostInt {
+}, gHostTerm{};
+}  // namespace
+
+InterruptScope::InterruptScope() {
+    gInterrupted = 0;
+    struct sigaction action {};
+    action.sa_handler = onInterrupt;
+    sigemptyset(&action.sa_mask);
+    sigaction(SIGINT, &action, &gHostInt);
+    sigaction(SIGTERM, &action, &gHostTerm);
+}
+
+InterruptScope::~InterruptScope() {
+    sigaction(SIGINT, &gHostInt, nullptr);
+    sigaction(SIGTERM, &gHostTerm, nullptr);
+    gInterrupted = 0;
+}
+
 void throwIfInterrupted() {
     if (interruptRequested()) fail(ErrorCategory::Interrupted, "interrupted by a signal");
 }

@@ -28,6 +28,20 @@ bool interruptRequested();
 /// Throws Error(Interrupted) if interruptRequested().
 void throwIfInterrupted();
 
+/// For a host with its own signal handlers (Python): installs the interrupt handler for its
+/// lifetime, then puts the host's handlers back and clears the flag. Not nestable.
+class InterruptScope {
+public:
+    InterruptScope();
+    ~InterruptScope();
+    InterruptScope(const InterruptScope&) = delete;
+    InterruptScope& operator=(const InterruptScope&) = delete;
+    /// Whether a signal arrived while the scope was open.
+    bool interrupted() const { return interruptRequested(); }
+};
+/// Makes throwIfInterrupted() throw as if a signal had arrived (a host cancelling work).
+void requestInterrupt();
+
 /// A child process, measured from outside.
 struct ChildRun {
     int status = -1;          ///< as waitpid() reports it

@@ -16,3 +16,10 @@ cmake --build "$scratch/build" >/dev/null
 "$scratch/prefix/bin/volcast" render "$scratch/run/phantom.volcast" -o "$scratch/run/cli.png" -q \
     --width 64 --tf "$here/../../tools/tf/ct-bone.json"
 test -s "$scratch/run/cli.png"
+# The installed Python package finds the same library, from the prefix's site directory.
+site=$(find "$scratch/prefix/lib" -maxdepth 3 -type d -name dist-packages | head -n 1)
+PYTHONPATH="$site" /usr/bin/python3 -c "
+import sys, volcast
+image, stats = volcast.render(sys.argv[1], width=32, tf=sys.argv[2])
+assert image.shape == (32, 32, 4) and image[..., 3].max() > 0, stats
+" "$scratch/run/phantom.volcast" "$here/../../tools/tf/ct-bone.json"

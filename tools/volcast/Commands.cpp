@@ -133,8 +133,8 @@ RawOptions rawOptions(const Args& a) {
     return o;
 }
 
-/// "synthetic:shepp-logan[:N]" or "synthetic:marschner-lobb[:N]", else a scan that
-/// converters/OpenInput.h opens.
+}  // namespace
+
 std::unique_ptr<VolumeSource> openScan(const std::vector<std::string>& inputs, const Args& a) {
     if (inputs.empty()) fail(ErrorCategory::Usage, "expected an INPUT to convert");
     const std::string& input = inputs[0];
@@ -148,6 +148,8 @@ std::unique_ptr<VolumeSource> openScan(const std::vector<std::string>& inputs, c
     }
     return openInput(inputs, InputOptions{rawOptions(a), dicomOptions(a)});
 }
+
+namespace {
 
 /// "[lo, hi]", or "(-inf, hi]" for an unbounded low end.
 std::string rangeText(const std::array<double, 2>& r) {
@@ -171,6 +173,8 @@ void backgroundRangeOptions(const Args& a, ConvertOptions& o) {
         if (!a.has("background")) o.background = (*o.backgroundRange)[0];
     }
 }
+
+}  // namespace
 
 ConvertOptions convertOptions(const Args& a, const VolumeSource& source) {
     ConvertOptions o;
@@ -198,6 +202,8 @@ ConvertOptions convertOptions(const Args& a, const VolumeSource& source) {
     }
     return o;
 }
+
+namespace {
 
 /// The lossy range's effect, or the range that would make a dense-looking store sparse.
 void reportSparsity(const ConvertSummary& s, const ConvertOptions& o, const fs::path& output) {
@@ -525,8 +531,6 @@ RenderSettings renderSettings(const Args& a, const store::StoreManifest& m) {
     return s;
 }
 
-/// Whether to enable Vulkan validation: --validation, else VOLCAST_VALIDATION=1|0, else the
-/// build's default (on in Debug builds).
 bool validationWanted(const Args& a) {
     const char* env = std::getenv("VOLCAST_VALIDATION");
     return a.has("validation") || (env ? std::string(env) == "1" : VOLCAST_VALIDATION_DEFAULT != 0);
@@ -585,6 +589,36 @@ nlohmann::json statsJson(const RenderStats& st, const RenderSettings& s) {
     return j;
 }
 
+std::unique_ptr<vk::Context> sceneContext(const Args& a) {
+    const std::string backend = a.getOr("backend", "vulkan");
+    if (backend == "reference") return nullptr;
+    if (backend != "vulkan")
+        fail(ErrorCategory::Usage, "--backend: '", backend, "' (vulkan or reference)");
+    auto context =
+        std::make_unique<vk::Context>(vk::DeviceChoice{a.getOr("device", "")}, validationWanted(a));
+    logInfo(str("rendering on ", context->deviceName()));
+    return context;
+}
+
+std::unique_ptr<Renderer> sceneRenderer(const Args& a, vk::Context* context,
+                                        store::StoreReader& reader, const TransferFunction& tf,
+                                        const RenderSettings& s) {
+    if (!context) return std::make_unique<ReferenceRenderer>(reader, tf, s);
+    return std::make_unique<vk::VolumeRenderer>(*context, reader, tf, s, streamingOptions(a));
+}
+
+void addSamplingJson(nlohmann::json& j, const RenderStats& st, const RenderSettings& s,
+                     const store::StoreManifest& m, const TransferFunction& tf) {
+    // The world lengths behind the image (the sampling contract), for the level rendered.
+    const double base = baseVoxelMm(m.levels[0].indexToWorld);
+    const double seconds = st.totalMs / 1e3;
+    j["stepMm"] = raySampling(s, base, st.level, tf.unitDistanceMm).stepMm;
+    j["opacityUnitMm"] = tf.unitDistanceMm.value_or(base);
+    j["samples"] = st.samples;
+    j["seconds"] = seconds;
+    j["samplesPerSecond"] = double(st.samples) / std::max(seconds, 1e-9);
+}
+
 TransferFunction sceneTransferFunction(const Args& a) {
     return a.has("tf") ? loadTransferFunction(a.get("tf"))
                        : parseTransferFunction(DEMO_TF, "built-in CT TF");
@@ -596,19 +630,8 @@ int renderToFile(const std::string& storePath, const Args& a, const TransferFunc
     store::StoreReader reader(storePath);
     const RenderSettings s = renderSettings(a, reader.manifest());
     const std::string backend = a.getOr("backend", "vulkan");
-    std::unique_ptr<vk::Context> context;
-    std::unique_ptr<Renderer> renderer;
-    if (backend == "reference") {
-        renderer = std::make_unique<ReferenceRenderer>(reader, tf, s);
-    } else if (backend == "vulkan") {
-        context = std::make_unique<vk::Context>(vk::DeviceChoice{a.getOr("device", "")},
-                                                validationWanted(a));
-        logInfo(str("rendering on ", context->deviceName()));
-        renderer =
-            std::make_unique<vk::VolumeRenderer>(*context, reader, tf, s, streamingOptions(a));
-    } else {
-        fail(ErrorCategory::Usage, "--backend: '", backend, "' (vulkan or reference)");
-    }
+    std::unique_ptr<vk::Context> context = sceneContext(a);
+    std::unique_ptr<Renderer> renderer = sceneRenderer(a, context.get(), reader, tf, s);
     RenderStats stats;
     const Image image = renderer->render(s.camera, &stats);
     nlohmann::json j = statsJson(stats, s);
@@ -624,14 +647,8 @@ int renderToFile(const std::string& storePath, const Args& a, const TransferFunc
         fail(ErrorCategory::Vulkan, context->validationErrors(),
              " Vulkan validation errors; the last: ", context->lastValidationMessage());
     writeImage(image, a.get("output"), a.has("force"));
-    // The world lengths behind the image (the sampling contract), for the level rendered.
-    const double base = baseVoxelMm(reader.manifest().levels[0].indexToWorld);
+    addSamplingJson(j, stats, s, reader.manifest(), tf);
     const double seconds = stats.totalMs / 1e3;
-    j["stepMm"] = raySampling(s, base, stats.level, tf.unitDistanceMm).stepMm;
-    j["opacityUnitMm"] = tf.unitDistanceMm.value_or(base);
-    j["samples"] = stats.samples;
-    j["seconds"] = seconds;
-    j["samplesPerSecond"] = double(stats.samples) / std::max(seconds, 1e-9);
     if (a.has("stats")) writeTextFile(a.get("stats"), j.dump(2) + "\n", true);
     logInfo(str("wrote ", a.get("output"), " (", s.width, "x", s.height, ", level ", stats.level,
                 ", ", stats.samples, " samples in ", seconds, " s, ", backend, ")"));
