@@ -239,6 +239,17 @@ vec3 samplePosition(vec3 first, vec3 sd, int k) {
     return p;
 }
 
+// The pixel of this invocation: the workgroup's 8x8 tile in 4x2 blocks of 8 consecutive
+// invocations. lavapipe runs 8 consecutive invocations as one SIMD vector until its last ray
+// ends, and the rays of a compact block end closer together than those of a row: on two real
+// CTs the vectors' trips fall by 6-13% (docs/benchmarks/renderer.md). A GPU's warp of 32 still
+// gets an 8x4 block.
+ivec2 pixelOfInvocation() {
+    uint i = gl_LocalInvocationIndex;
+    uvec2 inTile = uvec2(((i >> 3u) & 1u) * 4u + (i & 3u), (i >> 4u) * 2u + ((i >> 2u) & 1u));
+    return ivec2(gl_WorkGroupID.xy * uvec2(WORKGROUP_SIZE_X, WORKGROUP_SIZE_Y) + inTile);
+}
+
 layout(std430, binding = BINDING_MARKS) buffer Marks { uint marks[]; };
 layout(std430, binding = BINDING_STATE) buffer States { RayState states[]; };
 layout(std430, binding = BINDING_COUNTERS) buffer CounterBlock { Counters counters; };
@@ -249,7 +260,7 @@ layout(std430, binding = BINDING_COUNTERS) buffer CounterBlock { Counters counte
 // crosses each (convex) brick in one run of samples, so a brick it has left is never needed
 // by it again: evicting it cannot stall the ray, and each pass makes progress.
 void main() {
-    ivec2 px = ivec2(gl_GlobalInvocationID.xy);
+    ivec2 px = pixelOfInvocation();
     if (px.x >= P.image.x || px.y >= P.image.y) return;
     uint pixel = uint(px.y * P.image.x + px.x);
     vec4 acc = vec4(0.0);

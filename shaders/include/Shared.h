@@ -17,7 +17,10 @@ struct uvec4 { uint32_t x, y, z, w; };
 #endif
 
 VC_CONST WORKGROUP_SIZE_X = 8;
-VC_CONST WORKGROUP_SIZE_Y = 8;
+VC_CONST WORKGROUP_SIZE_Y = 8;  // raycast.comp's pixelOfInvocation() tiles 8x8 workgroups
+#ifdef __cplusplus
+static_assert(WORKGROUP_SIZE_X == 8 && WORKGROUP_SIZE_Y == 8, "pixelOfInvocation() assumes 8x8");
+#endif
 
 VC_CONST BINDING_PARAMS = 0;      // uniform RenderParams
 VC_CONST BINDING_PAGE_TABLE = 1;  // uniform texel buffer r32ui: uint per brick of every level
