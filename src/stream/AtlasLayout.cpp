@@ -21,12 +21,30 @@ int stencilApron(const TransferFunction& tf, const RenderSettings& s) {
     return int(std::ceil(reach)) + 1;
 }
 
+namespace {
+/// The stored values' range, the background included.
+std::array<double, 2> storedRange(const store::StoreManifest& m) {
+    return {std::min(m.valueRange[0], m.background.value_or(m.valueRange[0])),
+            std::max(m.valueRange[1], m.background.value_or(m.valueRange[1]))};
+}
+
+/// Whether every level-0 value is an integer within 65536 consecutive ones: a source of 8- or
+/// 16-bit integers (DICOM with a non-integral rescale is float32) and an integral background.
+bool integerValued(const store::StoreManifest& m) {
+    const std::string& t = m.sourceDType;
+    if (t != "uint8" && t != "int8" && t != "uint16" && t != "int16") return false;
+    const auto [lo, hi] = storedRange(m);
+    return std::floor(lo) == lo && std::floor(hi) == hi && hi - lo <= 65535;
+}
+}  // namespace
+
 SlotFormat slotFormat(const TransferFunction& tf, const RenderSettings& s,
                       const store::StoreManifest& m, const std::string& storeName) {
     SlotFormat f;
     f.brickSize = m.brickSize;
     f.gradient = precomputedEstimator(s.gradient) != nullptr && tf.usesGradient();
-    f.packed = f.gradient && !tf.usesGradientMagnitude() && s.atlasFormat == AtlasFormat::Float32;
+    const AtlasFormat format = s.atlasFormat;
+    f.packed = f.gradient && !tf.usesGradientMagnitude() && format == AtlasFormat::Float32;
     requireStoredGradient(s.gradient, tf, m, storeName);
     f.apron = stencilApron(tf, s);
     if (f.apron > m.brickSize)
@@ -35,16 +53,20 @@ SlotFormat slotFormat(const TransferFunction& tf, const RenderSettings& s,
              " (use smaller distances or a store with larger bricks)");
     f.edge = m.brickSize + 2 * f.apron;
     f.texels = int64_t(f.edge) * f.edge * f.edge;
-    f.density = s.atlasFormat;
-    f.densityTexelBytes = f.packed                                ? 0
-                          : s.atlasFormat == AtlasFormat::Float32 ? 4
-                          : s.atlasFormat == AtlasFormat::Unorm8  ? 1
-                                                                  : 2;
-    if (s.atlasFormat != AtlasFormat::Float32) {
+    f.density = format;
+    f.densityTexelBytes = f.packed                         ? 0
+                          : format == AtlasFormat::Float32 ? 4
+                          : format == AtlasFormat::Unorm8  ? 1
+                                                           : 2;
+    if (format != AtlasFormat::Float32) {
         // Over the store's value range (the background lies within it).
-        f.encodeLo = std::min(m.valueRange[0], m.background.value_or(m.valueRange[0]));
-        const double hi = std::max(m.valueRange[1], m.background.value_or(m.valueRange[1]));
-        f.encodeScale = hi > f.encodeLo ? hi - f.encodeLo : 1.0;
+        const auto [lo, hi] = storedRange(m);
+        f.encodeLo = lo;
+        f.encodeScale = hi > lo ? hi - lo : 1.0;
+        // Integers: k codes per unit (k = 65535 / range, rounded down), so that each level-0
+        // value v is code (v - lo) k exactly; the averaged coarser levels round to 1/k.
+        if (format == AtlasFormat::Unorm16 && integerValued(m))
+            f.encodeScale = 65535.0 / std::floor(65535.0 / std::max(hi - lo, 1.0));
     }
     return f;
 }

@@ -32,7 +32,8 @@ struct SlotFormat {
     bool packed = false;
     AtlasFormat density = AtlasFormat::Float32;
     int densityTexelBytes = 4;  ///< 0 when packed
-    /// Narrow density formats store (v - encodeLo) / encodeScale over the store's value range.
+    /// Narrow density formats store (v - encodeLo) / encodeScale over the store's value range;
+    /// r16 over integer values takes a whole number of codes per unit (level 0 exact).
     double encodeLo = 0, encodeScale = 1;
 
     int64_t densityBytes() const { return texels * densityTexelBytes; }

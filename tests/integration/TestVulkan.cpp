@@ -365,11 +365,32 @@ TEST(Vulkan, AutoFilterTakesTheTextureUnitOnlyWhereItFiltersInFloat) {
     EXPECT_EQ(context().validationErrors(), 0) << context().lastValidationMessage();
 }
 
+TEST(Vulkan, SixteenBitAtlasHoldsAnIntegerScanExactly) {
+    // The int16 phantom in r16 takes a whole number of codes per HU (k = 65535 / 2000, rounded
+    // down, 32), so every level-0 value is its own code: the image is r32f's to the float
+    // round-off of decoding lo + code / k (measured: rmse 2.8e-8, max 7.8e-7; bound 1.5 times).
+    test::TempDir dir;
+    store::StoreReader reader(sheppLoganStore(dir.path(), 16, false));
+    const TransferFunction tf = parseTransferFunction(SKIN_BONE, "skin-bone");
+    RenderSettings s = settings(reader.manifest(), GradientMode::DynamicCd6);
+    s.lod = 0;
+    const Image exact = vk::renderVulkan(context(), reader, tf, s);
+    s.atlasFormat = AtlasFormat::Unorm16;
+    RenderStats st;
+    const Image narrow = vk::renderVulkan(context(), reader, tf, s, &st);
+    const ImageDifference d = compareImages(narrow, exact);
+    std::printf("r16 against r32f: rmse %.3g max %.3g\n", d.rmse, d.maxAbs);
+    EXPECT_LT(d.maxAbs, 1.2e-6);
+    EXPECT_EQ(st.atlasBytes, st.atlasSlots * 2 * 20 * 20 * 20);  // 16^3 and a 2-voxel apron
+    EXPECT_EQ(context().validationErrors(), 0) << context().lastValidationMessage();
+}
+
 TEST(Vulkan, NarrowAtlasFormatsStayWithinTheirQuantisation) {
-    // Density stored as (v - lo) / (hi - lo) in 16 or 8 bits, or as half floats: the image
-    // error against the float reference follows the quantisation step (r16: 2000 HU in 0.03 HU
-    // steps; r16f: about 1/2048 relative, 1 HU near the top; r8: 7.8 HU steps). Bounds: the
-    // measured values (in comments) times about 1.5; r32f keeps TestVulkan's GPU bounds.
+    // Density stored as (v - lo) / (hi - lo) in 8 bits or as half floats: the image error
+    // against the float reference follows the quantisation step (r16f: about 1/2048 relative,
+    // 1 HU near the top; r8: 7.8 HU steps); r16 holds this integer phantom exactly (above).
+    // Bounds: the measured values (in comments) times about 1.5; r32f keeps TestVulkan's GPU
+    // bounds.
     test::TempDir dir;
     store::StoreReader reader(sheppLoganStore(dir.path(), 16, false));
     const TransferFunction tf = parseTransferFunction(SKIN_BONE, "skin-bone");
@@ -379,9 +400,9 @@ TEST(Vulkan, NarrowAtlasFormatsStayWithinTheirQuantisation) {
         AtlasFormat format;
         double rmse, maxAbs;
     };
-    for (const Case& c : {Case{AtlasFormat::Float32, 1e-4, 1e-2},     // 3.6e-7 1.6e-5
-                          Case{AtlasFormat::Unorm16, 2e-6, 7e-5},     // 1.2e-6 4.6e-5
-                          Case{AtlasFormat::Float16, 2.5e-4, 0.017},  // 1.6e-4 0.011
+    for (const Case& c : {Case{AtlasFormat::Float32, 1e-4, 1e-2},       // 3.6e-7 1.6e-5
+                          Case{AtlasFormat::Unorm16, 2e-6, 7e-5},       // 3.1e-7 1.6e-5
+                          Case{AtlasFormat::Float16, 2.5e-4, 0.017},    // 1.6e-4 0.011
                           Case{AtlasFormat::Unorm8, 5.5e-4, 0.022}}) {  // 3.6e-4 0.0145
         s.atlasFormat = c.format;
         RenderStats st;
