@@ -17,6 +17,7 @@ set(CMAKE_POSITION_INDEPENDENT_CODE ON)
 option(VOLCAST_WERROR "Treat warnings as errors" OFF)
 option(VOLCAST_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(VOLCAST_FUZZ "Build the libFuzzer targets (clang; preset fuzz)" OFF)
+option(VOLCAST_MPI "volcast convert across the ranks of an MPI job (Debian libopenmpi-dev)" OFF)
 
 # --- dependencies (Debian 12 packages; tools/setup.sh installs them) -----------------------
 # TBB's config package must come before OpenVDB, or CMake reports a half-defined export set.
@@ -107,7 +108,7 @@ endfunction()
 # --- modules: scan -> converter -> brick store -> ... ------------------------------------------
 volcast_module(core
     SOURCES src/core/Error.cpp src/core/Log.cpp src/core/Progress.cpp src/core/System.cpp
-            src/core/OutputPath.cpp src/core/AllocationLimit.cpp
+            src/core/OutputPath.cpp src/core/AllocationLimit.cpp src/core/Collective.cpp
     PUBLIC Threads::Threads)
 
 volcast_module(classify
@@ -195,7 +196,8 @@ volcast_module(converters
             converters/raw/Nifti.cpp
             converters/raw/Nrrd.cpp converters/raw/RawNaming.cpp
             converters/raw/HeaderFields.cpp converters/raw/RawDetail.cpp converters/OpenInput.cpp
-            converters/Pipeline.cpp converters/Convert.cpp
+            converters/Pipeline.cpp converters/Convert.cpp converters/SplitConvert.cpp
+            converters/StoreLevelSource.cpp
             converters/dicom/DicomReader.cpp converters/dicom/DicomFile.cpp converters/dicom/Csa.cpp
             converters/dicom/ElementWalk.cpp converters/dicom/Rle.cpp
             converters/dicom/Fragments.cpp converters/dicom/Codestream.cpp
@@ -271,6 +273,18 @@ target_include_directories(volcast_cli PUBLIC ${PROJECT_SOURCE_DIR}/tools/volcas
 target_compile_definitions(volcast_cli PRIVATE VOLCAST_VALIDATION_DEFAULT=$<IF:$<CONFIG:Debug>,1,0>)
 add_executable(volcast tools/volcast/main.cpp)
 target_link_libraries(volcast PRIVATE volcast_cli volcast::warnings)
+# MPI_COMM_WORLD as a Collective: linked by the binary only (the library and the Python module
+# never load MPI), and used only when an MPI launcher started the process.
+if(VOLCAST_MPI)
+    find_package(MPI 3 REQUIRED COMPONENTS CXX)
+    add_library(volcast_mpi STATIC src/dist/MpiJob.cpp)
+    target_include_directories(volcast_mpi PUBLIC ${PROJECT_SOURCE_DIR}/src)
+    target_link_libraries(volcast_mpi PUBLIC MPI::MPI_CXX PRIVATE volcast::warnings)
+    target_link_libraries(volcast PRIVATE volcast_mpi)
+    target_compile_definitions(volcast PRIVATE VOLCAST_MPI=1)
+    # bench convert --ranks starts the binary under the launcher MPI was found with.
+    target_compile_definitions(volcast_cli PRIVATE VOLCAST_MPIEXEC="${MPIEXEC_EXECUTABLE}")
+endif()
 set_target_properties(volcast PROPERTIES INSTALL_RPATH "$ORIGIN/../${CMAKE_INSTALL_LIBDIR}")
 
 # --- the Python module: import volcast ----------------------------------------------------------

@@ -1,6 +1,6 @@
 #include "converters/Convert.h"
 
-#include "converters/Pipeline.h"
+#include "converters/ConvertSteps.h"
 #include "core/Log.h"
 #include "core/OutputPath.h"
 #include "core/System.h"
@@ -24,194 +24,6 @@
 namespace volcast {
 namespace {
 
-constexpr int HISTOGRAM_BINS = 256;
-
-/// Reads planes on a thread of its own so that file I/O and decompression overlap the
-/// bricking; at most @p capacity planes wait in memory.
-class PlaneReader {
-public:
-    /// @p onPlane(z, plane) runs on the reader thread for each plane before it is queued.
-    PlaneReader(VolumeSource& source, int64_t capacity,
-                std::function<void(int64_t, Plane&)> onPlane)
-        : mSource(source),
-          mCapacity(capacity),
-          mOnPlane(std::move(onPlane)),
-          mPlaneSize(size_t(source.info().dims[0] * source.info().dims[1])),
-          mThread([this] { run(); }) {}
-    ~PlaneReader() {
-        {
-            std::lock_guard<std::mutex> lock(mMutex);
-            mStop = true;
-        }
-        mCv.notify_all();
-        mThread.join();
-    }
-    /// The next plane; rethrows the reader's error.
-    Plane next() {
-        std::unique_lock<std::mutex> lock(mMutex);
-        mCv.wait(lock, [&] { return !mQueue.empty() || mError; });
-        if (mQueue.empty()) std::rethrow_exception(mError);
-        Plane p = std::move(mQueue.front());
-        mQueue.pop_front();
-        mCv.notify_all();
-        return p;
-    }
-
-private:
-    void run() {
-        const int64_t nz = mSource.info().dims[2];
-        try {
-            for (int64_t z = 0; z < nz; ++z) {
-                Plane p(mPlaneSize);
-                mSource.readPlanes(1, p.data());
-                mOnPlane(z, p);
-                std::unique_lock<std::mutex> lock(mMutex);
-                mCv.wait(lock, [&] { return mStop || int64_t(mQueue.size()) < mCapacity; });
-                if (mStop) return;
-                mQueue.push_back(std::move(p));
-                mCv.notify_all();
-            }
-        } catch (...) {
-            std::lock_guard<std::mutex> lock(mMutex);
-            mError = std::current_exception();
-            mCv.notify_all();
-        }
-    }
-
-    VolumeSource& mSource;
-    int64_t mCapacity;
-    std::function<void(int64_t, Plane&)> mOnPlane;
-    size_t mPlaneSize;
-    std::mutex mMutex;
-    std::condition_variable mCv;
-    std::deque<Plane> mQueue;
-    std::exception_ptr mError;
-    bool mStop = false;
-    std::thread mThread;
-};
-
-struct ValueStats {
-    double min = std::numeric_limits<double>::infinity();
-    double max = -std::numeric_limits<double>::infinity();
-};
-
-/// Voxel value statistics of level 0: range, histogram, NaN handling, the background range,
-/// float rounding. Replacements happen here, before any gradient or level is computed, so that
-/// the store is consistent with the values it holds.
-class InputScanner {
-public:
-    InputScanner(const VolumeInfo& info, NanPolicy policy, float replacement,
-                 std::optional<std::array<double, 2>> backgroundRange)
-        : mInfo(info),
-          mPolicy(policy),
-          mReplacement(replacement),
-          mBackgroundRange(backgroundRange) {
-        const DType t = info.dtype;
-        // 8/16-bit data: an exact table of every value, rebinned at the end.
-        mExactTable = dtypeSize(t) <= 2 && t != DType::Float32 && t != DType::Float64;
-        if (mExactTable) {
-            mTableOffset = (t == DType::Int8) ? 128 : (t == DType::Int16) ? 32768 : 0;
-            mTable.assign(t == DType::UInt8 || t == DType::Int8 ? 256 : 65536, 0);
-        }
-    }
-
-    bool needsRangePass() const { return !mExactTable; }
-
-    /// First pass for 32/64-bit data: the range, so that the histogram can bin in one pass.
-    void observeRange(const Plane& p) {
-        for (float v : p) {
-            if (!std::isfinite(v)) continue;  // reported (or replaced) in the main pass
-            if (inBackgroundRange(v)) v = mReplacement;
-            mRange.min = std::min(mRange.min, double(v));
-            mRange.max = std::max(mRange.max, double(v));
-        }
-    }
-    void finishRange() {
-        if (!(mRange.min <= mRange.max)) mRange.min = mRange.max = mReplacement;
-        mBins.assign(HISTOGRAM_BINS, 0);
-    }
-
-    /// Applies the NaN policy to plane @p z in place and accumulates the statistics.
-    void scan(int64_t z, Plane& p) {
-        const int64_t nx = mInfo.dims[0];
-        for (size_t i = 0; i < p.size(); ++i) {
-            float& v = p[i];
-            if (!std::isfinite(v)) {
-                if (mPolicy == NanPolicy::Error)
-                    fail(ErrorCategory::Input, mInfo.source, ": voxel (", int64_t(i) % nx, ", ",
-                         int64_t(i) / nx, ", ", z, ") is ", v, " as float32",
-                         mInfo.dtype == DType::Float64 ? " (non-finite or out of float32 range)"
-                                                       : "",
-                         "; ", optionName("nan"), " background replaces non-finite values");
-                v = mReplacement;
-                ++mNanReplaced;
-            } else if (inBackgroundRange(v)) {
-                v = mReplacement;
-                ++mRangeReplaced;
-            }
-            if (mExactTable) {
-                ++mTable[size_t(int64_t(v) + mTableOffset)];
-            } else {
-                if (mRange.max > mRange.min) {
-                    const double t = (double(v) - mRange.min) / (mRange.max - mRange.min);
-                    ++mBins[size_t(std::clamp(int(t * HISTOGRAM_BINS), 0, HISTOGRAM_BINS - 1))];
-                } else {
-                    ++mBins[0];
-                }
-            }
-        }
-    }
-
-    void finish(store::StoreManifest& m) {
-        if (mExactTable) {
-            for (size_t i = 0; i < mTable.size(); ++i)
-                if (mTable[i]) {
-                    const double v = double(int64_t(i) - mTableOffset);
-                    mRange.min = std::min(mRange.min, v);
-                    mRange.max = std::max(mRange.max, v);
-                }
-            mBins.assign(HISTOGRAM_BINS, 0);
-            for (size_t i = 0; i < mTable.size(); ++i)
-                if (mTable[i]) {
-                    const double v = double(int64_t(i) - mTableOffset);
-                    const double t = mRange.max > mRange.min
-                                         ? (v - mRange.min) / (mRange.max - mRange.min)
-                                         : 0.0;
-                    mBins[size_t(std::clamp(int(t * HISTOGRAM_BINS), 0, HISTOGRAM_BINS - 1))] +=
-                        mTable[i];
-                }
-        }
-        m.valueRange = {mRange.min, mRange.max};
-        m.histogram.min = mRange.min;
-        m.histogram.max = mRange.max;
-        m.histogram.counts = mBins;
-        m.nanVoxelsReplaced = mNanReplaced;
-        m.backgroundRange = mBackgroundRange;
-        m.backgroundRangeVoxels = mRangeReplaced;
-    }
-
-    int64_t nanReplaced() const { return mNanReplaced; }
-    int64_t rangeReplaced() const { return mRangeReplaced; }
-
-private:
-    bool inBackgroundRange(float v) const {
-        return mBackgroundRange && double(v) >= (*mBackgroundRange)[0] &&
-               double(v) <= (*mBackgroundRange)[1];
-    }
-
-    const VolumeInfo& mInfo;
-    NanPolicy mPolicy;
-    float mReplacement;
-    std::optional<std::array<double, 2>> mBackgroundRange;
-    int64_t mRangeReplaced = 0;
-    bool mExactTable = false;
-    int64_t mTableOffset = 0;
-    std::vector<int64_t> mTable;
-    std::vector<int64_t> mBins;
-    ValueStats mRange;
-    int64_t mNanReplaced = 0;
-};
-
 /// A background range needs a background value, and an integer source one of its own values
 /// (the exact histogram of 8- and 16-bit data counts every stored value).
 void checkBackgroundRange(const ConvertOptions& o, const VolumeInfo& info) {
@@ -229,6 +41,8 @@ void checkBackgroundRange(const ConvertOptions& o, const VolumeInfo& info) {
         fail(ErrorCategory::Usage, info.source, ": the background value ", b, " is not a ",
              toString(info.dtype), " value", ", so voxels in the background range cannot take it");
 }
+
+}  // namespace
 
 /// Planes of the reader's queue that @p budget leaves room for, beside the planes the pipeline
 /// cannot do without: each level's slab with its gradient halos (a quarter of the plane per
@@ -252,8 +66,6 @@ int64_t queuePlanes(const VolumeInfo& info, const ConvertOptions& options, int64
     }
     return std::min(int64_t(fits), slab);
 }
-
-}  // namespace
 
 std::optional<BackgroundSuggestion> suggestBackgroundRange(const store::StoreManifest& m) {
     const auto& counts = m.histogram.counts;
@@ -279,19 +91,7 @@ int64_t defaultConvertBudget() {
     return physicalMemoryBytes() / 2;
 }
 
-ConvertSummary convertToStore(VolumeSource& source, const std::filesystem::path& output,
-                              const ConvertOptions& options) {
-    const auto start = std::chrono::steady_clock::now();
-    store::validateLayout(options.brickSize, options.chunkBricks);
-    const VolumeInfo& info = source.info();
-    for (int a = 0; a < 3; ++a)
-        if (!(info.spacingMm[a] > 0) || !std::isfinite(info.spacingMm[a]))
-            fail(ErrorCategory::Input, info.source, ": spacing ", info.spacingMm[a],
-                 " mm along axis ", a, " is not a positive finite number");
-    const int64_t queue = queuePlanes(
-        info, options, options.hostBudget > 0 ? options.hostBudget : defaultConvertBudget());
-    OutputPath out(output, options.force);
-    installInterruptHandler();
+void tuneAllocator() {
     // Every brick grid allocates OpenVDB internal nodes of ~300 KiB. Above glibc's mmap
     // threshold each would be fresh zeroed pages (page faults were 10% of the run time);
     // from the heap they are reused across bricks.
@@ -300,7 +100,14 @@ ConvertSummary convertToStore(VolumeSource& source, const std::filesystem::path&
     // of the heap stays for the next ones instead of going back to the kernel (whose fresh
     // pages fault in again, zero-filled).
     mallopt(M_TRIM_THRESHOLD, 256 << 20);
+}
 
+store::StoreManifest planManifest(const VolumeInfo& info, const ConvertOptions& options) {
+    store::validateLayout(options.brickSize, options.chunkBricks);
+    for (int a = 0; a < 3; ++a)
+        if (!(info.spacingMm[a] > 0) || !std::isfinite(info.spacingMm[a]))
+            fail(ErrorCategory::Input, info.source, ": spacing ", info.spacingMm[a],
+                 " mm along axis ", a, " is not a positive finite number");
     store::StoreManifest m;
     m.brickSize = options.brickSize;
     m.chunkBricks = options.chunkBricks;
@@ -341,8 +148,50 @@ ConvertSummary convertToStore(VolumeSource& source, const std::filesystem::path&
         l.indexToWorld = store::levelIndexToWorld(m, layout.level);
         m.levels.push_back(l);
     }
-
     checkBackgroundRange(options, info);
+    m.densityExactInFloat = dtypeExactInFloat(info.dtype);
+    return m;
+}
+
+ConvertSummary summarise(const store::StoreManifest& m, const store::StoreWriter& writer,
+                         const InputScanner& scanner, double seconds) {
+    ConvertSummary s;
+    s.voxels = m.levels[0].layout.voxelCount();
+    s.seconds = seconds;
+    s.activeFraction = double(m.levels[0].activeVoxels) / double(std::max<int64_t>(s.voxels, 1));
+    s.bytesWritten = writer.bytesWritten();
+    s.fileWriteCpuSeconds = writer.fileWriteCpuSeconds();
+    s.peakRssBytes = peakRssBytes();
+    s.levels = int(m.levels.size());
+    s.nanVoxelsReplaced = scanner.nanReplaced();
+    s.backgroundRangeVoxels = scanner.rangeReplaced();
+    s.densityExactInFloat = m.densityExactInFloat;
+    s.valueRange = m.valueRange;
+    return s;
+}
+
+void reportValueChanges(const VolumeInfo& info, const ConvertSummary& s, float replacement) {
+    if (!s.densityExactInFloat)
+        logWarning(str(info.source, ": ", toString(info.dtype),
+                       " values are stored as float32 (exact up to 2^24 in magnitude)"));
+    if (s.nanVoxelsReplaced > 0)
+        logWarning(str(info.source, ": replaced ", s.nanVoxelsReplaced,
+                       " NaN/Inf voxels by the background value ", replacement));
+}
+
+ConvertSummary convertToStore(VolumeSource& source, const std::filesystem::path& output,
+                              const ConvertOptions& options, Collective& job) {
+    // An MPI job of one rank too: `mpirun -n 1` measures the split path.
+    if (&job != &soloCollective()) return convertSplit(source, output, options, job);
+    const auto start = std::chrono::steady_clock::now();
+    const VolumeInfo& info = source.info();
+    store::StoreManifest m = planManifest(info, options);
+    const int64_t queue = queuePlanes(
+        info, options, options.hostBudget > 0 ? options.hostBudget : defaultConvertBudget());
+    OutputPath out(output, options.force);
+    installInterruptHandler();
+    tuneAllocator();
+
     const float replacement = float(options.background.value_or(0.0));
     InputScanner scanner(info, options.nanPolicy, replacement, options.backgroundRange);
     // A first pass when the histogram needs the range of 32/64-bit data, or the adaptive
@@ -386,30 +235,14 @@ ConvertSummary convertToStore(VolumeSource& source, const std::filesystem::path&
         builders[0]->finish();
     }
     scanner.finish(m);
-    m.densityExactInFloat = dtypeExactInFloat(info.dtype);
     writer.finish(m);
     progress.done();  // its callback may cancel: before the store appears
     throwIfInterrupted();
     out.commit();
-
-    ConvertSummary s;
-    s.voxels = m.levels[0].layout.voxelCount();
-    s.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-    s.activeFraction = double(m.levels[0].activeVoxels) / double(std::max<int64_t>(s.voxels, 1));
-    s.bytesWritten = writer.bytesWritten();
-    s.fileWriteCpuSeconds = writer.fileWriteCpuSeconds();
-    s.peakRssBytes = peakRssBytes();
-    s.levels = int(m.levels.size());
-    s.nanVoxelsReplaced = scanner.nanReplaced();
-    s.backgroundRangeVoxels = scanner.rangeReplaced();
-    s.densityExactInFloat = m.densityExactInFloat;
-    s.valueRange = m.valueRange;
-    if (!s.densityExactInFloat)
-        logWarning(str(info.source, ": ", toString(info.dtype),
-                       " values are stored as float32 (exact up to 2^24 in magnitude)"));
-    if (s.nanVoxelsReplaced > 0)
-        logWarning(str(info.source, ": replaced ", s.nanVoxelsReplaced,
-                       " NaN/Inf voxels by the background value ", replacement));
+    const ConvertSummary s =
+        summarise(m, writer, scanner,
+                  std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+    reportValueChanges(info, s, replacement);
     return s;
 }
 

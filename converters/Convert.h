@@ -4,6 +4,7 @@
 
 #include "classify/Gradient.h"
 #include "converters/VolumeSource.h"
+#include "core/Collective.h"
 #include "core/Progress.h"
 #include "store/Manifest.h"
 #include "store/StoreSchema.h"
@@ -60,6 +61,17 @@ struct ConvertSummary {
     bool densityExactInFloat = true;  ///< false for int32/uint32/float64 sources
     std::array<double, 2> valueRange{0, 0};
     double fileWriteCpuSeconds = 0;   ///< StoreWriter::fileWriteCpuSeconds(): a lower bound
+    /// What each rank of a split conversion did (empty without a job).
+    struct Rank {
+        double seconds = 0;        ///< from start to its last chunk
+        int64_t chunks = 0;        ///< chunks it built, over all levels
+        int64_t voxels = 0;        ///< the voxels of those chunks
+        int64_t planesRead = 0;    ///< planes it read: of the source, then of lower levels
+        int64_t bytesRead = 0;     ///< bytes of those planes (as float32)
+        int64_t bytesWritten = 0;  ///< bytes of the files it wrote
+        int64_t peakRssBytes = 0;
+    };
+    std::vector<Rank> ranks;
 };
 
 /// A range that would make a dense-looking store sparse: the histogram's dominant peak of low
@@ -77,7 +89,17 @@ std::optional<BackgroundSuggestion> suggestBackgroundRange(const store::StoreMan
 
 /// Converts @p source into a new store at @p output. The store is built under a temporary
 /// name and renamed on success; on any error (or SIGINT) nothing is left behind.
+///
+/// Split across the ranks of @p job (any but soloCollective(), each rank with its own @p source of
+/// the same input, and
+/// @p output on a file system they share), each rank builds an equal share of every level's
+/// chunks: level 0 from the planes its chunks need (read by itself, halos included), each
+/// further level from the level below as written, after every rank finished it. Rank 0
+/// gathers the statistics and writes the manifest and summary last. The store is the one a
+/// single process writes: the same manifest and the same voxels in every chunk. A failure on
+/// any rank fails every rank with its message (Collective::agree) and leaves nothing behind.
+/// Rank 0's summary covers the whole store and lists every rank; the others' list their own.
 ConvertSummary convertToStore(VolumeSource& source, const std::filesystem::path& output,
-                              const ConvertOptions& options);
+                              const ConvertOptions& options, Collective& job = soloCollective());
 
 }  // namespace volcast

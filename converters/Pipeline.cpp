@@ -13,14 +13,67 @@ namespace volcast {
 
 using store::Index3;
 
+std::optional<Plane> Downsampler::push(const Plane& in) {
+    const int64_t nx = mDims[0], ny = mDims[1];
+    CHECK_EQ(int64_t(in.size()), nx * ny);
+    // 2x2 box sums in double (exact for any float), halved in z when the partner arrives.
+    const int64_t hx = (nx + 1) / 2, hy = (ny + 1) / 2;
+    const bool even = mReceived++ % 2 == 0;
+    if (even) mPending.assign(size_t(hx * hy), 0.0);
+    for (int64_t j = 0; j < hy; ++j) {
+        const float* r0 = in.data() + 2 * j * nx;
+        const float* r1 = in.data() + std::min(2 * j + 1, ny - 1) * nx;
+        for (int64_t i = 0; i < hx; ++i) {
+            const int64_t i1 = std::min(2 * i + 1, nx - 1);
+            mPending[size_t(j * hx + i)] +=
+                double(r0[2 * i]) + double(r0[i1]) + double(r1[2 * i]) + double(r1[i1]);
+        }
+    }
+    if (even) return std::nullopt;
+    Plane down(mPending.size());
+    for (size_t i = 0; i < down.size(); ++i) down[i] = float(mPending[i] / 8.0);
+    mPending.clear();
+    return down;
+}
+
+std::optional<Plane> Downsampler::finish() {
+    if (mPending.empty()) return std::nullopt;
+    Plane down(mPending.size());  // an odd plane count: the last plane replicated in z
+    for (size_t i = 0; i < down.size(); ++i) down[i] = float(mPending[i] / 4.0);
+    mPending.clear();
+    return down;
+}
+
 LevelBuilder::LevelBuilder(const store::StoreManifest& manifest, int level,
                            store::StoreWriter& writer, GradientEstimator estimator,
-                           LevelBuilder* next, Progress* progress)
-    : mManifest(manifest), mLevel(manifest.levels.at(size_t(level))), mWriter(writer),
-      mEstimator(estimator), mNext(next), mProgress(progress),
-      mSlabPlanes(manifest.chunkBricks[2] * manifest.brickSize), mHalo(gradientReach(estimator)),
+                           LevelBuilder* next, Progress* progress, LevelShare share)
+    : mManifest(manifest),
+      mLevel(manifest.levels.at(size_t(level))),
+      mWriter(writer),
+      mEstimator(estimator),
+      mNext(next),
+      mProgress(progress),
+      mSlabPlanes(manifest.chunkBricks[2] * manifest.brickSize),
+      mHalo(gradientReach(estimator)),
       // White noise averaged over the 2x2x2 boxes of each level: sigma / sqrt(8) per level.
-      mNoiseSigma(manifest.gradientNoiseSigma * std::pow(8.0, -0.5 * level)) {}
+      mNoiseSigma(manifest.gradientNoiseSigma * std::pow(8.0, -0.5 * level)),
+      mShare(share),
+      mDown(mLevel.layout.dims) {
+    const store::LevelLayout& layout = mLevel.layout;
+    const int64_t perSlab = layout.chunks[0] * layout.chunks[1];
+    mShare.endChunk = std::min(mShare.endChunk, perSlab * layout.chunks[2]);
+    mShare.firstChunk = std::clamp<int64_t>(mShare.firstChunk, 0, mShare.endChunk);
+    if (mShare.firstChunk < mShare.endChunk) {
+        mSlabStart = mShare.firstChunk / perSlab * mSlabPlanes;
+        mSlabEnd =
+            std::min((mShare.endChunk - 1) / perSlab * mSlabPlanes + mSlabPlanes, layout.dims[2]);
+        mFirstPlane = std::max<int64_t>(mSlabStart - mHalo, 0);
+        mEndPlane = std::min(mSlabEnd + mHalo, layout.dims[2]);
+    }
+    mReceived = mFirstPlane;
+    // The next level takes every plane of this one.
+    CHECK(!mNext || (mFirstPlane == 0 && mEndPlane == layout.dims[2]));
+}
 
 const Plane& LevelBuilder::plane(int64_t z) const {
     z = std::clamp<int64_t>(z, 0, mLevel.layout.dims[2] - 1);
@@ -30,47 +83,22 @@ const Plane& LevelBuilder::plane(int64_t z) const {
 }
 
 void LevelBuilder::push(Plane&& in) {
-    const int64_t nx = mLevel.layout.dims[0], ny = mLevel.layout.dims[1];
-    CHECK_EQ(int64_t(in.size()), nx * ny);
-    if (mNext) {
-        // 2x2 box sums in double (exact for any float), halved in z when the partner arrives;
-        // the last column/row is replicated when a size is odd.
-        const int64_t hx = (nx + 1) / 2, hy = (ny + 1) / 2;
-        const bool even = mReceived % 2 == 0;
-        if (even) mPendingDown.assign(size_t(hx * hy), 0.0);
-        for (int64_t j = 0; j < hy; ++j) {
-            const float* r0 = in.data() + 2 * j * nx;
-            const float* r1 = in.data() + std::min(2 * j + 1, ny - 1) * nx;
-            for (int64_t i = 0; i < hx; ++i) {
-                const int64_t i1 = std::min(2 * i + 1, nx - 1);
-                mPendingDown[size_t(j * hx + i)] +=
-                    double(r0[2 * i]) + double(r0[i1]) + double(r1[2 * i]) + double(r1[i1]);
-            }
-        }
-        if (!even) {
-            Plane down(mPendingDown.size());
-            for (size_t i = 0; i < down.size(); ++i) down[i] = float(mPendingDown[i] / 8.0);
-            mPendingDown.clear();
-            mNext->push(std::move(down));
-        }
-    }
+    CHECK_EQ(int64_t(in.size()), mLevel.layout.dims[0] * mLevel.layout.dims[1]);
+    CHECK_LT(mReceived, mEndPlane);
+    if (mNext)
+        if (std::optional<Plane> down = mDown.push(in)) mNext->push(std::move(*down));
     mPlanes.push_back(std::move(in));
     ++mReceived;
-    const int64_t slabEnd = std::min(mSlabStart + mSlabPlanes, mLevel.layout.dims[2]);
+    const int64_t slabEnd = std::min(mSlabStart + mSlabPlanes, mSlabEnd);
     // A slab is ready once the planes after it (its upper halo) have arrived.
-    if (mReceived >= std::min(slabEnd + mHalo, mLevel.layout.dims[2])) processSlab();
+    if (mSlabStart < mSlabEnd && mReceived >= std::min(slabEnd + mHalo, mEndPlane)) processSlab();
 }
 
 void LevelBuilder::finish() {
-    CHECK_EQ(mReceived, mLevel.layout.dims[2]);
-    while (mSlabStart < mLevel.layout.dims[2]) processSlab();
+    CHECK_EQ(mReceived, mEndPlane);
+    while (mSlabStart < mSlabEnd) processSlab();
     if (mNext) {
-        if (!mPendingDown.empty()) {  // odd plane count: replicate the last plane in z
-            Plane down(mPendingDown.size());
-            for (size_t i = 0; i < down.size(); ++i) down[i] = float(mPendingDown[i] / 4.0);
-            mPendingDown.clear();
-            mNext->push(std::move(down));
-        }
+        if (std::optional<Plane> down = mDown.finish()) mNext->push(std::move(*down));
         mNext->finish();
     }
 }
@@ -98,6 +126,8 @@ void LevelBuilder::processSlab() {
 
     const int64_t chunksX = layout.chunks[0], chunksY = layout.chunks[1];
     auto processChunk = [&](int64_t c) {
+        const int64_t index = cz * chunksX * chunksY + c;
+        if (index < mShare.firstChunk || index >= mShare.endChunk) return;
         const Index3 chunk{c % chunksX, c / chunksX, cz};
         std::vector<Index3> brickIds;
         for (int64_t bz = chunk[2] * cb[2]; bz < std::min((chunk[2] + 1) * cb[2], layout.bricks[2]);

@@ -13,19 +13,50 @@
 #include "store/StoreWriter.h"
 
 #include <deque>
+#include <limits>
+#include <optional>
 
 namespace volcast {
 
 /// One z-plane of a level, x fastest: not zero-filled on allocation (it is written whole).
 using Plane = FloatBuffer;
 
+/// The pyramid's filter: planes of a level in, from an even z on, the next level's planes out,
+/// each the 2x2x2 box mean of its voxels (summed in double; the last column, row and plane
+/// replicated where a size is odd).
+class Downsampler {
+public:
+    explicit Downsampler(const std::array<int64_t, 3>& dims) : mDims(dims) {}
+    /// The next plane (dims[0] * dims[1] floats); returns a finished plane of the next level
+    /// after every second one.
+    std::optional<Plane> push(const Plane& plane);
+    /// The last plane of the next level when an odd number of planes was pushed.
+    std::optional<Plane> finish();
+
+private:
+    std::array<int64_t, 3> mDims;
+    int64_t mReceived = 0;
+    std::vector<double> mPending;  ///< 2x2 sums of an even plane awaiting its odd partner
+};
+
+/// The part of a level one process builds: the chunks whose index (x fastest, then y, z) lies
+/// in [firstChunk, endChunk). Its planes start at firstPlane() and end at endPlane().
+struct LevelShare {
+    int64_t firstChunk = 0;
+    int64_t endChunk = std::numeric_limits<int64_t>::max();
+};
+
 class LevelBuilder {
 public:
-    /// @p next (may be null) receives this level's downsampled planes.
+    /// @p next (may be null) receives this level's downsampled planes (a whole level only).
     LevelBuilder(const store::StoreManifest& manifest, int level, store::StoreWriter& writer,
-                 GradientEstimator estimator, LevelBuilder* next, Progress* progress);
+                 GradientEstimator estimator, LevelBuilder* next, Progress* progress,
+                 LevelShare share = {});
 
-    /// Plane z = number of planes pushed so far; x fastest, dims[0] * dims[1] floats.
+    /// The first and one past the last plane the share needs: its slabs and their halos.
+    int64_t firstPlane() const { return mFirstPlane; }
+    int64_t endPlane() const { return mEndPlane; }
+    /// Plane z = firstPlane() + number of planes pushed so far; x fastest, dims[0] * dims[1].
     void push(Plane&& plane);
     /// Flushes the last slab (and the next level's). Call once after the last plane.
     void finish();
@@ -43,11 +74,14 @@ private:
     int64_t mSlabPlanes;             ///< planes per chunk slab
     int64_t mHalo;                   ///< planes the gradient stencil reaches beyond the slab
     double mNoiseSigma;              ///< this level's noise level (adaptive estimator)
+    LevelShare mShare;
     std::deque<Plane> mPlanes;
     int64_t mFirstPlane = 0;         ///< z of mPlanes.front()
-    int64_t mReceived = 0;
+    int64_t mEndPlane = 0;
+    int64_t mReceived = 0;           ///< z of the next plane pushed
     int64_t mSlabStart = 0;          ///< first z of the slab being gathered
-    std::vector<double> mPendingDown;  ///< 2x2 sums of an even plane awaiting its odd partner
+    int64_t mSlabEnd = 0;            ///< z where the share's last slab ends
+    Downsampler mDown;
 };
 
 }  // namespace volcast

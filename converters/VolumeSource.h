@@ -90,6 +90,12 @@ public:
     virtual int64_t nextPlane() const = 0;
     /// Starts again from plane 0 (a second pass, e.g. for the value range of float data).
     virtual void rewind() = 0;
+    /// The planes read next are [first, end) (0 <= first <= end <= dims[2]), so that a process
+    /// reads only its own slabs: @p first becomes the next plane, and readers that read ahead
+    /// stop before @p end (a damaged slice past it is not this process's). rewind() selects
+    /// every plane again. This default reads and drops the planes before @p first; readers that
+    /// can jump (uncompressed files, one file or page per slice) override it.
+    virtual void selectPlanes(int64_t first, int64_t end);
 };
 
 }  // namespace volcast

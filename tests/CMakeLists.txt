@@ -38,12 +38,17 @@ target_compile_definitions(volcast_tests PRIVATE VOLCAST_SOURCE_DIR="${PROJECT_S
     VOLCAST_SHADER_REFLECTION="${VOLCAST_SHADER_DIR}/raycast.reflection.txt")
 target_include_directories(volcast_tests PRIVATE ${PROJECT_SOURCE_DIR}/shaders)
 add_dependencies(volcast_tests volcast)
+# The split conversion, run by mpirun as users run it.
+if(VOLCAST_MPI)
+    target_sources(volcast_tests PRIVATE integration/TestMpiConvert.cpp)
+    target_compile_definitions(volcast_tests PRIVATE VOLCAST_MPIEXEC="${MPIEXEC_EXECUTABLE}")
+endif()
 # One label per test: `slow` takes more than about 5 s on 2 cores; of the others, `gpu` renders
 # on a Vulkan device (lavapipe in CI) and `unit` does not. `ctest -LE slow` is the fast subset,
 # `ctest -L unit` the fast tests that need no GPU. (gtest_discover_tests loses a list value in
 # PROPERTIES, so a test cannot carry two labels.) Suites are gpu as a whole; slow tests are named.
 set(GPU_SUITES "Vulkan.*:Streaming.*:Stability.*:PhysicalUnits.*:RealScans.*:RelativeTransferFunctions.*:Viewer.*:Bench.*:Sweep.*")
-set(SLOW "Demo.*:Dicom.DamagedSiemensFilesNeverAbort:ConvertCli.MemoryIsBoundedByTheChunkSlabNotTheScan:Dicom.MemoryIsBoundedBySlabsNotSlices:RealScans.*:Streaming.ImageDoesNotDependOnTheAtlasBudget:Streaming.ASingleSlotStillGivesTheExactImage:Vulkan.EveryTransferFunctionKindMatchesTheReference:PhysicalUnits.BallOpacityIsItsChordOverTheUnitFromEveryDirection")
+set(SLOW "Demo.*:MpiConvert.DicomSeriesIsTheSingleProcessStore:Dicom.DamagedSiemensFilesNeverAbort:ConvertCli.MemoryIsBoundedByTheChunkSlabNotTheScan:Dicom.MemoryIsBoundedBySlabsNotSlices:RealScans.*:Streaming.ImageDoesNotDependOnTheAtlasBudget:Streaming.ASingleSlotStillGivesTheExactImage:Vulkan.EveryTransferFunctionKindMatchesTheReference:PhysicalUnits.BallOpacityIsItsChordOverTheUnitFromEveryDirection")
 function(discover filter labels)
     gtest_discover_tests(volcast_tests TEST_FILTER "${filter}" DISCOVERY_TIMEOUT 60
         PROPERTIES TIMEOUT 300 LABELS "${labels}")

@@ -2,7 +2,7 @@
 # One setup for users, developers and CI on Debian 12: installs the Debian packages volcast
 # needs (only those missing), configures with a CMake preset and builds with Ninja.
 # Idempotent: a second run installs nothing and rebuilds only what changed.
-#   tools/setup.sh [PRESET]     PRESET: release (default), debug, asan, ci
+#   tools/setup.sh [PRESET]     PRESET: release (default), debug, asan, mpi, ci
 set -euo pipefail
 preset="${1:-release}"
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -21,6 +21,8 @@ packages=(
   pybind11-dev python3-dev python3-numpy python3-pytest
   time
 )
+# The presets that build volcast convert for MPI jobs (CMakePresets.json: VOLCAST_MPI).
+case "$preset" in ci|mpi) packages+=(libopenmpi-dev openmpi-bin) ;; esac
 
 missing=()
 for p in "${packages[@]}"; do

@@ -683,7 +683,19 @@ public:
 
     const VolumeInfo& info() const override { return mInfo; }
     int64_t nextPlane() const override { return mNext; }
-    void rewind() override { mNext = 0; }
+    void rewind() override {
+        mNext = 0;
+        mEnd = mInfo.dims[2];
+    }
+    void selectPlanes(int64_t first, int64_t end) override {
+        if (first < 0 || first > end || end > mInfo.dims[2])
+            fail(ErrorCategory::Internal, mInfo.source, ": selecting planes ", first, "..", end,
+                 " of ", mInfo.dims[2]);
+        mNext = first;  // one file (or frame) per plane: nothing before it is read
+        mEnd = end;
+        mCacheFirst = -1;
+        mCacheCount = 0;
+    }
 
     void readPlanes(int64_t count, float* out) override {
         if (count < 0 || mNext + count > mInfo.dims[2])
@@ -699,7 +711,7 @@ public:
 private:
     /// Decodes planes [first, first + window) in parallel, one task per file.
     void fill(int64_t first) {
-        const int64_t n = std::min(mWindow, mInfo.dims[2] - first);
+        const int64_t n = std::min(mWindow, std::max(mEnd, first + 1) - first);
         mCache.resize(size_t(n));
         for (auto& p : mCache) p.resize(mPlaneSize);
         struct Task {
@@ -764,6 +776,7 @@ private:
     size_t mPlaneSize;
     int64_t mWindow = 4;
     int64_t mNext = 0;
+    int64_t mEnd = mInfo.dims[2];  ///< no plane from here on is decoded ahead
     std::vector<std::vector<float>> mCache;
     int64_t mCacheFirst = -1;
     size_t mCacheCount = 0;

@@ -74,10 +74,8 @@ public:
     virtual void read(uint8_t* dst, size_t bytes) = 0;
     /// Called after the segment's last plane; throws when data is left over.
     virtual void finish() = 0;
-
-protected:
-    /// Reads and drops @p bytes (a header inside a compressed stream).
-    void skip(uint64_t bytes) {
+    /// Reads and drops @p bytes (a header inside a compressed stream, planes before a seek).
+    virtual void skip(uint64_t bytes) {
         std::vector<uint8_t> scratch(std::min<uint64_t>(SCRATCH_BYTES, bytes));
         for (uint64_t left = bytes; left > 0;) {
             const size_t n = static_cast<size_t>(std::min<uint64_t>(left, scratch.size()));
@@ -121,6 +119,10 @@ public:
         mPosition += bytes;
     }
     void finish() override {}
+    void skip(uint64_t bytes) override {
+        seekFile(mFile.get(), mPosition + bytes, mPath);
+        mPosition += bytes;
+    }
 
 private:
     std::string mPath;
@@ -366,6 +368,24 @@ public:
         mSegment = 0;
         mPlaneInSegment = 0;
         mNextPlane = 0;
+    }
+
+    void selectPlanes(int64_t z, int64_t end) override {
+        if (z < 0 || z > end || end > mLayout.info.dims[2])
+            fail(ErrorCategory::Internal, mLayout.info.source, ": selecting planes ", z, "..", end,
+                 " of ", mLayout.info.dims[2]);
+        rewind();
+        while (mSegment < mLayout.segments.size() &&
+               z - mNextPlane >= mLayout.segments[mSegment].planes) {
+            mNextPlane += mLayout.segments[mSegment].planes;
+            ++mSegment;
+        }
+        if (z == mNextPlane) return;
+        // Within a segment: uncompressed files seek, compressed ones decompress and drop.
+        mReader = openSegment(mLayout.segments[mSegment]);
+        mPlaneInSegment = z - mNextPlane;
+        mReader->skip(uint64_t(mPlaneInSegment) * mPlaneBytes);
+        mNextPlane = z;
     }
 
 private:

@@ -286,6 +286,12 @@ public:
         mNext = 0;
         mOpen.reset();
     }
+    void selectPlanes(int64_t first, int64_t end) override {
+        if (first < 0 || first > end || end > int64_t(mPages.size()))
+            fail(ErrorCategory::Internal, mInfo.source, ": selecting planes ", first, "..", end,
+                 " of ", mPages.size());
+        mNext = first;  // goTo() finds any page's directory
+    }
 
     void readPlanes(int64_t count, float* out) override {
         if (count < 0 || count > int64_t(mPages.size()) - mNext)

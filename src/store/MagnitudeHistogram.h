@@ -29,9 +29,12 @@ public:
     /// Percentiles 0, 1, ..., 100.
     std::vector<double> percentiles() const;
 
-private:
     static constexpr int SHIFT = 20;  // keeps the exponent and 3 mantissa bits
     static constexpr int BINS = 1 << (31 - SHIFT);
+    /// The counts by bin (to send them to another process, which merges them).
+    std::array<int64_t, BINS>& counts() { return mCounts; }
+
+private:
     std::array<int64_t, BINS> mCounts{};
 };
 

@@ -135,6 +135,27 @@ StoreReader::StoreReader(const fs::path& folder) : mImpl(std::make_unique<Impl>(
     mImpl->readSummaries();
 }
 
+StoreReader::StoreReader(fs::path folder, StoreManifest manifest,
+                         const std::vector<std::vector<std::pair<Index3, BrickSummary>>>& bricks)
+    : mImpl(std::make_unique<Impl>()) {
+    vdb::initOnce();
+    mImpl->folder = std::move(folder);
+    mImpl->manifest = std::move(manifest);
+    CHECK_EQ(bricks.size(), mImpl->manifest.levels.size());
+    for (const auto& level : bricks) {
+        std::array<FloatGrid::Ptr, 4> grids;
+        for (auto& g : grids) g = FloatGrid::create(0.0f);
+        for (const auto& [b, s] : level) {
+            const Coord c{int(b[0]), int(b[1]), int(b[2])};
+            grids[0]->tree().setValueOn(c, s.densityMin);
+            grids[1]->tree().setValueOn(c, s.densityMax);
+            grids[2]->tree().setValueOn(c, s.gradientMagnitudeMin);
+            grids[3]->tree().setValueOn(c, s.gradientMagnitudeMax);
+        }
+        mImpl->summaries.push_back(grids);
+    }
+}
+
 StoreReader::~StoreReader() = default;
 
 const StoreManifest& StoreReader::manifest() const {

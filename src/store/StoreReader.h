@@ -24,6 +24,10 @@ public:
     /// Opens the store folder @p folder. Throws Error(Format/Io) naming the file for a missing
     /// or corrupt manifest or summary.
     explicit StoreReader(const std::filesystem::path& folder);
+    /// A store being written (StoreWriter::reader()): @p manifest holds the chunk lists and
+    /// digests of what was written, @p bricks the summaries of each level's non-empty bricks.
+    StoreReader(std::filesystem::path folder, StoreManifest manifest,
+                const std::vector<std::vector<std::pair<Index3, BrickSummary>>>& bricks);
     ~StoreReader();
     StoreReader(const StoreReader&) = delete;
     StoreReader& operator=(const StoreReader&) = delete;

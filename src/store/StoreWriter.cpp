@@ -14,6 +14,7 @@
 #include <cmath>
 #include <limits>
 #include <optional>
+#include <type_traits>
 
 namespace fs = std::filesystem;
 
@@ -232,6 +233,34 @@ std::optional<ChunkTally::Brick> brickSummary(const BrickBuffers& b, const Store
                              {st.gradientMagnitudeMin, st.gradientMagnitudeMax}};
 }
 
+/// Plain values appended to (and read back from) a byte string, for exportLevel().
+class Bytes {
+public:
+    explicit Bytes(std::string data = {}) : mData(std::move(data)) {}
+    template <typename T>
+    void put(const T& v) {
+        static_assert(std::is_trivially_copyable_v<T>);
+        mData.append(reinterpret_cast<const char*>(&v), sizeof v);
+    }
+    template <typename T>
+    T get() {
+        if (mData.size() - mPos < sizeof(T))
+            fail(ErrorCategory::Format, "a level export ends after ", mPos, " bytes");
+        T v;
+        std::memcpy(&v, mData.data() + mPos, sizeof v);
+        mPos += sizeof v;
+        return v;
+    }
+    bool atEnd() const { return mPos == mData.size(); }
+    const std::string& data() const { return mData; }
+
+private:
+    std::string mData;
+    size_t mPos = 0;
+};
+
+constexpr uint64_t EXPORT_TAG = 0x766f6c636173744cull;  // "volcastL"
+
 }  // namespace
 
 struct StoreWriter::Impl {
@@ -253,19 +282,29 @@ struct StoreWriter::Impl {
 
     /// Adds a written chunk's figures to its level; @p digest is null when it has no file.
     void record(int level, const Index3& chunk, const ChunkTally& tally, const FileDigest* digest);
+    /// Fills @p info's statistics and chunk list, and @p files' digests of its chunks, from
+    /// what level @p level recorded.
+    void describe(int level, LevelInfo& info, std::map<std::string, FileDigest>& files) const;
 };
 
-StoreWriter::StoreWriter(fs::path folder, const StoreManifest& layout)
+StoreWriter::StoreWriter(fs::path folder, const StoreManifest& layout, StoreFolder mode)
     : mImpl(std::make_unique<Impl>()) {
     vdb::initOnce();
     mImpl->folder = std::move(folder);
     mImpl->layout = layout;
     std::error_code ec;
-    if (!fs::create_directory(mImpl->folder, ec) || ec)
+    if (mode == StoreFolder::Join) {
+        if (!fs::is_directory(mImpl->folder, ec))
+            fail(ErrorCategory::Io, mImpl->folder.string(),
+                 ": the store folder another process made is not there (the output folder must "
+                 "be on a file system every process shares)");
+    } else if (!fs::create_directory(mImpl->folder, ec) || ec) {
         fail(ErrorCategory::Io, mImpl->folder.string(), ": cannot create the store folder",
              ec ? " (" + ec.message() + ")" : std::string(" (it exists)"));
+    }
     for (const LevelInfo& l : layout.levels) {
-        fs::create_directory(mImpl->folder / str("L", l.layout.level), ec);
+        if (mode == StoreFolder::Create)
+            fs::create_directory(mImpl->folder / str("L", l.layout.level), ec);
         if (ec)
             fail(ErrorCategory::Io, (mImpl->folder / str("L", l.layout.level)).string(),
                  ": cannot create (", ec.message(), ")");
@@ -339,25 +378,108 @@ void StoreWriter::Impl::record(int level, const Index3& chunk, const ChunkTally&
     }
 }
 
+void StoreWriter::Impl::describe(int level, LevelInfo& info,
+                                 std::map<std::string, FileDigest>& files) const {
+    const LevelState& state = *levels[size_t(level)];
+    info.activeVoxels = state.activeVoxels;
+    info.nonEmptyBricks = state.nonEmptyBricks;
+    auto chunks = state.chunkFiles;
+    std::sort(chunks.begin(), chunks.end(),
+              [](const auto& a, const auto& b) { return a.first < b.first; });
+    info.chunkFiles.clear();
+    for (const auto& [chunk, digest] : chunks) {
+        info.chunkFiles.push_back(chunk);
+        files[chunkPath(level, chunk)] = digest;
+    }
+    info.gradientMagnitudeRange =
+        state.nonEmptyBricks
+            ? std::array<double, 2>{state.gradientMagnitude.min, state.gradientMagnitude.max}
+            : std::array<double, 2>{0, 0};
+    info.gradientMagnitudePercentiles = state.gradientMagnitudes.percentiles();
+}
+
+std::string StoreWriter::exportLevel(int level) const {
+    CHECK_LT(size_t(level), mImpl->levels.size());
+    Impl::LevelState& state = *mImpl->levels[size_t(level)];
+    std::lock_guard<std::mutex> lock(state.mutex);
+    Bytes out;
+    out.put(EXPORT_TAG);
+    out.put(int32_t(level));
+    out.put(state.activeVoxels);
+    out.put(state.nonEmptyBricks);
+    out.put(state.gradientMagnitude);
+    out.put(state.gradientMagnitudes.counts());
+    out.put(uint64_t(state.chunkFiles.size()));
+    for (const auto& [chunk, digest] : state.chunkFiles) {
+        out.put(chunk);
+        out.put(digest);
+    }
+    out.put(uint64_t(state.summary[0]->activeVoxelCount()));
+    for (auto it = state.summary[0]->cbeginValueOn(); it; ++it) {
+        const Coord c = it.getCoord();
+        out.put(c);
+        for (const auto& g : state.summary) out.put(g->tree().getValue(c));
+    }
+    return out.data();
+}
+
+void StoreWriter::importLevel(int level, const std::string& bytes) {
+    CHECK_LT(size_t(level), mImpl->levels.size());
+    Bytes in(bytes);
+    if (in.get<uint64_t>() != EXPORT_TAG || in.get<int32_t>() != level)
+        fail(ErrorCategory::Format, "a level export is not one of level ", level);
+    Impl::LevelState& state = *mImpl->levels[size_t(level)];
+    std::lock_guard<std::mutex> lock(state.mutex);
+    state.activeVoxels += in.get<int64_t>();
+    state.nonEmptyBricks += in.get<int64_t>();
+    const Range r = in.get<Range>();  // empty (+inf, -inf) where the writer had no brick
+    state.gradientMagnitude.min = std::min(state.gradientMagnitude.min, r.min);
+    state.gradientMagnitude.max = std::max(state.gradientMagnitude.max, r.max);
+    const auto counts = in.get<std::array<int64_t, MagnitudeHistogram::BINS>>();
+    for (size_t i = 0; i < counts.size(); ++i) state.gradientMagnitudes.counts()[i] += counts[i];
+    const Index3 chunks = mImpl->layout.levels[size_t(level)].layout.chunks;
+    for (uint64_t n = in.get<uint64_t>(); n > 0; --n) {
+        const Index3 chunk = in.get<Index3>();
+        for (int a = 0; a < 3; ++a)
+            if (chunk[a] < 0 || chunk[a] >= chunks[a])
+                fail(ErrorCategory::Format, "a level export names chunk ", chunk[0], ",", chunk[1],
+                     ",", chunk[2], " outside level ", level);
+        state.chunkFiles.emplace_back(chunk, in.get<FileDigest>());
+    }
+    for (uint64_t n = in.get<uint64_t>(); n > 0; --n) {
+        const Coord c = in.get<Coord>();
+        for (const auto& g : state.summary) g->tree().setValueOn(c, in.get<float>());
+    }
+    if (!in.atEnd()) fail(ErrorCategory::Format, "a level export of level ", level, " is too long");
+}
+
+std::unique_ptr<StoreReader> StoreWriter::reader() const {
+    StoreManifest m = mImpl->layout;
+    std::vector<std::vector<std::pair<Index3, BrickSummary>>> bricks(m.levels.size());
+    for (size_t l = 0; l < m.levels.size(); ++l) {
+        Impl::LevelState& state = *mImpl->levels[l];
+        std::lock_guard<std::mutex> lock(state.mutex);
+        mImpl->describe(int(l), m.levels[l], m.files);
+        for (auto it = state.summary[0]->cbeginValueOn(); it; ++it) {
+            const Coord c = it.getCoord();
+            BrickSummary s;
+            s.empty = false;
+            s.densityMin = *it;
+            s.densityMax = state.summary[1]->tree().getValue(c);
+            s.gradientMagnitudeMin = state.summary[2]->tree().getValue(c);
+            s.gradientMagnitudeMax = state.summary[3]->tree().getValue(c);
+            bricks[l].emplace_back(Index3{c[0], c[1], c[2]}, s);
+        }
+    }
+    return std::make_unique<StoreReader>(mImpl->folder, std::move(m), bricks);
+}
+
 void StoreWriter::finish(StoreManifest& manifest) {
     openvdb::GridPtrVec grids;
     for (size_t l = 0; l < mImpl->levels.size(); ++l) {
         Impl::LevelState& state = *mImpl->levels[l];
         LevelInfo& info = manifest.levels[l];
-        info.activeVoxels = state.activeVoxels;
-        info.nonEmptyBricks = state.nonEmptyBricks;
-        std::sort(state.chunkFiles.begin(), state.chunkFiles.end(),
-                  [](const auto& a, const auto& b) { return a.first < b.first; });
-        info.chunkFiles.clear();
-        for (const auto& [chunk, digest] : state.chunkFiles) {
-            info.chunkFiles.push_back(chunk);
-            manifest.files[chunkPath(int(l), chunk)] = digest;
-        }
-        info.gradientMagnitudeRange =
-            state.nonEmptyBricks
-                ? std::array<double, 2>{state.gradientMagnitude.min, state.gradientMagnitude.max}
-                : std::array<double, 2>{0, 0};
-        info.gradientMagnitudePercentiles = state.gradientMagnitudes.percentiles();
+        mImpl->describe(int(l), info, manifest.files);
         // Brick b of the summary sits at the world position of the brick's first voxel.
         auto transform = vdb::levelTransform(info.indexToWorld);
         transform->preScale(double(manifest.brickSize));

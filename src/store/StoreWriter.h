@@ -5,6 +5,7 @@
 
 #include "core/Buffer.h"
 #include "store/Manifest.h"
+#include "store/StoreReader.h"
 
 #include <memory>
 #include <mutex>
@@ -21,11 +22,17 @@ struct BrickBuffers {
     FloatBuffer gradient;           ///< 3 per voxel, empty unless the store has it
 };
 
+/// Whether a StoreWriter makes its folder or writes into one that another process of the same
+/// conversion made.
+enum class StoreFolder { Create, Join };
+
 class StoreWriter {
 public:
     /// Creates @p folder (which must not exist) for a store whose manifest so far has the
-    /// layout (brickSize, chunkBricks, channels, background, geometry, levels with layouts).
-    StoreWriter(std::filesystem::path folder, const StoreManifest& layout);
+    /// layout (brickSize, chunkBricks, channels, background, geometry, levels with layouts);
+    /// with StoreFolder::Join, the folder and its level folders must exist.
+    StoreWriter(std::filesystem::path folder, const StoreManifest& layout,
+                StoreFolder mode = StoreFolder::Create);
     ~StoreWriter();
     StoreWriter(const StoreWriter&) = delete;
     StoreWriter& operator=(const StoreWriter&) = delete;
@@ -38,6 +45,16 @@ public:
     /// Writes summary.vdb and manifest.json, filling @p manifest's per-level statistics and
     /// chunk lists. Call once, after every chunk.
     void finish(StoreManifest& manifest);
+
+    /// A conversion split across processes: each writes its own chunks, then sends what it
+    /// recorded of a level (exportLevel) to the others, which add it (importLevel). Importing
+    /// the exports of every other writer completes the level here, as if this writer had
+    /// written all of its chunks; the figures are sums, ranges and sets, so order is immaterial.
+    std::string exportLevel(int level) const;
+    /// Throws Error(Format) for bytes that are not an export of this store's layout.
+    void importLevel(int level, const std::string& bytes);
+    /// A reader of the chunks recorded so far (levels still being written read as empty).
+    std::unique_ptr<StoreReader> reader() const;
 
     int64_t bytesWritten() const;
     /// CPU seconds of the threads in writeChunk()'s file writing: the serialisation and

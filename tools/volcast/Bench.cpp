@@ -917,6 +917,62 @@ int benchBricks(const Args& a) {
     return 0;
 }
 
+namespace {
+
+/// `volcast convert RAW --json` split over @p ranks ranks by mpirun, the median of @p repeats
+/// by wall time: its summary (every rank's figures) and "wallSeconds", mpirun's start included.
+nlohmann::json splitConversion(const fs::path& raw, const fs::path& store, int ranks,
+                               const std::string& gradient, int repeats, const fs::path& dir) {
+#ifdef VOLCAST_MPIEXEC
+    const fs::path json = dir / "volcast-bench-ranks.json";
+    std::vector<nlohmann::json> runs;
+    for (int i = 0; i < repeats; ++i) {
+        const ChildRun r =
+            runMeasured(VOLCAST_MPIEXEC,
+                        {"--oversubscribe", "--allow-run-as-root", "-n", std::to_string(ranks),
+                         fs::read_symlink("/proc/self/exe").string(), "convert", raw.string(), "-o",
+                         store.string(), "--force", "-q", "--gradient", gradient, "--json"},
+                        json);
+        if (!r.succeeded())
+            fail(ErrorCategory::Internal, "bench: the conversion of ", raw.string(), " on ", ranks,
+                 " ranks failed");
+        std::ifstream in(json);
+        runs.push_back(nlohmann::json::parse(in));
+        runs.back()["wallSeconds"] = r.wallSeconds;
+    }
+    fs::remove(json);
+    std::sort(runs.begin(), runs.end(), [](const nlohmann::json& x, const nlohmann::json& y) {
+        return x["wallSeconds"].get<double>() < y["wallSeconds"].get<double>();
+    });
+    return runs[runs.size() / 2];
+#else
+    (void)raw, (void)store, (void)ranks, (void)gradient, (void)repeats, (void)dir;
+    fail(ErrorCategory::Usage,
+         "--ranks: this volcast was built without MPI (cmake -DVOLCAST_MPI=ON, "
+         "or the mpi preset)");
+#endif
+}
+
+/// One line per rank count, then one per rank: the split conversion's figures.
+void printSplit(const nlohmann::json& run, int ranks, double voxels) {
+    const double wall = run["wallSeconds"].get<double>();
+    std::printf("  %d ranks: %.2f s wall (mpirun included), %.1f M voxels/s\n", ranks, wall,
+                voxels / wall / 1e6);
+    int r = 0;
+    for (const auto& rank : run["ranks"])
+        std::printf(
+            "    rank %d: %.2f s, %lld chunks, %.1f M voxels/s, read %s, wrote %s, peak "
+            "RSS %s\n",
+            r++, rank["seconds"].get<double>(), (long long)rank["chunks"].get<int64_t>(),
+            rank["voxelsPerSecond"].get<double>() / 1e6,
+            formatBytes(rank["bytesRead"].get<int64_t>()).c_str(),
+            formatBytes(rank["bytesWritten"].get<int64_t>()).c_str(),
+            formatBytes(rank["peakRssBytes"].get<int64_t>()).c_str());
+    std::fflush(stdout);
+}
+
+}  // namespace
+
 int runBench(const Args& a) {
     if (!a.positional.empty() && a.positional[0] == "estimators") return benchEstimators(a);
     if (!a.positional.empty() && a.positional[0] == "sweep") return benchSweep(a);
@@ -928,6 +984,16 @@ int runBench(const Args& a) {
     if (a.positional.empty() || a.positional[0] != "convert")
         fail(ErrorCategory::Usage, "volcast bench: expected 'convert' or 'dicom' (see 'volcast help bench')");
     const std::vector<int64_t> sizes = parseSizes(a.getOr("sizes", "512,1024"), "--sizes");
+    std::vector<int> rankCounts;
+    if (a.has("ranks"))
+        for (int64_t r : parseList<int64_t>(
+                 a.get("ranks"), "--ranks", "a rank count in 1..1024", [](const std::string& item) {
+                     char* end = nullptr;
+                     const long long v = std::strtoll(item.c_str(), &end, 10);
+                     return *end == '\0' && v >= 1 && v <= 1024 ? std::optional<int64_t>(v)
+                                                                : std::nullopt;
+                 }))
+            rankCounts.push_back(int(r));
     const fs::path dir = scratchDir(a);
     const std::string gradient = a.getOr("gradient", "cd6");
     const int repeats = repeatCount(a, 3);
@@ -965,11 +1031,23 @@ int runBench(const Args& a) {
                     r.wallSeconds, voxels / r.wallSeconds / 1e6, voxels / readSeconds / 1e6,
                     formatBytes(r.peakRssBytes).c_str(), formatBytes(written).c_str());
         std::fflush(stdout);
-        results.push_back({{"size", n}, {"readSeconds", readSeconds},
-                           {"convertSeconds", r.wallSeconds},
-                           {"voxelsPerSecond", voxels / r.wallSeconds},
-                           {"peakRssBytes", r.peakRssBytes}, {"bytesWritten", written},
-                           {"inputBytes", int64_t(voxels) * 2}, {"gradient", gradient}});
+        nlohmann::json row = {{"size", n},
+                              {"readSeconds", readSeconds},
+                              {"convertSeconds", r.wallSeconds},
+                              {"voxelsPerSecond", voxels / r.wallSeconds},
+                              {"peakRssBytes", r.peakRssBytes},
+                              {"bytesWritten", written},
+                              {"inputBytes", int64_t(voxels) * 2},
+                              {"gradient", gradient}};
+        for (int ranks : rankCounts) {
+            nlohmann::json split = splitConversion(raw, store, ranks, gradient, repeats, dir);
+            printSplit(split, ranks, voxels);
+            row["split"].push_back({{"ranks", ranks},
+                                    {"wallSeconds", split["wallSeconds"]},
+                                    {"seconds", split["seconds"]},
+                                    {"rankFigures", split["ranks"]}});
+        }
+        results.push_back(row);
         fs::remove(raw);
         fs::remove_all(store);
     }

@@ -176,6 +176,18 @@ void backgroundRangeOptions(const Args& a, ConvertOptions& o) {
 
 }  // namespace
 
+namespace {
+Collective* gJob = nullptr;  // set once by main(), before any command runs
+}  // namespace
+
+Collective& job() {
+    return gJob ? *gJob : soloCollective();
+}
+
+void setJob(Collective& j) {
+    gJob = &j;
+}
+
 ConvertOptions convertOptions(const Args& a, const VolumeSource& source) {
     ConvertOptions o;
     o.estimator = parseGradientEstimator(a.getOr("gradient", "cd6"), "--gradient");
@@ -224,18 +236,40 @@ void reportSparsity(const ConvertSummary& s, const ConvertOptions& o, const fs::
                     hint->below, ")"));
 }
 
+nlohmann::json ranksJson(const ConvertSummary& s) {
+    nlohmann::json ranks = nlohmann::json::array();
+    for (const ConvertSummary::Rank& r : s.ranks)
+        ranks.push_back({{"seconds", r.seconds},
+                         {"chunks", r.chunks},
+                         {"voxels", r.voxels},
+                         {"voxelsPerSecond", double(r.voxels) / std::max(r.seconds, 1e-9)},
+                         {"peakRssBytes", r.peakRssBytes},
+                         {"planesRead", r.planesRead},
+                         {"bytesRead", r.bytesRead},
+                         {"bytesWritten", r.bytesWritten}});
+    return ranks;
+}
+
 int runConvert(const Args& a) {
-    applyVerbosity(a);
-    if (a.positional.empty())
-        fail(ErrorCategory::Usage,
-             "volcast convert: expected an INPUT (see 'volcast help convert')");
-    if (!a.has("output")) fail(ErrorCategory::Usage, "volcast convert: -o STORE is required");
-    auto source = openScan(a.positional, a);
-    const ConvertOptions o = convertOptions(a, *source);
+    Collective& team = job();
+    std::unique_ptr<VolumeSource> source;
+    ConvertOptions o;
+    // On every rank: a rank that cannot open its input stops all of them, with its message.
+    team.phase([&] {
+        applyVerbosity(a);
+        if (team.rank() != 0) setVerbosity(Verbosity::Quiet);  // rank 0 speaks for the job
+        if (a.positional.empty())
+            fail(ErrorCategory::Usage,
+                 "volcast convert: expected an INPUT (see 'volcast help convert')");
+        if (!a.has("output")) fail(ErrorCategory::Usage, "volcast convert: -o STORE is required");
+        source = openScan(a.positional, a);
+        o = convertOptions(a, *source);
+    });
     const VolumeInfo& info = source->info();
     logVerbose(str("input ", info.source, ": ", info.format, " ", toString(info.dtype), " ",
                    info.dims[0], "x", info.dims[1], "x", info.dims[2]));
-    const ConvertSummary s = convertToStore(*source, a.get("output"), o);
+    const ConvertSummary s = convertToStore(*source, a.get("output"), o, team);
+    if (team.rank() != 0) return 0;
     if (a.has("json")) {
         nlohmann::json j = {{"output", a.get("output")},
                             {"voxels", s.voxels},
@@ -249,6 +283,7 @@ int runConvert(const Args& a) {
                             {"backgroundRangeVoxels", s.backgroundRangeVoxels},
                             {"valueRange", s.valueRange},
                             {"fileWriteCpuSeconds", s.fileWriteCpuSeconds}};
+        if (!s.ranks.empty()) j["ranks"] = ranksJson(s);
         std::cout << j.dump(2) << "\n";
         return 0;
     }
@@ -983,7 +1018,8 @@ const std::vector<CommandSpec>& commands() {
         {"bench",
          "Benchmarks (see docs/benchmarks/): bench convert, dicom, render, stream, bricks, "
          "estimators, sweep.",
-         "volcast bench convert [--sizes 512,1024] [--dir DIR] [--gradient cd6|cd27]\n"
+         "volcast bench convert [--sizes 512,1024] [--dir DIR] [--gradient cd6|cd27] [--ranks "
+         "1,2]\n"
          "       volcast bench dicom DICOM_DIR [--dir DIR]   (against dcm2niix)\n"
          "       volcast bench render [--quick] [--device N]  (Vulkan against the reference)\n"
          "       volcast bench render STORE... [scene options] [--repeat N] [--vtk]  (first image\n"
@@ -1004,6 +1040,9 @@ const std::vector<CommandSpec>& commands() {
               {"width", 0, "N", "stream: image size (default 1024); render STORE: image width"},
               {"dir", 0, "DIR", "scratch folder (default: the system temp folder)"},
               {"gradient", 0, "cd6|cd27|adaptive", "convert: gradient estimator (default cd6)"},
+              {"ranks", 0, "N,N",
+               "convert: also split each conversion over N MPI ranks (mpirun; builds with "
+               "VOLCAST_MPI), with each rank's figures"},
               {"quick", 0, "",
                "render, sweep: a small sweep (64^3, 128^2) that runs in about a minute"},
               {"output", 'o', "DIR", "sweep: output folder (default volcast-sweep)"},

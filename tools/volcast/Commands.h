@@ -23,6 +23,10 @@ const std::vector<CommandSpec>& commands();
 std::unique_ptr<VolumeSource> openScan(const std::vector<std::string>& inputs, const Args& a);
 /// The conversion options of @p a for @p source (whose background hint is the default).
 ConvertOptions convertOptions(const Args& a, const VolumeSource& source);
+/// The processes `convert` is split across: this one alone, unless main() found itself
+/// started as a rank of an MPI job.
+Collective& job();
+void setJob(Collective& job);
 
 // The scene options `render`, `view` and `bench render` share: the same options give the same
 // image in each.

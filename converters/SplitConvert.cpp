@@ -1,0 +1,249 @@
+// convertToStore() split across the ranks of a Collective (Convert.h says what it guarantees).
+#include "converters/ConvertSteps.h"
+#include "converters/StoreLevelSource.h"
+#include "core/Log.h"
+#include "core/OutputPath.h"
+#include "core/System.h"
+#include "store/StoreWriter.h"
+
+#include <chrono>
+#include <cstring>
+
+namespace volcast {
+namespace {
+
+/// Rank @p rank's share of a level: an equal number of chunks each, in index order (z slowest),
+/// so that ranks take whole slabs where the counts allow.
+LevelShare shareOf(const store::LevelLayout& layout, int rank, int ranks) {
+    const int64_t n = layout.chunks[0] * layout.chunks[1] * layout.chunks[2];
+    return {n * rank / ranks, n * (rank + 1) / ranks};
+}
+
+/// The voxels of the chunks of @p share (the progress bar's total).
+int64_t shareVoxels(const store::StoreManifest& m, const store::LevelLayout& layout,
+                    const LevelShare& share) {
+    int64_t voxels = 0;
+    const store::Index3& c = layout.chunks;
+    for (int64_t i = share.firstChunk; i < share.endChunk; ++i) {
+        const store::Index3 chunk{i % c[0], i / c[0] % c[1], i / (c[0] * c[1])};
+        int64_t v = 1;
+        for (int a = 0; a < 3; ++a) {
+            const int64_t edge = m.chunkBricks[size_t(a)] * m.brickSize;
+            v *= std::min((chunk[size_t(a)] + 1) * edge, layout.dims[size_t(a)]) -
+                 chunk[size_t(a)] * edge;
+        }
+        voxels += v;
+    }
+    return voxels;
+}
+
+/// The level-0 planes whose statistics @p share counts: those of the slabs whose first chunk
+/// it holds (every plane is counted once, halos by nobody else).
+std::array<int64_t, 2> countedPlanes(const store::StoreManifest& m, const LevelShare& share) {
+    const store::LevelLayout& layout = m.levels[0].layout;
+    const int64_t perSlab = layout.chunks[0] * layout.chunks[1];
+    const int64_t slabPlanes = m.chunkBricks[2] * m.brickSize;
+    auto slabStart = [&](int64_t chunk) {
+        return std::min((chunk + perSlab - 1) / perSlab * slabPlanes, layout.dims[2]);
+    };
+    return {slabStart(share.firstChunk),
+            std::max(slabStart(share.endChunk), slabStart(share.firstChunk))};
+}
+
+/// The adaptive estimator's noise level over the whole volume, read by this rank alone: the
+/// estimate samples the volume in one sequence, which the ranks' shares would not reproduce.
+double noiseSigma(VolumeSource& source) {
+    const VolumeInfo& info = source.info();
+    NoiseEstimator noise(info.dims);
+    Plane p(size_t(info.dims[0] * info.dims[1]));
+    source.selectPlanes(0, info.dims[2]);
+    for (int64_t z = 0; z < info.dims[2]; ++z) {
+        throwIfInterrupted();
+        source.readPlanes(1, p.data());
+        noise.push(p.data());
+    }
+    logInfo(str(info.source, ": noise level for the adaptive gradient: sigma = ", noise.sigma(),
+                " (", noise.samples(), " stencils)"));
+    return noise.sigma();
+}
+
+/// The first pass over this rank's counted planes: their value range.
+void observeRange(VolumeSource& source, InputScanner& scanner, std::array<int64_t, 2> planes) {
+    const VolumeInfo& info = source.info();
+    Plane p(size_t(info.dims[0] * info.dims[1]));
+    source.selectPlanes(planes[0], planes[1]);
+    for (int64_t z = planes[0]; z < planes[1]; ++z) {
+        throwIfInterrupted();
+        source.readPlanes(1, p.data());
+        scanner.observeRange(p);
+    }
+}
+
+std::string bytesOf(double v) {
+    return std::string(reinterpret_cast<const char*>(&v), sizeof v);
+}
+double doubleOf(const std::string& bytes) {
+    double v = 0;
+    CHECK_EQ(bytes.size(), sizeof v);
+    std::memcpy(&v, bytes.data(), sizeof v);
+    return v;
+}
+
+/// Builds @p share of level @p level (1 or more) from the level below as written.
+int64_t buildFromBelow(const store::StoreManifest& m, int level, store::StoreWriter& writer,
+                       const ConvertOptions& options, const LevelShare& share, int64_t queue,
+                       Progress& progress) {
+    LevelBuilder builder(m, level, writer, options.estimator, nullptr, &progress, share);
+    int64_t planesRead = 0;
+    if (builder.firstPlane() < builder.endPlane()) {
+        const std::unique_ptr<store::StoreReader> reader = writer.reader();
+        StoreLevelSource below(*reader, level - 1);
+        const store::LevelLayout& layout = m.levels[size_t(level - 1)].layout;
+        // Plane k of this level is the box of planes 2k and 2k + 1 below.
+        const int64_t z0 = 2 * builder.firstPlane();
+        const int64_t z1 = std::min(2 * builder.endPlane(), layout.dims[2]);
+        Downsampler down(layout.dims);
+        PlaneReader planes(
+            below, queue, [](int64_t, Plane&) {}, z0, z1);
+        for (int64_t z = z0; z < z1; ++z) {
+            throwIfInterrupted();
+            if (std::optional<Plane> d = down.push(planes.next())) builder.push(std::move(*d));
+        }
+        if (z1 == layout.dims[2])
+            if (std::optional<Plane> d = down.finish()) builder.push(std::move(*d));
+        planesRead = z1 - z0;
+    }
+    builder.finish();
+    return planesRead;
+}
+
+}  // namespace
+
+ConvertSummary convertSplit(VolumeSource& source, const std::filesystem::path& output,
+                            const ConvertOptions& options, Collective& job) {
+    const auto start = std::chrono::steady_clock::now();
+    const VolumeInfo& info = source.info();
+    const int rank = job.rank(), ranks = job.size();
+    store::StoreManifest m;
+    int64_t queue = 0;
+    std::optional<OutputPath> out;
+    job.phase([&] {
+        m = planManifest(info, options);
+        queue = queuePlanes(info, options,
+                            options.hostBudget > 0 ? options.hostBudget : defaultConvertBudget());
+        if (rank == 0) out.emplace(output, options.force);
+    });
+    const std::filesystem::path temp = job.broadcast(rank == 0 ? out->temp().string() : "", 0);
+    installInterruptHandler();
+    tuneAllocator();
+
+    const float replacement = float(options.background.value_or(0.0));
+    InputScanner scanner(info, options.nanPolicy, replacement, options.backgroundRange);
+    const LevelShare share0 = shareOf(m.levels[0].layout, rank, ranks);
+    const bool adaptive = options.estimator == GradientEstimator::Adaptive;
+    if (adaptive || scanner.needsRangePass()) {
+        job.phase([&] {
+            if (adaptive && rank == 0) m.gradientNoiseSigma = noiseSigma(source);
+            if (scanner.needsRangePass()) observeRange(source, scanner, countedPlanes(m, share0));
+        });
+        m.gradientNoiseSigma = doubleOf(job.broadcast(bytesOf(m.gradientNoiseSigma), 0));
+        if (scanner.needsRangePass()) {
+            const std::array<double, 2> r = scanner.observedRange();
+            std::vector<double> lo{r[0]}, hi{r[1]};
+            job.min(lo);
+            job.max(hi);
+            scanner.setObservedRange({lo[0], hi[0]});
+            scanner.finishRange();
+        }
+    }
+
+    // Rank 0 makes the folder before the others join it.
+    std::unique_ptr<store::StoreWriter> writer;
+    job.phase([&] {
+        if (rank == 0) writer = std::make_unique<store::StoreWriter>(temp, m);
+    });
+    job.phase([&] {
+        if (rank != 0)
+            writer = std::make_unique<store::StoreWriter>(temp, m, store::StoreFolder::Join);
+    });
+    std::vector<LevelShare> shares;
+    int64_t shareTotal = 0;
+    for (const store::LevelInfo& l : m.levels) {
+        shares.push_back(shareOf(l.layout, rank, ranks));
+        shareTotal += shareVoxels(m, l.layout, shares.back());
+    }
+    Progress progress(shareTotal, "converting", rank == 0 ? options.progress : ProgressCallback{});
+    // Every rank adds every other's records of a level before the next level reads it.
+    auto exchange = [&](int level) {
+        const std::vector<std::string> all = job.allGather(writer->exportLevel(level));
+        job.phase([&] {
+            for (int r = 0; r < ranks; ++r)
+                if (r != rank) writer->importLevel(level, all[size_t(r)]);
+        });
+    };
+
+    ConvertSummary::Rank mine;
+    const int64_t planeBytes = info.dims[0] * info.dims[1] * int64_t(sizeof(float));
+    job.phase([&] {
+        LevelBuilder builder(m, 0, *writer, options.estimator, nullptr, &progress, share0);
+        const std::array<int64_t, 2> counted = countedPlanes(m, share0);
+        PlaneReader reader(
+            source, queue,
+            [&](int64_t z, Plane& p) { scanner.scan(z, p, z >= counted[0] && z < counted[1]); },
+            builder.firstPlane(), builder.endPlane());
+        for (int64_t z = builder.firstPlane(); z < builder.endPlane(); ++z) {
+            throwIfInterrupted();
+            builder.push(reader.next());
+        }
+        builder.finish();
+        mine.planesRead += builder.endPlane() - builder.firstPlane();
+        mine.bytesRead += (builder.endPlane() - builder.firstPlane()) * planeBytes;
+    });
+    exchange(0);
+    for (size_t l = 1; l < m.levels.size(); ++l) {
+        job.phase([&] {
+            const int64_t planes =
+                buildFromBelow(m, int(l), *writer, options, shares[l], queue, progress);
+            const store::Index3& below = m.levels[l - 1].layout.dims;
+            mine.planesRead += planes;
+            mine.bytesRead += planes * below[0] * below[1] * int64_t(sizeof(float));
+        });
+        exchange(int(l));
+    }
+    for (const LevelShare& s : shares) mine.chunks += s.endChunk - s.firstChunk;
+    mine.voxels = shareTotal;
+    mine.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+
+    std::vector<int64_t> tallies = scanner.tallies();
+    job.sum(tallies);
+    scanner.setTallies(tallies);
+    job.phase([&] {
+        if (rank != 0) return;
+        scanner.finish(m);
+        writer->finish(m);
+        progress.done();  // its callback may cancel: before the store appears
+        throwIfInterrupted();
+        out->commit();
+    });
+
+    mine.bytesWritten = writer->bytesWritten();
+    mine.peakRssBytes = peakRssBytes();
+    ConvertSummary s;
+    if (rank == 0) {
+        s = summarise(
+            m, *writer, scanner,
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+        reportValueChanges(info, s, replacement);
+    }
+    s.bytesWritten = 0;
+    for (const std::string& r :
+         job.allGather(std::string(reinterpret_cast<const char*>(&mine), sizeof mine))) {
+        CHECK_EQ(r.size(), sizeof mine);
+        ConvertSummary::Rank& figures = s.ranks.emplace_back();
+        std::memcpy(&figures, r.data(), sizeof figures);
+        s.bytesWritten += figures.bytesWritten;
+    }
+    return s;
+}
+
+}  // namespace volcast
