@@ -102,12 +102,15 @@ void tuneAllocator() {
     mallopt(M_TRIM_THRESHOLD, 256 << 20);
 }
 
-store::StoreManifest planManifest(const VolumeInfo& info, const ConvertOptions& options) {
+void checkSource(const VolumeInfo& info, const ConvertOptions& options) {
     store::validateLayout(options.brickSize, options.chunkBricks);
     for (int a = 0; a < 3; ++a)
         if (!(info.spacingMm[a] > 0) || !std::isfinite(info.spacingMm[a]))
             fail(ErrorCategory::Input, info.source, ": spacing ", info.spacingMm[a],
                  " mm along axis ", a, " is not a positive finite number");
+}
+
+store::StoreManifest planManifest(const VolumeInfo& info, const ConvertOptions& options) {
     store::StoreManifest m;
     m.brickSize = options.brickSize;
     m.chunkBricks = options.chunkBricks;
@@ -185,12 +188,13 @@ ConvertSummary convertToStore(VolumeSource& source, const std::filesystem::path&
     if (&job != &soloCollective()) return convertSplit(source, output, options, job);
     const auto start = std::chrono::steady_clock::now();
     const VolumeInfo& info = source.info();
-    store::StoreManifest m = planManifest(info, options);
+    checkSource(info, options);
     const int64_t queue = queuePlanes(
         info, options, options.hostBudget > 0 ? options.hostBudget : defaultConvertBudget());
     OutputPath out(output, options.force);
     installInterruptHandler();
     tuneAllocator();
+    store::StoreManifest m = planManifest(info, options);
 
     const float replacement = float(options.background.value_or(0.0));
     InputScanner scanner(info, options.nanPolicy, replacement, options.backgroundRange);

@@ -119,8 +119,9 @@ public:
         for (float v : p) {
             if (!std::isfinite(v)) continue;  // reported (or replaced) in the main pass
             if (inBackgroundRange(v)) v = mReplacement;
-            mRange.min = std::min(mRange.min, double(v));
-            mRange.max = std::max(mRange.max, double(v));
+            // -0 counts as +0: a range's zero has one sign, whichever process saw it first.
+            mRange.min = std::min(mRange.min, double(v) + 0.0);
+            mRange.max = std::max(mRange.max, double(v) + 0.0);
         }
     }
     void finishRange() {
@@ -233,8 +234,12 @@ private:
 /// naming the source when not even two fit.
 int64_t queuePlanes(const VolumeInfo& info, const ConvertOptions& options, int64_t budget);
 
+/// The checks before anything is written: brick layout and spacing (Error(Usage) /
+/// Error(Input)).
+void checkSource(const VolumeInfo& info, const ConvertOptions& options);
 /// The manifest's layout for @p info and @p options: geometry, channels, levels; statistics
-/// come later. Checks the options against the source first (Error(Usage) / Error(Input)).
+/// come later. Checks the remaining options first (format version, compression, background
+/// range).
 store::StoreManifest planManifest(const VolumeInfo& info, const ConvertOptions& options);
 
 /// Keeps freed heap memory for the next planes and bricks instead of returning it (see

@@ -231,6 +231,7 @@ void VolumeSource::selectPlanes(int64_t first, int64_t end) {
     if (first < 0 || first > end || end > i.dims[2])
         fail(ErrorCategory::Internal, i.source, ": selecting planes ", first, "..", end, " of ",
              i.dims[2]);
+    if (first == end) return;  // nothing to read
     if (first < nextPlane()) rewind();
     std::vector<float> scratch(size_t(i.dims[0] * i.dims[1]));
     while (nextPlane() < first) readPlanes(1, scratch.data());

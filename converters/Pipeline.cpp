@@ -67,7 +67,7 @@ LevelBuilder::LevelBuilder(const store::StoreManifest& manifest, int level,
         mSlabStart = mShare.firstChunk / perSlab * mSlabPlanes;
         mSlabEnd =
             std::min((mShare.endChunk - 1) / perSlab * mSlabPlanes + mSlabPlanes, layout.dims[2]);
-        mFirstPlane = std::max<int64_t>(mSlabStart - mHalo, 0);
+        mStartPlane = mFirstPlane = std::max<int64_t>(mSlabStart - mHalo, 0);
         mEndPlane = std::min(mSlabEnd + mHalo, layout.dims[2]);
     }
     mReceived = mFirstPlane;

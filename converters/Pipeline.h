@@ -54,7 +54,7 @@ public:
                  LevelShare share = {});
 
     /// The first and one past the last plane the share needs: its slabs and their halos.
-    int64_t firstPlane() const { return mFirstPlane; }
+    int64_t firstPlane() const { return mStartPlane; }
     int64_t endPlane() const { return mEndPlane; }
     /// Plane z = firstPlane() + number of planes pushed so far; x fastest, dims[0] * dims[1].
     void push(Plane&& plane);
@@ -76,6 +76,7 @@ private:
     double mNoiseSigma;              ///< this level's noise level (adaptive estimator)
     LevelShare mShare;
     std::deque<Plane> mPlanes;
+    int64_t mStartPlane = 0;         ///< the share's first plane
     int64_t mFirstPlane = 0;         ///< z of mPlanes.front()
     int64_t mEndPlane = 0;
     int64_t mReceived = 0;           ///< z of the next plane pushed

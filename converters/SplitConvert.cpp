@@ -127,13 +127,24 @@ ConvertSummary convertSplit(VolumeSource& source, const std::filesystem::path& o
     store::StoreManifest m;
     int64_t queue = 0;
     std::optional<OutputPath> out;
-    job.phase([&] {
-        m = planManifest(info, options);
+    job.phase([&] {  // the single process's checks, in its order
+        checkSource(info, options);
         queue = queuePlanes(info, options,
                             options.hostBudget > 0 ? options.hostBudget : defaultConvertBudget());
         if (rank == 0) out.emplace(output, options.force);
+        m = planManifest(info, options);
     });
-    const std::filesystem::path temp = job.broadcast(rank == 0 ? out->temp().string() : "", 0);
+    // Every rank must have opened the same volume with the same options.
+    const std::vector<std::string> plans = job.allGather(store::manifestJson(m, false));
+    job.phase([&] {
+        for (size_t r = 1; r < plans.size(); ++r)
+            if (plans[r] != plans[0])
+                fail(ErrorCategory::Input, info.source, ": rank ", r,
+                     " reads another volume or options than rank 0 (are the input and the "
+                     "command line the same on every node?)");
+    });
+    const std::filesystem::path temp =
+        job.broadcast(rank == 0 ? std::filesystem::absolute(out->temp()).string() : "", 0);
     installInterruptHandler();
     tuneAllocator();
 
@@ -187,17 +198,18 @@ ConvertSummary convertSplit(VolumeSource& source, const std::filesystem::path& o
     job.phase([&] {
         LevelBuilder builder(m, 0, *writer, options.estimator, nullptr, &progress, share0);
         const std::array<int64_t, 2> counted = countedPlanes(m, share0);
+        const int64_t first = builder.firstPlane(), end = builder.endPlane();
         PlaneReader reader(
             source, queue,
             [&](int64_t z, Plane& p) { scanner.scan(z, p, z >= counted[0] && z < counted[1]); },
-            builder.firstPlane(), builder.endPlane());
-        for (int64_t z = builder.firstPlane(); z < builder.endPlane(); ++z) {
+            first, end);
+        for (int64_t z = first; z < end; ++z) {
             throwIfInterrupted();
             builder.push(reader.next());
         }
         builder.finish();
-        mine.planesRead += builder.endPlane() - builder.firstPlane();
-        mine.bytesRead += (builder.endPlane() - builder.firstPlane()) * planeBytes;
+        mine.planesRead += end - first;
+        mine.bytesRead += (end - first) * planeBytes;
     });
     exchange(0);
     for (size_t l = 1; l < m.levels.size(); ++l) {

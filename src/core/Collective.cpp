@@ -2,6 +2,8 @@
 
 #include "core/Error.h"
 
+#include <algorithm>
+
 namespace volcast {
 namespace {
 
@@ -41,11 +43,15 @@ void Collective::agree(const std::exception_ptr& failure) {
         return;
     }
     const std::vector<std::string> outcomes = allGather(describe(failure));
+    const bool everyRankAlike = std::all_of(outcomes.begin(), outcomes.end(),
+                                            [&](const auto& o) { return o == outcomes[0]; });
     for (size_t r = 0; r < outcomes.size(); ++r) {
         if (outcomes[r].empty()) continue;
         mAgreedFailure = true;
+        // The same error everywhere (a bad option, a missing input) needs no rank to find it.
         throw Error(ErrorCategory(outcomes[r][0] - '0'),
-                    str("rank ", r, " of ", size(), ": ", outcomes[r].substr(1)));
+                    everyRankAlike ? outcomes[r].substr(1)
+                                   : str("rank ", r, " of ", size(), ": ", outcomes[r].substr(1)));
     }
 }
 

@@ -29,7 +29,7 @@ public:
 
     /// Ends a phase: every rank passes how its part went (null: it succeeded). Returns when all
     /// succeeded; otherwise throws, on every rank, the lowest failing rank's Error (category
-    /// and message, the message prefixed "rank R of N: " when there are several ranks).
+    /// and message, the message prefixed "rank R of N: " unless every rank failed alike).
     void agree(const std::exception_ptr& failure);
     /// Runs @p phase, then agree() with its outcome.
     template <typename F>

@@ -73,19 +73,25 @@ void expectSplitEqualsSingle(const std::string& input, const std::string& option
         ASSERT_EQ(r.exitCode, 0) << r.output;
         SCOPED_TRACE(std::to_string(ranks) + " ranks");
         expectSameStore(dir / "single.volcast", out);
-        // Each rank's share is reported; every chunk of every level was built once.
+        // Each rank's share is reported: every chunk of every level was built once, every plane
+        // of level 0 and of each level below another was read at least once.
         const nlohmann::json j = nlohmann::json::parse(r.output.substr(r.output.find('{')));
         ASSERT_EQ(j.at("ranks").size(), size_t(ranks));
-        int64_t chunks = 0;
+        int64_t chunks = 0, planes = 0;
         for (const auto& rank : j.at("ranks")) {
-            EXPECT_GT(rank.at("planesRead").get<int64_t>(), 0);
             EXPECT_GT(rank.at("bytesWritten").get<int64_t>(), 0);
             chunks += rank.at("chunks").get<int64_t>();
+            planes += rank.at("planesRead").get<int64_t>();
         }
-        int64_t all = 0;
-        for (const store::LevelInfo& l : store::StoreReader(out).manifest().levels)
-            all += l.layout.chunks[0] * l.layout.chunks[1] * l.layout.chunks[2];
-        EXPECT_EQ(chunks, all);
+        const std::vector<store::LevelInfo> levels = store::StoreReader(out).manifest().levels;
+        int64_t allChunks = 0, allPlanes = levels[0].layout.dims[2];
+        for (size_t l = 0; l < levels.size(); ++l) {
+            const store::Index3& c = levels[l].layout.chunks;
+            allChunks += c[0] * c[1] * c[2];
+            if (l + 1 < levels.size()) allPlanes += levels[l].layout.dims[2];
+        }
+        EXPECT_EQ(chunks, allChunks);
+        EXPECT_GE(planes, allPlanes);
     }
 }
 
@@ -143,6 +149,33 @@ TEST(MpiConvert, FloatVolumeWithAdaptiveGradientsIsTheSingleProcessStore) {
                             "--dims 37x29x45 --dtype float32 --spacing 0.7,0.7,1.9 "
                             "--gradient adaptive --store-gradient --background none "
                             "--brick-size 8 --chunk-bricks 2,1,1");
+}
+
+TEST(MpiConvert, FloatVolumeWithNansAndABackgroundRangeIsTheSingleProcessStore) {
+    // The replaced voxels are counted once each, halos or not.
+    test::TempDir dir;
+    const int64_t n = 40;
+    std::vector<float> v(size_t(n * n * n));
+    for (size_t i = 0; i < v.size(); ++i) v[i] = float(int64_t(i * 7919 % 4001) - 2000) * 0.25f;
+    for (size_t i = 5; i < v.size(); i += 997) v[i] = std::nanf("");
+    std::ofstream(dir / "v.raw", std::ios::binary)
+        .write(reinterpret_cast<const char*>(v.data()), std::streamsize(v.size() * 4));
+    expectSplitEqualsSingle(q(dir / "v.raw"),
+                            "--dims 40x40x40 --dtype float32 --nan background --background 0 "
+                            "--background-range -1000,-100 --brick-size 8 --chunk-bricks 2,2,1");
+}
+
+TEST(MpiConvert, OneGzipFileIsTheSingleProcessStore) {
+    // Ranks after the first decompress the file from its start and drop the planes before
+    // their own.
+    test::TempDir dir;
+    std::vector<uint16_t> v(20 * 18 * 30);
+    for (size_t i = 0; i < v.size(); ++i) v[i] = uint16_t(i * 31 % 3000);
+    gzFile f = gzopen((dir / "v.raw.gz").c_str(), "wb");
+    gzwrite(f, v.data(), unsigned(v.size() * 2));
+    gzclose(f);
+    expectSplitEqualsSingle(q(dir / "v.raw.gz"),
+                            "--dims 20x18x30 --dtype uint16 --brick-size 8 --chunk-bricks 1,1,1");
 }
 
 TEST(MpiConvert, DicomSeriesIsTheSingleProcessStore) {

@@ -96,7 +96,10 @@ int main(int argc, char** argv) {
                     std::cout << cli::helpText(c);
                     return 0;
                 }
-            return c.run(cli::parse(c, rest));
+            // Agreed on, so that a bad command line in an MPI job is reported once.
+            cli::Args parsed;
+            cli::job().phase([&] { parsed = cli::parse(c, rest); });
+            return c.run(parsed);
         } catch (const Error& e) {
             return reportError(command, e.what(), e.category() == ErrorCategory::Usage ? 2 : 1);
         } catch (const std::exception& e) {
