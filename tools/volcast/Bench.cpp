@@ -927,12 +927,14 @@ nlohmann::json splitConversion(const fs::path& raw, const fs::path& store, int r
     const fs::path json = dir / "volcast-bench-ranks.json";
     std::vector<nlohmann::json> runs;
     for (int i = 0; i < repeats; ++i) {
-        const ChildRun r =
-            runMeasured(VOLCAST_MPIEXEC,
-                        {"--oversubscribe", "--allow-run-as-root", "-n", std::to_string(ranks),
-                         fs::read_symlink("/proc/self/exe").string(), "convert", raw.string(), "-o",
-                         store.string(), "--force", "-q", "--gradient", gradient, "--json"},
-                        json);
+        const ChildRun r = runMeasured(
+            VOLCAST_MPIEXEC,
+            // Unbound: Open MPI would pin each rank to one core, and a rank's bricking runs on
+            // every core it may use (TBB), as with one rank per node.
+            {"--oversubscribe", "--allow-run-as-root", "--bind-to", "none", "-n",
+             std::to_string(ranks), fs::read_symlink("/proc/self/exe").string(), "convert",
+             raw.string(), "-o", store.string(), "--force", "-q", "--gradient", gradient, "--json"},
+            json);
         if (!r.succeeded())
             fail(ErrorCategory::Internal, "bench: the conversion of ", raw.string(), " on ", ranks,
                  " ranks failed");
