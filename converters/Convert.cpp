@@ -173,6 +173,25 @@ ConvertSummary summarise(const store::StoreManifest& m, const store::StoreWriter
     return s;
 }
 
+void firstPass(VolumeSource& source, InputScanner* range, NoiseEstimator* noise, int64_t first,
+               int64_t end) {
+    const VolumeInfo& info = source.info();
+    Plane p(size_t(info.dims[0] * info.dims[1]));
+    source.selectPlanes(first, end);
+    for (int64_t z = first; z < end; ++z) {
+        throwIfInterrupted();
+        source.readPlanes(1, p.data());
+        if (range) range->observeRange(p);
+        if (noise) noise->push(p.data());
+    }
+}
+
+double noiseLevel(const VolumeInfo& info, const NoiseEstimator& noise) {
+    logInfo(str(info.source, ": noise level for the adaptive gradient: sigma = ", noise.sigma(),
+                " (", noise.samples(), " stencils)"));
+    return noise.sigma();
+}
+
 void reportValueChanges(const VolumeInfo& info, const ConvertSummary& s, float replacement) {
     if (!s.densityExactInFloat)
         logWarning(str(info.source, ": ", toString(info.dtype),
@@ -203,20 +222,11 @@ ConvertSummary convertToStore(VolumeSource& source, const std::filesystem::path&
     std::optional<NoiseEstimator> noise;
     if (options.estimator == GradientEstimator::Adaptive) noise.emplace(info.dims);
     if (scanner.needsRangePass() || noise) {
-        Plane p(size_t(info.dims[0] * info.dims[1]));
-        for (int64_t z = 0; z < info.dims[2]; ++z) {
-            throwIfInterrupted();
-            source.readPlanes(1, p.data());
-            if (scanner.needsRangePass()) scanner.observeRange(p);
-            if (noise) noise->push(p.data());
-        }
+        firstPass(source, scanner.needsRangePass() ? &scanner : nullptr, noise ? &*noise : nullptr,
+                  0, info.dims[2]);
         source.rewind();
         if (scanner.needsRangePass()) scanner.finishRange();
-        if (noise) {
-            m.gradientNoiseSigma = noise->sigma();
-            logInfo(str(info.source, ": noise level for the adaptive gradient: sigma = ",
-                        m.gradientNoiseSigma, " (", noise->samples(), " stencils)"));
-        }
+        if (noise) m.gradientNoiseSigma = noiseLevel(info, *noise);
     }
 
     int64_t totalVoxels = 0;

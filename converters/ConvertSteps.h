@@ -249,6 +249,12 @@ void tuneAllocator();
 /// What convertToStore() returns, from the finished manifest and writer.
 ConvertSummary summarise(const store::StoreManifest& m, const store::StoreWriter& writer,
                          const InputScanner& scanner, double seconds);
+/// The first pass over planes [first, end): the value range into @p range and the adaptive
+/// estimator's noise level into @p noise (either may be null).
+void firstPass(VolumeSource& source, InputScanner* range, NoiseEstimator* noise, int64_t first,
+               int64_t end);
+/// @p noise's estimate, logged.
+double noiseLevel(const VolumeInfo& info, const NoiseEstimator& noise);
 /// Warns of values the store does not hold as the source did (rounded, replaced).
 void reportValueChanges(const VolumeInfo& info, const ConvertSummary& s, float replacement);
 

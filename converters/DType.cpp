@@ -226,11 +226,16 @@ void applyModality(VolumeInfo& info, const std::string& modality) {
     info.units = info.modality == "CT" ? "HU" : "";
 }
 
-void VolumeSource::selectPlanes(int64_t first, int64_t end) {
+void VolumeSource::checkSelection(int64_t first, int64_t end) const {
     const VolumeInfo& i = info();
     if (first < 0 || first > end || end > i.dims[2])
         fail(ErrorCategory::Internal, i.source, ": selecting planes ", first, "..", end, " of ",
              i.dims[2]);
+}
+
+void VolumeSource::selectPlanes(int64_t first, int64_t end) {
+    checkSelection(first, end);
+    const VolumeInfo& i = info();
     if (first == end) return;  // nothing to read
     if (first < nextPlane()) rewind();
     std::vector<float> scratch(size_t(i.dims[0] * i.dims[1]));

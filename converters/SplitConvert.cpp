@@ -50,35 +50,6 @@ std::array<int64_t, 2> countedPlanes(const store::StoreManifest& m, const LevelS
             std::max(slabStart(share.endChunk), slabStart(share.firstChunk))};
 }
 
-/// The adaptive estimator's noise level over the whole volume, read by this rank alone: the
-/// estimate samples the volume in one sequence, which the ranks' shares would not reproduce.
-double noiseSigma(VolumeSource& source) {
-    const VolumeInfo& info = source.info();
-    NoiseEstimator noise(info.dims);
-    Plane p(size_t(info.dims[0] * info.dims[1]));
-    source.selectPlanes(0, info.dims[2]);
-    for (int64_t z = 0; z < info.dims[2]; ++z) {
-        throwIfInterrupted();
-        source.readPlanes(1, p.data());
-        noise.push(p.data());
-    }
-    logInfo(str(info.source, ": noise level for the adaptive gradient: sigma = ", noise.sigma(),
-                " (", noise.samples(), " stencils)"));
-    return noise.sigma();
-}
-
-/// The first pass over this rank's counted planes: their value range.
-void observeRange(VolumeSource& source, InputScanner& scanner, std::array<int64_t, 2> planes) {
-    const VolumeInfo& info = source.info();
-    Plane p(size_t(info.dims[0] * info.dims[1]));
-    source.selectPlanes(planes[0], planes[1]);
-    for (int64_t z = planes[0]; z < planes[1]; ++z) {
-        throwIfInterrupted();
-        source.readPlanes(1, p.data());
-        scanner.observeRange(p);
-    }
-}
-
 std::string bytesOf(double v) {
     return std::string(reinterpret_cast<const char*>(&v), sizeof v);
 }
@@ -154,8 +125,16 @@ ConvertSummary convertSplit(VolumeSource& source, const std::filesystem::path& o
     const bool adaptive = options.estimator == GradientEstimator::Adaptive;
     if (adaptive || scanner.needsRangePass()) {
         job.phase([&] {
-            if (adaptive && rank == 0) m.gradientNoiseSigma = noiseSigma(source);
-            if (scanner.needsRangePass()) observeRange(source, scanner, countedPlanes(m, share0));
+            // The noise estimate samples the whole volume in one sequence, which the ranks'
+            // shares would not reproduce: rank 0 reads it all, as one process would.
+            if (adaptive && rank == 0) {
+                NoiseEstimator noise(info.dims);
+                firstPass(source, nullptr, &noise, 0, info.dims[2]);
+                m.gradientNoiseSigma = noiseLevel(info, noise);
+            }
+            const std::array<int64_t, 2> counted = countedPlanes(m, share0);
+            if (scanner.needsRangePass())
+                firstPass(source, &scanner, nullptr, counted[0], counted[1]);
         });
         m.gradientNoiseSigma = doubleOf(job.broadcast(bytesOf(m.gradientNoiseSigma), 0));
         if (scanner.needsRangePass()) {

@@ -19,9 +19,7 @@ StoreLevelSource::StoreLevelSource(store::StoreReader& reader, int level)
 }
 
 void StoreLevelSource::selectPlanes(int64_t first, int64_t end) {
-    if (first < 0 || first > end || end > mInfo.dims[2])
-        fail(ErrorCategory::Internal, mInfo.source, ": selecting planes ", first, "..", end, " of ",
-             mInfo.dims[2]);
+    checkSelection(first, end);
     mNext = first;
 }
 

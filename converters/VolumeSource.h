@@ -96,6 +96,10 @@ public:
     /// every plane again. This default reads and drops the planes before @p first; readers that
     /// can jump (uncompressed files, one file or page per slice) override it.
     virtual void selectPlanes(int64_t first, int64_t end);
+
+protected:
+    /// Error(Internal) unless 0 <= first <= end <= dims[2]: what every selectPlanes() checks.
+    void checkSelection(int64_t first, int64_t end) const;
 };
 
 }  // namespace volcast

@@ -688,9 +688,7 @@ public:
         mEnd = mInfo.dims[2];
     }
     void selectPlanes(int64_t first, int64_t end) override {
-        if (first < 0 || first > end || end > mInfo.dims[2])
-            fail(ErrorCategory::Internal, mInfo.source, ": selecting planes ", first, "..", end,
-                 " of ", mInfo.dims[2]);
+        checkSelection(first, end);
         mNext = first;  // one file (or frame) per plane: nothing before it is read
         mEnd = end;
         mCacheFirst = -1;

@@ -379,9 +379,7 @@ public:
     int64_t nextPlane() const override { return mNext; }
     void rewind() override { mNext = 0; }
     void selectPlanes(int64_t first, int64_t end) override {
-        if (first < 0 || first > end || end > mInfo.dims[2])
-            fail(ErrorCategory::Internal, mWhere, ": selecting planes ", first, "..", end, " of ",
-                 mInfo.dims[2]);
+        checkSelection(first, end);
         mNext = first;  // planes are hyperslabs: any one reads on its own
     }
 

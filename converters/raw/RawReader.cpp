@@ -371,9 +371,7 @@ public:
     }
 
     void selectPlanes(int64_t z, int64_t end) override {
-        if (z < 0 || z > end || end > mLayout.info.dims[2])
-            fail(ErrorCategory::Internal, mLayout.info.source, ": selecting planes ", z, "..", end,
-                 " of ", mLayout.info.dims[2]);
+        checkSelection(z, end);
         rewind();
         while (mSegment < mLayout.segments.size() &&
                z - mNextPlane >= mLayout.segments[mSegment].planes) {

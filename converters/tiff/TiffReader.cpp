@@ -287,9 +287,7 @@ public:
         mOpen.reset();
     }
     void selectPlanes(int64_t first, int64_t end) override {
-        if (first < 0 || first > end || end > int64_t(mPages.size()))
-            fail(ErrorCategory::Internal, mInfo.source, ": selecting planes ", first, "..", end,
-                 " of ", mPages.size());
+        checkSelection(first, end);
         mNext = first;  // goTo() finds any page's directory
     }
 
